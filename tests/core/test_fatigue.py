@@ -1,0 +1,136 @@
+"""Fatigue core: closed-form checks of rainflow, Goodman, Basquin, Miner."""
+from __future__ import annotations
+
+import math
+from collections import namedtuple
+
+import numpy as np
+import pytest
+
+from mrdrive_sim.core import fatigue as fa
+
+Segment = namedtuple("Segment", "name x_m outer_radius_m polar_moment_m4 "
+                                "stress_concentration description")
+
+R = 0.015
+SEG = Segment("test", 0.1, R, math.pi * R ** 4 / 2, 1.0, "solid shaft")
+SN = fa.SNCurve(material="steel", source="test", shear_fatigue_coefficient_pa=
+                600e6, basquin_exponent=-0.09, ultimate_shear_strength_pa=
+                0.8 * 650e6, endurance_cycles=2e6)
+
+
+def test_shear_stress_solid_shaft_closed_form():
+    torque = np.array([0.0, 21.5, -100.0])
+    tau = fa.shear_stress(torque, SEG)
+    np.testing.assert_allclose(tau, 16 * torque / (math.pi * (2 * R) ** 3))
+    notched = SEG._replace(stress_concentration=1.7)
+    np.testing.assert_allclose(fa.shear_stress(torque, notched), 1.7 * tau)
+    with pytest.raises(ValueError):
+        fa.shear_stress(torque, SEG._replace(stress_concentration=0.5))
+
+
+def test_hand_counted_history():
+    # ASTM E1049-85 style history, counted by hand with the 5.4.4 rules:
+    # half 3 (-2..1), half 4 (1..-3), full 4 (-1..3), half 8 (-3..5), then
+    # residue halves 9 (5..-4), 8 (-4..4), 6 (4..-2).
+    ranges, means, counts = fa.rainflow_cycles([-2, 1, -3, 5, -1, 3, -4, 4, -2])
+    got = {}
+    for r, c in zip(ranges, counts):
+        got[r] = got.get(r, 0.0) + c
+    assert got == {3.0: 0.5, 4.0: 1.5, 6.0: 0.5, 8.0: 1.0, 9.0: 0.5}
+    full = counts == 1.0
+    assert ranges[full].tolist() == [4.0] and means[full].tolist() == [1.0]
+    # interior samples between the turning points change nothing
+    dense = np.interp(np.linspace(0, 8, 801), np.arange(9),
+                      [-2, 1, -3, 5, -1, 3, -4, 4, -2])
+    r2, m2, c2 = fa.rainflow_cycles(dense)
+    np.testing.assert_allclose(sorted(r2), sorted(ranges))
+    assert c2.sum() == counts.sum()
+
+
+@pytest.mark.parametrize("mean_pa", [0.0, 80e6, -80e6])
+def test_constant_amplitude_sine_count_and_miner(mean_pa):
+    n_periods, amp = 50, 120e6
+    t = np.arange(n_periods * 40 + 1) / 40.0       # 40 samples a period
+    x = mean_pa + amp * np.cos(2 * np.pi * t)      # starts and ends at a peak
+    ranges, means, counts = fa.rainflow_cycles(x)
+    assert counts.sum() == n_periods
+    np.testing.assert_allclose(ranges, 2 * amp, rtol=1e-12)
+    np.testing.assert_allclose(means, mean_pa, atol=1e-6 * amp)
+    cd = fa.stress_damage(x, SN)
+    a_eq = amp / (1 - abs(mean_pa) / SN.ultimate_shear_strength_pa)
+    n_f = 0.5 * (a_eq / SN.shear_fatigue_coefficient_pa) ** (1 / SN.basquin_exponent)
+    assert cd.total == pytest.approx(n_periods / n_f, rel=1e-9)
+
+
+def test_zero_torque_zero_damage():
+    t = np.linspace(0, 2, 2001)
+    sd = fa.segment_damage(t, np.zeros_like(t), SEG, SN, steady_from_s=1.0)
+    assert sd.damage_per_startup == 0.0 and sd.damage_per_hour == 0.0
+    assert fa.miner_damage([], []) == 0.0
+    assert fa.basquin_cycles_to_failure(0.0, SN) == math.inf
+
+
+def test_basquin_and_goodman_closed_form():
+    n = np.array([1e3, 1e6, 1e9])
+    a = fa.basquin_amplitude(n, SN)
+    np.testing.assert_allclose(fa.basquin_cycles_to_failure(a, SN), n, rtol=1e-10)
+    assert a[0] == pytest.approx(600e6 * (2e3) ** -0.09)
+    tau_u = SN.ultimate_shear_strength_pa
+    assert fa.goodman_equivalent_amplitude(50e6, 0.0, tau_u) == 50e6
+    assert fa.goodman_equivalent_amplitude(50e6, tau_u / 2, tau_u) == pytest.approx(100e6)
+    assert fa.goodman_equivalent_amplitude(50e6, -tau_u / 2, tau_u) == pytest.approx(100e6)
+    assert fa.goodman_equivalent_amplitude(50e6, tau_u, tau_u) == math.inf
+    # elementary Miner: an amplitude below the endurance amplitude still counts
+    small = 0.5 * SN.endurance_amplitude_pa
+    assert 0 < fa.miner_damage([1.0], fa.basquin_cycles_to_failure(small, SN))
+
+
+def test_sn_curve_from_rig_mapping():
+    sn = fa.sn_curve_from_rig({"material": "C45", "source": "x",
+                               "ultimate_tensile_strength_pa": 650e6,
+                               "shear_fatigue_coefficient_pa": 600e6,
+                               "basquin_exponent": -0.09,
+                               "endurance_cycles": 2e6})
+    assert sn.ultimate_shear_strength_pa == pytest.approx(520e6)
+    with pytest.raises(ValueError):
+        fa.sn_curve_from_rig({"basquin_exponent": 0.1,
+                              "shear_fatigue_coefficient_pa": 1.0,
+                              "ultimate_tensile_strength_pa": 1.0})
+
+
+def test_segment_damage_split_and_life_table():
+    # start-up: 10 cycles of 100 MPa; steady: 2 s of 20 cycles/s of 50 MPa
+    fs = 4000.0
+    t1 = np.arange(0, 1.0, 1 / fs)
+    t2 = np.arange(1.0, 3.0 + 0.5 / fs, 1 / fs)
+    k = SEG.polar_moment_m4 / SEG.outer_radius_m        # torque per stress
+    tq = np.concatenate([100e6 * np.sin(2 * np.pi * 10 * t1),
+                         50e6 * np.sin(2 * np.pi * 20 * (t2 - 1.0))]) * k
+    t = np.concatenate([t1, t2])
+    sd = fa.segment_damage(t, tq, SEG, SN, steady_from_s=1.0)
+    d_cycle = lambda a: 1 / fa.basquin_cycles_to_failure(a, SN)  # noqa: E731
+    # 10 full periods from 0 to 0 => 10 cycles up to end effects of a half
+    assert sd.damage_per_startup == pytest.approx(10 * d_cycle(100e6), rel=0.06)
+    assert sd.damage_per_hour == pytest.approx(20 * 3600 * d_cycle(50e6), rel=0.03)
+    # same run scaled by 0.5 in torque: the "controlled" mode
+    # (Goodman switched off by a huge tau_u: its factor is not scale-free)
+    sn = fa.SNCurve("steel", "test", 600e6, -0.09, 1e30)
+    sd = fa.segment_damage(t, tq, SEG, sn, steady_from_s=1.0)
+    sd2 = fa.segment_damage(t, 0.5 * tq, SEG, sn, steady_from_s=1.0)
+    table = fa.life_table({"test": {"off": sd, "passive": sd2}})
+    row = table["test"]["passive"]
+    assert row["life_factor_hour_vs_off"] == pytest.approx(
+        2 ** (-1 / SN.basquin_exponent), rel=1e-6)   # Basquin: D ~ tau^(-1/b)
+    assert row["life_factor_startup_vs_off"] == pytest.approx(
+        2 ** (-1 / SN.basquin_exponent), rel=1e-6)
+    assert table["test"]["off"]["life_factor_vs_off"] == 1.0
+    assert row["life_hours"] == pytest.approx(1 / sd2.damage_per_hour)
+
+
+def test_run_up_end_from_speed():
+    t = np.linspace(0, 2, 2001)
+    w = 176.0 * np.minimum(t / 0.5, 1.0)
+    assert fa.run_up_end_s(t, w, tol=0.02) == pytest.approx(0.49, abs=2e-3)
+    sd = fa.segment_damage(t, np.zeros_like(t), SEG, SN, speed_rad_s=w)
+    assert sd.steady_from_s == pytest.approx(0.49, abs=2e-3)
