@@ -1,0 +1,125 @@
+"""A small process supervisor: start installed node executables, watch, stop.
+
+Used by `mrdrive run` and by the launch-free integration tests instead of a
+launch file.  Executables are resolved exactly as ``ros2 run`` resolves them:
+``<ament prefix of pkg>/lib/<pkg>/<exe>``.
+"""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+
+def executable_path(package: str, executable: str) -> Path:
+    """Path of ``ros2 run <package> <executable>`` via the ament index."""
+    from ament_index_python.packages import get_package_prefix
+
+    path = Path(get_package_prefix(package)) / "lib" / package / executable
+    if not (path.is_file() and os.access(path, os.X_OK)):
+        raise FileNotFoundError(f"no executable {executable!r} in package {package!r} ({path})")
+    return path
+
+
+def loopback_env(domain_id: int | None = None, base: dict | None = None) -> dict:
+    """A copy of the environment with DDS on loopback and the given domain."""
+    env = dict(os.environ if base is None else base)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    if domain_id is not None:
+        env["ROS_DOMAIN_ID"] = str(domain_id)
+    env.setdefault("PYTHONUNBUFFERED", "1")
+    return env
+
+
+@dataclass
+class Managed:
+    """One supervised process."""
+
+    name: str
+    proc: subprocess.Popen
+    log_path: Path | None = None
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def log_tail(self, n: int = 20) -> str:
+        if self.log_path is None or not self.log_path.exists():
+            return ""
+        return "\n".join(self.log_path.read_text(errors="replace").splitlines()[-n:])
+
+
+@dataclass
+class Supervisor:
+    """Start processes in their own process groups; stop all of them on exit."""
+
+    env: dict
+    log_dir: Path | None = None
+    procs: list[Managed] = field(default_factory=list)
+
+    def start(self, name: str, package: str, executable: str, args: list[str] | None = None,
+              ros_args: list[str] | None = None) -> Managed:
+        cmd = [str(executable_path(package, executable))] + list(args or [])
+        if ros_args:
+            cmd += ["--ros-args", *ros_args]
+        return self.start_cmd(name, cmd)
+
+    def start_cmd(self, name: str, cmd: list[str]) -> Managed:
+        log_path = None
+        out = subprocess.DEVNULL
+        if self.log_dir is not None:
+            self.log_dir.mkdir(parents=True, exist_ok=True)
+            log_path = self.log_dir / f"{name}.log"
+            out = open(log_path, "wb")
+        proc = subprocess.Popen(cmd, env=self.env, stdout=out, stderr=subprocess.STDOUT,
+                                stdin=subprocess.DEVNULL, start_new_session=True)
+        if out is not subprocess.DEVNULL:
+            out.close()
+        m = Managed(name, proc, log_path)
+        self.procs.append(m)
+        return m
+
+    def dead(self) -> list[Managed]:
+        """Processes that exited although nobody asked them to."""
+        return [m for m in self.procs if not m.alive()]
+
+    def stop(self, m: Managed, timeout: float = 10.0) -> int:
+        """SIGINT, then SIGTERM, then SIGKILL the process group; return its exit code."""
+        for sig, wait in ((signal.SIGINT, timeout), (signal.SIGTERM, 3.0), (signal.SIGKILL, 3.0)):
+            if m.proc.poll() is not None:
+                break
+            try:
+                os.killpg(m.proc.pid, sig)
+            except ProcessLookupError:
+                break
+            try:
+                m.proc.wait(wait)
+            except subprocess.TimeoutExpired:
+                continue
+        return m.proc.wait()
+
+    def stop_all(self, timeout: float = 10.0) -> dict[str, int]:
+        codes = {}
+        for m in reversed(self.procs):
+            codes[m.name] = self.stop(m, timeout)
+        return codes
+
+    def __enter__(self) -> "Supervisor":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop_all()
+
+
+def wait_until(predicate, timeout: float, poll: float = 0.05, what: str = "condition"):
+    """Poll ``predicate`` until truthy or raise TimeoutError after ``timeout`` s."""
+    deadline = time.monotonic() + timeout
+    while True:
+        value = predicate()
+        if value:
+            return value
+        if time.monotonic() > deadline:
+            raise TimeoutError(f"timed out after {timeout:.1f} s waiting for {what}")
+        time.sleep(poll)

@@ -1,0 +1,4 @@
+"""Placeholder."""
+
+def main(args=None):
+    raise SystemExit("not implemented yet")

@@ -1,0 +1,73 @@
+"""Fixtures for the launch-free ROS 2 tests: own domain, supervised processes,
+in-process rclpy contexts.  Deadlines, never bare sleeps."""
+from __future__ import annotations
+
+import itertools
+import os
+from pathlib import Path
+
+import pytest
+
+_counter = itertools.count()
+
+
+def _require_workspace():
+    prefix = os.environ.get("AMENT_PREFIX_PATH", "")
+    if "ros2_ws/install" not in prefix:
+        pytest.fail("ROS tests need the built workspace: run them through scripts/test "
+                    "(or source scripts/env.sh after scripts/setup)", pytrace=False)
+
+
+@pytest.fixture
+def domain_id() -> int:
+    """A ROS_DOMAIN_ID of this test alone (100..199), distinct per test and process."""
+    return 100 + (os.getpid() * 13 + next(_counter)) % 100
+
+
+@pytest.fixture
+def ros_env(domain_id):
+    _require_workspace()
+    from mrdrive_cli.supervisor import loopback_env
+
+    return loopback_env(domain_id)
+
+
+@pytest.fixture
+def supervisor(ros_env, tmp_path):
+    from mrdrive_cli.supervisor import Supervisor
+
+    sup = Supervisor(env=ros_env, log_dir=tmp_path / "logs")
+    yield sup
+    sup.stop_all()
+
+
+@pytest.fixture
+def rclpy_node(domain_id):
+    """An in-process node in its own context on the test's domain."""
+    _require_workspace()
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=domain_id)
+    node = rclpy.create_node(f"test_probe_{os.getpid()}", context=ctx)
+    executor = SingleThreadedExecutor(context=ctx)
+    executor.add_node(node)
+    node.executor_for_test = executor
+    yield node
+    executor.shutdown()
+    node.destroy_node()
+    ctx.try_shutdown()
+
+
+def spin_until(node, predicate, timeout: float, what: str):
+    """Spin the node's executor until predicate() is truthy, or fail at the deadline."""
+    import time
+
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        if time.monotonic() > deadline:
+            raise TimeoutError(f"timed out after {timeout:.1f} s waiting for {what}")
+        node.executor_for_test.spin_once(timeout_sec=0.05)
+    return predicate()
