@@ -64,7 +64,7 @@ def _dc_py(x, t, theta, omega, p, dx):
     return p[3] * i
 
 
-_dc_nb = njit(cache=True)(_dc_py)
+_dc_nb = njit(_dc_py)
 
 
 def _dc_power_py(x, t, theta, omega, p, out):
@@ -74,7 +74,7 @@ def _dc_power_py(x, t, theta, omega, p, out):
     out[2] = p[1] * i * i        # R i^2 [W]
 
 
-_dc_power_nb = njit(cache=True)(_dc_power_py)
+_dc_power_nb = njit(_dc_power_py)
 
 
 def dc_motor(V=10.0, R=0.5, L=2e-3, kphi=0.5):
@@ -89,7 +89,7 @@ def _const_py(x, t, theta, omega, p, dx):
     return p[0]
 
 
-_const_nb = njit(cache=True)(_const_py)
+_const_nb = njit(_const_py)
 
 
 def const_motor(T0):
@@ -102,7 +102,7 @@ def _visc_py(omega, theta, p):
     return p[0] * omega
 
 
-_visc_nb = njit(cache=True)(_visc_py)
+_visc_nb = njit(_visc_py)
 
 
 def viscous_load(c):
