@@ -1,0 +1,1 @@
+"""Bundled rig description files (``*.yaml``), found with importlib.resources."""
