@@ -134,3 +134,71 @@ def test_run_up_end_from_speed():
     assert fa.run_up_end_s(t, w, tol=0.02) == pytest.approx(0.49, abs=2e-3)
     sd = fa.segment_damage(t, np.zeros_like(t), SEG, SN, speed_rad_s=w)
     assert sd.steady_from_s == pytest.approx(0.49, abs=2e-3)
+
+
+# --- the command on recordings (MCAP with DriveState), no plant needed -------
+def _write_recording(path, mode, amp_nm, rig_name="nominal"):
+    from mcap_ros2._dynamic import serialize_dynamic
+    from mrdrive_sim.core import mcaplog
+
+    tname = "mrdrive_msgs/msg/DriveState"
+    enc = serialize_dynamic(tname, mcaplog.message_definition(tname))[tname]
+    fs, dur, mn = 5000.0, 2.0, 21.5
+    t = np.arange(int(dur * fs) + 1) / fs
+    w = 176.0 * np.minimum(t / 0.5, 1.0)
+    osc = amp_nm * np.sin(2 * np.pi * 60 * t) * np.exp(-t / 0.2) + \
+        0.2 * amp_nm * np.sin(2 * np.pi * 42.6 * t)
+    tq = np.stack([mn + osc, mn + 0.5 * osc, np.full_like(t, mn)], axis=1)
+    names = ["between_dampers", "overload_coupling", "brake_input"]
+    with mcaplog.McapLog(path, {"mode": mode, "rig_name": rig_name},
+                         background_flush=False) as log:
+        cid = log.add_topic("/drive_state", tname, type_hash_str="")
+        for i in range(t.size):
+            ns = int(round(t[i] * 1e9)) + 1_000_000_000
+            log.write(cid, enc({
+                "header": {"stamp": {"sec": ns // 10**9, "nanosec": ns % 10**9},
+                           "frame_id": ""},
+                "sensor_names": ["motor"], "sensor_speeds": [w[i]],
+                "damper_names": [], "ring_speeds": [], "damper_torques": [],
+                "k_effective": [], "segment_names": names,
+                "segment_torques": tq[i].tolist(), "motor_torque": 0.0,
+                "retarding_torque": 0.0, "motor_currents": []}), ns)
+    return t, tq
+
+
+def test_fatigue_command_on_recordings(tmp_path, capsys):
+    import argparse
+    import json as _json
+
+    from mrdrive_cli import cmd_fatigue
+    from mrdrive_sim.core import rig as rigmod
+
+    f_off, f_pas = tmp_path / "off.mcap", tmp_path / "passive.mcap"
+    _write_recording(f_off, "off", 40.0)
+    _write_recording(f_pas, "passive", 20.0)
+    parser = argparse.ArgumentParser()
+    cmd_fatigue.add_arguments(parser)
+    args = parser.parse_args(["--mcap", str(f_off), str(f_pas), "--json",
+                              "--plot", str(tmp_path / "fig")])
+    assert cmd_fatigue.run(args) == 0
+    out = _json.loads(capsys.readouterr().out)
+    segs = out["segments"]
+    assert set(segs) == {"between_dampers", "overload_coupling", "brake_input"}
+    for seg in segs.values():
+        for mode in ("off", "passive"):
+            assert {"damage_per_startup", "damage_per_hour",
+                    "life_factor_vs_off"} <= set(seg[mode])
+    # constant torque: no cycles beyond the start-up half cycle, no steady damage
+    assert segs["brake_input"]["off"]["damage_per_hour"] == 0.0
+    # steady part: constant mean, amplitudes halved => D ratio 2^(-1/b)
+    rig = rigmod.load_rig("nominal")
+    b = fa.sn_curve_from_rig(rig.fatigue).basquin_exponent
+    assert segs["between_dampers"]["passive"]["life_factor_hour_vs_off"] == \
+        pytest.approx(2 ** (-1 / b), rel=2e-2)
+    assert segs["between_dampers"]["off"]["life_factor_vs_off"] == 1.0
+    assert out["steady_from_s"]["off"] == pytest.approx(0.49, abs=2e-3)
+    assert (tmp_path / "fig" / "fatigue_nominal.png").stat().st_size > 0
+    # the readable table works too
+    args = parser.parse_args(["--mcap", str(f_off)])
+    assert cmd_fatigue.run(args) == 0
+    assert "between_dampers" in capsys.readouterr().out

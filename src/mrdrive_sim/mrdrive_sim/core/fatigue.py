@@ -420,6 +420,43 @@ def segment_damage(t, torque, segment, sn: SNCurve,
                          start, steady, start.total, per_hour)
 
 
+def run_damage(t, segment_names: Sequence[str], segment_torques,
+               segments: Sequence, sn: SNCurve,
+               steady_from_s: float | None = None,
+               speed_rad_s=None) -> dict:
+    """`segment_damage` of every named segment of one run.
+
+    Parameters
+    ----------
+    t : (n,) time [s].
+    segment_names : names of the columns of ``segment_torques``.
+    segment_torques : (n, n_seg) elastic torques [N m] (``SimResult`` or a
+        recording's ``DriveState.segment_torques``).
+    segments : the rig's ``Segment`` objects (matched by name; columns
+        without a rig segment are skipped).
+    sn, steady_from_s, speed_rad_s : see `segment_damage`.  The split time
+        is computed once (from ``speed_rad_s``) and shared by all segments.
+
+    Returns
+    -------
+    dict name -> SegmentDamage
+    """
+    by_name = {s.name: s for s in segments}
+    T = np.asarray(segment_torques, dtype=float)
+    if T.ndim == 1:
+        T = T[:, None]
+    if steady_from_s is None:
+        if speed_rad_s is None:
+            raise ValueError("give steady_from_s or speed_rad_s")
+        steady_from_s = run_up_end_s(t, speed_rad_s)
+    out = {}
+    for i, name in enumerate(segment_names):
+        if name in by_name:
+            out[name] = segment_damage(t, T[:, i], by_name[name], sn,
+                                       steady_from_s=steady_from_s)
+    return out
+
+
 def _life(d: float) -> float:
     if d is None or not math.isfinite(d):
         return math.nan if d is None or math.isnan(d) else 0.0
@@ -513,5 +550,5 @@ __all__ = [
     "goodman_equivalent_amplitude", "basquin_cycles_to_failure",
     "basquin_amplitude", "miner_damage", "damage_contributions",
     "CycleDamage", "stress_damage", "SegmentDamage", "run_up_end_s",
-    "segment_damage", "life_table", "damage_by_amplitude", "rainflow_matrix",
+    "segment_damage", "run_damage", "life_table", "damage_by_amplitude", "rainflow_matrix",
 ]
