@@ -1,24 +1,92 @@
-"""Placeholder estimator node: DriveState -> ExcitationSpectrum."""
-import sys
+"""`ros2 run mrdrive_controller estimator`: DriveState -> ExcitationSpectrum.
 
+Runs the ROS-free speed-only estimator (:mod:`mrdrive_controller.core.estimator`)
+on each measured state: only ``sensor_speeds`` of ``motor`` and ``tool`` and
+the stamp are used, never plant internals, so the rig's driver can replace
+the simulated plant.  Publishes the line spectra (frequency [Hz], amplitude
+[N*m]) of the electric and the retarding torque, see docs/topic-contract.md.
+"""
+from __future__ import annotations
+
+import sys
+from dataclasses import replace
+
+import numpy as np
 from rclpy.node import Node
-from rclpy.qos import qos_profile_sensor_data
 
 from mrdrive_msgs.msg import DriveState, ExcitationSpectrum
-from mrdrive_sim.nodeutil import run_node
+from mrdrive_sim import contract
+from mrdrive_sim.nodeutil import ConfigError, run_node
+from mrdrive_sim.params import Param, declare_all, resolve_rig
+
+PARAMS = [
+    Param("rig", "nominal", "rig file (name or path): nameplate data (Mn [N*m], rated speed "
+          "[rad/s], supply [Hz], pole pairs) and the tool's load law (z, k)"),
+    Param("decimation", 1, "publish one spectrum every N states (the filter sees all) [1]",
+          lo=1, hi=1000),
+]
+
+
+def spectrum_message(header, spec, cfg, speeds) -> ExcitationSpectrum:
+    """Pack core Spectra lines into an ExcitationSpectrum (finite values only)."""
+    le, lr = np.asarray(spec.lines_e, float), np.asarray(spec.lines_r, float)
+    msg = ExcitationSpectrum()
+    msg.header = header
+    msg.frequencies = np.concatenate([le[:, 0], lr[:, 0]]).tolist()
+    msg.electric_torque_spectrum = np.concatenate([le[:, 1], np.zeros(len(lr))]).tolist()
+    msg.retarding_torque_spectrum = np.concatenate([np.zeros(len(le)), lr[:, 1]]).tolist()
+    msg.slip = float(spec.slip)
+    msg.supply_frequency = float(cfg.supply_hz)
+    msg.motor_speed = float(speeds[0])
+    msg.tool_speed = float(speeds[1])
+    return msg
 
 
 class EstimatorNode(Node):
+    """One node, one job: measured speeds in, excitation line spectra out."""
+
     def __init__(self):
         super().__init__("estimator")
-        self.pub = self.create_publisher(ExcitationSpectrum, "excitation_spectrum", 10)
-        self.sub = self.create_subscription(DriveState, "drive_state", self.on_state,
-                                            qos_profile_sensor_data)
+        p = declare_all(self, PARAMS)
+        from mrdrive_controller.core import estimator as est
+        from mrdrive_controller.core.closed_loop import control_setup
+        from mrdrive_sim.core.rig import RigError, load_rig
 
-    def on_state(self, msg):
-        out = ExcitationSpectrum()
-        out.header = msg.header
-        self.pub.publish(out)
+        try:
+            rig = load_rig(resolve_rig(p["rig"]))
+        except RigError as exc:
+            raise ConfigError(f"parameter 'rig': {exc}") from None
+        self.est = est
+        self.cfg = control_setup(rig).estimator
+        self.state = est.EstimatorState()
+        self.decimation = int(p["decimation"])
+        self.n = 0
+        self._names = None
+        self.pub = self.create_publisher(ExcitationSpectrum, contract.EXCITATION_SPECTRUM,
+                                         contract.SPECTRUM_QOS)
+        self.create_subscription(DriveState, contract.DRIVE_STATE, self.on_state,
+                                 contract.STATE_QOS)
+        self.get_logger().info(
+            f"estimator: rig '{rig.name}', supply {self.cfg.supply_hz} Hz, p = "
+            f"{self.cfg.pole_pairs}, Mn = {self.cfg.rated_torque_nm} N*m, one spectrum per "
+            f"{self.decimation} state(s), use_sim_time = "
+            f"{self.get_parameter('use_sim_time').value}")
+
+    def on_state(self, msg: DriveState) -> None:
+        names = tuple(msg.sensor_names)
+        if names != self._names:  # rows of "motor" and "tool" in this stream
+            kw = {}
+            if "motor" in names:
+                kw["motor_index"] = names.index("motor")
+            if "tool" in names:
+                kw["tool_index"] = names.index("tool")
+            self.cfg = replace(self.cfg, **kw)
+            self._names = names
+        t = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+        self.state, spec = self.est.update(self.cfg, self.state, t, list(msg.sensor_speeds))
+        self.n += 1
+        if (self.n - 1) % self.decimation == 0:
+            self.pub.publish(spectrum_message(msg.header, spec, self.cfg, self.state.speeds))
 
 
 def main(args=None):

@@ -30,6 +30,8 @@ def run_node(factory: Callable[[], Node], args=None) -> int:
         code = 2
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except SystemExit as exc:  # a node that finished its job
+        code = exc.code if isinstance(exc.code, int) else 0
     finally:
         if node is not None:
             closer = getattr(node, "close", None)

@@ -1,31 +1,289 @@
-"""Placeholder plant node (replaced by the real plant in the node-graph work)."""
+"""`ros2 run mrdrive_sim plant`: the simulated rig.
+
+Runs the ROS-free plant core (:class:`mrdrive_sim.core.plant.Plant`) and
+translates it to the topic contract (docs/topic-contract.md): publishes
+``drive_state`` (mrdrive_msgs/DriveState), ``joint_states``
+(sensor_msgs/JointState mirror) and ``/clock`` (the plant is the clock);
+subscribes ``damper_command`` (mrdrive_msgs/DamperCommand).
+
+Time modes
+----------
+lockstep : the plant advances one control period only when the command
+    answering the last published state has arrived (or after
+    ``lockstep_timeout_s`` of wall time, which it reports and counts).
+    Deterministic: the same inputs give bit-identical commands.
+realtime : the plant is paced to the wall clock, as the rig is.
+"""
+from __future__ import annotations
+
+import math
 import sys
+import time
+from dataclasses import dataclass, field
 
+import numpy as np
 from rclpy.node import Node
-from rclpy.qos import qos_profile_sensor_data
 
+from builtin_interfaces.msg import Time as TimeMsg
 from mrdrive_msgs.msg import DamperCommand, DriveState
-from mrdrive_sim.nodeutil import run_node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+
+from mrdrive_sim import contract
+from mrdrive_sim.nodeutil import ConfigError, run_node
+from mrdrive_sim.params import Param, declare_all, resolve_rig
+
+PARAMS = [
+    Param("rig", "nominal", "rig file: name of an installed rig (nominal, reverse) or a path"),
+    Param("model", "modal", "structural model: modal (hybrid, eq. 8) or fem (eq. 5)",
+          choices=("modal", "fem")),
+    Param("n_modes", 0, "number of modes incl. the rigid-body mode (0 = the model's default) [1]",
+          lo=0, hi=64),
+    Param("n_elements", 74, "FEM element count [1]", lo=2, hi=2000),
+    Param("time_mode", "lockstep", "lockstep (deterministic) or realtime (wall-clock paced)",
+          choices=("lockstep", "realtime")),
+    Param("control_period_s", contract.DEFAULT_CONTROL_PERIOD_S,
+          "control period = state publishing period [s] (default 1e-3 = 1 kHz)",
+          lo=1e-4, hi=0.1),
+    Param("duration_s", 0.0, "simulated time after which the plant stops and exits 0 [s] "
+          "(0 = run until stopped)", lo=0.0, hi=1e6),
+    Param("lockstep_timeout_s", 2.0, "lockstep: wall time to wait for the answering command "
+          "before advancing anyway (reported) [s]", lo=1e-3, hi=600.0),
+    Param("command_timeout_s", 0.05, "simulated time without a valid command after which the "
+          "dampers go to their fail-safe off-state k_min [s]", lo=1e-3, hi=1e6),
+    Param("publish_joint_states", True, "also publish the sensor_msgs/JointState mirror"),
+    Param("min_subscribers", 1, "the start-up (t = 0) waits until drive_state has this many "
+          "subscribers and damper_command a publisher [1]", lo=0, hi=100),
+    Param("start_timeout_s", 60.0, "wall time to wait for those peers before starting "
+          "anyway [s]", lo=0.0, hi=3600.0),
+]
+
+
+@dataclass
+class CommandCheck:
+    """Validates DamperCommand values against the device (pure, no ROS)."""
+
+    names: tuple[str, ...]
+    k_max: np.ndarray
+    rejected: dict = field(default_factory=dict)
+
+    def why_invalid(self, names, k) -> str | None:
+        """Reason a command is invalid, or None.  Valid: one finite k_j per
+        damper with 0 <= k_j <= k_max (k = 0 is the uncontrolled rig)."""
+        k = list(k)
+        if len(k) != len(self.names):
+            return f"wrong number of dampers ({len(k)} values, the rig has {len(self.names)})"
+        if names and tuple(names) != self.names:
+            return f"damper names {list(names)} do not match the rig's {list(self.names)}"
+        arr = np.asarray(k, dtype=float)
+        if not np.all(np.isfinite(arr)):
+            return "non-finite k (NaN or inf)"
+        if np.any(arr < 0.0):
+            return "negative k"
+        if np.any(arr > self.k_max):
+            return f"k above the device maximum {self.k_max.tolist()} N*m*s/rad"
+        return None
+
+
+def _stamp(t: float) -> TimeMsg:
+    ns = int(round(t * 1e9))
+    return TimeMsg(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def _stamp_ns(msg_time) -> int:
+    return int(msg_time.sec) * 1_000_000_000 + int(msg_time.nanosec)
 
 
 class PlantNode(Node):
+    """One node, one job: the plant core behind the topic contract."""
+
     def __init__(self):
         super().__init__("plant")
-        self.pub = self.create_publisher(DriveState, "drive_state", qos_profile_sensor_data)
-        self.sub = self.create_subscription(DamperCommand, "damper_command", self.on_cmd, 10)
-        self.k = []
-        self.timer = self.create_timer(0.01, self.tick)
+        p = declare_all(self, PARAMS)
+        self.cfg = p
+        from mrdrive_sim.core import plant as plant_core
+        from mrdrive_sim.core.rig import RigError, load_rig
 
-    def on_cmd(self, msg):
-        self.k = list(msg.k)
+        rig_path = resolve_rig(p["rig"])
+        try:
+            self.rig = load_rig(rig_path)
+        except RigError as exc:
+            raise ConfigError(f"parameter 'rig': {exc}") from None
+        self.plant = plant_core.Plant(self.rig, model=p["model"], n_modes=p["n_modes"] or None,
+                                      n_elements=p["n_elements"])
+        self.dt = float(p["control_period_s"])
+        self.lockstep = p["time_mode"] == "lockstep"
+        names = tuple(d.name for d in self.rig.dampers)
+        self.k_min = np.array([d.k_min for d in self.rig.dampers], dtype=float)
+        self.check = CommandCheck(names, np.array([d.k_max for d in self.rig.dampers], float))
+        self.k_cmd = self.k_min.copy()         # fail-safe until the first valid command
+        self.last_valid_t = 0.0
+        self.failsafe = True
+        self.counts = {"valid": 0, "rejected": 0, "lockstep_timeouts": 0, "stale": 0}
+        self._logged_causes: set[str] = set()
+        self.step = 0
+        self.n_steps = (int(round(p["duration_s"] / self.dt)) if p["duration_s"] > 0 else None)
+        self.done = False
 
-    def tick(self):
+        self.pub_state = self.create_publisher(DriveState, contract.DRIVE_STATE,
+                                               contract.STATE_QOS)
+        self.pub_joint = (self.create_publisher(JointState, contract.JOINT_STATES,
+                                                contract.STATE_QOS)
+                          if p["publish_joint_states"] else None)
+        self.pub_clock = self.create_publisher(Clock, contract.CLOCK, contract.CLOCK_QOS)
+        self.create_subscription(DamperCommand, contract.DAMPER_COMMAND, self.on_command,
+                                 contract.COMMAND_QOS)
+        self.get_logger().info(
+            f"plant: rig '{self.rig.name}' ({rig_path}), model {p['model']} "
+            f"(n={self.plant.line.n}), {p['time_mode']}, state/control period "
+            f"{self.dt * 1e3:g} ms ({1.0 / self.dt:g} Hz), duration "
+            f"{p['duration_s'] or 'unbounded'} s, fail-safe k = {self.k_min.tolist()} N*m*s/rad")
+        self._wait_since = time.monotonic()
+        self._pending_ns = None
+        self._started = False
+        self._peers_seen = None
+        self._start_timer = self.create_timer(0.05, self._try_start)
+
+    def _try_start(self) -> None:
+        """Switch the motor on (t = 0) once the loop's peers are discovered."""
+        now = time.monotonic()
+        ready = (self.count_subscribers(contract.DRIVE_STATE) >= self.cfg["min_subscribers"]
+                 and (self.cfg["min_subscribers"] == 0
+                      or self.count_publishers(contract.DAMPER_COMMAND) >= 1))
+        if ready and self._peers_seen is None:
+            self._peers_seen = now
+        waited = now - self._wait_since
+        if not ((ready and now - self._peers_seen > 0.3) or waited > self.cfg["start_timeout_s"]):
+            return
+        if not ready:
+            self.get_logger().warning(f"starting without peers after {waited:.1f} s")
+        self._start_timer.cancel()
+        self.get_logger().info("plant: motor on (t = 0)")
+        if self.lockstep:
+            self.create_timer(0.01, self._lockstep_watchdog)
+            self._publish()
+        else:
+            self._wall0 = time.monotonic()
+            self._publish()
+            self.create_timer(self.dt, self._realtime_tick)
+
+    # -- commands ----------------------------------------------------------
+    def _log_once(self, cause: str, text: str) -> None:
+        if cause not in self._logged_causes:
+            self._logged_causes.add(cause)
+            self.get_logger().warning(text)
+
+    def on_command(self, msg: DamperCommand) -> None:
+        why = self.check.why_invalid(msg.damper_names, msg.k)
+        if why is not None:
+            self.counts["rejected"] += 1
+            self._log_once(why.split(" (")[0], f"rejected DamperCommand: {why}; "
+                           f"keeping k = {self._k_text()} (rejected so far: "
+                           f"{self.counts['rejected']})")
+        else:
+            # mode "off" is the paper's uncontrolled rig: k = 0, rings decoupled
+            self.k_cmd = None if msg.mode == "off" else np.asarray(msg.k, dtype=float)
+            self.last_valid_t = self.plant.t
+            self.counts["valid"] += 1
+            if self.failsafe and self.counts["valid"] > 1:
+                self.get_logger().info("valid commands again: fail-safe released")
+            self.failsafe = False
+        if self.lockstep and self._pending_ns is not None and \
+                _stamp_ns(msg.state_stamp) == self._pending_ns:
+            self._advance()
+
+    def _k_in_effect(self) -> np.ndarray | None:
+        """The k to integrate with: the last valid command (None = off, k = 0),
+        or the fail-safe off-state k_min."""
+        if not self.failsafe and self.plant.t - self.last_valid_t > self.cfg["command_timeout_s"]:
+            self.failsafe = True
+            self.get_logger().warning(
+                f"no valid DamperCommand for {self.plant.t - self.last_valid_t:.3f} s "
+                f"(> command_timeout_s): dampers to fail-safe k = {self.k_min.tolist()}")
+        return self.k_min if self.failsafe else self.k_cmd
+
+    def _k_text(self) -> str:
+        return "off (0)" if self.k_cmd is None else str(self.k_cmd.tolist())
+
+    # -- stepping ----------------------------------------------------------
+    def _advance(self) -> None:
+        if self.done:
+            return
+        self._pending_ns = None
+        self.plant.advance(self.dt, self._k_in_effect())
+        self.step += 1
+        self._publish()
+
+    def _lockstep_watchdog(self) -> None:
+        if self._pending_ns is None or self.done:
+            return
+        if time.monotonic() - self._wait_since > self.cfg["lockstep_timeout_s"]:
+            self.counts["lockstep_timeouts"] += 1
+            self._log_once("lockstep_timeout", f"lockstep: no answering command within "
+                           f"{self.cfg['lockstep_timeout_s']} s at t = {self.plant.t:.4f} s; "
+                           "advancing anyway (counted, reported at exit)")
+            self._advance()
+
+    def _realtime_tick(self) -> None:
+        target = time.monotonic() - self._wall0
+        # catch up with the wall clock, at most 10 periods per tick
+        for _ in range(10):
+            if self.done or self.plant.t + 0.5 * self.dt > target:
+                break
+            self.plant.advance(self.dt, self._k_in_effect())
+            self.step += 1
+            self._publish()
+
+    def _publish(self) -> None:
+        s = self.plant.sample()
+        stamp = _stamp(s.t)
         msg = DriveState()
-        msg.header.stamp = self.get_clock().now().to_msg()
-        msg.sensor_names = ["motor", "tool"]
-        msg.sensor_speeds = [0.0, 0.0]
-        msg.k_effective = self.k
-        self.pub.publish(msg)
+        msg.header.stamp = stamp
+        msg.header.frame_id = self.rig.name
+        msg.sensor_names = list(s.sensor_names)
+        msg.sensor_speeds = [float(v) for v in s.sensor_speeds]
+        msg.damper_names = list(self.check.names)
+        msg.ring_speeds = [float(v) for v in s.ring_speeds]
+        msg.damper_torques = [float(v) for v in s.damper_torques]
+        msg.k_effective = [float(v) for v in s.k_effective]
+        msg.segment_names = list(s.segment_names)
+        msg.segment_torques = [float(v) for v in s.segment_torques]
+        msg.motor_torque = float(s.motor_torque)
+        msg.retarding_torque = float(s.retarding_torque)
+        msg.motor_currents = [float(v) for v in s.motor_currents]
+        self.pub_clock.publish(Clock(clock=stamp))
+        self.pub_state.publish(msg)
+        if self.pub_joint is not None:
+            self.pub_joint.publish(joint_state_mirror(msg))
+        self._pending_ns = _stamp_ns(stamp)
+        self._wait_since = time.monotonic()
+        if self.n_steps is not None and self.step >= self.n_steps:
+            self.done = True
+            self.get_logger().info(
+                f"plant: reached duration {self.cfg['duration_s']} s after {self.step} steps; "
+                f"commands valid {self.counts['valid']}, rejected {self.counts['rejected']}, "
+                f"lockstep timeouts {self.counts['lockstep_timeouts']}")
+            self.create_timer(0.2, self._finish)
+
+    def _finish(self) -> None:
+        raise SystemExit(0)
+
+
+def joint_state_mirror(msg: DriveState) -> JointState:
+    """sensor_msgs/JointState mirror of a DriveState for off-the-shelf tools.
+
+    Joints: the measured cross-sections and the rings (velocity [rad/s], effort
+    NaN), then the named segments (effort = elastic torque [N*m], velocity NaN).
+    """
+    js = JointState()
+    js.header = msg.header
+    rings = [f"{n}_ring" for n in msg.damper_names]
+    js.name = list(msg.sensor_names) + rings + list(msg.segment_names)
+    nan = math.nan
+    n_speed = len(msg.sensor_names) + len(rings)
+    js.velocity = list(msg.sensor_speeds) + list(msg.ring_speeds) + [nan] * len(msg.segment_names)
+    js.effort = [nan] * n_speed + list(msg.segment_torques)
+    return js
 
 
 def main(args=None):

@@ -1,0 +1,70 @@
+"""The topic contract of the mrdrive graph, as code (see docs/topic-contract.md).
+
+Names are relative (remappable with ``--ros-args -r``); ``/clock`` is the
+standard absolute topic.  Estimator, controller, recorder and a real-rig
+driver share only this module and mrdrive_msgs with the plant.
+"""
+from __future__ import annotations
+
+from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy,
+                       qos_profile_sensor_data)
+
+DRIVE_STATE = "drive_state"            # mrdrive_msgs/msg/DriveState
+JOINT_STATES = "joint_states"          # sensor_msgs/msg/JointState (mirror)
+EXCITATION_SPECTRUM = "excitation_spectrum"  # mrdrive_msgs/msg/ExcitationSpectrum
+DAMPER_COMMAND = "damper_command"      # mrdrive_msgs/msg/DamperCommand
+CLOCK = "/clock"                       # rosgraph_msgs/msg/Clock
+
+#: state: sensor-data QoS (best effort, keep last 5, volatile)
+STATE_QOS: QoSProfile = qos_profile_sensor_data
+#: spectrum: reliable, keep last 10, volatile
+SPECTRUM_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                          history=HistoryPolicy.KEEP_LAST,
+                          durability=DurabilityPolicy.VOLATILE)
+#: commands: reliable, keep last 10, volatile
+COMMAND_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                         history=HistoryPolicy.KEEP_LAST,
+                         durability=DurabilityPolicy.VOLATILE)
+#: /clock: best effort, keep last 1 (what rclpy's time source subscribes with)
+CLOCK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT,
+                       history=HistoryPolicy.KEEP_LAST,
+                       durability=DurabilityPolicy.VOLATILE)
+
+#: topic -> (type name, QoS) of everything the plant (or a rig driver) offers/takes
+PLANT_PUBLISHES = {
+    DRIVE_STATE: ("mrdrive_msgs/msg/DriveState", STATE_QOS),
+    JOINT_STATES: ("sensor_msgs/msg/JointState", STATE_QOS),
+    CLOCK: ("rosgraph_msgs/msg/Clock", CLOCK_QOS),
+}
+PLANT_SUBSCRIBES = {
+    DAMPER_COMMAND: ("mrdrive_msgs/msg/DamperCommand", COMMAND_QOS),
+}
+
+#: default control period = state period [s] (1 kHz); spectrum and command
+#: follow each state one-to-one by default
+DEFAULT_CONTROL_PERIOD_S = 1e-3
+
+#: what the recorder records by default, with the types
+RECORDED_TOPICS = {
+    DRIVE_STATE: "mrdrive_msgs/msg/DriveState",
+    JOINT_STATES: "sensor_msgs/msg/JointState",
+    EXCITATION_SPECTRUM: "mrdrive_msgs/msg/ExcitationSpectrum",
+    DAMPER_COMMAND: "mrdrive_msgs/msg/DamperCommand",
+    CLOCK: "rosgraph_msgs/msg/Clock",
+}
+
+
+def qos_for(topic: str) -> QoSProfile:
+    """The contract QoS of a (relative or absolute) topic name."""
+    name = topic.lstrip("/")
+    return {DRIVE_STATE: STATE_QOS, JOINT_STATES: STATE_QOS,
+            EXCITATION_SPECTRUM: SPECTRUM_QOS, DAMPER_COMMAND: COMMAND_QOS,
+            "clock": CLOCK_QOS}.get(name, COMMAND_QOS)
+
+
+def message_class(type_name: str):
+    """The Python class of ``pkg/msg/Type``."""
+    import importlib
+
+    pkg, _, name = type_name.split("/")
+    return getattr(importlib.import_module(f"{pkg}.msg"), name)
