@@ -25,7 +25,7 @@ rated_speed_rpm: 1680.0        # nominal operating speed of the paper
 # at 42 Hz and 0.9 % at 300 Hz); c: external (absolute) damping per unit
 # length by air and bearings, N m s/rad per m.
 shaft_defaults:
-  G_pa: 80.0e9
+  G_pa: 80.0e+9
   density_kg_m3: 7850.0
   tau_s: 1.0e-5
   c_nms_rad_m: 2.0e-3
@@ -36,7 +36,7 @@ elements:
   - {type: shaft, name: motor_rotor, length_m: 0.22, diameter_m: 0.038, J_I_m4: 9.06e-6}
   - {type: shaft, name: motor_shaft_end, length_m: 0.08, diameter_m: 0.032}
   # multi-disk elastic coupling with built-in torque meter (motor side)
-  - {type: coupling, name: coupling_1, length_m: 0.09, stiffness_nm_rad: 3.0e4,
+  - {type: coupling, name: coupling_1, length_m: 0.09, stiffness_nm_rad: 3.0e+4,
      damping_nms_rad: 0.5, hub_inertia_kgm2: [0.0025, 0.0025]}
   - {type: shaft, name: shaft_a1, length_m: 0.05, diameter_m: 0.035}
   # housing (shaft-side rotor) of MR damper 1; its free ring is in `dampers`
@@ -45,17 +45,19 @@ elements:
   - {type: disk, name: damper_2_housing, inertia_kgm2: 0.003}
   - {type: shaft, name: shaft_a2, length_m: 0.06, diameter_m: 0.035}
   # left-hand heavy inertial disk (adjustable: fitted)
-  - {type: disk, name: inertial_disk_1, inertia_kgm2: 0.075}
+  - {type: disk, name: inertial_disk_1, inertia_kgm2: 0.07817}
   - {type: shaft, name: shaft_b, length_m: 0.12, diameter_m: 0.030}
-  # electro-magnetic overload coupling (stiffness fitted)
-  - {type: coupling, name: overload_coupling, length_m: 0.10, stiffness_nm_rad: 4.0e+3,
+  # electro-magnetic overload coupling with an elastomer element (the
+  # softest part of the line; stiffness fitted)
+  - {type: coupling, name: overload_coupling, length_m: 0.10, stiffness_nm_rad: 4583.0,
      damping_nms_rad: 0.3, hub_inertia_kgm2: [0.003, 0.003]}
   - {type: shaft, name: shaft_c, length_m: 0.12, diameter_m: 0.030}
   # right-hand heavy inertial disk (adjustable: fitted)
-  - {type: disk, name: inertial_disk_2, inertia_kgm2: 0.075}
+  - {type: disk, name: inertial_disk_2, inertia_kgm2: 0.07817}
   - {type: shaft, name: shaft_d, length_m: 0.06, diameter_m: 0.040}
-  # multi-disk elastic coupling with built-in torque meter (brake side)
-  - {type: coupling, name: coupling_2, length_m: 0.09, stiffness_nm_rad: 1.5e5,
+  # multi-disk elastic coupling with built-in torque meter (brake side;
+  # stiffness fitted)
+  - {type: coupling, name: coupling_2, length_m: 0.09, stiffness_nm_rad: 2.029e+5,
      damping_nms_rad: 0.5, hub_inertia_kgm2: [0.0025, 0.0025]}
   - {type: shaft, name: brake_input_shaft, length_m: 0.08, diameter_m: 0.035}
   # electric brake rotor (the imitated working tool), inertia in the J_I layer
@@ -114,12 +116,12 @@ load: {type: step, z: 2, k: 2}
 # 900-1100 MPa).  Torsional Basquin curve tau_a = tau_f' (2N)^b estimated with
 # the uniform material law for steels (Baeumel & Seeger, Materials Data for
 # Cyclic Loading, 1990): sigma_f' = 1.5 Rm, b = -0.087, tau_f' = sigma_f'/sqrt(3);
-# endurance knee at 2e6 cycles.
+# endurance knee at 2e+6 cycles.
 fatigue:
   material: 42CrMo4 (1.7225) quenched and tempered
   source: EN 10083-3 (Rm); Baeumel & Seeger uniform material law (Basquin)
-  ultimate_tensile_strength_pa: 1.0e9
-  shear_fatigue_coefficient_pa: 8.66e8
+  ultimate_tensile_strength_pa: 1.0e+9
+  shear_fatigue_coefficient_pa: 8.66e+8
   basquin_exponent: -0.087
-  endurance_cycles: 2.0e6
+  endurance_cycles: 2.0e+6
 control: {}
