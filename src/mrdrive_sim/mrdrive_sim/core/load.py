@@ -80,18 +80,25 @@ class LoadParams:
         ValueError
             for a key that is not a field of LoadParams (the key is named).
         """
-        d = dict(d or {})
-        names = {f.name for f in fields(cls)}
-        for key in d:
-            if key not in names:
-                raise ValueError(f"unknown load parameter {key!r} (known: {sorted(names)})")
-        kw = {k: (str(v) if k == "type" else float(v)) for k, v in d.items()}
-        return cls(**kw)
+        return params_from_dict(cls, d, "load", {"type": str})
 
     def as_array(self) -> np.ndarray:
         """Pack as ``[type_code, Mn, Omega_n, z, k]`` (float64, shape (5,))."""
         return np.array([float(LOAD_TYPES.index(self.type)), self.Mn,
                          self.Omega_n, self.z, self.k], dtype=np.float64)
+
+
+def params_from_dict(cls, d, label: str, casts: dict):
+    """``cls(**d)`` with the values cast (float unless named in ``casts``).
+
+    Raises ValueError naming a key of ``d`` that is not a field of ``cls``.
+    """
+    d = dict(d or {})
+    names = {f.name for f in fields(cls)}
+    for key in d:
+        if key not in names:
+            raise ValueError(f"unknown {label} parameter {key!r} (known: {sorted(names)})")
+    return cls(**{k: casts.get(k, float)(v) for k, v in d.items()})
 
 
 def retarding_torque_py(omega_r, theta_r, p_arr):

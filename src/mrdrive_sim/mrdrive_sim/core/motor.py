@@ -60,10 +60,11 @@ rad, rad/s, N m, kg m^2.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, fields, replace
+from dataclasses import asdict, dataclass, replace
 
 import numba
 import numpy as np
+from numba.extending import register_jitable
 
 from . import load as _load
 
@@ -117,13 +118,7 @@ class MotorParams:
         ValueError
             for a key that is not a field of MotorParams (the key is named).
         """
-        d = dict(d or {})
-        names = {f.name for f in fields(cls)}
-        for key in d:
-            if key not in names:
-                raise ValueError(f"unknown motor parameter {key!r} (known: {sorted(names)})")
-        kw = {k: (int(v) if k == "p" else float(v)) for k, v in d.items()}
-        return cls(**kw)
+        return _load.params_from_dict(cls, d, "motor", {"p": int})
 
     def to_dict(self) -> dict:
         """The fields as a plain dict (the inverse of :meth:`from_dict`)."""
@@ -157,6 +152,20 @@ class MotorParams:
 # ---------------------------------------------------------------------------
 # Time-domain model (numba-compatible pure functions)
 # ---------------------------------------------------------------------------
+@register_jitable
+def _flux_to_currents(x, p_arr):
+    """(i_s_alpha, i_s_beta, i_r_alpha, i_r_beta) [A] from the flux state x [Wb].
+
+    Plain Python when called from Python, inlined when called from numba.
+    """
+    lm = p_arr[7]
+    ls = p_arr[8]
+    lr = p_arr[9]
+    invd = p_arr[10]
+    return ((lr * x[0] - lm * x[2]) * invd, (lr * x[1] - lm * x[3]) * invd,
+            (ls * x[2] - lm * x[0]) * invd, (ls * x[3] - lm * x[1]) * invd)
+
+
 def motor_rhs_py(x, t, theta_mech, omega_mech, p_arr, dx):
     """Electrical state derivatives and the electromagnetic torque.
 
@@ -182,24 +191,14 @@ def motor_rhs_py(x, t, theta_mech, omega_mech, p_arr, dx):
         T_e = 3/2 p (psi_s_alpha i_s_beta - psi_s_beta i_s_alpha) [N m]
         (eq. 11, see module docstring).
     """
-    lm = p_arr[7]
-    ls = p_arr[8]
-    lr = p_arr[9]
-    invd = p_arr[10]
-    rs = p_arr[3]
-    rr = p_arr[4]
-    pp = p_arr[2]
-    isa = (lr * x[0] - lm * x[2]) * invd
-    isb = (lr * x[1] - lm * x[3]) * invd
-    ira = (ls * x[2] - lm * x[0]) * invd
-    irb = (ls * x[3] - lm * x[1]) * invd
+    isa, isb, ira, irb = _flux_to_currents(x, p_arr)
     wt = p_arr[1] * t
-    we = pp * omega_mech
-    dx[0] = p_arr[0] * math.cos(wt) - rs * isa
-    dx[1] = p_arr[0] * math.sin(wt) - rs * isb
-    dx[2] = -rr * ira - we * x[3]
-    dx[3] = -rr * irb + we * x[2]
-    return 1.5 * pp * (x[0] * isb - x[1] * isa)
+    we = p_arr[2] * omega_mech
+    dx[0] = p_arr[0] * math.cos(wt) - p_arr[3] * isa
+    dx[1] = p_arr[0] * math.sin(wt) - p_arr[3] * isb
+    dx[2] = -p_arr[4] * ira - we * x[3]
+    dx[3] = -p_arr[4] * irb + we * x[2]
+    return 1.5 * p_arr[2] * (x[0] * isb - x[1] * isa)
 
 
 def motor_power_py(x, t, theta_mech, omega_mech, p_arr, out):
@@ -210,14 +209,7 @@ def motor_power_py(x, t, theta_mech, omega_mech, p_arr, out):
     (amplitude-invariant alpha-beta quantities).  Power balance:
     P_in = P_loss + dW_mag/dt + T_e omega_mech.
     """
-    lm = p_arr[7]
-    ls = p_arr[8]
-    lr = p_arr[9]
-    invd = p_arr[10]
-    isa = (lr * x[0] - lm * x[2]) * invd
-    isb = (lr * x[1] - lm * x[3]) * invd
-    ira = (ls * x[2] - lm * x[0]) * invd
-    irb = (ls * x[3] - lm * x[1]) * invd
+    isa, isb, ira, irb = _flux_to_currents(x, p_arr)
     wt = p_arr[1] * t
     out[0] = 1.5 * p_arr[0] * (math.cos(wt) * isa + math.sin(wt) * isb)
     out[1] = 0.75 * (x[0] * isa + x[1] * isb + x[2] * ira + x[3] * irb)
