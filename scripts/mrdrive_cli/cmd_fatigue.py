@@ -180,6 +180,8 @@ def _rig_for_recording(meta: dict, explicit):
     name = meta.get("rig_name") or meta.get("rig")
     if name and name in rigmod.rig_names():
         return rigmod.load_rig(name)
+    if meta.get("rig_file") and Path(meta["rig_file"]).is_file():
+        return rigmod.load_rig(meta["rig_file"])
     text = meta.get("rig_yaml") or meta.get("rig_text") or meta.get("rig_file")
     if text is None and name and "\n" in name:
         text = name
@@ -242,6 +244,25 @@ def rig_result(rig, runs, damage, table, sn, starts_per_hour) -> dict:
                      "mean_stress_correction": "Goodman in shear, |tau_m|",
                      "miner_rule": "elementary (no endurance cut-off)"},
     }
+
+
+def result_from_simresults(rig, sims: dict, steady_from_s=None,
+                           starts_per_hour: float = 1.0) -> dict:
+    """The fatigue result of already simulated runs (for the main report).
+
+    Parameters
+    ----------
+    rig : Rig.
+    sims : mode -> ``SimResult`` (or anything with ``t``, ``segment_names``,
+        ``segment_torques``, ``sensor_names``, ``sensor_speeds``).  Record
+        at >= 10 kHz: rainflow peaks of the 296 Hz mode need it.
+    steady_from_s, starts_per_hour : see the command's options.
+    """
+    runs = [Run(mode, r.t, r.segment_names, r.segment_torques,
+                _motor_speed(r.sensor_names, r.sensor_speeds),
+                f"SimResult({rig.name}, {mode})") for mode, r in sims.items()]
+    damage, table, sn = analyse(rig, runs, steady_from_s, starts_per_hour)
+    return rig_result(rig, runs, damage, table, sn, starts_per_hour)
 
 
 def table_rows(result: dict):

@@ -202,3 +202,27 @@ def test_fatigue_command_on_recordings(tmp_path, capsys):
     args = parser.parse_args(["--mcap", str(f_off)])
     assert cmd_fatigue.run(args) == 0
     assert "between_dampers" in capsys.readouterr().out
+
+
+def test_result_from_simresults_and_report_section():
+    from types import SimpleNamespace
+
+    from mrdrive_cli import cmd_fatigue
+    from mrdrive_sim.core import rig as rigmod
+
+    rig = rigmod.load_rig("nominal")
+    t = np.linspace(0, 1.0, 10001)
+    w = 176.0 * np.minimum(t / 0.3, 1.0)
+    names = tuple(s.name for s in rig.segments)
+
+    def sim(a):
+        tq = 21.5 + a * np.sin(2 * np.pi * 50 * t)[:, None] * np.ones(len(names))
+        return SimpleNamespace(t=t, segment_names=names, segment_torques=tq,
+                               sensor_names=("motor",), sensor_speeds=w[:, None])
+
+    res = cmd_fatigue.result_from_simresults(rig, {"off": sim(30.0), "passive": sim(0.0)})
+    seg = res["segments"][names[0]]
+    assert seg["passive"]["damage_per_hour"] == 0.0
+    assert seg["passive"]["life_factor_hour_vs_off"] == math.inf
+    md = cmd_fatigue.markdown_section([res])
+    assert "## Fatigue durability" in md and f"| {names[0]} | passive |" in md
