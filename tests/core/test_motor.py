@@ -151,3 +151,20 @@ def test_paper_figures_within_tolerance():
     # at slip frequency) and decays
     assert 55.0 < figs["transient_freq_hz"] <= 60.5
     assert 0.0 < figs["transient_tau_s"] < 1.0
+
+
+def test_cli_json(capsys):
+    import argparse
+    import json
+
+    from mrdrive_cli import cmd_motor
+
+    parser = argparse.ArgumentParser()
+    cmd_motor.add_arguments(parser)
+    rc = cmd_motor.run(parser.parse_args(["--json", "--dt", "5e-5"]))
+    res = json.loads(capsys.readouterr().out)
+    assert rc == 0 and res["all_pass"]
+    for key in ("rated_speed_rpm", "starting_torque_ratio", "breakdown_torque_ratio",
+                "transient_60hz_ratio", "runup_time_s"):
+        assert isinstance(res[key], float)
+    assert res["params"] == MP.to_dict()

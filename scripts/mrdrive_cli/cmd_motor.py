@@ -1,0 +1,153 @@
+"""`mrdrive motor`: the induction motor's figures against the paper's."""
+from __future__ import annotations
+
+import sys
+
+from mrdrive_cli.output import emit_json, print_table
+
+HELP = ("induction-motor figures (rated speed, starting, breakdown and transient "
+        "torque, run-up time) against the paper's, pass/fail; --fit refits")
+
+_UNITS = {"rated_speed_rpm": "rpm", "runup_time_s": "s"}
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("--rig", default=None,
+                        help="take the motor/load overrides and the total inertia from "
+                        "this rig (bundled name or YAML path); default: the model's "
+                        "defaults and the paper's 0.215 kg m^2")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="override a motor parameter (MotorParams field, SI), repeatable")
+    parser.add_argument("--inertia", type=float, default=None,
+                        help="rigid-line inertia for the run-up [kg m^2] (default 0.215)")
+    parser.add_argument("--dt", type=float, default=2e-5,
+                        help="fixed RK4 step of the start-up simulation [s] (default 2e-5)")
+    parser.add_argument("--band", type=float, default=0.10,
+                        help="run-up criterion: speed first within this fraction of its "
+                        "final mean (default 0.10)")
+    parser.add_argument("--fit", action="store_true",
+                        help="refit R_s, R_r, L_ls = L_lr to the targets first (scipy, "
+                        "deterministic start) and report the fitted set")
+    parser.add_argument("--json", action="store_true",
+                        help="print one JSON object instead of the table")
+    parser.add_argument("--plot", metavar="FILE.png",
+                        help="write a Fig. 4-like plot: start-up torques and speed, and "
+                        "the quasi-static torque-speed curve")
+
+
+def _overrides(items) -> dict:
+    out = {}
+    for item in items:
+        key, sep, val = item.partition("=")
+        if not sep:
+            raise ValueError(f"--set expects KEY=VALUE, not {item!r}")
+        out[key.strip()] = float(val)
+    return out
+
+
+def plot(mp, lp, inertia: float, path: str, dt: float = 2e-5) -> None:
+    """Start-up torques/M_n and speed vs time; quasi-static T(n)/M_n."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from mrdrive_sim.core import load, motor
+
+    run = motor.simulate_rigid(mp, inertia, lp, t_end=1.2, dt=dt)
+    mn = lp.Mn
+    fig, (ax, ax2) = plt.subplots(1, 2, figsize=(12, 4.5), gridspec_kw={"width_ratios": [2, 1]})
+    ax.plot(run.t, run.T_e / mn, "k", lw=0.7, label="driving torque T_e / M_n")
+    ax.plot(run.t, run.M_r / mn, color="0.6", lw=0.7, label="retarding torque M_r / M_n")
+    ax.set_xlabel("time t [s]")
+    ax.set_ylabel("torque / M_n [-]")
+    ax.grid(True, alpha=0.3)
+    axr = ax.twinx()
+    axr.plot(run.t, run.omega * 30 / np.pi, "C0", lw=1.2, label="rotor speed n")
+    axr.set_ylabel("speed n [rpm]", color="C0")
+    lo, hi = ax.get_ylim()
+    top = 1.05 * float(np.max(run.omega)) * 30 / np.pi
+    axr.set_ylim(lo / hi * top, top)  # zero speed level with zero torque
+    h1, l1 = ax.get_legend_handles_labels()
+    h2, l2 = axr.get_legend_handles_labels()
+    ax.legend(h1 + h2, l1 + l2, loc="center right", fontsize=8)
+    ax.set_title(f"direct-on-line start, rigid line {inertia:g} kg m^2, load '{lp.type}'")
+    s = np.linspace(1.0, 1e-4, 800)
+    n = (1 - s) * mp.omega_sync * 30 / np.pi
+    ax2.plot(n, motor.steady_state_torque(mp, s) / mn, "k", label="motor T(n) / M_n")
+    ax2.plot(n, load.mean_torque(lp, n * np.pi / 30) / mn, "0.6", label="mean load / M_n")
+    ax2.axhline(1.0, color="C1", ls="--", lw=0.8, label="M_n")
+    ax2.set_xlabel("speed n [rpm]")
+    ax2.set_ylabel("quasi-static torque / M_n [-]")
+    ax2.grid(True, alpha=0.3)
+    ax2.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def run(args) -> int:
+    from mrdrive_sim.core import load, motor
+
+    try:
+        motor_d, load_d, inertia = {}, {}, 0.215
+        if args.rig:
+            from mrdrive_sim.core.rig import RigError, load_rig
+            try:
+                rig = load_rig(args.rig)
+            except RigError as exc:
+                print(f"mrdrive motor: {exc}", file=sys.stderr)
+                return 2
+            motor_d, load_d = dict(rig.motor or {}), dict(rig.load or {})
+            inertia = rig.total_inertia_kgm2
+        if args.inertia is not None:
+            inertia = args.inertia
+        motor_d.update(_overrides(args.set))
+        mp = motor.MotorParams.from_dict(motor_d)
+        lp = load.LoadParams.from_dict(load_d)
+        fit_info = None
+        if args.fit:
+            print("mrdrive motor: fitting R_s, R_r, L_ls = L_lr ...", file=sys.stderr)
+            mp, fit_info = motor.fit_params(base=mp, inertia=inertia, load=lp, dt=args.dt,
+                                            runup_band=args.band)
+        figs = motor.figures(mp, inertia=inertia, load=lp, dt=args.dt, runup_band=args.band)
+    except ValueError as exc:
+        print(f"mrdrive motor: {exc}", file=sys.stderr)
+        return 2
+    rows = motor.compare(figs)
+    res = dict(figs)
+    res.update({
+        "params": mp.to_dict(), "inertia_kgm2": inertia, "load": lp.__dict__.copy(),
+        "dt_s": args.dt, "targets": rows, "all_pass": all(r["pass"] for r in rows),
+        "fitted": fit_info is not None,
+    })
+    if fit_info is not None:
+        res["fit_nfev"] = fit_info["nfev"]
+        res["fit_normalised_residuals"] = [float(v) for v in fit_info["residuals"]]
+    if args.plot:
+        plot(mp, lp, inertia, args.plot, args.dt)
+        print(f"mrdrive motor: wrote {args.plot}", file=sys.stderr)
+        res["plot"] = args.plot
+    if args.json:
+        emit_json(res)
+        return 0
+    table = []
+    for r in rows:
+        unit = _UNITS.get(r["name"], "x M_n")
+        table.append((r["name"], unit, r["target"], r["obtained"], r["tolerance"],
+                      r["error"], "pass" if r["pass"] else "FAIL"))
+    print_table(["figure", "unit", "target", "obtained", "tolerance (+-)", "error", "result"],
+                table, title=f"induction motor vs the paper (rigid line {inertia:g} kg m^2, "
+                f"load '{lp.type}', dt {args.dt:g} s)")
+    print("definitions: rated speed under a constant M_n (equivalent circuit); "
+          "transient = half the first swing of T_e after switch-on; run-up = speed "
+          f"first within {100 * args.band:g} % of its final mean")
+    print(f"  run-up within 5 %: {figs['runup_time_5pct_s']:.3f} s, within 2 %: "
+          f"{figs['runup_time_2pct_s']:.3f} s; final mean speed under the load "
+          f"{figs['final_speed_rpm']:.1f} rpm")
+    print(f"  transient envelope at t=0: {figs['transient_envelope0_ratio']:.2f} M_n, decay "
+          f"{figs['transient_tau_s']:.3f} s, {figs['transient_freq_hz']:.1f} Hz; breakdown "
+          f"slip {figs['breakdown_slip']:.3f}, rated slip {figs['rated_slip']:.4f}")
+    print("parameters" + (" (fitted)" if fit_info else "") + ": " + ", ".join(
+        f"{k}={v:.6g}" if isinstance(v, float) else f"{k}={v}" for k, v in mp.to_dict().items()))
+    return 0 if res["all_pass"] else 1
