@@ -131,8 +131,12 @@ class PassiveResult:
 
     k : (n_d,) optimum [N m s/rad]; peak : max_f FRF_r at k [-];
     grid_peak : max_f FRF_r over the table grid (table shape) [-];
-    local_minima : (m, n_d) k of every discrete local minimum of the grid;
-    local_peaks : (m,) their refined peaks [-].
+    local_minima : (m, n_d) refined k of the discrete local minima of the
+    grid (stage 1); local_peaks : (m,) their peaks [-];
+    f_peak_hz : frequency of the maximum at k [Hz];
+    secondary_peak : max of FRF_r outside +-``tie_band`` of f_peak at k [-];
+    tie_break : True if stage 2 moved k (eq. 10's maximum was flat, i.e.
+    sat on a resonance the dampers cannot reach).
     """
 
     k: np.ndarray
@@ -140,6 +144,9 @@ class PassiveResult:
     grid_peak: np.ndarray
     local_minima: np.ndarray
     local_peaks: np.ndarray
+    f_peak_hz: float = float("nan")
+    secondary_peak: float = float("nan")
+    tie_break: bool = False
 
 
 def grid_local_minima(cost: np.ndarray) -> list[tuple[int, ...]]:
@@ -166,39 +173,80 @@ def peak_frf_r(model: _frf.FrfModel, k) -> float:
     return float(np.max(_frf.frf(model, np.asarray(k, float), "r")))
 
 
-def passive_optimum(model: _frf.FrfModel, table: _frf.FrfTable, k_min,
-                    k_max, refine: bool = True,
-                    max_starts: int = 6) -> PassiveResult:
-    """Eq. 10, globally: grid search, then refinement from the
-    ``max_starts`` best local minima of the grid; the best refined value
-    wins."""
-    kmin = np.asarray(k_min, dtype=float).reshape(-1)
-    kmax = np.asarray(k_max, dtype=float).reshape(-1)
-    grid_peak = table.r.max(axis=1).reshape(table.shape)
-    minima = grid_local_minima(grid_peak)
-    minima.sort(key=lambda i: grid_peak[i])
+def _global_min(grid_vals: np.ndarray, axes, func, kmin, kmax,
+                refine: bool, max_starts: int):
+    """Minimum of ``func(k)`` over the box: start from the ``max_starts``
+    best discrete local minima of ``grid_vals`` (func on the grid), refine
+    each by bounded Nelder-Mead in log k; returns (k, value, ks, values)."""
+    minima = grid_local_minima(grid_vals)
+    minima.sort(key=lambda i: grid_vals[i])
     minima = minima[:max(1, max_starts)]
     lo = np.log(np.maximum(kmin, 1e-3 * kmax))
     hi = np.log(kmax)
-    cands, peaks = [], []
+    cands, vals = [], []
     for idx in minima:
-        k0 = np.array([table.axes[a][i] for a, i in enumerate(idx)])
-        best_k, best_p = k0, float(grid_peak[idx])
+        k0 = np.array([axes[a][i] for a, i in enumerate(idx)])
+        best_k, best_v = k0, float(grid_vals[idx])
         if refine:
             x0 = np.clip(np.log(np.maximum(k0, 1e-300)), lo, hi)
-
-            def obj(x):
-                return peak_frf_r(model, np.exp(np.clip(x, lo, hi)))
-
-            res = optimize.minimize(obj, x0, method="Nelder-Mead",
+            res = optimize.minimize(lambda x: func(np.exp(np.clip(x, lo, hi))),
+                                    x0, method="Nelder-Mead",
                                     bounds=list(zip(lo, hi)),
-                                    options=dict(xatol=1e-3, fatol=1e-6,
-                                                 maxiter=200))
-            if res.fun < best_p:
-                best_k, best_p = np.exp(np.clip(res.x, lo, hi)), float(res.fun)
+                                    options=dict(xatol=1e-3, fatol=1e-7,
+                                                 maxiter=300))
+            if res.fun < best_v:
+                best_k, best_v = np.exp(np.clip(res.x, lo, hi)), float(res.fun)
         cands.append(np.clip(best_k, kmin, kmax))
-        peaks.append(best_p)
-    i = int(np.argmin(peaks))
-    return PassiveResult(k=cands[i], peak=peaks[i], grid_peak=grid_peak,
-                         local_minima=np.array(cands),
-                         local_peaks=np.array(peaks))
+        vals.append(best_v)
+    i = int(np.argmin(vals))
+    return cands[i], vals[i], np.array(cands), np.array(vals)
+
+
+def passive_optimum(model: _frf.FrfModel, table: _frf.FrfTable, k_min,
+                    k_max, refine: bool = True, max_starts: int = 6,
+                    tie_tol: float = 0.01, tie_band: float = 0.1,
+                    flat_tol: float = 0.05) -> PassiveResult:
+    """Eq. 10, globally, in two stages.
+
+    1. P* = min_k max_f FRF_r(f, k): grid search over the whole table, then
+       refinement from the best local minima of the grid (so the global, not
+       the nearest local minimum).
+    2. Tie-break, only when eq. 10's objective is flat (max_f FRF_r varies
+       by less than ``flat_tol`` relative over the whole grid): the maximum
+       then sits on a resonance the dampers barely reach (e.g. a mode with a
+       node at the dampers) and stage 1's argmin is arbitrary.  Among the k with
+       max_f FRF_r <= (1 + tie_tol) P* (all equally optimal for eq. 10 to
+       within tie_tol), take the one minimising the largest FRF_r outside
+       f* (1 +- tie_band), f* the frequency of the maximum: a lexicographic
+       (leximax) refinement of eq. 10.  tie_tol = 0 disables it.
+    """
+    kmin = np.asarray(k_min, dtype=float).reshape(-1)
+    kmax = np.asarray(k_max, dtype=float).reshape(-1)
+    f = model.freq_hz
+    grid_peak = table.r.max(axis=1).reshape(table.shape)
+    k1, p1, ks, ps = _global_min(grid_peak, table.axes,
+                                 lambda k: peak_frf_r(model, k), kmin, kmax,
+                                 refine, max_starts)
+    r1 = _frf.frf(model, k1, "r")
+    f_star = float(f[int(np.argmax(r1))])
+    out = np.abs(f - f_star) > tie_band * f_star
+    sec1 = float(r1[out].max()) if out.any() else 0.0
+    k, peak, sec, tied = k1, p1, sec1, False
+    flat = np.ptp(grid_peak) <= flat_tol * grid_peak.min()
+    if tie_tol > 0 and out.any() and flat:
+        cap = p1 * (1 + tie_tol)
+
+        def j2_rows(r):
+            pen = np.maximum(r.max(axis=-1) / cap - 1.0, 0.0)
+            return r[..., out].max(axis=-1) + 1e3 * sec1 * pen
+
+        grid2 = j2_rows(table.r).reshape(table.shape)
+        k2, v2, _, _ = _global_min(grid2, table.axes,
+                                   lambda kk: float(j2_rows(_frf.frf(model, kk, "r"))),
+                                   kmin, kmax, refine, max_starts)
+        r2 = _frf.frf(model, k2, "r")
+        if r2.max() <= cap and r2[out].max() < sec1 * (1 - 1e-6):
+            k, peak, sec, tied = k2, float(r2.max()), float(r2[out].max()), True
+    return PassiveResult(k=k, peak=peak, grid_peak=grid_peak, local_minima=ks,
+                         local_peaks=ps, f_peak_hz=f_star, secondary_peak=sec,
+                         tie_break=tied)

@@ -1,0 +1,145 @@
+"""Control library on the real rigs and closed-loop runs with the plant
+core (no ROS)."""
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from mrdrive_sim.core import hybrid, plant
+from mrdrive_sim.core.rig import load_rig, with_parameters
+from mrdrive_controller.core import closed_loop as CL
+from mrdrive_controller.core import control as C
+from mrdrive_controller.core import frf as F
+
+
+@pytest.fixture(scope="module")
+def nominal():
+    rig = load_rig("nominal")
+    return rig, CL.control_setup(rig)
+
+
+def _peaks(f, g):
+    i = np.flatnonzero((g[1:-1] > g[:-2]) & (g[1:-1] > g[2:])) + 1
+    return f[i]
+
+
+def _match(peaks, fn):
+    """Every resonance peak is a natural frequency (0.4 %) and the two
+    lowest natural frequencies all show as peaks."""
+    d = np.abs(peaks[:, None] - fn[None, :])
+    assert np.all(d.min(axis=1) <= 0.004 * peaks + 0.1)
+    assert np.all(d[:, :2].min(axis=0) <= 0.004 * fn[:2] + 0.1)
+
+
+def test_limits_on_rig_line():
+    rig = load_rig("nominal")
+    line = hybrid.modal_line(rig)
+    J = np.array([d.ring_inertia_kgm2 for d in rig.dampers])
+    f = F.frequency_grid(400, 0.05)
+    m = F.frf_model(line, J, f)
+    fn = line.omega[1:] / (2 * np.pi)
+    fn = fn[fn < 399]
+    # k -> 0: a free ring, the line's undamped natural frequencies
+    def both(k):  # motor and tool excitation together: every mode shows
+        return F.frf(m, k, "e") + F.frf(m, k, "r")
+
+    _match(_peaks(f, both([0.0, 0.0])), fn)
+    # k -> inf: the ring locked to the shaft as added inertia
+    Madd = line.M + line.B_damper @ np.diag(J) @ line.B_damper.T
+    w2 = np.sort(np.linalg.eigvals(np.linalg.solve(Madd, line.K)).real)
+    fl = np.sqrt(np.clip(w2, 0, None))[1:] / (2 * np.pi)
+    fl = fl[fl < 399]
+    _match(_peaks(f, both([1e9, 1e9])), fl)
+    assert fl[0] < fn[0]
+
+
+@pytest.mark.parametrize("name", ["nominal", "reverse"])
+def test_eq10_optimum_strictly_inside(name):
+    rig = load_rig(name)
+    # a range wide enough to contain the FRF optimum of both layouts
+    rig = with_parameters(rig, {"dampers[0].k_max": 400.0,
+                                "dampers[1].k_max": 400.0})
+    s = CL.control_setup(rig)
+    assert np.all(s.passive.k > s.k_min * 1.01)
+    assert np.all(s.passive.k < s.k_max * 0.99)
+    m = s.model
+    # both ends of the range are worse than the optimum for the peaks
+    # the dampers can reach (the objective used: peak, or secondary peak
+    # when eq. 10's maximum is flat)
+    f = m.freq_hz
+    out = np.abs(f - s.passive.f_peak_hz) > 0.1 * s.passive.f_peak_hz
+
+    def crit(k):
+        r = F.frf(m, np.asarray(k, float), "r")
+        return r[out].max() if s.passive.tie_break else r.max()
+
+    c0 = crit(s.passive.k)
+    assert crit(s.k_min) > 1.05 * c0 and crit(s.k_max) > 1.05 * c0
+    assert s.passive.peak <= s.passive.grid_peak.max()
+
+
+def test_controllers_never_leave_range(nominal):
+    rig, setup = nominal
+    ctrl = CL.make_controller(rig, "semi-active", setup=setup)
+    names = tuple(s.name for s in rig.sensors)
+    rng = np.random.default_rng(3)
+    weird = [0.0, -50.0, np.nan, np.inf, -np.inf, 1e300, -1e300, 1e-300]
+    for i in range(400):
+        v = rng.choice(weird + list(rng.normal(100, 300, 6)), size=len(names))
+        t = rng.choice([i * 1e-3, np.nan, -1.0, np.inf])
+        k = ctrl(SimpleNamespace(t=t, sensor_names=names, sensor_speeds=v))
+        assert k.shape == (2,) and np.all(np.isfinite(k))
+        assert np.all(k >= setup.k_min) and np.all(k <= setup.k_max)
+    k = ctrl(SimpleNamespace(t=0.0, sensor_names=(), sensor_speeds=None))
+    assert np.all(np.isfinite(k)) and np.all(k >= setup.k_min)
+    assert CL.make_controller(rig, "off")(None) is None
+    kp = CL.make_controller(rig, "passive", setup=setup)(None)
+    np.testing.assert_allclose(kp, setup.passive.k)
+    with pytest.raises(ValueError):
+        CL.make_controller(rig, "active")
+
+
+def test_closed_loop_runs_reduce_vibration(nominal):
+    rig, setup = nominal
+    summary, results, ctrls, _ = CL.compare(rig, duration_s=0.6, setup=setup)
+    assert summary["rig"] == "nominal"
+    assert set(summary["modes"]) == {"off", "passive", "semi-active"}
+    for mode in ("passive", "semi-active"):
+        m = summary["modes"][mode]
+        assert set(m["segments"]) == set(rig_seg.name for rig_seg in rig.segments)
+        for s in m["segments"].values():
+            assert np.isfinite(s["rms_percent_of_off"]) and s["peak_over_mn"] > 0
+        # damping never pumps energy in: the three together are reduced
+        assert m["rms_dynamic_percent_of_off"] < 100.0
+        k = results[mode].k_command[1:]  # row 0: before the first call
+        assert np.all(k >= setup.k_min - 1e-12) and np.all(k <= setup.k_max + 1e-12)
+    assert summary["modes"]["off"]["rms_percent_of_off"] == pytest.approx(100.0)
+    assert np.all(results["off"].k_effective == 0.0)
+    log = ctrls["semi-active"].log
+    assert len(log) >= 590
+    # uses only speeds: the same commands from a sample stripped of all
+    # plant internals
+    ctrl2 = CL.make_controller(rig, "semi-active", setup=setup)
+    pl = plant.Plant(rig)
+    s = pl.sample()
+    k_full = CL.make_controller(rig, "semi-active", setup=setup)(s)
+    k_bare = ctrl2(SimpleNamespace(t=s.t, sensor_names=s.sensor_names,
+                                   sensor_speeds=s.sensor_speeds))
+    np.testing.assert_array_equal(k_full, k_bare)
+
+
+def test_eq9_solve_matches_direct_frf_minimum(nominal):
+    rig, setup = nominal
+    m, law = setup.model, setup.law
+    from mrdrive_controller.core import estimator as E
+    st = E.EstimatorState()
+    st, sp = E.update(setup.estimator, st, 0.0, [50.0, 50, 50, 45, 50, 45])
+    k = C.solve_eq9(law, sp.e, sp.r)
+    df = setup.table.df_hz
+
+    def cost(kk):
+        return sp.e @ (F.frf(m, kk, "e") * df) + sp.r @ (F.frf(m, kk, "r") * df)
+
+    fine = np.geomspace(setup.k_min[0], setup.k_max[0], 25)
+    best = min(cost(np.array([a, b])) for a in fine for b in fine)
+    assert cost(k) <= best * 1.01
