@@ -56,6 +56,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="duty cycle for the combined life factor "
                         "life_factor_vs_off (default 1 start per operating "
                         "hour)")
+    parser.add_argument("--upsample", type=int, default=None, metavar="N",
+                        help="band-limited reconstruction on an N times "
+                        "finer grid before rainflow counting (default: "
+                        "recordings to >= 10 kHz, simulations 1)")
     parser.add_argument("--json", action="store_true",
                         help="print exactly one JSON object")
     parser.add_argument("--plot", metavar="DIR",
@@ -143,7 +147,7 @@ def read_mcap_run(path) -> tuple[Run, dict]:
     ds_topics = [tp for tp, (tn, _) in schemas.items() if tn == DRIVE_STATE]
     if not ds_topics:
         raise SystemExit(f"mrdrive fatigue: {path}: no {DRIVE_STATE} topic")
-    t, torques, speeds, modes = [], [], [], Counter()
+    t, log_t, torques, speeds, modes = [], [], [], [], Counter()
     names = None
     for topic, tname, log_ns, data in mcaplog.read_messages(path):
         if topic not in decoders:
@@ -158,18 +162,30 @@ def read_mcap_run(path) -> tuple[Run, dict]:
         if names is None:
             names = tuple(msg.segment_names)
             sensor_names = tuple(msg.sensor_names)
-        stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
-        t.append(stamp if stamp > 0 else 1e-9 * log_ns)
+        t.append(msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec)
+        log_t.append(1e-9 * log_ns)
         torques.append(list(msg.segment_torques))
         speeds.append(list(msg.sensor_speeds))
     if len(t) < 3:
         raise SystemExit(f"mrdrive fatigue: {path}: fewer than 3 DriveState "
                          f"messages")
-    t = np.asarray(t) - t[0]
+    # header.stamp (simulation: plant time from 0); all-zero stamps: log time
+    t = np.asarray(t if any(t) else log_t)
+    t = t - t[0]
+    if np.any(np.diff(t) <= 0):
+        order = np.argsort(t, kind="stable")
+        keep = np.concatenate(([True], np.diff(t[order]) > 0))
+        idx = order[keep]
+        _log(f"{path}: {t.size - idx.size} samples with repeated/out-of-order "
+             f"stamps dropped")
+    else:
+        idx = np.arange(t.size)
     mode = meta.get("mode") or meta.get("control_mode") or (
         modes.most_common(1)[0][0] if modes else "recorded")
-    speed = _motor_speed(sensor_names, np.asarray(speeds)) if speeds[0] else None
-    return Run(mode, t, names, np.asarray(torques), speed, str(path)), meta
+    speed = (_motor_speed(sensor_names, np.asarray(speeds))[idx]
+             if speeds[0] else None)
+    return Run(mode, t[idx], names, np.asarray(torques)[idx], speed,
+               str(path)), meta
 
 
 def _rig_for_recording(meta: dict, explicit):
@@ -197,6 +213,29 @@ def _rig_for_recording(meta: dict, explicit):
 # ---------------------------------------------------------------------------
 # Analysis
 # ---------------------------------------------------------------------------
+def upsample_run(run: Run, factor: int | None, target_hz: float = 1e4) -> Run:
+    """The run reconstructed on a finer grid (`fatigue.band_limited_upsample`).
+
+    ``factor`` None: the smallest integer bringing the rate to ``target_hz``.
+    The motor speed is resampled too, so the run-up end is unchanged.
+    """
+    from mrdrive_sim.core import fatigue as fa
+
+    fs = 1.0 / float(np.median(np.diff(run.t)))
+    if factor is None:
+        factor = max(1, int(math.ceil(target_hz / fs - 1e-9)))
+    if factor <= 1:
+        return run
+    tf, tq = fa.band_limited_upsample(run.t, run.segment_torques, factor)
+    speed = None
+    if run.speed is not None:
+        speed = np.interp(tf, run.t, run.speed)
+    _log(f"{run.origin}: {fs:.0f} Hz record upsampled x{factor} "
+         f"(band-limited) for rainflow counting")
+    return Run(run.mode, tf, run.segment_names, tq, speed,
+               run.origin + f" (x{factor})")
+
+
 def analyse(rig, runs, steady_from_s=None, starts_per_hour=1.0):
     """Damage objects and the life table of one rig's runs.
 
@@ -383,6 +422,7 @@ def run(args) -> int:
         by_rig: dict = {}
         for path in args.mcap:
             run_, meta = read_mcap_run(path)
+            run_ = upsample_run(run_, args.upsample)
             rig = _rig_for_recording(meta, args.rig)
             _log(f"{path}: {run_.t.size} DriveState samples, mode "
                  f"{run_.mode}, rig {rig.name}")
@@ -397,8 +437,11 @@ def run(args) -> int:
         names = args.rig or rigmod.rig_names()
         for name in names:
             rig = rigmod.load_rig(name)
-            groups.append((rig, simulate_runs(rig, modes, args.duration,
-                                              args.output_rate, args.model)))
+            runs = simulate_runs(rig, modes, args.duration, args.output_rate,
+                                 args.model)
+            if args.upsample and args.upsample > 1:
+                runs = [upsample_run(r, args.upsample) for r in runs]
+            groups.append((rig, runs))
     results = []
     for rig, runs in groups:
         damage, table, sn = analyse(rig, runs, args.steady_from,

@@ -179,7 +179,7 @@ def test_fatigue_command_on_recordings(tmp_path, capsys):
     parser = argparse.ArgumentParser()
     cmd_fatigue.add_arguments(parser)
     args = parser.parse_args(["--mcap", str(f_off), str(f_pas), "--json",
-                              "--plot", str(tmp_path / "fig")])
+                              "--upsample", "1", "--plot", str(tmp_path / "fig")])
     assert cmd_fatigue.run(args) == 0
     out = _json.loads(capsys.readouterr().out)
     segs = out["segments"]
@@ -198,10 +198,11 @@ def test_fatigue_command_on_recordings(tmp_path, capsys):
     assert segs["between_dampers"]["off"]["life_factor_vs_off"] == 1.0
     assert out["steady_from_s"]["off"] == pytest.approx(0.49, abs=2e-3)
     assert (tmp_path / "fig" / "fatigue_nominal.png").stat().st_size > 0
-    # the readable table works too
+    # the readable table works too; by default the 5 kHz record is upsampled
     args = parser.parse_args(["--mcap", str(f_off)])
     assert cmd_fatigue.run(args) == 0
-    assert "between_dampers" in capsys.readouterr().out
+    cap = capsys.readouterr()
+    assert "between_dampers" in cap.out and "upsampled x2" in cap.err
 
 
 def test_result_from_simresults_and_report_section():
@@ -226,3 +227,25 @@ def test_result_from_simresults_and_report_section():
     assert seg["passive"]["life_factor_hour_vs_off"] == math.inf
     md = cmd_fatigue.markdown_section([res])
     assert "## Fatigue durability" in md and f"| {names[0]} | passive |" in md
+
+
+def test_band_limited_upsample_recovers_peaks():
+    # 296.4 Hz (the third mode) recorded at 1 kHz: raw samples miss the peaks
+    fs, f, amp = 1000.0, 296.4, 100e6
+    t = np.arange(2000) / fs
+    x = amp * np.sin(2 * np.pi * f * t + 0.3)
+    r_raw, _, _ = fa.rainflow_cycles(x)
+    assert np.median(r_raw) < 0.95 * 2 * amp
+    tf, xf = fa.band_limited_upsample(t, x, 10)
+    assert tf[-1] <= t[-1] and np.allclose(np.diff(tf), 1e-4)
+    inner = (tf > 0.05) & (tf < t[-1] - 0.05)          # away from the ends
+    r, _, c = fa.rainflow_cycles(xf[inner])
+    full = c == 1.0
+    np.testing.assert_allclose(r[full], 2 * amp, rtol=0.01)
+    # jittered time stamps go through a uniform grid first
+    tj = t + np.random.default_rng(0).uniform(-5e-5, 5e-5, t.size)
+    tj[0], tj[-1] = t[0], t[-1]
+    tf2, xf2 = fa.band_limited_upsample(tj, amp * np.sin(2 * np.pi * 20 * tj), 4)
+    mid = (tf2 > 0.05) & (tf2 < t[-1] - 0.05)         # FIR end effects aside
+    np.testing.assert_allclose(xf2[mid], amp * np.sin(2 * np.pi * 20 * tf2[mid]),
+                               atol=0.01 * amp)

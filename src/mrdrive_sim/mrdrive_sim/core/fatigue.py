@@ -457,6 +457,48 @@ def run_damage(t, segment_names: Sequence[str], segment_torques,
     return out
 
 
+def band_limited_upsample(t, x, factor: int):
+    """Reconstruct a sampled history on a ``factor`` times finer grid.
+
+    Rainflow needs the peaks; a 296 Hz mode recorded at 1 kHz has its
+    samples up to 40 % below the true peaks although it is below Nyquist.
+    Polyphase FIR interpolation (``scipy.signal.resample_poly``) recovers
+    the band-limited signal (content below fs/2 assumed, i.e. no aliasing
+    in the record).  Samples are first put on a uniform grid at the median
+    step by linear interpolation if their spacing varies by more than 1 %.
+
+    Parameters
+    ----------
+    t : (n,) time [s], increasing.
+    x : (n,) or (n, m) samples.
+    factor : int >= 1.
+
+    Returns
+    -------
+    (t_fine, x_fine) with t_fine uniform, t_fine[-1] <= t[-1].
+    """
+    from scipy.signal import resample_poly
+
+    t = np.asarray(t, dtype=float)
+    x = np.asarray(x, dtype=float)
+    factor = int(factor)
+    if factor <= 1 or t.size < 4:
+        return t, x
+    dt = float(np.median(np.diff(t)))
+    if np.max(np.abs(np.diff(t) - dt)) > 0.01 * dt:
+        tu = t[0] + dt * np.arange(int(np.floor((t[-1] - t[0]) / dt)) + 1)
+        if x.ndim == 1:
+            x = np.interp(tu, t, x)
+        else:
+            x = np.stack([np.interp(tu, t, x[:, j]) for j in range(x.shape[1])],
+                         axis=1)
+        t = tu
+    xf = resample_poly(x, factor, 1, axis=0, padtype="line")
+    tf = t[0] + (dt / factor) * np.arange(xf.shape[0])
+    keep = tf <= t[-1] + 1e-12 * abs(dt)
+    return tf[keep], xf[keep]
+
+
 def _life(d: float) -> float:
     if d is None or not math.isfinite(d):
         return math.nan if d is None or math.isnan(d) else 0.0
@@ -550,5 +592,6 @@ __all__ = [
     "goodman_equivalent_amplitude", "basquin_cycles_to_failure",
     "basquin_amplitude", "miner_damage", "damage_contributions",
     "CycleDamage", "stress_damage", "SegmentDamage", "run_up_end_s",
-    "segment_damage", "run_damage", "life_table", "damage_by_amplitude", "rainflow_matrix",
+    "segment_damage", "run_damage", "band_limited_upsample", "life_table",
+    "damage_by_amplitude", "rainflow_matrix",
 ]
