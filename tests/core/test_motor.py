@@ -168,3 +168,12 @@ def test_cli_json(capsys):
                 "transient_60hz_ratio", "runup_time_s"):
         assert isinstance(res[key], float)
     assert res["params"] == MP.to_dict()
+
+
+def test_defaults_are_the_frozen_fit():
+    """fit_params from its deterministic start reproduces the defaults."""
+    mp, info = motor.fit_params(dt=5e-5)
+    for name in ("R_s", "R_r", "L_ls", "L_lr"):
+        assert getattr(mp, name) == pytest.approx(getattr(MP, name), rel=2e-3)
+    assert all(r["pass"] for r in info["rows"])
+    assert np.max(np.abs(info["residuals"])) < 1.0
