@@ -117,10 +117,15 @@ def matrices(m: Mesh) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return M, C, K
 
 
-def _eig(M, K):
+def _eig(M, K, vectors: bool = True):
+    if not vectors:
+        lam = eigh(K, M, eigvals_only=True)
+        lam[0] = 0.0
+        return np.sqrt(np.clip(lam, 0.0, None)), None
     lam, vec = eigh(K, M)
-    scale = max(abs(lam[-1]), 1.0)
-    lam = np.where(np.abs(lam) < 1e-10 * scale, 0.0, lam)
+    # the free-free line has exactly one rigid-body mode: its eigenvalue is
+    # rounding noise (possibly negative); the others are kept however small
+    lam[0] = 0.0
     return np.sqrt(np.clip(lam, 0.0, None)), vec
 
 
@@ -128,7 +133,7 @@ def natural_frequencies(rig: Rig, n_elements: int = DEFAULT_ELEMENTS) -> np.ndar
     """Natural circular frequencies [rad/s] of the FEM line, ascending, the
     rigid-body mode (0) first."""
     M, _, K = matrices(mesh(rig, n_elements))
-    return _eig(M, K)[0]
+    return _eig(M, K, vectors=False)[0]
 
 
 def modes(rig: Rig, n_elements: int = DEFAULT_ELEMENTS):
@@ -200,7 +205,7 @@ def fem_line(rig: Rig, n_elements: int = DEFAULT_ELEMENTS) -> LinearLine:
     """
     ms = mesh(rig, n_elements)
     M, C, K = matrices(ms)
-    omega = _eig(M, K)[0]
+    omega = _eig(M, K, vectors=False)[0]
     Sk = np.zeros((len(rig.segments), ms.n))
     tau = np.zeros(len(rig.segments))
     for g, seg in enumerate(rig.segments):

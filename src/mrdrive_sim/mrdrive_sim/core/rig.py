@@ -757,9 +757,9 @@ class _Builder:
         if not isinstance(descr, dict):
             self.err("segment_descriptions", "must be a mapping name -> text")
             descr = {}
-        raw_g = d.get("segments", [])
-        if not isinstance(raw_g, list) or not raw_g:
-            self.err("segments", "must be a non-empty list")
+        raw_g = d.get("segments", []) or []
+        if not isinstance(raw_g, list):
+            self.err("segments", "must be a list")
             raw_g = []
         for i, m in enumerate(raw_g):
             p = f"segments[{i}]"
@@ -782,7 +782,7 @@ class _Builder:
                 segments.append(Segment(m["name"], x, sh.outer_radius_m,
                                         sh.polar_moment_m4, kt, str(text_d)))
         for k in descr:
-            if not any(s.name == k for s in segments) and raw_g:
+            if not any(m.get("name") == k for m in raw_g if isinstance(m, dict)):
                 self.err(f"segment_descriptions.{k}", "no segment of that name")
 
         load = self.mapping("load", _DEFAULT_LOAD)
