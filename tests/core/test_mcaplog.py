@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import json
-import os
 import signal
 import subprocess
 import sys
@@ -33,8 +32,8 @@ def _joint_state(i):
 
 def test_message_definition_is_complete_and_parsable():
     text = ml.message_definition(JS)
-    assert text.startswith(Path(sys.prefix, "share/sensor_msgs/msg/JointState.msg")
-                           .read_text().rstrip("\n")) or "std_msgs/Header header" in text
+    own = ml._find_interface_file("sensor_msgs", "JointState", ".msg")
+    assert text.startswith(own.read_text().rstrip("\n"))
     blocks = text.split(ml.DEFINITION_SEPARATOR + "\n")
     assert [b.splitlines()[0] for b in blocks[1:]] == [
         "MSG: std_msgs/Header", "MSG: builtin_interfaces/Time"]
@@ -45,7 +44,7 @@ def test_message_definition_is_complete_and_parsable():
 
 def test_type_hash_from_type_description():
     h = ml.type_hash(JS)
-    data = json.loads(Path(sys.prefix, "share/sensor_msgs/msg/JointState.json").read_text())
+    data = json.loads(ml._find_interface_file("sensor_msgs", "JointState", ".json").read_text())
     assert h.startswith("RIHS01_") and len(h) == 7 + 64
     assert h == next(e["hash_string"] for e in data["type_hashes"] if e["type_name"] == JS)
 
