@@ -590,6 +590,26 @@ class _Builder:
             return None
         return Coupling(name, x, length, k, d, (hv[0], hv[1]))
 
+    def named_items(self, key: str, allowed: set, taken: list):
+        """Yield (path, mapping) of the valid items of the list ``key``, each a
+        mapping with a unique ``name`` (``taken`` holds names already used)."""
+        raw = self.d.get(key, []) or []
+        if not isinstance(raw, list):
+            self.err(key, "must be a list")
+            return
+        taken = list(taken)
+        for i, m in enumerate(raw):
+            p = f"{key}[{i}]"
+            if not isinstance(m, dict) or not isinstance(m.get("name"), str):
+                self.err(p, "must be a mapping with a name")
+                continue
+            self.unknown(m, allowed, p)
+            if m["name"] in taken:
+                self.err(f"{p}.name", f"duplicate name {m['name']!r}")
+                continue
+            taken.append(m["name"])
+            yield p, m
+
     # -- locations ----------------------------------------------------------
     def location(self, m: Mapping, path: str, elements, *, on_shaft=False):
         """x of a location given by ``x_m`` or ``at`` [+ ``fraction``]."""
@@ -735,19 +755,8 @@ class _Builder:
             for dm in dampers:
                 sensors.append(Sensor(dm.name, dm.x_m))
             sensors.append(Sensor("tool", 0.5 * (seg_t[0] + seg_t[1])))
-        raw_s = d.get("sensors", []) or []
-        if not isinstance(raw_s, list):
-            self.err("sensors", "must be a list")
-            raw_s = []
-        for i, m in enumerate(raw_s):
-            p = f"sensors[{i}]"
-            if not isinstance(m, dict) or not isinstance(m.get("name"), str):
-                self.err(p, "must be a mapping with a name")
-                continue
-            self.unknown(m, {"name", "x_m", "at", "fraction"}, p)
-            if any(s.name == m["name"] for s in sensors):
-                self.err(f"{p}.name", f"duplicate sensor name {m['name']!r}")
-                continue
+        for p, m in self.named_items("sensors", {"name", "x_m", "at", "fraction"},
+                                     [s.name for s in sensors]):
             x = self.location(m, p, elements)
             if x is not None:
                 sensors.append(Sensor(m["name"], x))
@@ -758,19 +767,9 @@ class _Builder:
             self.err("segment_descriptions", "must be a mapping name -> text")
             descr = {}
         raw_g = d.get("segments", []) or []
-        if not isinstance(raw_g, list):
-            self.err("segments", "must be a list")
-            raw_g = []
-        for i, m in enumerate(raw_g):
-            p = f"segments[{i}]"
-            if not isinstance(m, dict) or not isinstance(m.get("name"), str):
-                self.err(p, "must be a mapping with a name")
-                continue
-            self.unknown(m, {"name", "x_m", "at", "fraction",
-                             "stress_concentration", "description"}, p)
-            if any(s.name == m["name"] for s in segments):
-                self.err(f"{p}.name", f"duplicate segment name {m['name']!r}")
-                continue
+        for p, m in self.named_items("segments", {"name", "x_m", "at", "fraction",
+                                                  "stress_concentration",
+                                                  "description"}, []):
             loc = self.location(m, p, elements, on_shaft=True)
             kt = self.num(m, "stress_concentration", p, default=1.0)
             if kt is not None and kt < 1.0:
@@ -782,7 +781,8 @@ class _Builder:
                 segments.append(Segment(m["name"], x, sh.outer_radius_m,
                                         sh.polar_moment_m4, kt, str(text_d)))
         for k in descr:
-            if not any(m.get("name") == k for m in raw_g if isinstance(m, dict)):
+            if not (isinstance(raw_g, list) and
+                    any(isinstance(m, dict) and m.get("name") == k for m in raw_g)):
                 self.err(f"segment_descriptions.{k}", "no segment of that name")
 
         load = self.mapping("load", _DEFAULT_LOAD)
