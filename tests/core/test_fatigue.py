@@ -249,3 +249,46 @@ def test_band_limited_upsample_recovers_peaks():
     mid = (tf2 > 0.05) & (tf2 < t[-1] - 0.05)         # FIR end effects aside
     np.testing.assert_allclose(xf2[mid], amp * np.sin(2 * np.pi * 20 * tf2[mid]),
                                atol=0.01 * amp)
+
+
+def test_recorded_1khz_run_matches_direct_simulation(tmp_path):
+    """The plant's run written as the graph records it (DriveState at 1 kHz)
+    and analysed with --mcap gives the damage of the 10 kHz simulation."""
+    plant = pytest.importorskip("mrdrive_sim.core.plant")
+    from mcap_ros2._dynamic import serialize_dynamic
+
+    from mrdrive_cli import cmd_fatigue as cf
+    from mrdrive_sim.core import mcaplog
+    from mrdrive_sim.core import rig as rigmod
+
+    rig = rigmod.load_rig("nominal")
+    res = plant.simulate(rig, 1.5, None, output_rate_hz=10000)
+    direct = cf.result_from_simresults(rig, {"off": res})["segments"]
+    tname = "mrdrive_msgs/msg/DriveState"
+    enc = serialize_dynamic(tname, mcaplog.message_definition(tname))[tname]
+    path = tmp_path / "rec.mcap"
+    with mcaplog.McapLog(path, {"mode": "off", "rig_name": "nominal"},
+                         background_flush=False) as log:
+        cid = log.add_topic("/drive_state", tname, type_hash_str="")
+        for i in range(0, res.t.size, 10):
+            ns = int(round(res.t[i] * 1e9))
+            log.write(cid, enc({
+                "header": {"stamp": {"sec": ns // 10**9, "nanosec": ns % 10**9},
+                           "frame_id": "nominal"},
+                "sensor_names": list(res.sensor_names),
+                "sensor_speeds": res.sensor_speeds[i].tolist(),
+                "damper_names": [], "ring_speeds": [], "damper_torques": [],
+                "k_effective": [], "segment_names": list(res.segment_names),
+                "segment_torques": res.segment_torques[i].tolist(),
+                "motor_torque": 0.0, "retarding_torque": 0.0,
+                "motor_currents": []}), ns + 1)
+    ratios = {}
+    for up in (1, None):
+        run, _ = cf.read_mcap_run(path)
+        _, table, _ = cf.analyse(rig, [cf.upsample_run(run, up)])
+        ratios[up] = {s: table[s]["off"]["damage_per_startup"]
+                      / direct[s]["off"]["damage_per_startup"] for s in table}
+    print("\n1 kHz record / 10 kHz sim, damage per start-up:", ratios)
+    for seg, r in ratios[None].items():
+        assert abs(r - 1) < 0.1, seg                   # reconstructed: close
+        assert abs(r - 1) <= abs(ratios[1][seg] - 1) + 0.02, seg
