@@ -31,6 +31,10 @@ from numba import njit
 
 _CACHE: dict = {}
 
+#: a change of M_r with the tool angle alone (frozen speed) larger than this
+#: fraction of |M_r| within one step is treated as a jump (eq. 12's sgn)
+JUMP_RTOL = 0.1
+
 
 @njit(cache=True)
 def no_power(x, t, theta, omega, p, out):
@@ -58,8 +62,9 @@ def build(motor_rhs, retarding_torque, motor_power):
         return _CACHE[key]
 
     @njit(cache=False)
-    def rhs(t, y, dy, n, nd, ne, L, bwM, C, bwC, K, bwK, bm, bt, Bd, J,
-            lag, Ty, kmax, eps, kcmd, pm, pl, supply, loadon, f, dxe, aux):
+    def rhs(t, y, dy, n, nd, ne, L, bwM, C, bwC, K, bwK, bm, bt, Bd, sp, J,
+            lag, Ty, kmax, eps, kcmd, pm, pl, supply, loadon, f, dxe, aux,
+            freeze, thf):
         iv = n
         ir = 2 * n
         ik = 2 * n + nd
@@ -68,7 +73,7 @@ def build(motor_rhs, retarding_torque, motor_power):
         # --- motor (eq. 11 and its voltage equations), torque on b_motor
         th_m = 0.0
         om_m = 0.0
-        for i in range(n):
+        for i in range(sp[0, 0], sp[0, 1]):
             th_m += bm[i] * y[i]
             om_m += bm[i] * y[iv + i]
         if supply:
@@ -87,35 +92,45 @@ def build(motor_rhs, retarding_torque, motor_power):
         # --- retarding torque of the tool (eq. 12)
         th_r = 0.0
         om_r = 0.0
-        for i in range(n):
+        for i in range(sp[1, 0], sp[1, 1]):
             th_r += bt[i] * y[i]
             om_r += bt[i] * y[iv + i]
         if loadon:
-            Mr = retarding_torque(om_r, th_r, pl)
+            # freeze: a step split at a load discontinuity evaluates the
+            # tool-angle dependence at one angle per sub-step (see advance)
+            Mr = retarding_torque(om_r, thf if freeze else th_r, pl)
         else:
             Mr = 0.0
         aux[0] = Te
         aux[1] = Mr
         # --- generalised forces, passive part: f = b_m T_e - b_t M_r - C q' - K q
         pc = 0.0
+        same = bwC == bwK
         for i in range(n):
-            s = bm[i] * Te - bt[i] * Mr
+            s = 0.0
             cv = 0.0
             j0 = max(0, i - bwC)
             j1 = min(n, i + bwC + 1)
-            for j in range(j0, j1):
-                cv += C[i, j] * y[iv + j]
-            j0 = max(0, i - bwK)
-            j1 = min(n, i + bwK + 1)
-            for j in range(j0, j1):
-                s -= K[i, j] * y[j]
+            if same:
+                for j in range(j0, j1):
+                    cv += C[i, j] * y[iv + j]
+                    s -= K[i, j] * y[j]
+            else:
+                for j in range(j0, j1):
+                    cv += C[i, j] * y[iv + j]
+                for j in range(max(0, i - bwK), min(n, i + bwK + 1)):
+                    s -= K[i, j] * y[j]
             f[i] = s - cv
             pc += y[iv + i] * cv
+        for i in range(sp[0, 0], sp[0, 1]):
+            f[i] += bm[i] * Te
+        for i in range(sp[1, 0], sp[1, 1]):
+            f[i] -= bt[i] * Mr
         # --- MR dampers (eqs. 6-7) and the actuator lag
         pd = 0.0
         for d in range(nd):
             w = 0.0
-            for i in range(n):
+            for i in range(sp[2 + d, 0], sp[2 + d, 1]):
                 w += Bd[i, d] * y[iv + i]
             rel = w - y[ir + d]
             k = y[ik + d]
@@ -130,7 +145,7 @@ def build(motor_rhs, retarding_torque, motor_power):
             else:
                 dy[ik + d] = 0.0
             pd -= md * rel
-            for i in range(n):
+            for i in range(sp[2 + d, 0], sp[2 + d, 1]):
                 f[i] += Bd[i, d] * md
         # --- M q'' = f, banded Cholesky M = L L^T (forward, back)
         for i in range(n):
@@ -195,12 +210,9 @@ def build(motor_rhs, retarding_torque, motor_power):
             c += 1
 
     @njit(cache=False)
-    def advance(y, t0, dt, nsteps, rec, rec_every, rec_start, n, nd, ne, L,
-                bwM, C, bwC, K, bwK, bm, bt, Bd, J, lag, Ty, kmax, eps, kcmd,
-                pm, pl, supply, loadon, Cs, Sk, Sc, Imap, w):
-        """RK4 over nsteps; records every rec_every steps (after the step)
-        into rec[rec_start + m] if rec_every > 0.  ``w`` is a (8, ny) work
-        array: k1..k4, ytmp, f, dxe, aux.  Returns the number of rows written."""
+    def step(y, t, h, n, nd, ne, L, bwM, C, bwC, K, bwK, bm, bt, Bd, sp, J, lag,
+             Ty, kmax, eps, kcmd, pm, pl, supply, loadon, w, freeze, thf):
+        """One classical RK4 step of length h from (t, y), in place."""
         ny = y.shape[0]
         k1 = w[0]
         k2 = w[1]
@@ -210,39 +222,118 @@ def build(motor_rhs, retarding_torque, motor_power):
         f = w[5]
         dxe = w[6]
         aux = w[7]
-        h2 = 0.5 * dt
+        h2 = 0.5 * h
+        rhs(t, y, k1, n, nd, ne, L, bwM, C, bwC, K, bwK, bm, bt, Bd, sp, J,
+            lag, Ty, kmax, eps, kcmd, pm, pl, supply, loadon, f, dxe, aux,
+            freeze, thf)
+        for i in range(ny):
+            yt[i] = y[i] + h2 * k1[i]
+        rhs(t + h2, yt, k2, n, nd, ne, L, bwM, C, bwC, K, bwK, bm, bt, Bd, sp,
+            J, lag, Ty, kmax, eps, kcmd, pm, pl, supply, loadon, f, dxe, aux,
+            freeze, thf)
+        for i in range(ny):
+            yt[i] = y[i] + h2 * k2[i]
+        rhs(t + h2, yt, k3, n, nd, ne, L, bwM, C, bwC, K, bwK, bm, bt, Bd, sp,
+            J, lag, Ty, kmax, eps, kcmd, pm, pl, supply, loadon, f, dxe, aux,
+            freeze, thf)
+        for i in range(ny):
+            yt[i] = y[i] + h * k3[i]
+        rhs(t + h, yt, k4, n, nd, ne, L, bwM, C, bwC, K, bwK, bm, bt, Bd, sp,
+            J, lag, Ty, kmax, eps, kcmd, pm, pl, supply, loadon, f, dxe, aux,
+            freeze, thf)
+        for i in range(ny):
+            y[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+
+    @njit(cache=False)
+    def load_switch(y, n, dt, bt, sp, pl):
+        """Fraction of the coming step at which the tool torque jumps.
+
+        Returns (frac, th0, th_star, th1); frac < 0: no jump in this step.
+        The tool angle is extrapolated linearly over the step and the jump
+        (a change of M_r with the angle alone, at frozen speed) is located
+        by bisection.
+        """
+        th0 = 0.0
+        om0 = 0.0
+        for i in range(sp[1, 0], sp[1, 1]):
+            th0 += bt[i] * y[i]
+            om0 += bt[i] * y[n + i]
+        th1 = th0 + om0 * dt
+        if om0 <= 0.0:
+            return -1.0, th0, th0, th1
+        m0 = retarding_torque(om0, th0, pl)
+        m1 = retarding_torque(om0, th1, pl)
+        if abs(m1 - m0) <= JUMP_RTOL * max(abs(m0), abs(m1)):
+            return -1.0, th0, th0, th1
+        a = th0
+        b = th1
+        for it in range(60):
+            c = 0.5 * (a + b)
+            if c == a or c == b:
+                break
+            mc = retarding_torque(om0, c, pl)
+            if abs(mc - m0) < abs(mc - m1):
+                a = c
+            else:
+                b = c
+        ts = 0.5 * (a + b)
+        return (ts - th0) / (th1 - th0), th0, ts, th1
+
+    @njit(cache=False)
+    def advance(y, t0, dt, nsteps, rec, rec_every, rec_start, n, nd, ne, L,
+                bwM, C, bwC, K, bwK, bm, bt, Bd, sp, J, lag, Ty, kmax, eps, kcmd,
+                pm, pl, supply, loadon, Cs, Sk, Sc, Imap, w):
+        """RK4 over nsteps; records every rec_every steps (after the step)
+        into rec[rec_start + m] if rec_every > 0.  ``w`` is a (8, ny) work
+        array: k1..k4, ytmp, f, dxe, aux.  A step in which the tool torque
+        jumps (eq. 12's sgn) is split at the jump into two RK4 sub-steps,
+        each with the angle dependence of M_r frozen on its own side, so the
+        discontinuity does not degrade RK4 to first order.
+        Returns the number of rows written."""
         nrec = 0
-        t = t0
         for s in range(nsteps):
             t = t0 + s * dt
-            rhs(t, y, k1, n, nd, ne, L, bwM, C, bwC, K, bwK, bm, bt, Bd, J,
-                lag, Ty, kmax, eps, kcmd, pm, pl, supply, loadon, f, dxe, aux)
-            for i in range(ny):
-                yt[i] = y[i] + h2 * k1[i]
-            rhs(t + h2, yt, k2, n, nd, ne, L, bwM, C, bwC, K, bwK, bm, bt, Bd,
-                J, lag, Ty, kmax, eps, kcmd, pm, pl, supply, loadon, f, dxe, aux)
-            for i in range(ny):
-                yt[i] = y[i] + h2 * k2[i]
-            rhs(t + h2, yt, k3, n, nd, ne, L, bwM, C, bwC, K, bwK, bm, bt, Bd,
-                J, lag, Ty, kmax, eps, kcmd, pm, pl, supply, loadon, f, dxe, aux)
-            for i in range(ny):
-                yt[i] = y[i] + dt * k3[i]
-            rhs(t + dt, yt, k4, n, nd, ne, L, bwM, C, bwC, K, bwK, bm, bt, Bd,
-                J, lag, Ty, kmax, eps, kcmd, pm, pl, supply, loadon, f, dxe, aux)
-            for i in range(ny):
-                y[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+            frac = -1.0
+            if loadon:
+                frac, th0, ts, th1 = load_switch(y, n, dt, bt, sp, pl)
+            if frac < 0.0:
+                step(y, t, dt, n, nd, ne, L, bwM, C, bwC, K, bwK, bm, bt, Bd, sp,
+                     J, lag, Ty, kmax, eps, kcmd, pm, pl, supply, loadon, w,
+                     False, 0.0)
+            else:
+                h1 = frac * dt
+                if h1 > 0.0:
+                    step(y, t, h1, n, nd, ne, L, bwM, C, bwC, K, bwK, bm, bt,
+                         Bd, sp, J, lag, Ty, kmax, eps, kcmd, pm, pl, supply,
+                         loadon, w, True, 0.5 * (th0 + ts))
+                if dt - h1 > 0.0:
+                    step(y, t + h1, dt - h1, n, nd, ne, L, bwM, C, bwC, K, bwK,
+                         bm, bt, Bd, sp, J, lag, Ty, kmax, eps, kcmd, pm, pl,
+                         supply, loadon, w, True, 0.5 * (ts + th1))
             if rec_every > 0 and (s + 1) % rec_every == 0:
                 tn = t0 + (s + 1) * dt
-                rhs(tn, y, k1, n, nd, ne, L, bwM, C, bwC, K, bwK, bm, bt, Bd,
-                    J, lag, Ty, kmax, eps, kcmd, pm, pl, supply, loadon, f,
-                    dxe, aux)
+                rhs(tn, y, w[0], n, nd, ne, L, bwM, C, bwC, K, bwK, bm, bt, Bd, sp,
+                    J, lag, Ty, kmax, eps, kcmd, pm, pl, supply, loadon, w[5],
+                    w[6], w[7], False, 0.0)
                 record(tn, y, rec[rec_start + nrec], n, nd, ne, Cs, Sk, Sc,
-                       Imap, aux, kcmd)
+                       Imap, w[7], kcmd)
                 nrec += 1
         return nrec
 
-    _CACHE[key] = (rhs, record, advance)
+    _CACHE[key] = (rhs, record, advance, load_switch)
     return _CACHE[key]
+
+
+def spans(bm, bt, Bd) -> np.ndarray:
+    """(2 + n_dampers, 2) int64 [first, last + 1) nonzero index of b_motor,
+    b_tool and each B_damper column (the loops skip the zeros outside)."""
+    rows = [bm, bt] + [Bd[:, j] for j in range(Bd.shape[1])]
+    out = np.zeros((len(rows), 2), dtype=np.int64)
+    for r, v in enumerate(rows):
+        nz = np.nonzero(np.asarray(v) != 0.0)[0]
+        if nz.size:
+            out[r] = nz[0], nz[-1] + 1
+    return out
 
 
 def bandwidth(A: np.ndarray, rtol: float = 0.0) -> int:

@@ -41,7 +41,7 @@ from .linear import LinearLine
 
 #: default upper limit of the integration step [s] (accuracy of the
 #: 50/60 Hz electrical and the <= 300 Hz mechanical content)
-DT_MAX_DEFAULT = 5e-5
+DT_MAX_DEFAULT = 1e-4
 #: RK4 stability: |lambda| dt kept below this (stability boundary ~2.8)
 RK4_STABILITY = 2.0
 
@@ -224,11 +224,13 @@ class SimResult:
 # ---------------------------------------------------------------------------
 # Plain numpy reference right-hand side
 # ---------------------------------------------------------------------------
-def _rhs_numpy(P, t, y, kcmd):
+def _rhs_numpy(P, t, y, kcmd, freeze=False, thf=0.0):
     """dy/dt and (T_e, M_r, M_D) of the plant, dense numpy (reference).
 
     ``P`` is a Plant (its arrays are read), ``y`` the state vector laid out
     as in ``_kernels``; returns ``(dy, aux)`` with aux = [T_e, M_r, M_D...].
+    ``freeze``: evaluate the tool-angle dependence of M_r at ``thf`` [rad]
+    (inside a step split at a load jump).
     """
     n, nd, ne = P.n, P.nd, P.ne
     q = y[:n]
@@ -246,7 +248,8 @@ def _rhs_numpy(P, t, y, kcmd):
     else:
         Te = 0.0
     th_r, om_r = line.b_tool @ q, line.b_tool @ v
-    Mr = float(P.load.torque_py(om_r, th_r, P.load.params)) if P.load_on else 0.0
+    Mr = float(P.load.torque_py(om_r, thf if freeze else th_r, P.load.params)) \
+        if P.load_on else 0.0
     rel = line.B_damper.T @ v - ring                         # eq. 6, dOmega_j
     bank = P.bank
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -335,6 +338,7 @@ class Plant:
         self._bm = c(ln.b_motor, dtype=float)
         self._bt = c(ln.b_tool, dtype=float)
         self._Bd = c(ln.B_damper, dtype=float).reshape(self.n, self.nd)
+        self._sp = _kernels.spans(self._bm, self._bt, self._Bd)
         self._Cs = c(ln.C_sensor, dtype=float).reshape(-1, self.n)
         self._Sk = c(ln.S_k, dtype=float).reshape(-1, self.n)
         self._Sc = c(ln.S_c, dtype=float).reshape(-1, self.n)
@@ -351,7 +355,7 @@ class Plant:
         self._y = np.zeros(self.ny)
         self._kcmd = np.zeros(self.nd)
         if self.kernel == "numba":
-            self._rhs_nb, self._rec_nb, self._adv_nb = _kernels.build(
+            self._rhs_nb, self._rec_nb, self._adv_nb, _ = _kernels.build(
                 self.motor.rhs, self.load.torque, self._power_nb)
 
     def stable_dt(self) -> float:
@@ -473,7 +477,7 @@ class Plant:
             nr = self._adv_nb(self._y, t0, self.dt, nsteps, rec, rec_every, rec_start,
                               self.n, self.nd, self.ne, self._L, self._bwM, self._C,
                               self._bwC, self._K, self._bwK, self._bm, self._bt,
-                              self._Bd, self._J, self._lag, self._Ty, self._kmax,
+                              self._Bd, self._sp, self._J, self._lag, self._Ty, self._kmax,
                               float(self.bank.omega_eps), self._kcmd, self._pm,
                               self._pl, self.supply, self.load_on, self._Cs,
                               self._Sk, self._Sc, self._Imap, self._work)
@@ -482,18 +486,56 @@ class Plant:
         self._steps += nsteps
         return nr
 
+    def _load_switch_py(self, y, dt):
+        """Plain version of ``_kernels``' load_switch (same algorithm)."""
+        n = self.n
+        th0 = float(self._bt @ y[:n])
+        om0 = float(self._bt @ y[n:2 * n])
+        th1 = th0 + om0 * dt
+        if om0 <= 0.0:
+            return -1.0, th0, th0, th1
+        rt, pl = self.load.torque_py, self._pl
+        m0, m1 = rt(om0, th0, pl), rt(om0, th1, pl)
+        if abs(m1 - m0) <= _kernels.JUMP_RTOL * max(abs(m0), abs(m1)):
+            return -1.0, th0, th0, th1
+        a, b = th0, th1
+        for _ in range(60):
+            c = 0.5 * (a + b)
+            if c == a or c == b:
+                break
+            mc = rt(om0, c, pl)
+            if abs(mc - m0) < abs(mc - m1):
+                a = c
+            else:
+                b = c
+        ts = 0.5 * (a + b)
+        return (ts - th0) / (th1 - th0), th0, ts, th1
+
+    def _step_numpy(self, y, t, h, freeze=False, thf=0.0):
+        kc = self._kcmd
+        k1, _ = _rhs_numpy(self, t, y, kc, freeze, thf)
+        k2, _ = _rhs_numpy(self, t + h / 2, y + h / 2 * k1, kc, freeze, thf)
+        k3, _ = _rhs_numpy(self, t + h / 2, y + h / 2 * k2, kc, freeze, thf)
+        k4, _ = _rhs_numpy(self, t + h, y + h * k3, kc, freeze, thf)
+        y += h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+
     def _run_numpy(self, t0, nsteps, rec, rec_every, rec_start) -> int:
         y = self._y
         h = self.dt
-        kc = self._kcmd
         nr = 0
         for s in range(nsteps):
             t = t0 + s * h
-            k1, _ = _rhs_numpy(self, t, y, kc)
-            k2, _ = _rhs_numpy(self, t + h / 2, y + h / 2 * k1, kc)
-            k3, _ = _rhs_numpy(self, t + h / 2, y + h / 2 * k2, kc)
-            k4, _ = _rhs_numpy(self, t + h, y + h * k3, kc)
-            y += h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+            frac = -1.0
+            if self.load_on:
+                frac, th0, ts, th1 = self._load_switch_py(y, h)
+            if frac < 0.0:
+                self._step_numpy(y, t, h)
+            else:
+                h1 = frac * h
+                if h1 > 0.0:
+                    self._step_numpy(y, t, h1, True, 0.5 * (th0 + ts))
+                if h - h1 > 0.0:
+                    self._step_numpy(y, t + h1, h - h1, True, 0.5 * (ts + th1))
             if rec is not None and rec_every > 0 and (s + 1) % rec_every == 0:
                 rec[rec_start + nr] = self._row(t0 + (s + 1) * h)
                 nr += 1
@@ -506,10 +548,10 @@ class Plant:
             w = np.zeros_like(self._work)
             self._rhs_nb(self.t, self._y, dy, self.n, self.nd, self.ne, self._L,
                          self._bwM, self._C, self._bwC, self._K, self._bwK,
-                         self._bm, self._bt, self._Bd, self._J, self._lag,
+                         self._bm, self._bt, self._Bd, self._sp, self._J, self._lag,
                          self._Ty, self._kmax, float(self.bank.omega_eps),
                          self._kcmd, self._pm, self._pl, self.supply,
-                         self.load_on, w[5], w[6], w[7])
+                         self.load_on, w[5], w[6], w[7], False, 0.0)
             return w[7][:2 + self.nd].copy()
         return _rhs_numpy(self, self.t, self._y, self._kcmd)[1]
 
