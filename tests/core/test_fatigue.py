@@ -46,6 +46,12 @@ def test_hand_counted_history():
     r2, m2, c2 = fa.rainflow_cycles(dense)
     np.testing.assert_allclose(sorted(r2), sorted(ranges))
     assert c2.sum() == counts.sum()
+    # the rainflow matrix bins exactly these counts
+    cd = fa.stress_damage([-2, 1, -3, 5, -1, 3, -4, 4, -2], SN)
+    mat = fa.rainflow_matrix(cd, np.arange(0, 11), np.arange(-5, 6))
+    assert mat.sum() == 4.0 and mat[4].sum() == 1.5
+    with pytest.raises(ValueError):
+        fa.rainflow_cycles([0.0, np.nan, 1.0])
 
 
 @pytest.mark.parametrize("mean_pa", [0.0, 80e6, -80e6])

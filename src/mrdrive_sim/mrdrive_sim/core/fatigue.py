@@ -189,6 +189,8 @@ def rainflow_cycles(stress):
         1.0 for a full cycle, 0.5 for a half cycle.
     """
     tp = turning_points(stress)
+    if not np.all(np.isfinite(tp)):
+        raise ValueError("stress history contains NaN or inf")
     if tp.size < 2:
         empty = np.zeros(0)
         return empty, empty.copy(), empty.copy()
