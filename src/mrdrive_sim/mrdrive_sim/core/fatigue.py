@@ -188,9 +188,10 @@ def rainflow_cycles(stress):
     counts : ndarray, shape (k,)
         1.0 for a full cycle, 0.5 for a half cycle.
     """
-    tp = turning_points(stress)
-    if not np.all(np.isfinite(tp)):
+    stress = np.asarray(stress, dtype=float)
+    if not np.all(np.isfinite(stress)):
         raise ValueError("stress history contains NaN or inf")
+    tp = turning_points(stress)
     if tp.size < 2:
         empty = np.zeros(0)
         return empty, empty.copy(), empty.copy()
