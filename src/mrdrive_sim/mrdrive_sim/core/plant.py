@@ -155,13 +155,23 @@ class DriveSample:
 
 
 def _butter_lowpass_filtfilt(x: np.ndarray, fs: float, fc: float) -> np.ndarray:
+    """Zero-phase 2nd-order Butterworth low-pass along axis 0.
+
+    Padding: odd (point-symmetric) extension at the start, where the run
+    starts from rest, and even (mirror) extension at the end, where the run
+    is in steady operation, so neither end gets a filter transient.
+    """
     from scipy.signal import butter, sosfiltfilt
 
-    if fc >= 0.5 * fs:
-        return np.array(x, dtype=float)
+    x = np.asarray(x, dtype=float)
+    if fc >= 0.5 * fs or x.shape[0] < 3:
+        return x.copy()
     sos = butter(2, fc / (0.5 * fs), output="sos")
-    padlen = min(x.shape[0] - 1, int(3 * fs / fc))
-    return sosfiltfilt(sos, x, axis=0, padlen=padlen)
+    m = min(x.shape[0] - 1, int(3 * fs / fc))
+    head = 2.0 * x[:1] - x[m:0:-1]
+    tail = x[-2:-m - 2:-1]
+    y = sosfiltfilt(sos, np.concatenate([head, x, tail]), axis=0, padlen=0)
+    return y[m:m + x.shape[0]]
 
 
 @dataclass(frozen=True)
@@ -198,7 +208,8 @@ class SimResult:
         low-pass with cut-off ``quasi_static_cutoff_hz`` (default f1/4, a
         quarter of the first elastic natural frequency), i.e. the slowly
         varying load that a rigid line would transmit; what is left is the
-        dynamic (vibratory) part.
+        dynamic (vibratory) part.  Ends: odd extension at the start (from
+        rest), mirror extension at the end (steady operation).
         """
         fs = 1.0 / (self.t[1] - self.t[0])
         return _butter_lowpass_filtfilt(np.asarray(x, dtype=float), fs,
