@@ -96,7 +96,7 @@ def test_closely_spaced_modes_neither_missed_nor_duplicated():
     w = m.natural_frequencies(8000.0)
     assert len(w) == 8          # rigid, 0.11 Hz, and three close pairs
     # FEM with Richardson extrapolation of its O(h^2) error
-    w1, w2 = (fem.natural_frequencies(r, n) for n in (600, 1200))
+    w1, w2 = (fem.natural_frequencies(r, n) for n in (200, 400))
     assert np.sum(w2 <= 2 * np.pi * 8000.0) == len(w)
     wf = (4 * w2[:len(w)] - w1[:len(w)]) / 3
     np.testing.assert_allclose(w[2:], wf[2:], rtol=1e-6)

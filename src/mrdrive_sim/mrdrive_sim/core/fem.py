@@ -172,6 +172,22 @@ def interpolation(m: Mesh, x: float) -> np.ndarray:
     return row
 
 
+def torque_row(m: Mesh, x: float) -> np.ndarray:
+    """(n_nodes,) row giving the elastic torque G J_E theta' [N m] at x from
+    the nodal angles: that of the rod element containing x, the mean of the
+    two rods when x is a node inside a shaft."""
+    rows = []
+    for i, j, s in m.rods:
+        if m.x_m[i] - 1e-12 <= x <= m.x_m[j] + 1e-12:
+            row = np.zeros(m.n)
+            k = s.torsional_rigidity / (m.x_m[j] - m.x_m[i])
+            row[i], row[j] = -k, k
+            rows.append(row)
+    if not rows:
+        raise ValueError(f"x = {x} m is not inside a shaft")
+    return np.mean(rows, axis=0)
+
+
 def load_vector(m: Mesh, x0: float, x1: float) -> np.ndarray:
     """Consistent load vector of a unit torque spread uniformly over the
     shaft parts of [x0, x1] (sums to 1); a point load if x0 == x1."""
@@ -206,13 +222,9 @@ def fem_line(rig: Rig, n_elements: int = DEFAULT_ELEMENTS) -> LinearLine:
     ms = mesh(rig, n_elements)
     M, C, K = matrices(ms)
     omega = _eig(M, K, vectors=False)[0]
-    Sk = np.zeros((len(rig.segments), ms.n))
-    tau = np.zeros(len(rig.segments))
-    for g, seg in enumerate(rig.segments):
-        i, j, s = _rod_at(ms, seg.x_m)
-        h = ms.x_m[j] - ms.x_m[i]
-        Sk[g, i], Sk[g, j] = -s.torsional_rigidity / h, s.torsional_rigidity / h
-        tau[g] = s.retardation_s
+    Sk = np.array([torque_row(ms, seg.x_m) for seg in rig.segments]).reshape(
+        len(rig.segments), ms.n)
+    tau = np.array([_rod_at(ms, seg.x_m)[2].retardation_s for seg in rig.segments])
     B = np.array([interpolation(ms, d.x_m) for d in rig.dampers]).T.reshape(
         ms.n, len(rig.dampers))
     Cs = np.array([interpolation(ms, s.x_m) for s in rig.sensors]).reshape(

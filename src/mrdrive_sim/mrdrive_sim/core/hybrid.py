@@ -352,9 +352,10 @@ class HybridModel:
                 out[j] = a + (mode.theta[n + 1] - a) * frac
             elif what == "torque":
                 out[j] = t
-            else:
-                out[j] = t / (link.stiffness_nm_rad * link.length_m
-                              if link.length_m > 0 else 0.0)
+            elif link.length_m > 0:
+                out[j] = t / (link.stiffness_nm_rad * link.length_m)
+            else:  # a jump: no finite slope
+                out[j] = math.nan
         return out
 
     def projected_matrix(self, modes: list[int], what: str) -> np.ndarray:
