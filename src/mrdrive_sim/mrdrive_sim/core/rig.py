@@ -218,7 +218,26 @@ class Segment:
 
 @dataclass(frozen=True)
 class Rig:
-    """Validated rig description (all SI).  See module docstring."""
+    """Validated rig description (all SI).
+
+    Attributes
+    ----------
+    name, source, text : label, path of the file, raw YAML text (the file's
+        own document first, then those of the files it extends).
+    description, layout : free text; "nominal" or "reverse".
+    elements : the line in order (``Shaft``, ``Disk``, ``Coupling``).
+    total_inertia_kgm2 : mass moment of inertia of the line [kg m^2]
+        (shafts incl. J_I layers, disks, hubs; without the free rings).
+    length_m : length of the line [m].
+    rated_torque_nm, rated_speed_rad_s : Mn [N m] and nominal speed [rad/s].
+    motor_segment, tool_segment : (x_start_m, x_end_m) over which the motor
+        and the retarding torque are spread uniformly (exchanged in reverse).
+    dampers, sensors, segments : tuples of ``Damper``, ``Sensor``,
+        ``Segment``.
+    motor, load, fatigue, control : pass-through mappings of the file.
+    data : the merged mapping the rig was built from (for
+        ``with_parameters``).
+    """
 
     name: str
     source: str
