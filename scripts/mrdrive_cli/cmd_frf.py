@@ -22,7 +22,8 @@ def add_arguments(p) -> None:
                         "(default: 0, k_min, 0.1, 0.3, 1, k_max, 1e6)")
     p.add_argument("--fmax", type=float, default=300.0, help="plot/peak band [Hz]")
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
-    p.add_argument("--plot", metavar="DIR", help="write frf_e.png, frf_r.png")
+    p.add_argument("--plot", metavar="DIR",
+                   help="write frf_<rig>_e/r.png (curves) and frf_<rig>_e/r_map.png")
 
 
 def _peaks(f, g):
@@ -79,7 +80,21 @@ def run(args) -> int:
                          f"{title} ({rig.name})")
             ax.grid(True, which="both", alpha=0.3)
             ax.legend(fontsize=7)
-            save(fig, d / f"frf_{s}.png")
+            save(fig, d / f"frf_{rig.name}_{s}.png")
+            # the (f, k) surface as a map, k1 = k2 = k over the device range
+            kk = np.geomspace(max(kmin, 1e-3 * kmax), kmax, 60)
+            z = frf.frf(m, np.repeat(kk[:, None], m.n_dampers, axis=1), s)[:, band]
+            fig, ax = plt.subplots(figsize=(8, 4.5))
+            pc = ax.pcolormesh(f, kk, np.log10(z), shading="nearest", cmap="viridis")
+            ax.set_yscale("log")
+            ax.set_xlabel("frequency f [Hz]")
+            ax.set_ylabel("k1 = k2 = k [N m s/rad]")
+            ax.axhline(float(np.exp(np.mean(np.log(k0)))), color="w", ls="--", lw=1,
+                       label="eq. 10 optimum (geometric mean of k0)")
+            ax.legend(fontsize=7, loc="upper left")
+            fig.colorbar(pc, ax=ax, label=f"log10 FRF_{s} [-]")
+            ax.set_title(f"Fig. {fig_no}-like map: FRF_{s}(f, k), {rig.name}")
+            save(fig, d / f"frf_{rig.name}_{s}_map.png")
     if args.json:
         emit_json(out)
     else:

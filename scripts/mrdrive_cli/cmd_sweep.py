@@ -35,15 +35,21 @@ def _plot(d: Path, rig, res) -> None:
 
     maps = [(n, res.rms_over_mn[:, :, i]) for i, n in enumerate(res.segment_names)]
     maps.append(("all segments", res.rms_all_over_mn))
-    fig, axes = plt.subplots(1, len(maps), figsize=(4.2 * len(maps), 3.8))
-    for ax, (name, z) in zip(np.atleast_1d(axes), maps):
-        pc = ax.pcolormesh(res.k2, res.k1, z, shading="nearest")
-        ax.set_xscale("log")
-        ax.set_yscale("log")
-        ax.set_xlabel("k2 [N m s/rad]")
-        ax.set_ylabel("k1 [N m s/rad]")
+    ncol = 2
+    nrow = (len(maps) + 1) // 2
+    fig, axes = plt.subplots(nrow, ncol, figsize=(10, 4.0 * nrow), squeeze=False)
+    x, y = np.log10(res.k2), np.log10(res.k1)
+    for ax, (name, z) in zip(axes.ravel(), maps):
+        pc = ax.pcolormesh(x, y, z, shading="nearest", cmap="viridis")
+        i, j = np.unravel_index(int(np.argmin(z)), z.shape)
+        ax.plot(x[j], y[i], "w*", ms=12, label="minimum")
+        ax.set_xlabel("log10 k2  (k2 in N m s/rad)")
+        ax.set_ylabel("log10 k1  (k1 in N m s/rad)")
         ax.set_title(name, fontsize=9)
+        ax.legend(fontsize=7, loc="lower left")
         fig.colorbar(pc, ax=ax, label="RMS(T) / Mn [-]")
+    for ax in axes.ravel()[len(maps):]:
+        ax.set_visible(False)
     fig.suptitle(f"RMS elastic torque over the damper coefficients, {rig.name}, "
                  f"{res.duration_s:g} s start-up")
     save(fig, d / f"sweep_{rig.name}.png")

@@ -143,3 +143,22 @@ def test_eq9_solve_matches_direct_frf_minimum(nominal):
     fine = np.geomspace(setup.k_min[0], setup.k_max[0], 25)
     best = min(cost(np.array([a, b])) for a in fine for b in fine)
     assert cost(k) <= best * 1.01
+
+
+def test_sweep_grid_and_dask_message():
+    from mrdrive_controller.core import sweep
+    rig = load_rig("nominal")
+    res = sweep.sweep(rig, [0.02, 4.0], [4.0], duration_s=0.2, workers=1)
+    assert res.rms_over_mn.shape == (2, 1, 3)
+    assert res.rms_all_over_mn.shape == (2, 1)
+    # the RMS of the three together is the quadratic mean of the segments'
+    np.testing.assert_allclose(res.rms_all_over_mn,
+                               np.sqrt(np.mean(res.rms_over_mn ** 2, axis=2)))
+    d = res.as_dict()
+    assert d["best"]["k"] in ([0.02, 4.0], [4.0, 4.0])
+    try:
+        import dask.distributed  # noqa: F401
+    except ImportError:
+        with pytest.raises(RuntimeError, match="dask"):
+            sweep.sweep(rig, [1.0], [1.0], duration_s=0.1,
+                        scheduler="tcp://127.0.0.1:1")

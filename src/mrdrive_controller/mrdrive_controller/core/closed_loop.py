@@ -80,9 +80,11 @@ def control_setup(rig, line=None) -> ControlSetup:
     ctl = dict(getattr(rig, "control", None) or {})
     motor = dict(getattr(rig, "motor", None) or {})
     over = {}
-    for key in ("supply_hz", "pole_pairs"):
-        if key not in ctl and key in motor:
-            over[key] = type(getattr(_est.EstimatorConfig, key))(motor[key])
+    # nameplate data: the rig's motor overrides (core.motor.MotorParams
+    # names f_supply, p) unless rig.control says otherwise
+    for key, mkey in (("supply_hz", "f_supply"), ("pole_pairs", "p")):
+        if key not in ctl and mkey in motor:
+            over[key] = type(getattr(_est.EstimatorConfig, key))(motor[mkey])
     cfg = _est.config_from_rig(rig, model.freq_hz, **over)
     return ControlSetup(model=model, table=table, passive=passive, law=law,
                         estimator=cfg, k_min=kmin, k_max=kmax)
