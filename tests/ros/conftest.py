@@ -71,3 +71,77 @@ def spin_until(node, predicate, timeout: float, what: str):
             raise TimeoutError(f"timed out after {timeout:.1f} s waiting for {what}")
         node.executor_for_test.spin_once(timeout_sec=0.05)
     return predicate()
+
+
+class InProcessGraph:
+    """Nodes of the graph in one process and context, spun in a thread."""
+
+    def __init__(self, domain_id: int):
+        import threading
+
+        import rclpy
+        from rclpy.context import Context
+        from rclpy.executors import MultiThreadedExecutor
+
+        self.ctx = Context()
+        rclpy.init(context=self.ctx, domain_id=domain_id)
+        self.executor = MultiThreadedExecutor(num_threads=2, context=self.ctx)
+        self.nodes = []
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._started = False
+
+    def add(self, cls, **params):
+        from rclpy.parameter import Parameter
+
+        overrides = [Parameter(k, value=v) for k, v in params.items()]
+        node = cls(context=self.ctx, parameter_overrides=overrides)
+        self.nodes.append(node)
+        self.executor.add_node(node)
+        return node
+
+    def probe(self, name="probe"):
+        import rclpy
+
+        node = rclpy.create_node(f"{name}_{os.getpid()}", context=self.ctx)
+        self.nodes.append(node)
+        self.executor.add_node(node)
+        return node
+
+    def start(self):
+        self._started = True
+        self._thread.start()
+
+    def _spin(self):
+        while not self._stop.is_set() and self.ctx.ok():
+            try:
+                self.executor.spin_once(timeout_sec=0.05)
+            except SystemExit:
+                pass
+
+    def close(self):
+        self._stop.set()
+        if self._started:
+            self._thread.join(timeout=10)
+        self.executor.shutdown()
+        for n in self.nodes:
+            closer = getattr(n, "close", None)
+            if closer is not None:
+                closer()
+            n.destroy_node()
+        self.ctx.try_shutdown()
+
+
+@pytest.fixture
+def graph(domain_id):
+    _require_workspace()
+    g = InProcessGraph(domain_id)
+    yield g
+    g.close()
+
+
+def wait_for(predicate, timeout: float, what: str, poll: float = 0.02):
+    """Poll predicate() until truthy; fail at the deadline (no bare sleeps)."""
+    from mrdrive_cli.supervisor import wait_until
+
+    return wait_until(predicate, timeout, poll=poll, what=what)

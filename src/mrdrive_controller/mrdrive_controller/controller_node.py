@@ -18,7 +18,7 @@ from rclpy.node import Node
 from mrdrive_msgs.msg import DamperCommand, ExcitationSpectrum
 from mrdrive_sim import contract
 from mrdrive_sim.nodeutil import ConfigError, run_node
-from mrdrive_sim.params import Param, declare_all, resolve_rig
+from mrdrive_sim.params import Param, as_choice, declare_all, resolve_rig
 
 MODES = ("off", "passive", "semi-active")
 PARAMS = [
@@ -47,8 +47,8 @@ def lines_from_message(msg: ExcitationSpectrum):
 class ControllerNode(Node):
     """One node, one job: spectra in, damping coefficients out."""
 
-    def __init__(self):
-        super().__init__("controller")
+    def __init__(self, **node_kwargs):
+        super().__init__("controller", **node_kwargs)
         p = declare_all(self, PARAMS)
         from mrdrive_controller.core import control, estimator
         from mrdrive_controller.core.closed_loop import control_setup
@@ -77,9 +77,10 @@ class ControllerNode(Node):
 
     def _on_params(self, changes) -> SetParametersResult:
         for c in changes:
-            if c.name == "mode" and c.value in MODES and c.value != self.mode:
-                self.get_logger().info(f"controller: mode {self.mode} -> {c.value}")
-                self.mode = c.value
+            value = as_choice(c.value) if c.name == "mode" else None
+            if value in MODES and value != self.mode:
+                self.get_logger().info(f"controller: mode {self.mode} -> {value}")
+                self.mode = value
         return SetParametersResult(successful=True)
 
     def compute_k(self, msg: ExcitationSpectrum) -> np.ndarray:

@@ -45,8 +45,8 @@ def spectrum_message(header, spec, cfg, speeds) -> ExcitationSpectrum:
 class EstimatorNode(Node):
     """One node, one job: measured speeds in, excitation line spectra out."""
 
-    def __init__(self):
-        super().__init__("estimator")
+    def __init__(self, **node_kwargs):
+        super().__init__("estimator", **node_kwargs)
         p = declare_all(self, PARAMS)
         from mrdrive_controller.core import estimator as est
         from mrdrive_controller.core.closed_loop import control_setup
@@ -65,7 +65,7 @@ class EstimatorNode(Node):
         self.pub = self.create_publisher(ExcitationSpectrum, contract.EXCITATION_SPECTRUM,
                                          contract.SPECTRUM_QOS)
         self.create_subscription(DriveState, contract.DRIVE_STATE, self.on_state,
-                                 contract.STATE_QOS)
+                                 contract.STATE_SUB_QOS)
         self.get_logger().info(
             f"estimator: rig '{rig.name}', supply {self.cfg.supply_hz} Hz, p = "
             f"{self.cfg.pole_pairs}, Mn = {self.cfg.rated_torque_nm} N*m, one spectrum per "

@@ -17,6 +17,12 @@ CLOCK = "/clock"                       # rosgraph_msgs/msg/Clock
 
 #: state: sensor-data QoS (best effort, keep last 5, volatile)
 STATE_QOS: QoSProfile = qos_profile_sensor_data
+#: what consumers of the state subscribe with: best effort (compatible with
+#: the publisher's sensor-data QoS) but a deeper queue, so that a burst (a
+#: replayed log, a busy executor) is not dropped on the receiving side
+STATE_SUB_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT,
+                           history=HistoryPolicy.KEEP_LAST,
+                           durability=DurabilityPolicy.VOLATILE)
 #: spectrum: reliable, keep last 10, volatile
 SPECTRUM_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
                           history=HistoryPolicy.KEEP_LAST,

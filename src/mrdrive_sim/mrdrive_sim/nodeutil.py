@@ -19,7 +19,11 @@ def run_node(factory: Callable[[], Node], args=None) -> int:
     Returns the process exit code: 0 on a clean stop, 2 when the node's
     start-up configuration is invalid (the message is logged and printed).
     """
-    rclpy.init(args=args)
+    try:
+        rclpy.init(args=args)
+    except Exception as exc:  # unparsable --ros-args (rcl reports which rule)
+        print(f"[ERROR] invalid arguments: {exc}", file=sys.stderr, flush=True)
+        return 2
     node = None
     code = 0
     try:

@@ -34,6 +34,8 @@ def _descriptor(p: Param) -> ParameterDescriptor:
     d = ParameterDescriptor(description=p.description, read_only=p.read_only)
     if p.choices:
         d.additional_constraints = "one of: " + ", ".join(p.choices)
+        # `-p mode:=off` arrives as YAML bool false: accept it, see as_choice()
+        d.dynamic_typing = True
     if p.lo is not None and p.hi is not None:
         if isinstance(p.default, bool):
             pass
@@ -45,8 +47,17 @@ def _descriptor(p: Param) -> ParameterDescriptor:
     return d
 
 
+def as_choice(value: Any) -> Any:
+    """YAML turns the word off/on into a bool: map it back to the word."""
+    if isinstance(value, bool):
+        return "on" if value else "off"
+    return value
+
+
 def check(p: Param, value: Any) -> str | None:
     """Return why ``value`` is invalid for ``p`` (None when it is valid)."""
+    if p.choices is not None:
+        value = as_choice(value)
     if p.choices is not None and value not in p.choices:
         return f"parameter '{p.name}': {value!r} is not one of {list(p.choices)}"
     if isinstance(value, float) and not math.isfinite(value):
@@ -72,7 +83,7 @@ def declare_all(node, params: Sequence[Param]) -> dict[str, Any]:
         why = check(p, value)
         if why:
             raise ConfigError(why)
-        values[p.name] = value
+        values[p.name] = as_choice(value) if p.choices is not None else value
     by_name = {p.name: p for p in params}
 
     def on_set(changes):

@@ -52,6 +52,8 @@ PARAMS = [
     Param("command_timeout_s", 0.05, "simulated time without a valid command after which the "
           "dampers go to their fail-safe off-state k_min [s]", lo=1e-3, hi=1e6),
     Param("publish_joint_states", True, "also publish the sensor_msgs/JointState mirror"),
+    Param("exit_when_done", True, "exit the process (code 0) once duration_s is reached; "
+          "false: stay up, publishing nothing more"),
     Param("min_subscribers", 1, "the start-up (t = 0) waits until drive_state has this many "
           "subscribers and damper_command a publisher [1]", lo=0, hi=100),
     Param("start_timeout_s", 60.0, "wall time to wait for those peers before starting "
@@ -97,8 +99,8 @@ def _stamp_ns(msg_time) -> int:
 class PlantNode(Node):
     """One node, one job: the plant core behind the topic contract."""
 
-    def __init__(self):
-        super().__init__("plant")
+    def __init__(self, **node_kwargs):
+        super().__init__("plant", **node_kwargs)
         p = declare_all(self, PARAMS)
         self.cfg = p
         from mrdrive_sim.core import plant as plant_core
@@ -257,13 +259,18 @@ class PlantNode(Node):
             self.pub_joint.publish(joint_state_mirror(msg))
         self._pending_ns = _stamp_ns(stamp)
         self._wait_since = time.monotonic()
+        if self.n_steps is not None and self.step % max(1, self.n_steps // 10) == 0 \
+                and 0 < self.step < self.n_steps:
+            self.get_logger().info(f"progress {100 * self.step // self.n_steps} % "
+                                   f"(t = {s.t:.3f} s)")
         if self.n_steps is not None and self.step >= self.n_steps:
             self.done = True
             self.get_logger().info(
                 f"plant: reached duration {self.cfg['duration_s']} s after {self.step} steps; "
                 f"commands valid {self.counts['valid']}, rejected {self.counts['rejected']}, "
                 f"lockstep timeouts {self.counts['lockstep_timeouts']}")
-            self.create_timer(0.2, self._finish)
+            if self.cfg["exit_when_done"]:
+                self.create_timer(0.2, self._finish)
 
     def _finish(self) -> None:
         raise SystemExit(0)

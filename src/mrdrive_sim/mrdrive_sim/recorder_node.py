@@ -14,7 +14,7 @@ import time
 from pathlib import Path
 
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from mrdrive_sim import __version__, contract
 from mrdrive_sim.nodeutil import ConfigError, run_node
@@ -45,8 +45,8 @@ def _qos_yaml(qos) -> str:
 class RecorderNode(Node):
     """One node, one job: serialized messages in, MCAP out."""
 
-    def __init__(self):
-        super().__init__("recorder")
+    def __init__(self, **node_kwargs):
+        super().__init__("recorder", **node_kwargs)
         p = declare_all(self, PARAMS)
         from mrdrive_sim.core.mcaplog import McapLog
 
@@ -74,11 +74,16 @@ class RecorderNode(Node):
             type_name = contract.RECORDED_TOPICS.get(short) or contract.RECORDED_TOPICS.get(topic)
             if type_name is None:
                 raise ConfigError(f"parameter 'topics': no contract type known for {topic!r}")
+            # the contract's reliability and durability, a deep queue: never drop
+            # while a chunk is being compressed and written
             qos = contract.qos_for(topic)
+            qos = QoSProfile(depth=max(int(qos.depth), 10000), reliability=qos.reliability,
+                             durability=qos.durability, history=HistoryPolicy.KEEP_LAST)
             sub = self.create_subscription(contract.message_class(type_name), topic,
                                            lambda data, t=topic: self._on_message(t, data),
                                            qos, raw=True)
-            cid = self.log.add_topic(sub.topic_name, type_name, _qos_yaml(qos))
+            cid = self.log.add_topic(sub.topic_name, type_name,
+                                     _qos_yaml(contract.qos_for(topic)))
             self.counts[topic] = 0
             self._channels = getattr(self, "_channels", {})
             self._channels[topic] = cid

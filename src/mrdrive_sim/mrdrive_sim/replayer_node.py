@@ -24,6 +24,8 @@ PARAMS = [
           "[''] = all recorded topics"),
     Param("min_subscribers", 0, "wait until the first replayed topic has this many "
           "subscribers before starting [1]", lo=0, hi=100),
+    Param("settle_s", 1.0, "after the subscribers are there, wait this long for the rest of "
+          "the graph to finish discovery [s]", lo=0.0, hi=60.0),
     Param("start_timeout_s", 30.0, "longest wait for those subscribers [s]", lo=0.0, hi=3600.0),
 ]
 
@@ -31,8 +33,8 @@ PARAMS = [
 class ReplayerNode(Node):
     """One node, one job: MCAP in, the recorded topics out."""
 
-    def __init__(self):
-        super().__init__("replayer")
+    def __init__(self, **node_kwargs):
+        super().__init__("replayer", **node_kwargs)
         p = declare_all(self, PARAMS)
         from mrdrive_sim.core import mcaplog
 
@@ -63,8 +65,13 @@ class ReplayerNode(Node):
         if self._t0_wall is None:
             first = next(iter(self.pubs.values()), None)
             ready = first is None or first.get_subscription_count() >= self.cfg["min_subscribers"]
-            if not ready and time.monotonic() - self._wait0 < self.cfg["start_timeout_s"]:
+            now = time.monotonic()
+            if not ready and now - self._wait0 < self.cfg["start_timeout_s"]:
                 return
+            if ready and self.cfg["settle_s"] > 0:
+                self._ready_at = getattr(self, "_ready_at", None) or now
+                if now - self._ready_at < self.cfg["settle_s"]:
+                    return
             self._t0_wall = time.monotonic()
             self._t0_log = self.messages[0][2] if self.messages else 0
         elapsed_ns = (time.monotonic() - self._t0_wall) * 1e9 * self.rate

@@ -1,0 +1,99 @@
+"""Run the node graph once, launch-free: recorder, estimator, controller, plant.
+
+The installed executables are started by the project's supervisor (the way
+``ros2 run`` starts them), the plant last; the run ends when the plant
+reaches its duration and exits; then the others are stopped with SIGINT
+(the recorder closes its MCAP cleanly).  Used by ``mrdrive run`` and by the
+integration tests.
+"""
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from mrdrive_cli.supervisor import Supervisor, loopback_env
+
+
+class RunFailed(RuntimeError):
+    """A run of the graph failed; the message says which process and why."""
+
+
+@dataclass(frozen=True)
+class GraphRun:
+    rig: str
+    mode: str
+    duration_s: float
+    time_mode: str
+    mcap: Path
+    wall_s: float
+    log_dir: Path
+
+
+def run_graph(rig: str, mode: str, duration_s: float, out_dir: Path, *,
+              time_mode: str = "lockstep", model: str = "modal", domain_id: int | None = None,
+              name: str | None = None, timeout_s: float | None = None,
+              progress=None) -> GraphRun:
+    """One recorded run of the graph; returns where its MCAP and logs are.
+
+    ``progress(fraction)`` is called while the plant runs, with the fraction
+    of the simulated duration done (read from the plant's progress lines).
+    """
+    name = name or f"{rig}_{mode}"
+    out_dir = Path(out_dir)
+    log_dir = out_dir / "logs" / name
+    mcap = out_dir / f"{name}.mcap"
+    env = loopback_env(domain_id)
+    sim = ["-p", "use_sim_time:=true"]
+    config = {"rig_name": rig, "mode": mode, "time_mode": time_mode, "duration_s": duration_s,
+              "model": model, "control_period_s": 1e-3}
+    timeout_s = timeout_s or 120.0 + 40.0 * duration_s
+    sup = Supervisor(env=env, log_dir=log_dir)
+    t0 = time.monotonic()
+    try:
+        procs = [
+            sup.start("recorder", "mrdrive_sim", "recorder", ros_args=[
+                "-p", f"output:={mcap}", "-p", f"rig:={rig}",
+                "-p", f"run_config:='{json.dumps(config)}'"]),
+            sup.start("estimator", "mrdrive_controller", "estimator",
+                      ros_args=sim + ["-p", f"rig:={rig}"]),
+            sup.start("controller", "mrdrive_controller", "controller",
+                      ros_args=sim + ["-p", f"rig:={rig}", "-p", f"mode:={mode}"]),
+        ]
+        plant = sup.start("plant", "mrdrive_sim", "plant", ros_args=[
+            "-p", f"rig:={rig}", "-p", f"model:={model}", "-p", f"time_mode:={time_mode}",
+            "-p", f"duration_s:={duration_s}", "-p", "min_subscribers:=2"])
+        while plant.alive():
+            dead = [m for m in procs if not m.alive()]
+            if dead:
+                m = dead[0]
+                raise RunFailed(f"{name}: {m.name} exited with code {m.proc.returncode} "
+                                f"during the run:\n{m.log_tail()}")
+            if time.monotonic() - t0 > timeout_s:
+                raise RunFailed(f"{name}: plant did not finish within {timeout_s:.0f} s:\n"
+                                f"{plant.log_tail()}")
+            if progress is not None:
+                progress(_plant_progress(plant.log_tail(5)))
+            time.sleep(0.1)
+        if plant.proc.returncode != 0:
+            raise RunFailed(f"{name}: plant exited with code {plant.proc.returncode}:\n"
+                            f"{plant.log_tail()}")
+        codes = {m.name: sup.stop(m) for m in reversed(procs)}
+        bad = {k: c for k, c in codes.items() if c != 0}
+        if bad:
+            raise RunFailed(f"{name}: unclean shutdown {bad}:\n" + "\n".join(
+                m.log_tail() for m in procs if m.name in bad))
+    finally:
+        sup.stop_all()
+    if progress is not None:
+        progress(1.0)
+    return GraphRun(rig, mode, duration_s, time_mode, mcap, time.monotonic() - t0, log_dir)
+
+
+def _plant_progress(tail: str) -> float:
+    """Latest ``progress NN %`` of the plant's log (0 before the first)."""
+    import re
+
+    found = re.findall(r"progress (\d+) %", tail)
+    return int(found[-1]) / 100.0 if found else 0.0

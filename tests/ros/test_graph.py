@@ -1,0 +1,295 @@
+"""Launch-free integration tests of the node graph (node-graph issue, item 8).
+
+Every test has its own ROS_DOMAIN_ID, waits with deadlines and leaves no
+process behind (the supervisor fixture stops what it started).
+"""
+from __future__ import annotations
+
+import math
+import os
+import signal
+import time
+
+import numpy as np
+import pytest
+
+from tests.ros.conftest import wait_for
+
+DURATION = 0.8  # s of simulated start-up per closed-loop run
+
+
+def _rms_percent(seg, seg_off):
+    return 100.0 * np.sqrt(np.mean(seg ** 2)) / np.sqrt(np.mean(seg_off ** 2))
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory):
+    """Off and semi-active lockstep runs of the installed graph (one domain each)."""
+    from mrdrive_cli.graph import run_graph
+
+    out = tmp_path_factory.mktemp("graph")
+    base = 100 + (os.getpid() * 7) % 50
+    return {mode: run_graph("nominal", mode, DURATION, out, domain_id=base + i)
+            for i, mode in enumerate(("off", "semi-active"))}
+
+
+def test_graph_runs_cleanly_and_records_complete_mcap(recorded):
+    from mrdrive_sim.core import mcaplog
+    from mrdrive_sim.core.runlog import read_run
+
+    for mode, run in recorded.items():
+        assert mcaplog.is_complete(run.mcap), "SIGINT must close the MCAP cleanly"
+        log = read_run(run.mcap)
+        n = int(round(DURATION / 1e-3)) + 1
+        assert len(log.t) == n, (mode, len(log.t))
+        assert np.allclose(np.diff(log.t), 1e-3, atol=1e-9)
+        assert len(log.command_k) == n  # lockstep: one command answered every state
+        np.testing.assert_allclose(log.command_state_t, log.t, atol=1e-9)
+        assert set(log.command_modes) == {mode}
+        meta = log.metadata
+        assert meta["mode"] == mode and "rig_yaml" in meta and meta["software"].startswith("mrdrive")
+
+
+def test_closed_loop_matches_batch_compare(recorded):
+    """RMS reduction through DDS = the batch core's for the same configuration."""
+    from mrdrive_controller.core import closed_loop
+    from mrdrive_sim.core.runlog import read_run
+
+    logs = {m: read_run(r.mcap) for m, r in recorded.items()}
+    ros_pct = _rms_percent(logs["semi-active"].segment_torques, logs["off"].segment_torques)
+    setup = closed_loop.control_setup("nominal")
+    batch = {}
+    for mode in ("off", "semi-active"):
+        res, _ = closed_loop.run_mode("nominal", mode, DURATION, setup=setup,
+                                      output_rate_hz=1000.0)
+        batch[mode] = res
+    batch_pct = _rms_percent(batch["semi-active"].segment_torques,
+                             batch["off"].segment_torques)
+    assert abs(ros_pct - batch_pct) < 2.0, (ros_pct, batch_pct)
+    # same instants, same physics: the histories themselves agree closely
+    for mode in ("off", "semi-active"):
+        a, b = logs[mode].segment_torques, batch[mode].segment_torques
+        assert a.shape == b.shape
+        err = np.sqrt(np.mean((a - b) ** 2)) / np.sqrt(np.mean(b ** 2))
+        assert err < 0.02, (mode, err)
+
+
+def test_in_process_graph_and_mode_switch(graph):
+    """The whole graph in one process; the controller's mode changes while running."""
+    from rclpy.parameter import Parameter
+
+    from mrdrive_controller.controller_node import ControllerNode
+    from mrdrive_controller.estimator_node import EstimatorNode
+    from mrdrive_msgs.msg import DamperCommand
+    from mrdrive_sim import contract
+    from mrdrive_sim.plant_node import PlantNode
+
+    graph.add(EstimatorNode, rig="nominal")
+    ctrl = graph.add(ControllerNode, rig="nominal", mode="semi-active")
+    probe = graph.probe()
+    cmds = []
+    probe.create_subscription(DamperCommand, contract.DAMPER_COMMAND, cmds.append,
+                              contract.COMMAND_QOS)
+    plant = graph.add(PlantNode, rig="nominal", duration_s=0.6, exit_when_done=False,
+                      min_subscribers=1)
+    graph.start()
+    wait_for(lambda: plant.plant.t > 0.3, 60, "the plant to pass t = 0.3 s")
+    ctrl.set_parameters([Parameter("mode", value="passive")])
+    switched_at = plant.plant.t
+    wait_for(lambda: plant.done, 60, "the plant to reach 0.6 s")
+    wait_for(lambda: len(cmds) >= 601, 10, "all commands")
+    modes = [c.mode for c in cmds]
+    assert modes[0] == "semi-active" and modes[-1] == "passive"
+    first_passive = modes.index("passive")
+    assert all(m == "semi-active" for m in modes[:first_passive])
+    assert all(m == "passive" for m in modes[first_passive:])
+    t_switch = cmds[first_passive].state_stamp.sec + 1e-9 * cmds[first_passive].state_stamp.nanosec
+    assert abs(t_switch - switched_at) < 0.05
+    k_passive = ctrl.setup.passive.k
+    assert all(np.allclose(c.k, k_passive) for c in cmds[first_passive:])
+    assert plant.counts["lockstep_timeouts"] == 0
+
+
+def _cmd(k, names=("damper_1", "damper_2"), mode="semi-active"):
+    from mrdrive_msgs.msg import DamperCommand
+
+    c = DamperCommand()
+    c.k = [float(v) for v in k]
+    c.damper_names = list(names)
+    c.mode = mode
+    return c
+
+
+def test_bad_commands_rejected_and_fail_safe(graph):
+    """NaN/inf/negative/over-range/wrong-count commands are rejected; silence -> fail-safe."""
+    from mrdrive_msgs.msg import DamperCommand, DriveState
+    from mrdrive_sim import contract
+    from mrdrive_sim.plant_node import PlantNode
+
+    probe = graph.probe()
+    pub = probe.create_publisher(DamperCommand, contract.DAMPER_COMMAND, contract.COMMAND_QOS)
+    states = []
+    probe.create_subscription(DriveState, contract.DRIVE_STATE, states.append, contract.STATE_QOS)
+    plant = graph.add(PlantNode, rig="nominal", time_mode="realtime", command_timeout_s=0.2,
+                      min_subscribers=1)
+    graph.start()
+    wait_for(lambda: states, 60, "the first state")
+    k_max = plant.check.k_max
+    good = [1.0, 1.5]
+    wait_for(lambda: (pub.publish(_cmd(good)) or plant.counts["valid"] > 3), 20,
+             "valid commands to arrive")
+    bad = [[math.nan, 1.0], [math.inf, 1.0], [-0.1, 1.0], [k_max[0] * 2, 1.0], [1.0],
+           [1.0, 1.0, 1.0]]
+    before = plant.counts["rejected"]
+    for k in bad:
+        pub.publish(_cmd(k, names=() if len(k) != 2 else ("damper_1", "damper_2")))
+    pub.publish(_cmd([1.0, 1.0], names=("a", "b")))
+    wait_for(lambda: plant.counts["rejected"] - before >= len(bad) + 1, 20, "rejections")
+    assert plant.k_cmd.tolist() == good and not plant.failsafe
+    # keep commanding until k_effective follows, then stop: fail-safe after the timeout
+    wait_for(lambda: (pub.publish(_cmd(good)) or
+                      (states and np.allclose(states[-1].k_effective, good, rtol=0.05))),
+             30, "k_effective to follow the command")
+    wait_for(lambda: plant.failsafe, 30, "the fail-safe after command_timeout_s")
+    k_min = plant.k_min
+    wait_for(lambda: np.allclose(states[-1].k_effective, k_min, rtol=0.05), 30,
+             "k_effective to reach the fail-safe k_min")
+    for s in states:
+        assert all(math.isfinite(v) for v in s.sensor_speeds)
+
+
+def test_estimator_and_controller_survive_absurd_speeds(graph):
+    from mrdrive_controller.controller_node import ControllerNode
+    from mrdrive_controller.estimator_node import EstimatorNode
+    from mrdrive_msgs.msg import DamperCommand, DriveState, ExcitationSpectrum
+    from mrdrive_sim import contract
+
+    graph.add(EstimatorNode, rig="nominal")
+    ctrl = graph.add(ControllerNode, rig="nominal", mode="semi-active")
+    probe = graph.probe()
+    pub = probe.create_publisher(DriveState, contract.DRIVE_STATE, contract.STATE_QOS)
+    spectra, cmds = [], []
+    probe.create_subscription(ExcitationSpectrum, contract.EXCITATION_SPECTRUM, spectra.append,
+                              contract.SPECTRUM_QOS)
+    probe.create_subscription(DamperCommand, contract.DAMPER_COMMAND, cmds.append,
+                              contract.COMMAND_QOS)
+    graph.start()
+    wait_for(lambda: pub.get_subscription_count() >= 1, 30, "the estimator to subscribe")
+    cases = [0.0, -50.0, math.nan, math.inf, -math.inf, 1e12, -1e300, 150.0]
+    for i, v in enumerate(cases * 3):
+        m = DriveState()
+        m.header.stamp.sec, m.header.stamp.nanosec = 0, (i + 1) * 1_000_000
+        m.sensor_names = ["motor", "tool"]
+        m.sensor_speeds = [v, v]
+        pub.publish(m)
+        time.sleep(0.002)  # pace the best-effort stream a little
+    wait_for(lambda: len(cmds) >= len(cases) * 2, 30, "commands for the absurd states")
+    for s in spectra:
+        for arr in (s.frequencies, s.electric_torque_spectrum, s.retarding_torque_spectrum):
+            assert all(math.isfinite(x) for x in arr)
+        assert math.isfinite(s.slip)
+    lo, hi = ctrl.setup.k_min, ctrl.setup.k_max
+    for c in cmds:
+        k = np.asarray(c.k)
+        assert np.all(np.isfinite(k)) and np.all(k >= lo) and np.all(k <= hi)
+
+
+@pytest.mark.parametrize("pkg,exe,bad,needle", [
+    ("mrdrive_sim", "plant", "model:=bogus", "model"),
+    ("mrdrive_sim", "plant", "control_period_s:=-1.0", "control_period_s"),
+    ("mrdrive_sim", "plant", "rig:=/nonexistent/rig.yaml", "rig"),
+    ("mrdrive_controller", "controller", "mode:=fast", "mode"),
+    ("mrdrive_sim", "recorder", "output:=''", "output"),
+])
+def test_invalid_start_up_configuration_exits_nonzero(ros_env, pkg, exe, bad, needle):
+    import subprocess
+
+    from mrdrive_cli.supervisor import executable_path
+
+    out = subprocess.run([str(executable_path(pkg, exe)), "--ros-args", "-p", bad],
+                         env=ros_env, capture_output=True, text=True, timeout=120)
+    assert out.returncode != 0
+    assert f"'{needle}'" in out.stderr + out.stdout, out.stderr[-2000:]
+
+
+def test_killed_recorder_keeps_the_run(supervisor, rclpy_node, tmp_path):
+    """SIGKILL mid-run: the file is readable up to at most ~0.5 s before the kill."""
+    from mrdrive_msgs.msg import DriveState
+    from mrdrive_sim import contract
+    from mrdrive_sim.core.runlog import read_run
+    from tests.ros.conftest import spin_until
+
+    out = tmp_path / "killed.mcap"
+    rec = supervisor.start("recorder", "mrdrive_sim", "recorder",
+                           ros_args=["-p", f"output:={out}", "-p", "topics:=[drive_state]"])
+    pub = rclpy_node.create_publisher(DriveState, contract.DRIVE_STATE, contract.STATE_QOS)
+    spin_until(rclpy_node, lambda: pub.get_subscription_count() >= 1, 60, "the recorder")
+    t_end = time.monotonic() + 2.0
+    i = 0
+    while time.monotonic() < t_end:
+        m = DriveState()
+        i += 1
+        m.header.stamp.sec, m.header.stamp.nanosec = i // 1000, (i % 1000) * 1_000_000
+        m.sensor_names = ["motor"]
+        m.sensor_speeds = [float(i)]
+        pub.publish(m)
+        rclpy_node.executor_for_test.spin_once(timeout_sec=0.002)
+    killed_ns = time.time_ns()
+    os.killpg(rec.proc.pid, signal.SIGKILL)
+    rec.proc.wait(10)
+    log = read_run(out)
+    assert len(log.t) > 100
+    lost_s = (killed_ns - int(log.log_time_ns[-1])) * 1e-9
+    assert lost_s <= 0.6, lost_s
+
+
+def test_replay_round_trip_reproduces_commands(recorded, supervisor, rclpy_node, tmp_path):
+    """Replay a lockstep log into estimator + controller: the same commands come out.
+    Both files are read with rosbags, an independent MCAP/rosbag2 reader."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    from mrdrive_msgs.msg import DamperCommand
+    from mrdrive_sim import contract
+    from tests.ros.conftest import spin_until
+
+    src = recorded["semi-active"].mcap
+    seen = []
+    rclpy_node.create_subscription(DamperCommand, contract.DAMPER_COMMAND, seen.append,
+                                   contract.COMMAND_QOS)
+    out = tmp_path / "replayed.mcap"
+    sim = ["-p", "use_sim_time:=true"]
+    supervisor.start("recorder", "mrdrive_sim", "recorder", ros_args=[
+        "-p", f"output:={out}", "-p", "topics:=[damper_command]"])
+    supervisor.start("estimator", "mrdrive_controller", "estimator", ros_args=sim)
+    supervisor.start("controller", "mrdrive_controller", "controller",
+                     ros_args=sim + ["-p", "mode:=semi-active"])
+    rep = supervisor.start("replayer", "mrdrive_sim", "replayer", ros_args=[
+        "-p", f"input:={src}", "-p", "topics:=[/drive_state, /clock]", "-p", "rate:=0.25",
+        "-p", "min_subscribers:=1"])
+    n_expected = int(round(DURATION / 1e-3)) + 1
+    spin_until(rclpy_node, lambda: rep.proc.poll() is not None, 300, "the replayer to finish")
+    assert rep.proc.returncode == 0, rep.log_tail()
+    # the last commands are in flight: wait for them (deadline), then stop cleanly
+    try:
+        spin_until(rclpy_node, lambda: len(seen) >= n_expected, 20, "every replayed command")
+    except TimeoutError:
+        pass  # a lost best-effort state is tolerated below
+
+    def commands(path):
+        store = get_typestore(Stores.LATEST)
+        with AnyReader([path], default_typestore=store) as reader:
+            conns = [c for c in reader.connections if c.topic == "/damper_command"]
+            out_ = {}
+            for conn, _t, raw in reader.messages(connections=conns):
+                m = reader.deserialize(raw, conn.msgtype)
+                out_[(m.state_stamp.sec, m.state_stamp.nanosec)] = (tuple(m.k), m.mode)
+            return out_
+
+    codes = supervisor.stop_all()
+    assert codes["recorder"] == 0
+    original, replayed = commands(src), commands(out)
+    assert len(original) == n_expected
+    assert len(replayed) >= 0.99 * n_expected, len(replayed)
+    same = [original[s] == replayed[s] for s in replayed]
+    assert all(same), sum(not x for x in same)
