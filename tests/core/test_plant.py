@@ -91,3 +91,94 @@ def test_simulate_calls_controller_every_period_and_clips():
     lag = 5e-3
     np.testing.assert_allclose(res.k_effective[:, 0], 4.0 * (1 - np.exp(-res.t / lag)),
                                atol=1e-8)
+
+
+# ---------------------------------------------------------------------------
+# the real rig, motor (eq. 11) and load (eq. 12)
+# ---------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def nominal():
+    from mrdrive_sim.core.rig import load_rig
+    return load_rig("nominal")
+
+
+@pytest.fixture(scope="module")
+def lines(nominal):
+    return {m: pl.build_line(nominal, m) for m in ("modal", "fem")}
+
+
+@pytest.mark.parametrize("model", ["modal", "fem"])
+def test_free_vibration_conserves_energy(nominal, lines, model):
+    # no damping (C = 0, dampers off), no supply, no load: a free vibration
+    # of the line (first three elastic modes, no rigid-body spin, so all of
+    # the energy is vibration energy) conserves kinetic + potential energy
+    import scipy.linalg
+    line = dataclasses.replace(lines[model], C=np.zeros_like(lines[model].C))
+    p = Plant(nominal, line=line, supply=False, load_on=False,
+              dt=2e-5 if model == "modal" else None)
+    w2, V = scipy.linalg.eigh(line.K, line.M)
+    V = V / np.max(np.abs(V), axis=0)
+    p.set_state(q=1e-3 * V[:, 1:4].sum(axis=1), qdot=2.0 * V[:, 1] - 1.0 * V[:, 2])
+    e0 = p.energy()["stored"]
+    p.advance(1.0, None)
+    e1 = p.energy()
+    assert e1["potential"] > 0.01 * e0                # still vibrating
+    assert abs(e1["stored"] - e0) < 1e-3 * e0
+    assert e1["passive_dissipated"] == 0.0 and e1["damper_dissipated"] == 0.0
+
+
+def test_energy_balance_with_supply(nominal, lines):
+    # electrical input = magnetic energy + copper losses + motor work, and
+    # motor work - load work = stored mechanical + dissipated (passive, MR)
+    p = Plant(nominal, line=lines["modal"])
+    p.advance(0.3, None)
+    p.advance(0.3, [2.0, 2.0])
+    e = p.energy()
+    elec = e["electrical_input"] - e["electrical_stored"] - e["electrical_losses"] \
+        - e["motor_work"]
+    mech = e["motor_work"] - e["load_work"] - e["stored"] - e["passive_dissipated"] \
+        - e["damper_dissipated"]
+    assert e["damper_dissipated"] > 0 and e["load_work"] > 0
+    assert abs(elec) < 1e-6 * e["electrical_input"]
+    assert abs(mech) < 1e-6 * e["motor_work"]
+
+
+def test_numba_and_numpy_kernels_agree_real_physics(nominal, lines):
+    st = {}
+    for kern in ("numba", "numpy"):
+        p = Plant(nominal, line=lines["modal"], kernel=kern)
+        p.advance(0.01, [1.0, 3.0])
+        p.advance(0.01, None)
+        st[kern] = p.state
+    scale = np.maximum(np.abs(st["numpy"]), 1e-6)
+    np.testing.assert_allclose(st["numba"] / scale, st["numpy"] / scale, atol=1e-9)
+
+
+def test_dt_convergence_through_load_jumps(nominal, lines):
+    # the steps split at eq. 12's jumps keep RK4 convergent: halving dt
+    # changes the segment torques by far less than 0.1 % RMS
+    r = {dt: simulate(nominal, duration_s=0.8, plant=Plant(nominal, line=lines["modal"]),
+                      dt=dt).segment_torques for dt in (1e-4, 5e-5)}
+    d = np.sqrt(np.mean((r[1e-4] - r[5e-5]) ** 2, axis=0))
+    assert np.all(d < 1e-3 * np.sqrt(np.mean(r[5e-5] ** 2, axis=0)))
+
+
+def test_off_mode_leaves_rings_at_rest(nominal, lines):
+    res = simulate(nominal, duration_s=0.2, plant=Plant(nominal, line=lines["modal"]))
+    assert np.all(res.k_effective == 0.0) and np.all(res.ring_speeds == 0.0)
+    assert np.all(res.damper_torques == 0.0)
+    assert res.sensor_speeds[-1, 0] > 10.0          # the motor is running up
+    stats = res.segment_stats(nominal.rated_torque_nm)
+    assert set(stats) == set(res.segment_names)
+    for s in stats.values():
+        assert s["peak_over_mn"] >= s["rms_over_mn"] >= s["rms_dynamic_over_mn"] >= 0
+
+
+def test_hybrid_and_fem_time_histories_agree(nominal, lines):
+    # the same 2 s start-up (run-up ~0.5 s, then steady operation) in both forms:
+    # RMS difference of each named segment's torque < 5 % of its RMS
+    res = {m: simulate(nominal, duration_s=2.0, plant=Plant(nominal, line=lines[m]))
+           for m in ("modal", "fem")}
+    a, b = res["modal"].segment_torques, res["fem"].segment_torques
+    rel = np.sqrt(np.mean((a - b) ** 2, axis=0)) / np.sqrt(np.mean(b ** 2, axis=0))
+    assert np.all(rel < 0.05), dict(zip(res["fem"].segment_names, rel))

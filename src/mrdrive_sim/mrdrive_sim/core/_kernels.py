@@ -61,8 +61,7 @@ def build(motor_rhs, retarding_torque, motor_power):
     if key in _CACHE:
         return _CACHE[key]
 
-    @njit(cache=False)
-    def rhs(t, y, dy, n, nd, ne, L, bwM, C, bwC, K, bwK, bm, bt, Bd, sp, J,
+    def rhs_body(t, y, dy, n, nd, ne, L, bwM, C, bwC, K, bwK, bm, bt, Bd, sp, J,
             lag, Ty, kmax, eps, kcmd, pm, pl, supply, loadon, f, dxe, aux,
             freeze, thf):
         iv = n
@@ -166,6 +165,8 @@ def build(motor_rhs, retarding_torque, motor_power):
         dy[iw + 2] = pc
         dy[iw + 3] = pd
 
+    rhs = njit(cache=False)(rhs_body)
+
     @njit(cache=False)
     def record(t, y, row, n, nd, ne, Cs, Sk, Sc, Imap, aux, kcmd):
         # row layout: t, sensors, rings, segments, T_e, i_a, i_b, M_r, M_D, k_eff, k_cmd
@@ -212,35 +213,27 @@ def build(motor_rhs, retarding_torque, motor_power):
     @njit(cache=False)
     def step(y, t, h, n, nd, ne, L, bwM, C, bwC, K, bwK, bm, bt, Bd, sp, J, lag,
              Ty, kmax, eps, kcmd, pm, pl, supply, loadon, w, freeze, thf):
-        """One classical RK4 step of length h from (t, y), in place."""
+        """One classical RK4 step of length h from (t, y), in place.
+
+        w[0:4] hold the stage derivatives k1..k4, w[4] the stage state."""
         ny = y.shape[0]
+        yt = w[4]
+        for i in range(ny):
+            yt[i] = y[i]
+        for st in range(4):
+            ts = t if st == 0 else (t + h if st == 3 else t + 0.5 * h)
+            if st > 0:
+                c = h if st == 3 else 0.5 * h
+                kp = w[st - 1]
+                for i in range(ny):
+                    yt[i] = y[i] + c * kp[i]
+            rhs(ts, yt, w[st], n, nd, ne, L, bwM, C, bwC, K, bwK, bm, bt, Bd,
+                    sp, J, lag, Ty, kmax, eps, kcmd, pm, pl, supply, loadon, w[5],
+                    w[6], w[7], freeze, thf)
         k1 = w[0]
         k2 = w[1]
         k3 = w[2]
         k4 = w[3]
-        yt = w[4]
-        f = w[5]
-        dxe = w[6]
-        aux = w[7]
-        h2 = 0.5 * h
-        rhs(t, y, k1, n, nd, ne, L, bwM, C, bwC, K, bwK, bm, bt, Bd, sp, J,
-            lag, Ty, kmax, eps, kcmd, pm, pl, supply, loadon, f, dxe, aux,
-            freeze, thf)
-        for i in range(ny):
-            yt[i] = y[i] + h2 * k1[i]
-        rhs(t + h2, yt, k2, n, nd, ne, L, bwM, C, bwC, K, bwK, bm, bt, Bd, sp,
-            J, lag, Ty, kmax, eps, kcmd, pm, pl, supply, loadon, f, dxe, aux,
-            freeze, thf)
-        for i in range(ny):
-            yt[i] = y[i] + h2 * k2[i]
-        rhs(t + h2, yt, k3, n, nd, ne, L, bwM, C, bwC, K, bwK, bm, bt, Bd, sp,
-            J, lag, Ty, kmax, eps, kcmd, pm, pl, supply, loadon, f, dxe, aux,
-            freeze, thf)
-        for i in range(ny):
-            yt[i] = y[i] + h * k3[i]
-        rhs(t + h, yt, k4, n, nd, ne, L, bwM, C, bwC, K, bwK, bm, bt, Bd, sp,
-            J, lag, Ty, kmax, eps, kcmd, pm, pl, supply, loadon, f, dxe, aux,
-            freeze, thf)
         for i in range(ny):
             y[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
 
@@ -294,22 +287,28 @@ def build(motor_rhs, retarding_torque, motor_power):
         for s in range(nsteps):
             t = t0 + s * dt
             frac = -1.0
+            th0 = 0.0
+            ts = 0.0
+            th1 = 0.0
             if loadon:
                 frac, th0, ts, th1 = load_switch(y, n, dt, bt, sp, pl)
-            if frac < 0.0:
-                step(y, t, dt, n, nd, ne, L, bwM, C, bwC, K, bwK, bm, bt, Bd, sp,
-                     J, lag, Ty, kmax, eps, kcmd, pm, pl, supply, loadon, w,
-                     False, 0.0)
-            else:
+            # sub-steps: the whole step, or the two parts around a load jump
+            nsub = 1
+            h1 = dt
+            if frac >= 0.0:
+                nsub = 2
                 h1 = frac * dt
-                if h1 > 0.0:
-                    step(y, t, h1, n, nd, ne, L, bwM, C, bwC, K, bwK, bm, bt,
+            for sub in range(nsub):
+                if nsub == 1:
+                    ta, ha, fz, thz = t, dt, False, 0.0
+                elif sub == 0:
+                    ta, ha, fz, thz = t, h1, True, 0.5 * (th0 + ts)
+                else:
+                    ta, ha, fz, thz = t + h1, dt - h1, True, 0.5 * (ts + th1)
+                if ha > 0.0:
+                    step(y, ta, ha, n, nd, ne, L, bwM, C, bwC, K, bwK, bm, bt,
                          Bd, sp, J, lag, Ty, kmax, eps, kcmd, pm, pl, supply,
-                         loadon, w, True, 0.5 * (th0 + ts))
-                if dt - h1 > 0.0:
-                    step(y, t + h1, dt - h1, n, nd, ne, L, bwM, C, bwC, K, bwK,
-                         bm, bt, Bd, sp, J, lag, Ty, kmax, eps, kcmd, pm, pl,
-                         supply, loadon, w, True, 0.5 * (ts + th1))
+                         loadon, w, fz, thz)
             if rec_every > 0 and (s + 1) % rec_every == 0:
                 tn = t0 + (s + 1) * dt
                 rhs(tn, y, w[0], n, nd, ne, L, bwM, C, bwC, K, bwK, bm, bt, Bd, sp,
