@@ -329,7 +329,7 @@ class Plant:
         self.ny = 2 * self.n + 2 * self.nd + self.ne + 6
         self._prepare_arrays()
         self.dt_stable = self.stable_dt()
-        self.dt = float(dt) if dt is not None else min(float(dt_max), self.dt_stable)
+        self._dt = float(dt) if dt is not None else min(float(dt_max), self.dt_stable)
         self.reset()
 
     # -- set-up ----------------------------------------------------------
@@ -419,6 +419,7 @@ class Plant:
         self._y[ie:ie + self.ne] = self.motor.x0
         self._kcmd[:] = 0.0
         self._steps = 0
+        self._t_base = 0.0
 
     def set_state(self, q=None, qdot=None, ring_speeds=None, k_effective=None) -> None:
         """Overwrite parts of the state (e.g. initial conditions of a test)."""
@@ -436,7 +437,18 @@ class Plant:
     @property
     def t(self) -> float:
         """Current time [s]."""
-        return self._steps * self.dt
+        return self._t_base + self._steps * self._dt
+
+    @property
+    def dt(self) -> float:
+        """Integration step [s] (may be changed between advances)."""
+        return self._dt
+
+    @dt.setter
+    def dt(self, value: float) -> None:
+        self._t_base = self.t
+        self._steps = 0
+        self._dt = float(value)
 
     @property
     def state(self) -> np.ndarray:
