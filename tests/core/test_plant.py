@@ -93,6 +93,22 @@ def test_simulate_calls_controller_every_period_and_clips():
                                atol=1e-8)
 
 
+def test_simulate_control_paths_agree():
+    # outputs every 1 ms (control instants are output instants) and every
+    # 2 ms (not): the same trajectory at the common instants
+    def ctrl(s):
+        return [1.0 + 0.5 * np.sin(200 * s.t), 4.0 * (s.t > 0.005)]
+
+    r1 = simulate(None, duration_s=0.02, controller=ctrl, output_rate_hz=1000,
+                  plant=_lumped_damped_plant("numba"))
+    r2 = simulate(None, duration_s=0.02, controller=ctrl, output_rate_hz=500,
+                  plant=_lumped_damped_plant("numba"))
+    np.testing.assert_allclose(r2.t, r1.t[::2], atol=1e-12)
+    np.testing.assert_allclose(r2.segment_torques, r1.segment_torques[::2], rtol=1e-12,
+                               atol=1e-12)
+    np.testing.assert_allclose(r2.k_effective, r1.k_effective[::2], rtol=1e-12, atol=1e-12)
+
+
 # ---------------------------------------------------------------------------
 # the real rig, motor (eq. 11) and load (eq. 12)
 # ---------------------------------------------------------------------------

@@ -700,6 +700,9 @@ def simulate(rig, duration_s: float = 2.0, controller=None,
     base = out_period
     if controller is not None:
         base = math.gcd(int(round(out_period * 1e9)), int(round(control_period_s * 1e9))) * 1e-9
+        if base < 1e-6:
+            raise ValueError("output and control periods must be commensurate "
+                             "(common multiple of at least 1 us)")
     if dt is None:
         dt = base / math.ceil(base / plant.dt - 1e-9)
     plant.dt = float(dt)
@@ -722,14 +725,25 @@ def simulate(rig, duration_s: float = 2.0, controller=None,
         rec[0] = plant._row(plant.t)
         written = 1
         step = 0
-        while step < total_steps:
-            if step % ctrl_every == 0:
-                plant._set_command(controller(plant.sample()))
-            plant._run(chunk, None, 0, 0)
-            step += chunk
-            if step % rec_every == 0:
-                rec[written] = plant._row(plant.t)
-                written += 1
+        if ctrl_every % rec_every == 0:
+            # control instants are output instants: one kernel call per
+            # control period, the controller sees the row just recorded
+            while step < total_steps:
+                row = rec[written - 1].copy()
+                row[-plant.nd:] = plant._kcmd
+                plant._set_command(controller(plant._sample_from_row(row)))
+                nst = min(ctrl_every, total_steps - step)
+                written += plant._run(nst, rec, rec_every, written)
+                step += nst
+        else:
+            while step < total_steps:
+                if step % ctrl_every == 0:
+                    plant._set_command(controller(plant.sample()))
+                plant._run(chunk, None, 0, 0)
+                step += chunk
+                if step % rec_every == 0:
+                    rec[written] = plant._row(plant.t)
+                    written += 1
     d = plant._split(rec)
     fc = quasi_static_cutoff_hz
     if fc is None:
