@@ -198,3 +198,18 @@ def test_hybrid_and_fem_time_histories_agree(nominal, lines):
     a, b = res["modal"].segment_torques, res["fem"].segment_torques
     rel = np.sqrt(np.mean((a - b) ** 2, axis=0)) / np.sqrt(np.mean(b ** 2, axis=0))
     assert np.all(rel < 0.05), dict(zip(res["fem"].segment_names, rel))
+
+
+def test_simulate_command_json(capsys, tmp_path):
+    import json
+
+    from mrdrive_cli.__main__ import main
+    assert main(["simulate", "--rig", "nominal", "--mode", "off", "--duration", "0.1",
+                 "--json", "--plot", str(tmp_path)]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert set(out["segments"]) == {"between_dampers", "overload_coupling", "brake_input"}
+    for s in out["segments"].values():
+        assert set(s) == {"peak_over_mn", "rms_over_mn", "rms_dynamic_over_mn"}
+    assert out["settings"]["mode"] == "off" and out["settings"]["model"] == "modal"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["simulate_segments.png",
+                                                          "simulate_torques.png"]
