@@ -34,7 +34,7 @@ class GraphRun:
 def run_graph(rig: str, mode: str, duration_s: float, out_dir: Path, *,
               time_mode: str = "lockstep", model: str = "modal", domain_id: int | None = None,
               name: str | None = None, timeout_s: float | None = None,
-              progress=None) -> GraphRun:
+              control_period_s: float = 1e-3, progress=None) -> GraphRun:
     """One recorded run of the graph; returns where its MCAP and logs are.
 
     ``progress(fraction)`` is called while the plant runs, with the fraction
@@ -47,7 +47,7 @@ def run_graph(rig: str, mode: str, duration_s: float, out_dir: Path, *,
     env = loopback_env(domain_id)
     sim = ["-p", "use_sim_time:=true"]
     config = {"rig_name": rig, "mode": mode, "time_mode": time_mode, "duration_s": duration_s,
-              "model": model, "control_period_s": 1e-3}
+              "model": model, "control_period_s": control_period_s}
     timeout_s = timeout_s or 120.0 + 40.0 * duration_s
     sup = Supervisor(env=env, log_dir=log_dir)
     t0 = time.monotonic()
@@ -63,7 +63,8 @@ def run_graph(rig: str, mode: str, duration_s: float, out_dir: Path, *,
         ]
         plant = sup.start("plant", "mrdrive_sim", "plant", ros_args=[
             "-p", f"rig:={rig}", "-p", f"model:={model}", "-p", f"time_mode:={time_mode}",
-            "-p", f"duration_s:={duration_s}", "-p", "min_subscribers:=2"])
+            "-p", f"duration_s:={duration_s}", "-p", "min_subscribers:=2",
+            "-p", f"control_period_s:={control_period_s}"])
         while plant.alive():
             dead = [m for m in procs if not m.alive()]
             if dead:

@@ -50,14 +50,19 @@ PLANT_SUBSCRIBES = {
 #: follow each state one-to-one by default
 DEFAULT_CONTROL_PERIOD_S = 1e-3
 
-#: what the recorder records by default, with the types
-RECORDED_TOPICS = {
+#: topics the recorder knows, with their types
+KNOWN_TOPICS = {
     DRIVE_STATE: "mrdrive_msgs/msg/DriveState",
     JOINT_STATES: "sensor_msgs/msg/JointState",
     EXCITATION_SPECTRUM: "mrdrive_msgs/msg/ExcitationSpectrum",
     DAMPER_COMMAND: "mrdrive_msgs/msg/DamperCommand",
     CLOCK: "rosgraph_msgs/msg/Clock",
 }
+
+
+#: what the recorder records by default (joint_states is a mirror of
+#: drive_state and left out unless asked for)
+RECORDED_TOPICS = [DRIVE_STATE, EXCITATION_SPECTRUM, DAMPER_COMMAND, CLOCK]
 
 
 def qos_for(topic: str) -> QoSProfile:

@@ -114,6 +114,9 @@ class PlantNode(Node):
         self.plant = plant_core.Plant(self.rig, model=p["model"], n_modes=p["n_modes"] or None,
                                       n_elements=p["n_elements"])
         self.dt = float(p["control_period_s"])
+        # compile the kernels now, not at the first real-time step
+        self.plant.advance(self.dt, None)
+        self.plant.reset()
         self.lockstep = p["time_mode"] == "lockstep"
         names = tuple(d.name for d in self.rig.dampers)
         self.k_min = np.array([d.k_min for d in self.rig.dampers], dtype=float)
@@ -121,7 +124,7 @@ class PlantNode(Node):
         self.k_cmd = self.k_min.copy()         # fail-safe until the first valid command
         self.last_valid_t = 0.0
         self.failsafe = True
-        self.counts = {"valid": 0, "rejected": 0, "lockstep_timeouts": 0, "stale": 0}
+        self.counts = {"valid": 0, "rejected": 0, "lockstep_timeouts": 0, "overruns": 0}
         self._logged_causes: set[str] = set()
         self.step = 0
         self.n_steps = (int(round(p["duration_s"] / self.dt)) if p["duration_s"] > 0 else None)
@@ -142,6 +145,8 @@ class PlantNode(Node):
             f"{p['duration_s'] or 'unbounded'} s, fail-safe k = {self.k_min.tolist()} N*m*s/rad")
         self._wait_since = time.monotonic()
         self._pending_ns = None
+        self._published: dict[int, float] = {}   # state stamp [ns] -> wall time published
+        self.latencies: list[float] = []         # state -> answering command [s]
         self._started = False
         self._peers_seen = None
         self._start_timer = self.create_timer(0.05, self._try_start)
@@ -160,6 +165,7 @@ class PlantNode(Node):
         if not ready:
             self.get_logger().warning(f"starting without peers after {waited:.1f} s")
         self._start_timer.cancel()
+        self._t_on = time.monotonic()
         self.get_logger().info("plant: motor on (t = 0)")
         if self.lockstep:
             self.create_timer(0.01, self._lockstep_watchdog)
@@ -190,8 +196,11 @@ class PlantNode(Node):
             if self.failsafe and self.counts["valid"] > 1:
                 self.get_logger().info("valid commands again: fail-safe released")
             self.failsafe = False
-        if self.lockstep and self._pending_ns is not None and \
-                _stamp_ns(msg.state_stamp) == self._pending_ns:
+        answered = _stamp_ns(msg.state_stamp)
+        sent = self._published.pop(answered, None)
+        if sent is not None:
+            self.latencies.append(time.monotonic() - sent)
+        if self.lockstep and self._pending_ns is not None and answered == self._pending_ns:
             self._advance()
 
     def _k_in_effect(self) -> np.ndarray | None:
@@ -227,14 +236,22 @@ class PlantNode(Node):
             self._advance()
 
     def _realtime_tick(self) -> None:
-        target = time.monotonic() - self._wall0
-        # catch up with the wall clock, at most 10 periods per tick
-        for _ in range(10):
-            if self.done or self.plant.t + 0.5 * self.dt > target:
-                break
-            self.plant.advance(self.dt, self._k_in_effect())
-            self.step += 1
-            self._publish()
+        """Keep plant time with the wall clock: integrate every control period
+        that is due (k held), publish the newest state once.  When the graph
+        cannot keep up with the state rate, states are skipped (counted as
+        overruns), never time: the plant stays paced like the rig."""
+        if self.done:
+            return
+        due = int((time.monotonic() - self._wall0) / self.dt + 1e-9) - self.step
+        if due <= 0:
+            return
+        if self.n_steps is not None:
+            due = min(due, self.n_steps - self.step)
+        if due > 1:
+            self.counts["overruns"] += due - 1
+        self.plant.advance(due * self.dt, self._k_in_effect())
+        self.step += due
+        self._publish()
 
     def _publish(self) -> None:
         s = self.plant.sample()
@@ -259,16 +276,29 @@ class PlantNode(Node):
             self.pub_joint.publish(joint_state_mirror(msg))
         self._pending_ns = _stamp_ns(stamp)
         self._wait_since = time.monotonic()
-        if self.n_steps is not None and self.step % max(1, self.n_steps // 10) == 0 \
-                and 0 < self.step < self.n_steps:
+        self._published[self._pending_ns] = self._wait_since
+        if len(self._published) > 1000:  # unanswered states are forgotten
+            self._published.pop(next(iter(self._published)))
+        tenth = max(1, self.n_steps // 10) if self.n_steps else 0
+        if self.n_steps is not None and 0 < self.step < self.n_steps and \
+                self.step // tenth != getattr(self, "_last_tenth", -1):
+            self._last_tenth = self.step // tenth
             self.get_logger().info(f"progress {100 * self.step // self.n_steps} % "
                                    f"(t = {s.t:.3f} s)")
         if self.n_steps is not None and self.step >= self.n_steps:
             self.done = True
+            wall = time.monotonic() - self._t_on
+            lat = np.array(self.latencies) * 1e3
+            if lat.size:
+                self.get_logger().info(
+                    f"loop latency state -> command: p50 {np.percentile(lat, 50):.3f} ms, "
+                    f"p99 {np.percentile(lat, 99):.3f} ms (n = {lat.size}); "
+                    f"speed {s.t / wall:.4f} simulated s per wall s")
             self.get_logger().info(
                 f"plant: reached duration {self.cfg['duration_s']} s after {self.step} steps; "
                 f"commands valid {self.counts['valid']}, rejected {self.counts['rejected']}, "
-                f"lockstep timeouts {self.counts['lockstep_timeouts']}")
+                f"lockstep timeouts {self.counts['lockstep_timeouts']}, realtime overruns "
+                f"(skipped states) {self.counts['overruns']}")
             if self.cfg["exit_when_done"]:
                 self.create_timer(0.2, self._finish)
 

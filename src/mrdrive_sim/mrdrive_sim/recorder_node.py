@@ -71,7 +71,7 @@ class RecorderNode(Node):
         self.counts = {}
         for topic in p["topics"]:
             short = topic.lstrip("/")
-            type_name = contract.RECORDED_TOPICS.get(short) or contract.RECORDED_TOPICS.get(topic)
+            type_name = contract.KNOWN_TOPICS.get(short) or contract.KNOWN_TOPICS.get(topic)
             if type_name is None:
                 raise ConfigError(f"parameter 'topics': no contract type known for {topic!r}")
             # the contract's reliability and durability, a deep queue: never drop
