@@ -6,6 +6,7 @@ rig with the dampers off, measured side by side in one run:
 * modal: the hybrid model in modal coordinates, compiled RK4 kernel;
 * fem: the FEM model (74 rod elements) in nodal coordinates, same kernel
   (its step is limited by RK4 stability of the highest element modes);
+* fem_lumped: the same with the row-sum lumped (diagonal) mass matrix;
 * solve_ivp: ``scipy.integrate.solve_ivp`` (RK45, rtol 1e-6) on the modal
   equations through the plain-numpy right-hand side ``Plant.rhs``.
 
@@ -34,15 +35,15 @@ from mrdrive_sim.core import plant as pl  # noqa: E402
 from mrdrive_sim.core.rig import load_rig  # noqa: E402
 
 
-def _time_plant(rig, line, duration, repeat):
+def _time_plant(rig, line, duration, repeat, **kw):
     t0 = time.perf_counter()
-    warm = pl.Plant(rig, line=line)
+    warm = pl.Plant(rig, line=line, **kw)
     warm.advance(10 * warm.dt, None)
     compile_s = time.perf_counter() - t0
     best = float("inf")
     res = None
     for _ in range(repeat):
-        p = pl.Plant(rig, line=line)
+        p = pl.Plant(rig, line=line, **kw)
         t0 = time.perf_counter()
         res = pl.simulate(rig, duration_s=duration, plant=p)
         best = min(best, time.perf_counter() - t0)
@@ -74,10 +75,12 @@ def main(argv=None) -> int:
     rig = load_rig(a.rig)
     T = a.duration
     lines = {"modal": pl.build_line(rig, "modal"), "fem": pl.build_line(rig, "fem")}
+    lines["fem_lumped"] = lines["fem"]
     out = {"rig": rig.name, "duration_s": T, "repeat": a.repeat}
     res = {}
     for name, line in lines.items():
-        wall, comp, r, p = _time_plant(rig, line, T, a.repeat)
+        kw = {"fem_mass": "lumped"} if name == "fem_lumped" else {}
+        wall, comp, r, p = _time_plant(rig, line, T, a.repeat, **kw)
         res[name] = r
         out[name] = {"wall_s": wall, "compile_s": comp, "n": line.n, "dt_s": p.dt,
                      "steps": int(round(T / p.dt)), "real_time_factor": T / wall}
@@ -95,7 +98,12 @@ def main(argv=None) -> int:
         res["modal"].segment_names,
         (np.sqrt(np.mean(d ** 2, axis=0)) / np.sqrt(np.mean(fem_ref ** 2, axis=0))).tolist()))
     m = out["modal"]["wall_s"]
-    out["ratios"] = {"fem_over_modal": out["fem"]["wall_s"] / m}
+    d = res["fem_lumped"].segment_torques - fem_ref
+    out["fem_lumped_vs_fem_rms_diff"] = dict(zip(
+        res["modal"].segment_names,
+        (np.sqrt(np.mean(d ** 2, axis=0)) / np.sqrt(np.mean(fem_ref ** 2, axis=0))).tolist()))
+    out["ratios"] = {"fem_over_modal": out["fem"]["wall_s"] / m,
+                     "fem_lumped_over_modal": out["fem_lumped"]["wall_s"] / m}
     if "solve_ivp" in out:
         out["ratios"]["solve_ivp_over_modal"] = out["solve_ivp"]["wall_s"] / m
         out["ratios"]["solve_ivp_over_fem"] = out["solve_ivp"]["wall_s"] / out["fem"]["wall_s"]
@@ -104,7 +112,7 @@ def main(argv=None) -> int:
         return 0
     print(f"{T:g} s start-up of the {rig.name} rig, dampers off (best of {a.repeat})")
     print(f"{'integrator':<12} {'n':>4} {'dt [s]':>9} {'wall [s]':>9} {'x real time':>12}")
-    for name in ("modal", "fem"):
+    for name in ("modal", "fem", "fem_lumped"):
         o = out[name]
         print(f"{name:<12} {o['n']:>4} {o['dt_s']:>9.3g} {o['wall_s']:>9.3f} "
               f"{o['real_time_factor']:>12.2f}   (compile {o['compile_s']:.1f} s)")
@@ -116,6 +124,8 @@ def main(argv=None) -> int:
         print(f"ratio {k}: {v:.1f}")
     print("modal vs FEM RMS difference / RMS: " + ", ".join(
         f"{k} {v:.2%}" for k, v in out["modal_vs_fem_rms_diff"].items()))
+    print("FEM lumped vs consistent mass RMS difference / RMS: " + ", ".join(
+        f"{k} {v:.2%}" for k, v in out["fem_lumped_vs_fem_rms_diff"].items()))
     if "solve_ivp" in out:
         print("solve_ivp vs modal plant RMS difference / RMS: " + ", ".join(
             f"{k} {v:.2%}" for k, v in out["solve_ivp"]["rms_diff_vs_modal_plant"].items()))

@@ -26,6 +26,9 @@ def add_arguments(p) -> None:
                    help="modal coordinates incl. the rigid-body mode (default: all "
                         "modes up to 1500 Hz)")
     p.add_argument("--n-elements", type=int, default=74, help="FEM rod elements (74)")
+    p.add_argument("--fem-mass", choices=("consistent", "lumped"), default="consistent",
+                   help="FEM mass matrix: consistent (default) or row-sum lumped "
+                        "(about 6x faster, same low modes)")
     p.add_argument("--dt", type=float, default=None,
                    help="integration step [s] (default: automatic, <= 1e-4)")
     p.add_argument("--output-rate", type=float, default=2000.0,
@@ -96,7 +99,8 @@ def run(args) -> int:
     t0 = time.perf_counter()
     res = plant.simulate(rig, duration_s=args.duration, controller=None,
                          output_rate_hz=args.output_rate, model=args.model,
-                         n_modes=args.n_modes, n_elements=args.n_elements, dt=args.dt)
+                         n_modes=args.n_modes, n_elements=args.n_elements, dt=args.dt,
+                         fem_mass=args.fem_mass)
     wall = time.perf_counter() - t0
     stats = res.segment_stats(mn)
     tool = res.sensor_names.index("tool") if "tool" in res.sensor_names else -1

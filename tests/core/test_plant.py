@@ -195,9 +195,13 @@ def test_hybrid_and_fem_time_histories_agree(nominal, lines):
     # RMS difference of each named segment's torque < 5 % of its RMS
     res = {m: simulate(nominal, duration_s=2.0, plant=Plant(nominal, line=lines[m]))
            for m in ("modal", "fem")}
-    a, b = res["modal"].segment_torques, res["fem"].segment_torques
-    rel = np.sqrt(np.mean((a - b) ** 2, axis=0)) / np.sqrt(np.mean(b ** 2, axis=0))
-    assert np.all(rel < 0.05), dict(zip(res["fem"].segment_names, rel))
+    res["lumped"] = simulate(nominal, duration_s=2.0,
+                             plant=Plant(nominal, line=lines["fem"], fem_mass="lumped"))
+    b = res["fem"].segment_torques
+    for other, tol in (("modal", 0.05), ("lumped", 0.01)):
+        a = res[other].segment_torques
+        rel = np.sqrt(np.mean((a - b) ** 2, axis=0)) / np.sqrt(np.mean(b ** 2, axis=0))
+        assert np.all(rel < tol), (other, dict(zip(res["fem"].segment_names, rel)))
 
 
 def test_simulate_command_json(capsys, tmp_path):
