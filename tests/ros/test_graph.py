@@ -29,15 +29,19 @@ def recorded(tmp_path_factory):
 
     out = tmp_path_factory.mktemp("graph")
     base = 100 + (os.getpid() * 7) % 50
-    return {mode: run_graph("nominal", mode, DURATION, out, domain_id=base + i)
+    runs = {mode: run_graph("nominal", mode, DURATION, out, domain_id=base + i)
             for i, mode in enumerate(("off", "semi-active"))}
+    runs["semi-active again"] = run_graph("nominal", "semi-active", DURATION, out,
+                                          domain_id=base + 2, name="again")
+    return runs
 
 
 def test_graph_runs_cleanly_and_records_complete_mcap(recorded):
     from mrdrive_sim.core import mcaplog
     from mrdrive_sim.core.runlog import read_run
 
-    for mode, run in recorded.items():
+    for key, run in recorded.items():
+        mode = run.mode
         assert mcaplog.is_complete(run.mcap), "SIGINT must close the MCAP cleanly"
         log = read_run(run.mcap)
         n = int(round(DURATION / 1e-3)) + 1
@@ -48,6 +52,33 @@ def test_graph_runs_cleanly_and_records_complete_mcap(recorded):
         assert set(log.command_modes) == {mode}
         meta = log.metadata
         assert meta["mode"] == mode and "rig_yaml" in meta and meta["software"].startswith("mrdrive")
+
+
+def test_lockstep_commands_are_bit_identical(recorded):
+    """The same inputs in lockstep give bit-identical recorded commands."""
+    from mrdrive_sim.core.runlog import read_run
+
+    a = read_run(recorded["semi-active"].mcap)
+    b = read_run(recorded["semi-active again"].mcap)
+    assert np.array_equal(a.command_state_t, b.command_state_t)
+    assert np.array_equal(a.command_k, b.command_k)
+    assert np.array_equal(a.segment_torques, b.segment_torques)
+
+
+def test_report_from_recordings(recorded, tmp_path):
+    """`mrdrive report` builds the tables and figures from the recordings alone."""
+    from mrdrive_cli.report import build_report
+
+    path = build_report([recorded["off"].mcap, recorded["semi-active"].mcap], tmp_path)
+    text = path.read_text()
+    for heading in ("## Natural frequencies", "## Motor figures", "## Vibration reduction",
+                    "## Frequency response functions", "## Fatigue durability"):
+        assert heading in text
+    figs = sorted(p.name for p in (tmp_path / "figures").glob("*.png"))
+    for stem in ("fig3_", "fig4_", "fig5_", "fig6_", "fig7_", "fig8_", "fatigue_"):
+        assert any(f.startswith(stem) for f in figs), (stem, figs)
+    for f in figs:
+        assert f"figures/{f}" in text
 
 
 def test_closed_loop_matches_batch_compare(recorded):
