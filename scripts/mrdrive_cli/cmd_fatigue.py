@@ -13,7 +13,6 @@ import argparse
 import math
 import sys
 import tempfile
-from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -25,8 +24,6 @@ HELP = ("fatigue damage per start-up and per hour, lives and life factors "
         "Basquin + Miner)")
 
 MODES = ("off", "passive", "semi-active")
-DRIVE_STATE = "mrdrive_msgs/msg/DriveState"
-DAMPER_COMMAND = "mrdrive_msgs/msg/DamperCommand"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -128,64 +125,21 @@ def simulate_runs(rig, modes, duration_s, output_rate_hz, model) -> list[Run]:
 def read_mcap_run(path) -> tuple[Run, dict]:
     """A Run from the DriveState messages of a recording, and its metadata.
 
-    Time: ``header.stamp`` (falls back to the log time); mode: the
-    recording's metadata key ``mode``/``control_mode``, else the most
-    frequent ``DamperCommand.mode``, else ``recorded``.
+    Decoding is ``mrdrive_sim.core.runlog.read_run`` (header stamps as time,
+    mode from the metadata or the commands' majority).
     """
-    from mcap_ros2._dynamic import generate_dynamic
-    from mrdrive_sim.core import mcaplog
+    from mrdrive_sim.core.runlog import read_run
 
-    schemas = mcaplog.read_schemas(path)
     try:
-        meta = mcaplog.read_metadata(path)
-    except KeyError:
-        meta = {}
-    decoders = {}
-    for topic, (tname, text) in schemas.items():
-        if tname in (DRIVE_STATE, DAMPER_COMMAND):
-            decoders[topic] = generate_dynamic(tname, text)[tname]
-    ds_topics = [tp for tp, (tn, _) in schemas.items() if tn == DRIVE_STATE]
-    if not ds_topics:
-        raise SystemExit(f"mrdrive fatigue: {path}: no {DRIVE_STATE} topic")
-    t, log_t, torques, speeds, modes = [], [], [], [], Counter()
-    names = None
-    for topic, tname, log_ns, data in mcaplog.read_messages(path):
-        if topic not in decoders:
-            continue
-        msg = decoders[topic](data)
-        if tname == DAMPER_COMMAND:
-            if msg.mode:
-                modes[msg.mode] += 1
-            continue
-        if topic != ds_topics[0]:
-            continue
-        if names is None:
-            names = tuple(msg.segment_names)
-            sensor_names = tuple(msg.sensor_names)
-        t.append(msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec)
-        log_t.append(1e-9 * log_ns)
-        torques.append(list(msg.segment_torques))
-        speeds.append(list(msg.sensor_speeds))
-    if len(t) < 3:
-        raise SystemExit(f"mrdrive fatigue: {path}: fewer than 3 DriveState "
-                         f"messages")
-    # header.stamp (simulation: plant time from 0); all-zero stamps: log time
-    t = np.asarray(t if any(t) else log_t)
-    t = t - t[0]
-    if np.any(np.diff(t) <= 0):
-        order = np.argsort(t, kind="stable")
-        keep = np.concatenate(([True], np.diff(t[order]) > 0))
-        idx = order[keep]
-        _log(f"{path}: {t.size - idx.size} samples with repeated/out-of-order "
-             f"stamps dropped")
-    else:
-        idx = np.arange(t.size)
-    mode = meta.get("mode") or meta.get("control_mode") or (
-        modes.most_common(1)[0][0] if modes else "recorded")
-    speed = (_motor_speed(sensor_names, np.asarray(speeds))[idx]
-             if speeds[0] else None)
-    return Run(mode, t[idx], names, np.asarray(torques)[idx], speed,
-               str(path)), meta
+        log = read_run(path)
+    except ValueError as exc:
+        raise SystemExit(f"mrdrive fatigue: {exc}")
+    if len(log.t) < 3:
+        raise SystemExit(f"mrdrive fatigue: {path}: fewer than 3 DriveState messages")
+    speed = (_motor_speed(log.sensor_names, log.sensor_speeds)
+             if log.sensor_speeds.shape[1] else None)
+    return Run(log.mode, log.t - log.t[0], log.segment_names, log.segment_torques, speed,
+               str(path)), log.metadata
 
 
 def _rig_for_recording(meta: dict, explicit):
