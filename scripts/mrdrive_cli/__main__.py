@@ -28,7 +28,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub.required = True
     for name, modname in _subcommands().items():
         mod = importlib.import_module(modname)
-        p = sub.add_parser(name, help=mod.HELP, description=mod.HELP)
+        p = sub.add_parser(name, help=mod.HELP.replace("%", "%%"), description=mod.HELP)
         mod.add_arguments(p)
         p.set_defaults(_run=mod.run)
     return parser
