@@ -9,15 +9,18 @@ import numpy as np
 
 from mrdrive_cli.output import emit_json, print_table
 
-HELP = ("start-up and steady operation with the MR dampers off (k = 0): peak, RMS "
-        "and dynamic RMS of the named segments' elastic torques over Mn (Figs. 4, 5)")
+HELP = ("start-up and steady operation, dampers off (k = 0), passive or semi-active: "
+        "peak, RMS and dynamic RMS of the named segments' elastic torques over Mn (Figs. 4, 5)")
 
 
 def add_arguments(p) -> None:
     p.add_argument("--rig", default="nominal", help="nominal, reverse or a rig YAML path")
-    p.add_argument("--mode", choices=("off",), default="off",
-                   help="damper mode; off = k = 0 exactly (rings decoupled), the "
-                        "paper's uncontrolled rig")
+    p.add_argument("--mode", choices=("off", "passive", "semi-active"), default="off",
+                   help="damper mode: off = k = 0 exactly (rings decoupled), the paper's "
+                        "uncontrolled rig; passive = the eq. 10 optimum; semi-active = "
+                        "eq. 9 every control period from the measured speeds")
+    p.add_argument("--control-period", type=float, default=1e-3, metavar="S",
+                   help="control period of passive/semi-active [s] (default 1e-3)")
     p.add_argument("--model", choices=("modal", "fem"), default="modal",
                    help="hybrid model in modal coordinates (default) or the FEM model")
     p.add_argument("--duration", type=float, default=2.0, metavar="S",
@@ -39,7 +42,8 @@ def add_arguments(p) -> None:
                         "simulate_segments.png (Fig. 5-like)")
 
 
-def _plots(res, mn: float, rig_name: str, model: str, outdir: str) -> list[str]:
+def _plots(res, mn: float, rig_name: str, model: str, outdir: str,
+           damper_text: str = "dampers off") -> list[str]:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -55,7 +59,7 @@ def _plots(res, mn: float, rig_name: str, model: str, outdir: str) -> list[str]:
     ax.set_xlabel("time t [s]")
     ax.set_ylabel("torque / Mn [-]")
     ax.set_title(f"Fig. 4-like: driving and retarding torques, {rig_name} rig, "
-                 f"{model} model, dampers off")
+                 f"{model} model, {damper_text}")
     ax.grid(True, alpha=0.3)
     ax.legend(loc="upper right")
     fig.tight_layout()
@@ -79,7 +83,7 @@ def _plots(res, mn: float, rig_name: str, model: str, outdir: str) -> list[str]:
         ax.legend(loc="upper right", fontsize=8)
     axes[-1, 0].set_xlabel("time t [s]")
     fig.suptitle(f"Fig. 5-like: elastic torques of the named segments, {rig_name} rig, "
-                 f"{model} model, dampers off")
+                 f"{model} model, {damper_text}")
     fig.tight_layout()
     f = d / "simulate_segments.png"
     fig.savefig(f, dpi=120)
@@ -94,10 +98,17 @@ def run(args) -> int:
 
     rig = load_rig(args.rig)
     mn = float(rig.rated_torque_nm)
-    print(f"simulate: {rig.name}, {args.model} model, {args.duration:g} s, dampers off "
+    controller, damper_text = None, "dampers off"
+    if args.mode != "off":
+        from mrdrive_controller.core.closed_loop import make_controller
+
+        controller = make_controller(rig, args.mode)
+        damper_text = f"dampers {args.mode}"
+    print(f"simulate: {rig.name}, {args.model} model, {args.duration:g} s, {damper_text} "
           "(compiling the kernel on first use) ...", file=sys.stderr)
     t0 = time.perf_counter()
-    res = plant.simulate(rig, duration_s=args.duration, controller=None,
+    res = plant.simulate(rig, duration_s=args.duration, controller=controller,
+                         control_period_s=args.control_period,
                          output_rate_hz=args.output_rate, model=args.model,
                          n_modes=args.n_modes, n_elements=args.n_elements, dt=args.dt,
                          fem_mass=args.fem_mass)
@@ -114,7 +125,7 @@ def run(args) -> int:
                      "motor_torque_peak_over_mn": float(np.max(res.motor_torque) / mn)})
     out = {"segments": stats, "settings": settings}
     if args.plot:
-        out["figures"] = _plots(res, mn, rig.name, settings["model"], args.plot)
+        out["figures"] = _plots(res, mn, rig.name, settings["model"], args.plot, damper_text)
         for f in out["figures"]:
             print(f"wrote {f}", file=sys.stderr)
     if args.json:
@@ -124,7 +135,7 @@ def run(args) -> int:
             for name, s in stats.items()]
     print_table(["segment", "peak/Mn", "RMS/Mn", "RMS dynamic/Mn"], rows,
                 title=f"{rig.name} rig, {settings['model']} model (n={settings['n']}), "
-                      f"dampers off, {args.duration:g} s, dt={settings['dt_s']:.3g} s")
+                      f"{damper_text}, {args.duration:g} s, dt={settings['dt_s']:.3g} s")
     print(f"quasi-static torque: {settings['quasi_static']}; RMS over the whole run")
     print(f"peak motor torque {settings['motor_torque_peak_over_mn']:.2f} Mn, tool speed "
           f"at the end {final_rpm:.0f} rpm, wall time {wall:.2f} s")

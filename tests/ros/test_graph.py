@@ -9,6 +9,7 @@ import math
 import os
 import signal
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -324,3 +325,29 @@ def test_replay_round_trip_reproduces_commands(recorded, supervisor, rclpy_node,
     assert len(replayed) >= 0.99 * n_expected, len(replayed)
     same = [original[s] == replayed[s] for s in replayed]
     assert all(same), sum(not x for x in same)
+
+
+def test_params_files(ros_env, tmp_path):
+    """Installed --params-file defaults load; an invalid value in a file is refused."""
+    import subprocess
+
+    from ament_index_python.packages import get_package_share_directory
+
+    from mrdrive_cli.supervisor import executable_path
+
+    good = Path(get_package_share_directory("mrdrive_controller")) / "config" / "controller.yaml"
+    assert good.is_file()
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("plant:\n  ros__parameters:\n    command_timeout_s: -3.0\n")
+    out = subprocess.run([str(executable_path("mrdrive_sim", "plant")), "--ros-args",
+                          "--params-file", str(bad)], env=ros_env, capture_output=True,
+                         text=True, timeout=120)
+    assert out.returncode == 2 and "'command_timeout_s'" in out.stderr, out.stderr[-1500:]
+    plant_yaml = Path(get_package_share_directory("mrdrive_sim")) / "config" / "plant.yaml"
+    out = subprocess.run([str(executable_path("mrdrive_sim", "plant")), "--ros-args",
+                          "--params-file", str(plant_yaml), "-p", "min_subscribers:=0",
+                          "-p", "start_timeout_s:=0.0", "-p", "lockstep_timeout_s:=0.001",
+                          "-p", "duration_s:=0.005"],
+                         env=ros_env, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr[-1500:]
+    assert "rig 'nominal'" in out.stderr and "lockstep" in out.stderr
