@@ -5,7 +5,7 @@ with constant damping coefficients, over a (k1, k2) grid.
 Each grid point is one independent plant run, so the grid is spread over
 worker processes (``concurrent.futures.ProcessPoolExecutor``, default: all
 the machine's cores) or over a Dask cluster when a scheduler address is
-given (``dask.distributed`` imported lazily; not a dependency otherwise).
+given (``dask.distributed``, pinned in requirements.lock, imported lazily).
 
 Units: k in N m s/rad, torques in N m, RMS reported over Mn [-].
 """
