@@ -30,16 +30,22 @@ def rig_of(log):
     """The Rig a recording was made with (bundled name, else its YAML copy)."""
     from mrdrive_sim.core import rig as rigmod
 
+    import yaml
+
     meta = log.metadata
     name = meta.get("rig_name", "")
     if name in rigmod.rig_names():
         return rigmod.load_rig(name)
+    if meta.get("rig_merged_yaml"):
+        return rigmod.rig_from_dict(yaml.safe_load(meta["rig_merged_yaml"]),
+                                    source=meta.get("rig_file", log.path),
+                                    text=meta.get("rig_yaml"))
     text = meta.get("rig_yaml")
     if not text:
         raise ValueError(f"{log.path}: no rig in the recording's metadata")
     with tempfile.TemporaryDirectory() as d:
         f = Path(d) / "recorded_rig.yaml"
-        f.write_text(text)
+        f.write_text(text.split("\n---\n")[0])
         return rigmod.load_rig(f)
 
 

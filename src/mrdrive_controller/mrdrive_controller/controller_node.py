@@ -17,8 +17,8 @@ from rclpy.node import Node
 
 from mrdrive_msgs.msg import DamperCommand, ExcitationSpectrum
 from mrdrive_sim import contract
-from mrdrive_sim.nodeutil import ConfigError, run_node
-from mrdrive_sim.params import Param, as_choice, declare_all, resolve_rig
+from mrdrive_sim.nodeutil import run_node
+from mrdrive_sim.params import Param, as_choice, declare_all, load_rig_param
 
 MODES = ("off", "passive", "semi-active")
 PARAMS = [
@@ -52,12 +52,8 @@ class ControllerNode(Node):
         p = declare_all(self, PARAMS)
         from mrdrive_controller.core import control, estimator
         from mrdrive_controller.core.closed_loop import control_setup
-        from mrdrive_sim.core.rig import RigError, load_rig
 
-        try:
-            rig = load_rig(resolve_rig(p["rig"]))
-        except RigError as exc:
-            raise ConfigError(f"parameter 'rig': {exc}") from None
+        rig = load_rig_param(p["rig"])
         self.control, self.estimator = control, estimator
         self.setup = control_setup(rig)
         self.names = [d.name for d in rig.dampers]

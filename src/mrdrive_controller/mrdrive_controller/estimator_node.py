@@ -16,8 +16,8 @@ from rclpy.node import Node
 
 from mrdrive_msgs.msg import DriveState, ExcitationSpectrum
 from mrdrive_sim import contract
-from mrdrive_sim.nodeutil import ConfigError, run_node
-from mrdrive_sim.params import Param, declare_all, resolve_rig
+from mrdrive_sim.nodeutil import run_node
+from mrdrive_sim.params import Param, declare_all, load_rig_param
 
 PARAMS = [
     Param("rig", "nominal", "rig file (name or path): nameplate data (Mn [N*m], rated speed "
@@ -50,12 +50,8 @@ class EstimatorNode(Node):
         p = declare_all(self, PARAMS)
         from mrdrive_controller.core import estimator as est
         from mrdrive_controller.core.closed_loop import control_setup
-        from mrdrive_sim.core.rig import RigError, load_rig
 
-        try:
-            rig = load_rig(resolve_rig(p["rig"]))
-        except RigError as exc:
-            raise ConfigError(f"parameter 'rig': {exc}") from None
+        rig = load_rig_param(p["rig"])
         self.est = est
         self.cfg = control_setup(rig).estimator
         self.state = est.EstimatorState()

@@ -127,3 +127,14 @@ def resolve_rig(name_or_path: str) -> str:
         return str(cand)
     raise ConfigError(f"parameter 'rig': {name_or_path!r} is neither a rig file path nor an "
                       "installed rig name")
+
+
+def load_rig_param(name_or_path: str):
+    """The Rig named by a node's ``rig`` parameter; ConfigError naming it if invalid."""
+    from mrdrive_sim.core.rig import RigError, load_rig
+
+    path = resolve_rig(name_or_path)
+    try:
+        return load_rig(path)
+    except RigError as exc:
+        raise ConfigError(f"parameter 'rig': {exc}") from None

@@ -30,8 +30,8 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from mrdrive_sim import contract
-from mrdrive_sim.nodeutil import ConfigError, run_node
-from mrdrive_sim.params import Param, declare_all, resolve_rig
+from mrdrive_sim.nodeutil import run_node
+from mrdrive_sim.params import Param, declare_all, load_rig_param
 
 PARAMS = [
     Param("rig", "nominal", "rig file: name of an installed rig (nominal, reverse) or a path"),
@@ -104,13 +104,9 @@ class PlantNode(Node):
         p = declare_all(self, PARAMS)
         self.cfg = p
         from mrdrive_sim.core import plant as plant_core
-        from mrdrive_sim.core.rig import RigError, load_rig
 
-        rig_path = resolve_rig(p["rig"])
-        try:
-            self.rig = load_rig(rig_path)
-        except RigError as exc:
-            raise ConfigError(f"parameter 'rig': {exc}") from None
+        self.rig = load_rig_param(p["rig"])
+        rig_path = self.rig.source
         self.plant = plant_core.Plant(self.rig, model=p["model"], n_modes=p["n_modes"] or None,
                                       n_elements=p["n_elements"])
         self.dt = float(p["control_period_s"])

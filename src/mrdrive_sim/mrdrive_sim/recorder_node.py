@@ -13,12 +13,13 @@ import sys
 import time
 from pathlib import Path
 
+import yaml
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from mrdrive_sim import __version__, contract
 from mrdrive_sim.nodeutil import ConfigError, run_node
-from mrdrive_sim.params import Param, declare_all, resolve_rig
+from mrdrive_sim.params import Param, declare_all, load_rig_param
 
 PARAMS = [
     Param("output", "", "MCAP file to write (required; its folder is created)"),
@@ -62,9 +63,11 @@ class RecorderNode(Node):
                 "topics": json.dumps(list(p["topics"]))}
         meta.update({str(k): v if isinstance(v, str) else json.dumps(v) for k, v in extra.items()})
         if p["rig"]:
-            path = resolve_rig(p["rig"])
-            meta["rig_file"] = path
-            meta["rig_yaml"] = Path(path).read_text()
+            rig = load_rig_param(p["rig"])  # validated: a bad rig fails at start-up
+            meta["rig_name"] = meta.get("rig_name", rig.name)
+            meta["rig_file"] = rig.source
+            meta["rig_yaml"] = rig.text  # the file, then the bases it extends
+            meta["rig_merged_yaml"] = yaml.safe_dump(rig.data, sort_keys=False)
         out = Path(p["output"])
         out.parent.mkdir(parents=True, exist_ok=True)
         self.log = McapLog(out, metadata=meta, chunk_flush_s=p["chunk_flush_s"])
