@@ -162,7 +162,7 @@ def test_bad_commands_rejected_and_fail_safe(graph):
     pub = probe.create_publisher(DamperCommand, contract.DAMPER_COMMAND, contract.COMMAND_QOS)
     states = []
     probe.create_subscription(DriveState, contract.DRIVE_STATE, states.append, contract.STATE_QOS)
-    plant = graph.add(PlantNode, rig="nominal", time_mode="realtime", command_timeout_s=0.2,
+    plant = graph.add(PlantNode, rig="nominal", time_mode="realtime", command_timeout_s=1.0,
                       min_subscribers=1)
     graph.start()
     wait_for(lambda: states, 60, "the first state")

@@ -79,11 +79,11 @@ class ControllerNode(Node):
                 self.mode = value
         return SetParametersResult(successful=True)
 
-    def compute_k(self, msg: ExcitationSpectrum) -> np.ndarray:
-        """k [N*m*s/rad] for the current mode; always finite, within range."""
-        if self.mode == "off":
+    def compute_k(self, msg: ExcitationSpectrum, mode: str) -> np.ndarray:
+        """k [N*m*s/rad] for ``mode``; always finite, within range."""
+        if mode == "off":
             return np.zeros(len(self.names))
-        if self.mode == "passive":
+        if mode == "passive":
             return self.setup.passive.k.copy()
         lines = lines_from_message(msg)
         if lines is None:
@@ -101,14 +101,15 @@ class ControllerNode(Node):
         return np.clip(k, self.setup.k_min, self.setup.k_max)
 
     def on_spectrum(self, msg: ExcitationSpectrum) -> None:
-        k = self.compute_k(msg)
+        mode = self.mode  # read once: a concurrent mode change applies to the next one
+        k = self.compute_k(msg, mode)
         self.k_last = k
         out = DamperCommand()
         out.header.stamp = self.get_clock().now().to_msg()
         out.state_stamp = msg.header.stamp
         out.damper_names = list(self.names)
         out.k = [float(v) for v in k]
-        out.mode = self.mode
+        out.mode = mode
         self.pub.publish(out)
 
 
