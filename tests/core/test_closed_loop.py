@@ -111,6 +111,9 @@ def test_closed_loop_runs_reduce_vibration(nominal):
             assert np.isfinite(s["rms_percent_of_off"]) and s["peak_over_mn"] > 0
         # damping never pumps energy in: the three together are reduced
         assert m["rms_dynamic_percent_of_off"] < 100.0
+        assert m["rms_resonant_percent_of_off"] < 100.0
+        assert np.isfinite(m["rms_startup_percent_of_off"])
+        assert np.isfinite(m["rms_steady_percent_of_off"])
         k = results[mode].k_command[1:]  # row 0: before the first call
         assert np.all(k >= setup.k_min - 1e-12) and np.all(k <= setup.k_max + 1e-12)
     assert summary["modes"]["off"]["rms_percent_of_off"] == pytest.approx(100.0)
@@ -162,3 +165,42 @@ def test_sweep_grid_and_dask_message():
         with pytest.raises(RuntimeError, match="dask"):
             sweep.sweep(rig, [1.0], [1.0], duration_s=0.1,
                         scheduler="tcp://127.0.0.1:1")
+
+
+def _chain_line(J, k):
+    """Free-free chain of inertias J [kg m^2] and springs k [N m/rad]; motor
+    torque on the first, tool on the last, one damper on the second; the
+    segments are the springs, T_i = k_i (q_i - q_{i+1})."""
+    from mrdrive_sim.core.linear import LinearLine
+    n = len(J)
+    K = np.zeros((n, n))
+    S = np.zeros((n - 1, n))
+    for i, ki in enumerate(k):
+        K[i:i + 2, i:i + 2] += ki * np.array([[1.0, -1.0], [-1.0, 1.0]])
+        S[i, i], S[i, i + 1] = ki, -ki
+    e = np.eye(n)
+    return LinearLine(kind="fem", M=np.diag(J), C=np.zeros((n, n)), K=K,
+                      b_motor=e[0], b_tool=e[-1], B_damper=e[:, 1:2],
+                      C_sensor=e[:1], S_k=S, S_c=np.zeros_like(S),
+                      sensor_names=("motor",),
+                      segment_names=tuple(f"s{i}" for i in range(n - 1)),
+                      damper_names=("d",), omega=np.zeros(n))
+
+
+def test_static_response_is_the_rigid_line_torque():
+    """Closed form: under external torques F_j on a rigid chain the
+    acceleration is a = sum F / sum J and the torque in the spring after
+    inertia i is sum_{j<=i} (F_j - J_j a) (inertia relief)."""
+    J = np.array([0.02, 0.01, 0.05, 0.03])
+    line = _chain_line(J, [3e4, 5e3, 2e5])
+    t = np.linspace(0.0, 1.0, 7)
+    Te, Mr, Md = 30 + 5 * t, 10 - 3 * t, np.sin(7 * t)[:, None]
+    res = SimpleNamespace(motor_torque=Te, retarding_torque=Mr, damper_torques=Md)
+    got = CL.static_response(line, res)
+    F = np.stack([Te, Md[:, 0], np.zeros_like(t), -Mr], axis=1)
+    a = F.sum(axis=1) / J.sum()
+    want = np.cumsum(F - np.outer(a, J), axis=1)[:, :-1]
+    np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9 * np.abs(want).max())
+    # independent of the stiffnesses (a statically determinate chain)
+    np.testing.assert_allclose(CL.static_response(_chain_line(J, [1.0, 2.0, 3.0]), res),
+                               want, rtol=1e-7, atol=1e-7 * np.abs(want).max())

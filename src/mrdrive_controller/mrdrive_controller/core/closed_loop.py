@@ -180,6 +180,52 @@ def rms(x: np.ndarray, axis=None) -> float | np.ndarray:
     return np.sqrt(np.mean(np.square(x), axis=axis))
 
 
+#: end of the start-up window used for the start-up / steady split [s]
+#: (the paper's run-up takes ca. 0.51 s)
+STARTUP_S = 0.5
+
+
+def static_response(line, res) -> np.ndarray:
+    """Quasi-static elastic torque of the segments: the static response of
+    the elastic modes to the instantaneous external torques.
+
+    T_qs(t) = S_k sum_{m: w_m > 0} Phi_m Phi_m^T f(t) / w_m^2, with
+    f = b_motor T_e - b_tool M_r + B_damper M_D (the line's input form) and
+    Phi_m the M-normalised modes of (K, M).  This is the torque a line
+    without dynamic amplification (every mode quasi-static, the rigid-body
+    acceleration taken by the inertia) would transmit under the recorded
+    loads: what remains, T - T_qs, is the resonant part the paper's
+    conclusion speaks of ("reduce ... to the quasi-static level ..., where
+    dynamic amplifications ... have been almost completely suppressed").
+
+    Parameters
+    ----------
+    line : LinearLine of the run (``res.settings["model"]``).
+    res : SimResult (motor_torque, retarding_torque [N m], damper_torques
+        (N, n_d) [N m] on the shaft).
+
+    Returns
+    -------
+    (N, n_segments) quasi-static elastic torque [N m].
+    """
+    from scipy.linalg import eigh
+    w2, phi = eigh(line.K, line.M)                  # phi^T M phi = I
+    elastic = w2 > 1e-9 * float(np.max(w2))
+    p = phi[:, elastic]
+    flex = (p / w2[elastic]) @ p.T                  # [rad/(N m)]
+    f = (np.outer(res.motor_torque, line.b_motor)
+         - np.outer(res.retarding_torque, line.b_tool))
+    md = np.asarray(res.damper_torques, dtype=float)
+    if md.size:
+        f = f + md @ line.B_damper.T
+    return f @ (line.S_k @ flex).T
+
+
+def _pct(x: np.ndarray, ref: np.ndarray):
+    """100 RMS(x)/RMS(ref), None for an empty window."""
+    return 100 * rms(x) / rms(ref) if x.size and ref.size else None
+
+
 def summarise(rig, results: dict, setup: ControlSetup | None = None) -> dict:
     """JSON-ready comparison of runs ``{mode: SimResult}`` (needs "off").
 
@@ -187,16 +233,31 @@ def summarise(rig, results: dict, setup: ControlSetup | None = None) -> dict:
     T - T_qs, ``SimResult.quasi_static``) per segment and over the three
     segments together, as % of the "off" run; peaks |T|/Mn.
     """
+    from mrdrive_sim.core import plant as _plant
     mn = float(rig.rated_torque_nm)
     off = results["off"]
+    lines = {}
+
+    def _resonant(res):
+        model = res.settings.get("model", "modal")
+        if model not in lines:
+            lines[model] = _plant.build_line(rig, model)
+        return res.segment_torques - static_response(lines[model], res)
+
     T0 = off.segment_torques
     D0 = T0 - off.quasi_static(T0)
+    R0 = _resonant(off)
+    early = off.t < STARTUP_S
     paper = PAPER_PERCENT.get(getattr(rig, "layout", rig.name), {})
     out = {"rig": rig.name, "layout": getattr(rig, "layout", ""),
            "rated_torque_nm": mn,
            "duration_s": float(off.t[-1] - off.t[0]),
            "measure": "RMS over the run of the elastic torque of each named "
-                      "segment; 'all' = RMS over the three segments together",
+                      "segment; 'all' = RMS over the three segments together; "
+                      "dynamic = minus the f1/4 low-pass; resonant = minus the "
+                      "static response to the instantaneous loads; start-up / "
+                      "steady = t < / >= startup_s",
+           "startup_s": STARTUP_S,
            "paper_percent_of_off": paper, "modes": {}}
     if setup is not None:
         out["k_passive"] = setup.passive.k.tolist()
@@ -205,11 +266,13 @@ def summarise(rig, results: dict, setup: ControlSetup | None = None) -> dict:
     for mode, res in results.items():
         T = res.segment_torques
         D = T - res.quasi_static(T)
+        Rz = _resonant(res)
         segs = {}
         for i, name in enumerate(res.segment_names):
             segs[name] = {
                 "rms_percent_of_off": 100 * rms(T[:, i]) / rms(T0[:, i]),
                 "rms_dynamic_percent_of_off": 100 * rms(D[:, i]) / rms(D0[:, i]),
+                "rms_resonant_percent_of_off": 100 * rms(Rz[:, i]) / rms(R0[:, i]),
                 "rms_over_mn": rms(T[:, i]) / mn,
                 "peak_over_mn": float(np.max(np.abs(T[:, i]))) / mn,
             }
@@ -217,6 +280,9 @@ def summarise(rig, results: dict, setup: ControlSetup | None = None) -> dict:
         out["modes"][mode] = {
             "rms_percent_of_off": 100 * rms(T) / rms(T0),
             "rms_dynamic_percent_of_off": 100 * rms(D) / rms(D0),
+            "rms_resonant_percent_of_off": 100 * rms(Rz) / rms(R0),
+            "rms_startup_percent_of_off": _pct(T[early], T0[early]),
+            "rms_steady_percent_of_off": _pct(T[~early], T0[~early]),
             "paper_percent_of_off": paper.get(mode, 100.0 if mode == "off" else None),
             "segments": segs,
             "k_mean": ke.mean(axis=0).tolist() if ke.size else [],

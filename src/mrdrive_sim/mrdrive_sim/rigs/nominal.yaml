@@ -69,17 +69,26 @@ motor_segment: motor_rotor
 tool_segment: brake_rotor
 
 # MR rotary dampers with freely rotating inertia rings (eqs. 6, 7).
-# Laboratory-size MR dampers: ring 0.008 kg m^2 each (the two rings are 7 %
-# of the line's 0.215 kg m^2); off-state viscosity of the MR fluid gives
-# k_min = 0.02 N m s/rad; the fully energised fluid about k_max = 4 N m s/rad
-# (of the order of J_ring*omega at the first modes, where a ring damper is
-# most effective); coil/fluid lag 5 ms ("control delays reaching few
-# milliseconds", paper); purely viscous (Bingham yield torque 0).
+# Ring: J = 0.0107 kg m^2 each, the upper end allowed for the free rings
+# (together <= 10 % of the line's 0.215 kg m^2); e.g. a steel annulus
+# 100/160 mm, 25 mm wide (about 2.4 kg).  An untuned viscous ring damper can
+# add at most a modal damping ratio of about mu/(2(2+mu)) (Den Hartog), mu =
+# sum_j J_j Theta_m(x_j)^2 / gamma_m^2 = 0.10 for modes 1 and 2 here, so the
+# ring inertia is what limits the damping authority (docs/control.md, "Why
+# our reduction differs from the paper's").
+# k range: off-state viscosity of the MR fluid gives k_min = 0.02 N m s/rad;
+# k_max = 10 N m s/rad covers the Lanchester optimum k ~ J omega_m of mode 1
+# (~2.7) and mode 2 (~7.7).  At k = 10 the runs need damper torques up to
+# ~35 N m, which a laboratory drum-type MR damper delivers: the Bingham
+# torque 2 pi R^2 L tau_y is 24-47 N m for R = 50 mm, L = 30 mm and a yield
+# stress of 50-100 kPa (typical of iron-particle MR fluids).  Coil/fluid lag
+# 5 ms ("control delays reaching few milliseconds", paper); purely viscous
+# (Bingham yield torque 0).
 dampers:
-  - {name: damper_1, at: damper_1_housing, ring_inertia_kgm2: 0.008,
-     k_min: 0.02, k_max: 4.0, lag_s: 0.005, yield_torque_nm: 0.0}
-  - {name: damper_2, at: damper_2_housing, ring_inertia_kgm2: 0.008,
-     k_min: 0.02, k_max: 4.0, lag_s: 0.005, yield_torque_nm: 0.0}
+  - {name: damper_1, at: damper_1_housing, ring_inertia_kgm2: 0.0107,
+     k_min: 0.02, k_max: 10.0, lag_s: 0.005, yield_torque_nm: 0.0}
+  - {name: damper_2, at: damper_2_housing, ring_inertia_kgm2: 0.0107,
+     k_min: 0.02, k_max: 10.0, lag_s: 0.005, yield_torque_nm: 0.0}
 
 # Measured cross-sections besides the automatic motor (rotor mid),
 # damper_1, damper_2 (damper positions) and tool (tool mid).
