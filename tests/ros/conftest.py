@@ -123,7 +123,9 @@ class InProcessGraph:
         self._stop.set()
         if self._started:
             self._thread.join(timeout=10)
-        self.executor.shutdown()
+        for n in self.nodes:
+            self.executor.remove_node(n)
+        self.executor.shutdown(timeout_sec=5)
         for n in self.nodes:
             closer = getattr(n, "close", None)
             if closer is not None:
