@@ -204,3 +204,32 @@ def test_static_response_is_the_rigid_line_torque():
     # independent of the stiffnesses (a statically determinate chain)
     np.testing.assert_allclose(CL.static_response(_chain_line(J, [1.0, 2.0, 3.0]), res),
                                want, rtol=1e-7, atol=1e-7 * np.abs(want).max())
+
+
+def test_ring_authority_two_inertia_closed_form():
+    """J1 -k- J2, ring J_r on J2 (the chain's damper node): omega^2 =
+    k (J1 + J2)/(J1 J2) and the M-normalised mode has
+    Theta(J2)^2 = J1 / (J2 (J1 + J2))."""
+    from mrdrive_controller.core import gap
+    J1, J2, k, Jr = 0.03, 0.05, 2e4, 0.004
+    line = _chain_line(np.array([J1, J2]), [k])
+    (m,) = gap.ring_authority(line, [Jr])
+    w = np.sqrt(k * (J1 + J2) / (J1 * J2))
+    mu = Jr * J1 / (J2 * (J1 + J2))
+    assert m["f_hz"] == pytest.approx(w / (2 * np.pi), rel=1e-9)
+    assert m["mu"] == pytest.approx(mu, rel=1e-9)
+    assert m["zeta_added_max"] == pytest.approx(mu / (2 * (2 + mu)), rel=1e-9)
+    assert m["zeta"] == pytest.approx(0.0, abs=1e-12)
+    np.testing.assert_allclose(m["k_opt"], Jr * w * np.sqrt(2 / ((1 + mu) * (2 + mu))))
+
+
+def test_band_shares_of_two_tones():
+    """A 40 Hz tone of amplitude 2 and a 120 Hz tone of amplitude 1: energy
+    shares 4/5 and 1/5 (the quasi-static low-pass removes neither)."""
+    from mrdrive_controller.core import gap
+    t = np.arange(0, 2.0, 1 / 2000)
+    x = 2 * np.sin(2 * np.pi * 40 * t) + np.sin(2 * np.pi * 120 * t)
+    res = SimpleNamespace(t=t, segment_torques=x[:, None], segment_names=("s",),
+                          quasi_static=lambda y: np.zeros_like(y))
+    sh = gap.band_shares(res, [(30, 55), (100, 140), (200, 400)])["s"]
+    np.testing.assert_allclose(sh, [0.8, 0.2, 0.0], atol=2e-3)
