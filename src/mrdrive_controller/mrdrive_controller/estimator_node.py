@@ -9,8 +9,6 @@ the simulated plant.  Publishes the line spectra (frequency [Hz], amplitude
 from __future__ import annotations
 
 import sys
-from dataclasses import replace
-
 import numpy as np
 from rclpy.node import Node
 
@@ -71,12 +69,7 @@ class EstimatorNode(Node):
     def on_state(self, msg: DriveState) -> None:
         names = tuple(msg.sensor_names)
         if names != self._names:  # rows of "motor" and "tool" in this stream
-            kw = {}
-            if "motor" in names:
-                kw["motor_index"] = names.index("motor")
-            if "tool" in names:
-                kw["tool_index"] = names.index("tool")
-            self.cfg = replace(self.cfg, **kw)
+            self.cfg = self.est.with_sensor_rows(self.cfg, names)
             self._names = names
         t = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
         self.state, spec = self.est.update(self.cfg, self.state, t, list(msg.sensor_speeds))

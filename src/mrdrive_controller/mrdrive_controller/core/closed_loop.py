@@ -24,7 +24,7 @@ damper axis, 16), ``supply_hz`` (60), ``pole_pairs`` (2), ``a_fs`` (5.8),
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -106,13 +106,7 @@ class SemiActiveController:
 
     def _resolve(self, sample) -> None:
         """Rows of "motor" and "tool" in the sample's sensor list."""
-        names = list(getattr(sample, "sensor_names", ()) or ())
-        kw = {}
-        if "motor" in names:
-            kw["motor_index"] = names.index("motor")
-        if "tool" in names:
-            kw["tool_index"] = names.index("tool")
-        self.cfg = replace(self.cfg, **kw)
+        self.cfg = _est.with_sensor_rows(self.cfg, getattr(sample, "sensor_names", ()))
         self._resolved = True
 
     def __call__(self, sample) -> np.ndarray:

@@ -224,6 +224,18 @@ def sensor_names_of(sensors) -> list[str]:
     return [str(getattr(s, "name", s)) for s in (sensors or ())]
 
 
+def with_sensor_rows(cfg: EstimatorConfig, sensor_names) -> EstimatorConfig:
+    """cfg with ``motor_index``/``tool_index`` set to the rows of "motor" and
+    "tool" in a measurement's ``sensor_names`` (unchanged where absent)."""
+    names = list(sensor_names or ())
+    kw = {}
+    if "motor" in names:
+        kw["motor_index"] = names.index("motor")
+    if "tool" in names:
+        kw["tool_index"] = names.index("tool")
+    return replace(cfg, **kw) if kw else cfg
+
+
 def config_from_rig(rig, freq_hz, **overrides) -> EstimatorConfig:
     """EstimatorConfig from a Rig: Mn, Omega_n, load z/k, sensor rows
     ("motor", "tool"), and ``rig.control`` keys ``supply_hz``, ``pole_pairs``,
