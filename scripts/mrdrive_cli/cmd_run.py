@@ -128,10 +128,10 @@ def run(args) -> int:
     if args.json:
         emit_json(result)
     else:
-        rows = result.get("summary") or [[r.rig, r.mode, "-", "-", "-", f"{r.wall_s:.1f}"]
-                                         for r in done]
-        print_table(["rig", "mode", "RMS % of off (recorded)", "RMS % of off (batch)",
-                     "paper %", "wall [s]"], rows,
+        rows = result.get("summary") or [[r.rig, r.mode, "-", "-", "-", "-", "-",
+                                          f"{r.wall_s:.1f}"] for r in done]
+        print_table(["rig", "mode", "RMS % of off", "batch core", "dynamic RMS %",
+                     "resonant RMS %", "paper %", "wall [s]"], rows,
                     title=f"mrdrive run: {len(done)} run(s) in "
                           f"{time.monotonic() - t0:.0f} s; report: {report or '-'}")
         for n, why in failed:
@@ -140,7 +140,8 @@ def run(args) -> int:
 
 
 def _summary_rows(out: Path, done, batch) -> list[list]:
-    """(rig, mode, recorded RMS %, batch RMS %, paper %, wall s) of each run."""
+    """(rig, mode, recorded RMS %, batch RMS %, dynamic %, resonant %, paper %, wall s)
+    of each run (the three segments together, % of the uncontrolled run)."""
     from mrdrive_controller.core import closed_loop
     from mrdrive_sim.core.runlog import read_run
 
@@ -159,5 +160,6 @@ def _summary_rows(out: Path, done, batch) -> list[list]:
             m = summ["modes"][r.mode]
             b = batch.get(rig, {}).get("modes", {}).get(r.mode, {})
             rows.append([rig, r.mode, m["rms_percent_of_off"], b.get("rms_percent_of_off"),
+                         m["rms_dynamic_percent_of_off"], m.get("rms_resonant_percent_of_off"),
                          m.get("paper_percent_of_off"), f"{r.wall_s:.1f}"])
     return rows

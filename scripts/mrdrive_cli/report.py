@@ -84,22 +84,25 @@ def _md_table(headers, rows) -> list[str]:
 def _rms_section(rig_name, summary, batch) -> list[str]:
     lines = [f"### Rig `{rig_name}`", "",
              f"RMS over the {summary['duration_s']:.3g} s run of the elastic torque "
-             "(`all` = the three segments together) as % of the uncontrolled run, "
-             "the same for its dynamic part T − T_qs, and the peak |T|/Mn of the "
-             "recorded samples." + (" `batch %` is `mrdrive compare` (ROS-free core) "
+             "(`all` = the three segments together) as % of the uncontrolled run; the "
+             "same for its dynamic part T − T_qs (T_qs: low-pass at f1/4) and for its "
+             "resonant part (the line's static response to the instantaneous loads "
+             "removed, docs/control.md §7); the peak |T|/Mn of the recorded (1 kHz) "
+             "samples. The paper's percentages are of its 'dynamic torques'." + (" `batch %` is `mrdrive compare` (ROS-free core) "
                                     "for the same configuration." if batch else ""), ""]
-    headers = ["mode", "segment", "RMS % of off", "dyn. RMS % of off", "peak |T|/Mn",
-               "paper %"] + (["batch RMS %", "batch peak |T|/Mn"] if batch else [])
+    headers = ["mode", "segment", "RMS % of off", "dyn. RMS % of off",
+               "resonant RMS % of off", "peak |T|/Mn", "paper %"] + (
+                   ["batch RMS %", "batch peak |T|/Mn"] if batch else [])
     rows = []
     for mode, m in summary["modes"].items():
         b = batch["modes"].get(mode) if batch else None
         rows.append([mode, "all", m["rms_percent_of_off"], m["rms_dynamic_percent_of_off"],
-                     None, m.get("paper_percent_of_off")]
+                     m.get("rms_resonant_percent_of_off"), None, m.get("paper_percent_of_off")]
                     + ([b["rms_percent_of_off"] if b else None, None] if batch else []))
         for seg, s in m["segments"].items():
             bs = b["segments"][seg] if b else None
             rows.append([mode, seg, s["rms_percent_of_off"], s["rms_dynamic_percent_of_off"],
-                         s["peak_over_mn"], None]
+                         s.get("rms_resonant_percent_of_off"), s["peak_over_mn"], None]
                         + ([bs["rms_percent_of_off"] if bs else None,
                             bs["peak_over_mn"] if bs else None] if batch else []))
     return lines + _md_table(headers, rows)
