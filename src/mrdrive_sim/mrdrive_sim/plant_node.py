@@ -19,6 +19,7 @@ from __future__ import annotations
 import math
 import sys
 import time
+from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -142,8 +143,8 @@ class PlantNode(Node):
         self._wait_since = time.monotonic()
         self._pending_ns = None
         self._published: dict[int, float] = {}   # state stamp [ns] -> wall time published
-        self.latencies: list[float] = []         # state -> answering command [s]
-        self._started = False
+        # state -> answering command [s], the most recent 100 000 (bounded memory)
+        self.latencies: deque[float] = deque(maxlen=100_000)
         self._peers_seen = None
         self._start_timer = self.create_timer(0.05, self._try_start)
 
