@@ -9,6 +9,7 @@ core's numbers for the same configuration next to the recorded ones.
 from __future__ import annotations
 
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -74,8 +75,17 @@ def _batch(rig: str, modes, duration: float, model: str) -> dict:
     return summary
 
 
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
 def run(args) -> int:
     from mrdrive_cli.graph import RunFailed, run_graph
+
+    # Ctrl-C and SIGTERM stop the graph cleanly, even where the shell started
+    # this process with SIGINT ignored (a background job)
+    signal.signal(signal.SIGINT, _interrupt)
+    signal.signal(signal.SIGTERM, _interrupt)
 
     if not args.no_build:
         subprocess.run([str(ROOT / "scripts" / "setup")], check=True)
