@@ -351,3 +351,45 @@ def test_params_files(ros_env, tmp_path):
                          env=ros_env, capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr[-1500:]
     assert "rig 'nominal'" in out.stderr and "lockstep" in out.stderr
+
+
+def test_lockstep_resends_a_state_whose_answer_was_lost(graph):
+    """An answer lost in lockstep: the plant publishes the state again, the estimator
+    answers the repeat with the same spectrum, the run goes on without a timeout."""
+    from mrdrive_controller.estimator_node import EstimatorNode
+    from mrdrive_msgs.msg import DamperCommand, ExcitationSpectrum
+    from mrdrive_sim import contract
+    from mrdrive_sim.plant_node import PlantNode
+
+    est = graph.add(EstimatorNode, rig="nominal")
+    probe = graph.probe()
+    pub = probe.create_publisher(DamperCommand, contract.DAMPER_COMMAND, contract.COMMAND_QOS)
+    spectra = []
+
+    def answer(msg):  # a controller that loses its very first answer
+        spectra.append(msg)
+        if len(spectra) == 1:
+            return
+        cmd = DamperCommand()
+        cmd.state_stamp = msg.header.stamp
+        cmd.damper_names = ["damper_1", "damper_2"]
+        cmd.k = [1.0, 1.0]
+        cmd.mode = "passive"
+        pub.publish(cmd)
+
+    probe.create_subscription(ExcitationSpectrum, contract.EXCITATION_SPECTRUM, answer,
+                              contract.SPECTRUM_QOS)
+    plant = graph.add(PlantNode, rig="nominal", duration_s=0.02, exit_when_done=False,
+                      lockstep_resend_s=0.3, lockstep_timeout_s=60.0, min_subscribers=1)
+    graph.start()
+    wait_for(lambda: plant.done, 60, "the plant to finish")
+    resends = plant.counts["resends"]  # >= 1: a slow answer may be resent too
+    assert resends >= 1 and plant.counts["lockstep_timeouts"] == 0
+    assert est.stale == resends
+    first, repeat = spectra[0], spectra[1]
+    assert (first.header.stamp.sec, first.header.stamp.nanosec) == \
+        (repeat.header.stamp.sec, repeat.header.stamp.nanosec)
+    assert list(first.electric_torque_spectrum) == list(repeat.electric_torque_spectrum)
+    # 21 states (t = 0 ... 0.02 s), each resent one answered twice
+    wait_for(lambda: len(spectra) >= 21 + resends, 10, "the last spectrum")
+    assert len(spectra) == 21 + resends

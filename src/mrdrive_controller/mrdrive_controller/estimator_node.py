@@ -56,6 +56,9 @@ class EstimatorNode(Node):
         self.decimation = int(p["decimation"])
         self.n = 0
         self._names = None
+        self._last_stamp = None
+        self._last_out = None
+        self.stale = 0
         self.pub = self.create_publisher(ExcitationSpectrum, contract.EXCITATION_SPECTRUM,
                                          contract.SPECTRUM_QOS)
         self.create_subscription(DriveState, contract.DRIVE_STATE, self.on_state,
@@ -67,6 +70,22 @@ class EstimatorNode(Node):
             f"{self.get_parameter('use_sim_time').value}")
 
     def on_state(self, msg: DriveState) -> None:
+        stamp = (msg.header.stamp.sec, msg.header.stamp.nanosec)
+        if self._last_stamp is not None and \
+                stamp[0] + 1e-9 * stamp[1] < self._last_stamp[0] + 1e-9 * self._last_stamp[1] - 0.5:
+            self.get_logger().info("state time jumped back (a new run): estimator reset")
+            self.state = self.est.EstimatorState()
+            self._last_stamp = None
+        if self._last_stamp is not None and stamp <= self._last_stamp:
+            self.stale += 1
+            if self.stale == 1:
+                self.get_logger().warning("a state not newer than the last one: a repeat is "
+                                          "answered with the same spectrum, an older one "
+                                          "dropped (counted)")
+            if stamp == self._last_stamp and self._last_out is not None:
+                self.pub.publish(self._last_out)  # lockstep resend: the answer was lost
+            return
+        self._last_stamp = stamp
         names = tuple(msg.sensor_names)
         if names != self._names:  # rows of "motor" and "tool" in this stream
             self.cfg = self.est.with_sensor_rows(self.cfg, names)
@@ -75,7 +94,8 @@ class EstimatorNode(Node):
         self.state, spec = self.est.update(self.cfg, self.state, t, list(msg.sensor_speeds))
         self.n += 1
         if (self.n - 1) % self.decimation == 0:
-            self.pub.publish(spectrum_message(msg.header, spec, self.cfg, self.state.speeds))
+            self._last_out = spectrum_message(msg.header, spec, self.cfg, self.state.speeds)
+            self.pub.publish(self._last_out)
 
 
 def main(args=None):

@@ -50,6 +50,8 @@ PARAMS = [
           "(0 = run until stopped)", lo=0.0, hi=1e6),
     Param("lockstep_timeout_s", 2.0, "lockstep: wall time to wait for the answering command "
           "before advancing anyway (reported) [s]", lo=1e-3, hi=600.0),
+    Param("lockstep_resend_s", 1.0, "lockstep: wall time after which the unanswered state is "
+          "published once more (a lost best-effort message) [s]", lo=1e-3, hi=600.0),
     Param("command_timeout_s", 0.05, "simulated time without a valid command after which the "
           "dampers go to their fail-safe off-state k_min [s]", lo=1e-3, hi=1e6),
     Param("publish_joint_states", True, "also publish the sensor_msgs/JointState mirror"),
@@ -121,7 +123,8 @@ class PlantNode(Node):
         self.k_cmd = self.k_min.copy()         # fail-safe until the first valid command
         self.last_valid_t = 0.0
         self.failsafe = True
-        self.counts = {"valid": 0, "rejected": 0, "lockstep_timeouts": 0, "overruns": 0}
+        self.counts = {"valid": 0, "rejected": 0, "lockstep_timeouts": 0, "resends": 0,
+                       "overruns": 0}
         self._logged_causes: set[str] = set()
         self.step = 0
         self.n_steps = (int(round(p["duration_s"] / self.dt)) if p["duration_s"] > 0 else None)
@@ -142,6 +145,7 @@ class PlantNode(Node):
             f"{p['duration_s'] or 'unbounded'} s, fail-safe k = {self.k_min.tolist()} N*m*s/rad")
         self._wait_since = time.monotonic()
         self._pending_ns = None
+        self._resent = None
         self._published: dict[int, float] = {}   # state stamp [ns] -> wall time published
         # state -> answering command [s], the most recent 100 000 (bounded memory)
         self.latencies: deque[float] = deque(maxlen=100_000)
@@ -225,7 +229,16 @@ class PlantNode(Node):
     def _lockstep_watchdog(self) -> None:
         if self._pending_ns is None or self.done:
             return
-        if time.monotonic() - self._wait_since > self.cfg["lockstep_timeout_s"]:
+        waited = time.monotonic() - self._wait_since
+        if waited > self.cfg["lockstep_resend_s"] and self._resent != self._pending_ns:
+            # the same state again (consumers drop a stamp they have already seen)
+            self._resent = self._pending_ns
+            self.counts["resends"] += 1
+            self._log_once("resend", f"lockstep: no answer after {waited:.2f} s at t = "
+                           f"{self.plant.t:.4f} s; state published again (counted)")
+            self.pub_clock.publish(Clock(clock=self._last_state.header.stamp))
+            self.pub_state.publish(self._last_state)
+        if waited > self.cfg["lockstep_timeout_s"]:
             self.counts["lockstep_timeouts"] += 1
             self._log_once("lockstep_timeout", f"lockstep: no answering command within "
                            f"{self.cfg['lockstep_timeout_s']} s at t = {self.plant.t:.4f} s; "
@@ -269,6 +282,7 @@ class PlantNode(Node):
         msg.motor_currents = [float(v) for v in s.motor_currents]
         self.pub_clock.publish(Clock(clock=stamp))
         self.pub_state.publish(msg)
+        self._last_state = msg
         if self.pub_joint is not None:
             self.pub_joint.publish(joint_state_mirror(msg))
         self._pending_ns = _stamp_ns(stamp)
@@ -294,7 +308,8 @@ class PlantNode(Node):
             self.get_logger().info(
                 f"plant: reached duration {self.cfg['duration_s']} s after {self.step} steps; "
                 f"commands valid {self.counts['valid']}, rejected {self.counts['rejected']}, "
-                f"lockstep timeouts {self.counts['lockstep_timeouts']}, realtime overruns "
+                f"lockstep resends {self.counts['resends']}, timeouts "
+                f"{self.counts['lockstep_timeouts']}, realtime overruns "
                 f"(skipped states) {self.counts['overruns']}")
             if self.cfg["exit_when_done"]:
                 self.create_timer(0.2, self._finish)

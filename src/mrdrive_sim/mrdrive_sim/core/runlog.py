@@ -106,7 +106,10 @@ def read_run(path, state_topic: str | None = None) -> RunLog:
         type_name, decode = dec[topic]
         msg = decode(data)
         if type_name == DAMPER_COMMAND:
-            cmd_t.append(_stamp_s(msg.state_stamp))
+            answered = _stamp_s(msg.state_stamp)
+            if cmd_t and answered == cmd_t[-1] and answered > 0:
+                continue  # the answer to a state published again (lockstep resend)
+            cmd_t.append(answered)
             cmd_k.append(list(msg.k))
             cmd_mode.append(msg.mode)
             continue
@@ -114,7 +117,10 @@ def read_run(path, state_topic: str | None = None) -> RunLog:
             continue
         if names is None:
             names = (tuple(msg.sensor_names), tuple(msg.damper_names), tuple(msg.segment_names))
-        cols["t"].append(_stamp_s(msg.header.stamp))
+        t = _stamp_s(msg.header.stamp)
+        if cols["t"] and t == cols["t"][-1] and t > 0:
+            continue  # the same state published again (lockstep resend)
+        cols["t"].append(t)
         cols["log"].append(log_ns)
         cols["sp"].append(list(msg.sensor_speeds))
         cols["ring"].append(list(msg.ring_speeds))
