@@ -21,6 +21,5 @@ def run(args) -> int:
     if missing:
         raise SystemExit(f"mrdrive report: no such file: {', '.join(missing)}")
     out = Path(args.out) if args.out else files[0].resolve().parent
-    path = build_report(files, out)
-    print(path)
+    print(build_report(files, out).path)
     return 0

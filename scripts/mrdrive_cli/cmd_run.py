@@ -130,11 +130,11 @@ def run(args) -> int:
                 batch[rig] = _batch(rig, rig_modes, args.duration, args.model)
         from mrdrive_cli.report import build_report
 
-        report = build_report([r.mcap for r in done], out, batch=batch,
-                              runs_info=[[f"{r.rig}/{r.mode}", f"{r.wall_s:.1f}"]
-                                         for r in done])
+        rep = build_report([r.mcap for r in done], out, batch=batch,
+                           runs_info=[[f"{r.rig}/{r.mode}", f"{r.wall_s:.1f}"] for r in done])
+        report = rep.path
         result["report"] = str(report)
-        result["summary"] = _summary_rows(report.parent, done, batch)
+        result["summary"] = _summary_rows(rep.summaries, done, batch)
     if args.json:
         emit_json(result)
     else:
@@ -149,27 +149,16 @@ def run(args) -> int:
     return 1 if failed else 0
 
 
-def _summary_rows(out: Path, done, batch) -> list[list]:
+def _summary_rows(summaries: dict, done, batch) -> list[list]:
     """(rig, mode, recorded RMS %, batch RMS %, dynamic %, resonant %, paper %, wall s)
     of each run (the three segments together, % of the uncontrolled run)."""
-    from mrdrive_controller.core import closed_loop
-    from mrdrive_sim.core.runlog import read_run
-
-    from mrdrive_cli.report import as_simresult, rig_of
-
     rows = []
-    for rig in dict.fromkeys(r.rig for r in done):
-        runs = [r for r in done if r.rig == rig]
-        logs = {r.mode: read_run(r.mcap) for r in runs}
-        if "off" not in logs:
+    for r in done:
+        m = summaries.get(r.rig, {}).get("modes", {}).get(r.mode)
+        if m is None:
             continue
-        rig_obj = rig_of(logs["off"])
-        summ = closed_loop.summarise(rig_obj, {m: as_simresult(lg, rig_obj)
-                                               for m, lg in logs.items()})
-        for r in runs:
-            m = summ["modes"][r.mode]
-            b = batch.get(rig, {}).get("modes", {}).get(r.mode, {})
-            rows.append([rig, r.mode, m["rms_percent_of_off"], b.get("rms_percent_of_off"),
-                         m["rms_dynamic_percent_of_off"], m.get("rms_resonant_percent_of_off"),
-                         m.get("paper_percent_of_off"), f"{r.wall_s:.1f}"])
+        b = batch.get(r.rig, {}).get("modes", {}).get(r.mode, {})
+        rows.append([r.rig, r.mode, m["rms_percent_of_off"], b.get("rms_percent_of_off"),
+                     m["rms_dynamic_percent_of_off"], m.get("rms_resonant_percent_of_off"),
+                     m.get("paper_percent_of_off"), f"{r.wall_s:.1f}"])
     return rows

@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 import sys
 import tempfile
+from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
 
@@ -199,8 +200,17 @@ def _fig_frf(d, rig, setup):
     return paths
 
 
-def build_report(mcaps, out_dir, batch: dict | None = None, runs_info=None) -> Path:
-    """Write ``report.md`` and its figures into ``out_dir``; return its path.
+@dataclass(frozen=True)
+class Report:
+    """Where the report was written and the RMS summaries it shows
+    ({rig: ``closed_loop.summarise`` dict}, rigs with an uncontrolled run)."""
+
+    path: Path
+    summaries: dict
+
+
+def build_report(mcaps, out_dir, batch: dict | None = None, runs_info=None) -> Report:
+    """Write ``report.md`` and its figures into ``out_dir``.
 
     mcaps : recordings (any number of rigs and modes; one run per rig+mode).
     batch : optional {rig: compare summary} of the batch core for the same
@@ -316,4 +326,4 @@ def build_report(mcaps, out_dir, batch: dict | None = None, runs_info=None) -> P
     path = out_dir / "report.md"
     path.write_text("\n".join(md) + "\n")
     _log(f"wrote {path}")
-    return path
+    return Report(path, summaries)

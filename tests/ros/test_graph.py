@@ -70,7 +70,7 @@ def test_report_from_recordings(recorded, tmp_path):
     """`mrdrive report` builds the tables and figures from the recordings alone."""
     from mrdrive_cli.report import build_report
 
-    path = build_report([recorded["off"].mcap, recorded["semi-active"].mcap], tmp_path)
+    path = build_report([recorded["off"].mcap, recorded["semi-active"].mcap], tmp_path).path
     text = path.read_text()
     for heading in ("## Natural frequencies", "## Motor figures", "## Vibration reduction",
                     "## Frequency response functions", "## Fatigue durability"):

@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 import os
-import subprocess
+from pathlib import Path
 
 import pytest
 
@@ -23,8 +23,7 @@ def test_executable_resolves_like_ros2_run(ros_env, package, executable):
     assert prefix.endswith(os.path.join("ros2_ws", "install", package))
     get_resource("packages", package)  # registered in the ament index
     path = executable_path(package, executable)
-    assert path.parent == os.path.join(prefix, "lib", package) or str(path.parent).endswith(
-        os.path.join("lib", package))
+    assert path == Path(prefix) / "lib" / package / executable
     assert os.access(path, os.X_OK)
 
 

@@ -17,24 +17,23 @@ CLOCK = "/clock"                       # rosgraph_msgs/msg/Clock
 
 #: state: sensor-data QoS (best effort, keep last 5, volatile)
 STATE_QOS: QoSProfile = qos_profile_sensor_data
+
+
+def _volatile_keep_last(depth: int, reliability: ReliabilityPolicy) -> QoSProfile:
+    return QoSProfile(depth=depth, reliability=reliability, history=HistoryPolicy.KEEP_LAST,
+                      durability=DurabilityPolicy.VOLATILE)
+
+
 #: what consumers of the state subscribe with: best effort (compatible with
 #: the publisher's sensor-data QoS) but a deeper queue, so that a burst (a
 #: replayed log, a busy executor) is not dropped on the receiving side
-STATE_SUB_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT,
-                           history=HistoryPolicy.KEEP_LAST,
-                           durability=DurabilityPolicy.VOLATILE)
+STATE_SUB_QOS = _volatile_keep_last(100, ReliabilityPolicy.BEST_EFFORT)
 #: spectrum: reliable, keep last 10, volatile
-SPECTRUM_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
-                          history=HistoryPolicy.KEEP_LAST,
-                          durability=DurabilityPolicy.VOLATILE)
+SPECTRUM_QOS = _volatile_keep_last(10, ReliabilityPolicy.RELIABLE)
 #: commands: reliable, keep last 10, volatile
-COMMAND_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
-                         history=HistoryPolicy.KEEP_LAST,
-                         durability=DurabilityPolicy.VOLATILE)
+COMMAND_QOS = _volatile_keep_last(10, ReliabilityPolicy.RELIABLE)
 #: /clock: best effort, keep last 1 (what rclpy's time source subscribes with)
-CLOCK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT,
-                       history=HistoryPolicy.KEEP_LAST,
-                       durability=DurabilityPolicy.VOLATILE)
+CLOCK_QOS = _volatile_keep_last(1, ReliabilityPolicy.BEST_EFFORT)
 
 #: topic -> (type name, QoS) of everything the plant (or a rig driver) offers/takes
 PLANT_PUBLISHES = {
