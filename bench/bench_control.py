@@ -9,7 +9,15 @@ Prints p50/p99/max [ms] of
   * the whole semi-active controllers.Controller call (both),
 over speeds taken along a synthetic start-up (0 -> rated in 0.5 s), next to
 the MR actuator lag of the rig (the goal: p99 of one solve < 1 ms, far below
-the lag).  BLAS is pinned to one thread before numpy is imported; the
+the lag); eq. 9 both through the numpy reference (``estimator.spread`` +
+``laws.solve_eq9``) and through the compiled path the controllers use
+(``laws.solve_eq9_lines``).
+
+Then the batch closed loop, side by side in one run (``--duration`` s
+start-up, control period 1 ms, output 2 kHz as ``compare``; plant and
+ControlSetup built before timing, best of ``--repeat``): the plant alone
+(mode off), the semi-active loop with eq. 9 through the numpy reference, and
+the semi-active loop as shipped, each as simulated s per wall s.  BLAS is pinned to one thread before numpy is imported; the
 process is pinned to one CPU when the OS allows.
 """
 from __future__ import annotations
@@ -42,6 +50,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rig", default="nominal")
     ap.add_argument("--n", type=int, default=5000, help="calls per measurement")
+    ap.add_argument("--duration", type=float, default=1.0, help="closed-loop run [s]")
+    ap.add_argument("--repeat", type=int, default=3, help="closed-loop runs, best taken")
     args = ap.parse_args(argv)
     try:
         os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
@@ -69,11 +79,18 @@ def main(argv=None) -> int:
         st, sp = estimator.update(cfg, st, t[i], speeds[i])
         t_upd.append(time.perf_counter() - a)
         specs.append(sp)
-    t_solve = []
+    t_solve, t_fast = [], []
     for sp in specs:
         a = time.perf_counter()
-        laws.solve_eq9(setup.law, sp.e, sp.r)
+        laws.solve_eq9(setup.law, estimator.spread(cfg.freq_hz, sp.lines_e, cfg.line_width_hz),
+                       estimator.spread(cfg.freq_hz, sp.lines_r, cfg.line_width_hz))
         t_solve.append(time.perf_counter() - a)
+    laws.solve_eq9_lines(setup.law, cfg.freq_hz, cfg.line_width_hz, specs[0].lines_e,
+                         specs[0].lines_r)  # load / compile the kernel
+    for sp in specs:
+        a = time.perf_counter()
+        laws.solve_eq9_lines(setup.law, cfg.freq_hz, cfg.line_width_hz, sp.lines_e, sp.lines_r)
+        t_fast.append(time.perf_counter() - a)
     ctrl = controllers.Controller(setup, "semi-active", log=False)
     names = ("motor", "damper_1", "damper_2", "tool")
     t_call = []
@@ -89,11 +106,54 @@ def main(argv=None) -> int:
     print(f"{'step':<28}{'p50 [ms]':>10}{'p99 [ms]':>10}{'max [ms]':>10}"
           f"{'p99 / lag':>11}")
     for name, x in (("estimator.update", t_upd), ("spread + laws.solve_eq9", t_solve),
+                    ("laws.solve_eq9_lines", t_fast),
                     ("Controller() semi-active", t_call)):
         p50, p99, mx = _pct(x)
         ratio = p99 / (lag * 1e3) if lag > 0 else float("nan")
         print(f"{name:<28}{p50:>10.4f}{p99:>10.4f}{mx:>10.4f}{ratio:>11.3f}")
+    loop = closed_loop_speeds(rig, setup, args.duration, args.repeat)
+    print(f"batch closed loop, {args.duration:g} s start-up, control period 1 ms, "
+          f"best of {args.repeat} (simulated s per wall s):")
+    for name, v in loop.items():
+        print(f"  {name:<44}{v:>8.2f} x real time")
     return 0
+
+
+def _reference_eq9_lines(law, freq_hz, width_hz, lines_e, lines_r):
+    """eq. 9 of the lines through the numpy reference (spread + solve_eq9)."""
+    from mrdrive_core.control import estimator, laws
+
+    def w(x):
+        return estimator.spread(freq_hz, np.asarray(x, float).reshape(-1, 2), width_hz)
+    return laws.solve_eq9(law, w(lines_e), w(lines_r))
+
+
+def closed_loop_speeds(rig, setup, duration, repeat) -> dict:
+    """Simulated s per wall s of the plant alone and of the semi-active loop
+    (eq. 9 through the numpy reference, then as shipped)."""
+    from mrdrive_core.control import controllers, laws
+    from mrdrive_core.plant import plant as pl
+
+    def run(mode):
+        best = float("inf")
+        for _ in range(repeat):
+            p = pl.Plant(rig)
+            ctrl = None if mode == "off" else controllers.Controller(setup, mode, log=False)
+            a = time.perf_counter()
+            pl.simulate(rig, duration_s=duration, controller=ctrl, plant=p)
+            best = min(best, time.perf_counter() - a)
+        return duration / best
+
+    pl.simulate(rig, duration_s=0.01, plant=pl.Plant(rig))   # JIT / cache load
+    out = {"plant alone (off)": run("off")}
+    fast = laws.solve_eq9_lines
+    laws.solve_eq9_lines = _reference_eq9_lines
+    try:
+        out["semi-active, eq. 9 numpy reference"] = run("semi-active")
+    finally:
+        laws.solve_eq9_lines = fast
+    out["semi-active, compiled eq. 9 (shipped)"] = run("semi-active")
+    return out
 
 
 if __name__ == "__main__":

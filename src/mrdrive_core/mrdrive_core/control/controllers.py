@@ -63,9 +63,11 @@ def estimator_config(rig) -> _est.EstimatorConfig:
     return _est.config_from_rig(rig, _frf.rig_frequency_grid(rig))
 
 
-def control_setup(rig, line=None) -> ControlSetup:
+def control_setup(rig, line=None, cache: bool = True) -> ControlSetup:
     """Build FRF tables, the passive optimum and the eq. 9 law for a rig
-    (its hybrid line unless ``line`` is given).
+    (its hybrid line unless ``line`` is given).  With ``cache`` and no
+    ``line`` the result is kept on disk, keyed by the rig's data and the
+    code (``control.cache``; ``MRDRIVE_CACHE=off`` disables it).
 
     Raises ValueError for a rig without MR dampers (nothing to control).
     """
@@ -73,6 +75,14 @@ def control_setup(rig, line=None) -> ControlSetup:
     if not rig.dampers:
         raise ValueError(f"rig {rig.name} has no MR dampers: nothing to control "
                          "(an undamped line runs in mode off only)")
+    if cache and line is None:
+        from .cache import cached_setup
+        return cached_setup(rig, _build_setup)
+    return _build_setup(rig, line)
+
+
+def _build_setup(rig, line=None) -> ControlSetup:
+    """``control_setup`` computed (no cache)."""
     model = _frf.rig_frf_model(rig, line=line)
     table = _frf.frf_table(model, _frf.rig_axes(rig))
     kmin = np.array([d.k_min for d in rig.dampers], dtype=float)
@@ -99,10 +109,8 @@ def command_k(setup: ControlSetup, mode: str, lines_e=None, lines_r=None):
         return setup.passive.k.copy()
     if mode != "semi-active":
         raise ValueError(f"mode must be one of {MODES}, not {mode!r}")
-    cfg = setup.estimator
-    w_e = _est.spread(cfg.freq_hz, np.asarray(lines_e, float).reshape(-1, 2), cfg.line_width_hz)
-    w_r = _est.spread(cfg.freq_hz, np.asarray(lines_r, float).reshape(-1, 2), cfg.line_width_hz)
-    k = _laws.solve_eq9(setup.law, w_e, w_r)
+    cfg = setup.estimator   # compiled spread + eq. 9 (laws.solve_eq9_lines)
+    k = _laws.solve_eq9_lines(setup.law, cfg.freq_hz, cfg.line_width_hz, lines_e, lines_r)
     if not np.all(np.isfinite(k)):
         k = setup.law.k_fallback.copy()
     return np.clip(k, setup.k_min, setup.k_max)

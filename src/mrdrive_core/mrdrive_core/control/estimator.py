@@ -35,6 +35,7 @@ last valid (filtered) value, speeds are clipped to +-2 synchronous speed.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, replace
 from functools import cached_property
 
@@ -150,25 +151,43 @@ def excitation_lines(cfg: EstimatorConfig, motor_speed: float,
     """Lines (frequency [Hz], amplitude [N m]) of T_e and M_r for given
     (already sanitised, finite) speeds [rad/s]; returns (slip, lines_e,
     lines_r)."""
-    s = 1.0 - motor_speed / cfg.sync_speed_rad_s
+    sync, sn, sb, fmax = _constants(cfg)
+    s = 1.0 - motor_speed / sync
     s = min(max(s, 0.0), 1.0)
-    sn = cfg.rated_slip
     g = min(max((s - sn) / max(1.0 - sn, 1e-9), 0.0), 1.0)
     mn = cfg.rated_torque_nm
+    sq = max(float(s), 1e-9)   # kloss_torque(s, cfg) with s_b precomputed
+    t_qs = 2 * cfg.breakdown_ratio * cfg.rated_torque_nm / (sq / sb + sb / sq)
     lines_e = np.array([[cfg.supply_hz, cfg.a_fs * mn * g],
-                        [s * cfg.supply_hz, cfg.a_slip * kloss_torque(s, cfg)]])
+                        [s * cfg.supply_hz, cfg.a_slip * t_qs]])
     om = abs(tool_speed)
     a_sq = mn / cfg.rated_speed_rad_s * om * min(cfg.load_z,
                                                  (1 + cfg.load_z) / 2)
     f1 = cfg.load_k * om / (2 * np.pi)
-    fmax = float(cfg.freq_hz[-1]) + 3 * cfg.line_width_hz
     if f1 > 1e-9 and a_sq > 0:
         n = np.arange(1, 2 * int(min(fmax / f1, 1e4) // 2) + 2, 2)
-        n = n[n * f1 <= fmax]
-        lines_r = np.column_stack([n * f1, 4 * a_sq / (n * np.pi)])
+        nf = n * f1
+        keep = nf <= fmax
+        if not keep.all():
+            n, nf = n[keep], nf[keep]
+        lines_r = np.empty((n.size, 2))
+        lines_r[:, 0] = nf
+        lines_r[:, 1] = 4 * a_sq / (n * np.pi)
     else:
         lines_r = np.zeros((0, 2))
     return s, lines_e, lines_r
+
+
+def _constants(cfg: EstimatorConfig) -> tuple[float, float, float, float]:
+    """(synchronous speed [rad/s], rated slip, Kloss s_b, top line frequency
+    [Hz]) of a config, computed once per config object."""
+    c = cfg.__dict__.get("_constants")
+    if c is None:
+        c = (cfg.sync_speed_rad_s, cfg.rated_slip,
+             float(kloss_breakdown_slip(cfg.rated_slip, cfg.breakdown_ratio)),
+             float(cfg.freq_hz[-1]) + 3 * cfg.line_width_hz)
+        object.__setattr__(cfg, "_constants", c)
+    return c
 
 
 def spread(freq_hz: np.ndarray, lines: np.ndarray, width_hz: float,
@@ -188,21 +207,28 @@ def spread(freq_hz: np.ndarray, lines: np.ndarray, width_hz: float,
     return out
 
 
+def _sanitised(cfg: EstimatorConfig, state: EstimatorState,
+               sensor_speeds) -> tuple[float, float]:
+    """``sanitise_speeds`` as two floats (motor, tool) [rad/s]."""
+    m, r = float(state.speeds[0]), float(state.speeds[1])
+    try:
+        v = np.asarray(sensor_speeds, dtype=float).reshape(-1)
+        raw_m, raw_r = float(v[cfg.motor_index]), float(v[cfg.tool_index])
+    except (TypeError, ValueError, IndexError):
+        return m, r
+    lim = 2 * cfg.sync_speed_rad_s
+    if math.isfinite(raw_m):
+        m = min(max(raw_m, -lim), lim)
+    if math.isfinite(raw_r):
+        r = min(max(raw_r, -lim), lim)
+    return m, r
+
+
 def sanitise_speeds(cfg: EstimatorConfig, state: EstimatorState,
                     sensor_speeds) -> np.ndarray:
     """(motor, tool) speeds [rad/s]: finite, clipped to +-2 sync speed;
     non-finite or missing entries fall back to the filtered value."""
-    out = np.array(state.speeds, dtype=float)
-    try:
-        v = np.asarray(sensor_speeds, dtype=float).reshape(-1)
-        raw = (v[cfg.motor_index], v[cfg.tool_index])
-    except (TypeError, ValueError, IndexError):
-        return out
-    lim = 2 * cfg.sync_speed_rad_s
-    for i, x in enumerate(raw):
-        if np.isfinite(x):
-            out[i] = min(max(x, -lim), lim)
-    return out
+    return np.array(_sanitised(cfg, state, sensor_speeds))
 
 
 def update(cfg: EstimatorConfig, state: EstimatorState, t,
@@ -210,22 +236,27 @@ def update(cfg: EstimatorConfig, state: EstimatorState, t,
     """One estimator step from a measurement (t [s], sensor speeds [rad/s]).
 
     Returns the new filter state and the spectra omega_e, omega_r [N m/Hz].
+    Scalar arithmetic on floats (the same operations as elementwise numpy,
+    so the same results, without the per-step small-array overhead).
     """
-    meas = sanitise_speeds(cfg, state, sensor_speeds)
+    m, r = _sanitised(cfg, state, sensor_speeds)
     try:
         t = float(t)
     except (TypeError, ValueError):
         t = float("nan")
-    if not np.isfinite(state.t) or not np.isfinite(t):
-        filt = meas if not np.isfinite(state.t) else np.array(state.speeds)
-        t_new = t if np.isfinite(t) else state.t
+    t_old = float(state.t)
+    if not math.isfinite(t_old) or not math.isfinite(t):
+        if math.isfinite(t_old):
+            m, r = float(state.speeds[0]), float(state.speeds[1])
+        t_new = t if math.isfinite(t) else t_old
     else:
-        dt = min(max(t - state.t, 0.0), 1.0)
+        dt = min(max(t - t_old, 0.0), 1.0)
         a = dt / (cfg.tau_s + dt) if cfg.tau_s > 0 else 1.0
-        filt = state.speeds + a * (meas - state.speeds)
-        t_new = max(t, state.t)
-    new = replace(state, t=t_new, speeds=filt)
-    s, le, lr = excitation_lines(cfg, float(filt[0]), float(filt[1]))
+        s0, s1 = float(state.speeds[0]), float(state.speeds[1])
+        m, r = s0 + a * (m - s0), s1 + a * (r - s1)
+        t_new = max(t, t_old)
+    new = EstimatorState(t=t_new, speeds=np.array((m, r)))
+    s, le, lr = excitation_lines(cfg, m, r)
     return new, Spectra(slip=s, lines_e=le, lines_r=lr, freq_hz=cfg.freq_hz,
                         width_hz=cfg.line_width_hz)
 

@@ -15,10 +15,10 @@ Units: k in N m s/rad, spectra in N m/Hz, FRFs dimensionless.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 from itertools import product
 
 import numpy as np
-from scipy import optimize
 
 from . import frf as _frf
 
@@ -48,6 +48,16 @@ class SemiActiveLaw:
     def shape(self) -> tuple[int, ...]:
         """Grid shape."""
         return tuple(len(a) for a in self.axes)
+
+    @cached_property
+    def kernel_args(self) -> tuple:
+        """The arrays of the compiled path (``solve_eq9_lines``): grid shape,
+        axes concatenated and their offsets, and the work arrays."""
+        shape = np.array(self.shape, dtype=np.int64)
+        start = np.concatenate([[0], np.cumsum(shape)]).astype(np.int64)
+        axes = np.ascontiguousarray(np.concatenate(self.axes), dtype=float)
+        return (shape, axes, start, np.zeros(self.At.shape[0]),
+                np.zeros(self.At.shape[1]), np.zeros(len(self.axes)))
 
 
 def semi_active_law(table: _frf.FrfTable, k_min, k_max,
@@ -125,6 +135,31 @@ def solve_eq9(law: SemiActiveLaw, w_e, w_r) -> np.ndarray:
     return np.clip(k, law.k_min, law.k_max)
 
 
+def solve_eq9_lines(law: SemiActiveLaw, freq_hz: np.ndarray, width_hz: float,
+                    lines_e, lines_r) -> np.ndarray:
+    """Eq. 9 from the excitation lines (n, 2) of (frequency [Hz], amplitude
+    [N m]) of T_e and M_r: ``solve_eq9`` of the lines spread on ``freq_hz``
+    (``estimator.spread``, width ``width_hz`` [Hz]), compiled and fused
+    (``_eq9_kernel``); equal to that reference path to round-off."""
+    from ._eq9_kernel import eq9_from_lines
+
+    freq = np.asarray(freq_hz, dtype=float)
+    if law.At.shape[0] != 2 * freq.shape[0]:
+        return law.k_fallback.copy()   # as solve_eq9 for mismatched spectra
+    shape, axes, start, w, cost, k = law.kernel_args
+    eq9_from_lines(freq, float(width_hz), _lines(lines_e), _lines(lines_r), law.At,
+                   shape, axes, start, law.k_min, law.k_max, law.k_fallback, w, cost, k)
+    return k.copy()
+
+
+def _lines(x) -> np.ndarray:
+    """(n, 2) contiguous float64 array of lines."""
+    a = np.asarray(x, dtype=float)
+    if a.ndim != 2 or a.shape[1] != 2 or not a.flags.c_contiguous:
+        a = np.ascontiguousarray(a.reshape(-1, 2))
+    return a
+
+
 @dataclass(frozen=True)
 class PassiveResult:
     """Outcome of eq. 10.
@@ -188,6 +223,7 @@ def _global_min(grid_vals: np.ndarray, axes, func, kmin, kmax,
         k0 = np.array([axes[a][i] for a, i in enumerate(idx)])
         best_k, best_v = k0, float(grid_vals[idx])
         if refine:
+            from scipy import optimize  # only here: a cached start-up skips it
             x0 = np.clip(np.log(np.maximum(k0, 1e-300)), lo, hi)
             res = optimize.minimize(lambda x: func(np.exp(np.clip(x, lo, hi))),
                                     x0, method="Nelder-Mead",

@@ -103,7 +103,7 @@ class KernelParams(NamedTuple):
 _CACHE: dict = {}
 
 
-def _jit(fn):
+def _jit(fn, disk_key: str | None = None):
     """njit without numba's reference-counting runtime (NRT).
 
     The kernels allocate nothing; with NRT on, every call of the rhs
@@ -111,11 +111,19 @@ def _jit(fn):
     measured to cost ~2 us per RK4 step, 7x the arithmetic of the modal
     line.  ``_nrt`` is a numba compiler flag (numba 0.68 pinned); if a
     numba version rejects it the kernels fall back to the default.
+    ``disk_key``: keep the compiled code in numba's on-disk cache under
+    this key (``kernel_cache.enable``); None compiles in memory only.
     """
     try:
-        return njit(cache=False, _nrt=False)(fn)
+        disp = njit(cache=False, _nrt=False)(fn)
     except (TypeError, KeyError, ValueError):  # pragma: no cover
-        return njit(cache=False)(fn)
+        disp = njit(cache=False)(fn)
+    if disk_key is not None:
+        from . import kernel_cache
+        kernel_cache.enable(disp, disk_key)
+    return disp
+
+_jit_module = _jit
 
 #: a change of M_r with the tool angle alone (frozen speed) larger than this
 #: fraction of |M_r| within one step is treated as a jump (eq. 12's sgn)
@@ -146,6 +154,11 @@ def build(motor_rhs, retarding_torque, motor_power):
     key = (id(motor_rhs), id(retarding_torque), id(motor_power))
     if key in _CACHE:
         return _CACHE[key]
+    from . import kernel_cache
+    dk = kernel_cache.disk_key(motor_rhs, retarding_torque, motor_power)
+
+    def _jit(fn, _dk=dk):  # the module's _jit, with the triple's disk key
+        return _jit_module(fn, _dk)
 
     def rhs_body(t, y, dy, kcmd, P, f, dxe, aux, freeze, thf):
         n, nd, ne = P.n, P.nd, P.ne

@@ -1,0 +1,103 @@
+"""The on-disk cache of start-up products (never committed, never required).
+
+Where: ``$MRDRIVE_CACHE`` if set, else ``~/.cache/mrdrive``; ``MRDRIVE_CACHE=off``
+disables it (everything is recomputed).  What: pickles keyed by a hash of
+their inputs and of the code version (``code_version``: the ``.py`` files of
+the ``mrdrive_core`` stages they depend on, Python, numpy and numba versions), so a change of the rig data or of
+the code misses.  A miss, an unreadable or a corrupt file recomputes and
+rewrites; a cache that cannot be written is skipped silently.
+"""
+from __future__ import annotations
+
+import hashlib
+import os
+import pickle
+import sys
+import tempfile
+from functools import lru_cache
+from pathlib import Path
+
+#: the environment variable naming the cache directory ("off" disables it)
+ENV = "MRDRIVE_CACHE"
+_PACKAGE = Path(__file__).resolve().parents[1]
+
+
+def cache_root() -> Path | None:
+    """The cache directory, or None when disabled."""
+    v = os.environ.get(ENV)
+    if v is not None and v.strip().lower() in ("off", "0", "no", "none"):
+        return None
+    return Path(v).expanduser() if v else Path.home() / ".cache" / "mrdrive"
+
+
+@lru_cache(maxsize=None)
+def code_version(stages: tuple[str, ...] = ()) -> str:
+    """sha256 over the source of the modules of ``mrdrive_core`` (of the
+    given stage sub-packages, all when empty; by relative path), the
+    Python, numpy and numba versions."""
+    import numpy
+    h = hashlib.sha256()
+    h.update(sys.version.encode())
+    h.update(numpy.__version__.encode())
+    try:
+        from importlib.metadata import version
+        h.update(version("numba").encode())
+    except Exception:  # pragma: no cover - numba is pinned
+        pass
+    roots = [_PACKAGE / s for s in stages] if stages else [_PACKAGE]
+    for f in sorted(f for r in roots for f in r.rglob("*.py")):
+        h.update(str(f.relative_to(_PACKAGE)).encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()
+
+
+def key_of(stages: tuple[str, ...], *parts) -> str:
+    """sha256 of the code version of ``stages`` and ``parts`` (their repr)."""
+    h = hashlib.sha256(code_version(tuple(stages)).encode())
+    for p in parts:
+        h.update(repr(p).encode())
+    return h.hexdigest()
+
+
+def path_of(kind: str, key: str) -> Path | None:
+    """File of entry ``key`` of ``kind`` (None when the cache is off)."""
+    root = cache_root()
+    return None if root is None else root / kind / f"{key}.pkl"
+
+
+def load(kind: str, key: str):
+    """The cached object, or None (off, missing, unreadable or corrupt)."""
+    p = path_of(kind, key)
+    if p is None or not p.is_file():
+        return None
+    try:
+        with open(p, "rb") as fh:
+            tag, obj = pickle.load(fh)
+    except Exception:  # corrupt or foreign: recompute
+        return None
+    return obj if tag == key else None
+
+
+def save(kind: str, key: str, obj) -> bool:
+    """Write atomically (temporary file + rename); False if not writable."""
+    p = path_of(kind, key)
+    if p is None:
+        return False
+    try:
+        p.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=p.parent, prefix=".tmp-")
+        with os.fdopen(fd, "wb") as fh:
+            pickle.dump((key, obj), fh, protocol=pickle.HIGHEST_PROTOCOL)
+        os.replace(tmp, p)
+        return True
+    except OSError:
+        return False
+
+
+def load_or_build(kind: str, key: str, build):
+    """The cached object of ``key``, else ``build()`` (saved for next time)."""
+    obj = load(kind, key)
+    if obj is None:
+        obj = build()
+        save(kind, key, obj)
+    return obj

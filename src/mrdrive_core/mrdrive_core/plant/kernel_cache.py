@@ -1,0 +1,81 @@
+"""Numba's on-disk cache for the plant kernels built by ``_kernels.build``.
+
+The kernels are closures around the physics functions, and numba keys a
+closure's cache entry by the pickled cell contents, which include a random
+per-process id of every captured dispatcher: each process missed and
+recompiled (about 8 s).  Here the entry is keyed instead by the names of the
+physics triple and the code version of the ``plant`` and ``io`` stages
+(``io.diskcache.code_version``: a change of the motor, the load, the kernels
+or the output schema recompiles), under ``<cache>/numba``.  Only physics functions defined at
+module level in ``mrdrive_core`` are cached (tests' stand-ins are compiled in
+memory); ``MRDRIVE_CACHE=off`` disables it.
+"""
+from __future__ import annotations
+
+import hashlib
+
+from ..io import diskcache
+
+
+def disk_key(*fns) -> str | None:
+    """Cache key of a physics triple, None if it must not be cached."""
+    names = []
+    for fn in fns:
+        py = getattr(fn, "py_func", fn)
+        mod, qual = getattr(py, "__module__", ""), getattr(py, "__qualname__", "")
+        if not mod.startswith("mrdrive_core.") or "<locals>" in qual:
+            return None
+        names.append(f"{mod}.{qual}")
+    if diskcache.cache_root() is None:
+        return None
+    return diskcache.key_of(("plant", "io"), "plant-kernels", *names)
+
+
+def _cache_class():
+    from numba.core import caching
+
+    class _Locator(caching.UserProvidedCacheLocator):
+        """numba's user-directory locator, rooted at <cache>/numba."""
+
+        def __init__(self, py_func, py_file):
+            self._py_file = py_file
+            self._lineno = py_func.__code__.co_firstlineno
+            self._cache_path = str(diskcache.cache_root() / "numba"
+                                   / self.get_suitable_cache_subpath(py_file))
+
+        @classmethod
+        def from_function(cls, py_func, py_file):
+            return cls(py_func, py_file)
+
+    class _Impl(caching.CompileResultCacheImpl):
+        _locator_classes = [_Locator]
+
+    class KeyedCache(caching.FunctionCache):
+        """FunctionCache whose index key is the given key, not the cells."""
+
+        _impl_class = _Impl
+
+        def __init__(self, py_func, key):
+            self._key = key
+            super().__init__(py_func)
+
+        def _index_key(self, sig, codegen):
+            code = hashlib.sha256(self._py_func.__code__.co_code).hexdigest()
+            return (sig, codegen.magic_tuple(), (code, self._key))
+
+    return KeyedCache
+
+
+_KEYED = None
+
+
+def enable(dispatcher, key: str) -> None:
+    """Make ``dispatcher`` load and save its compiled code under ``key``;
+    left in memory only if the cache directory cannot be used."""
+    global _KEYED
+    try:
+        if _KEYED is None:
+            _KEYED = _cache_class()
+        dispatcher._cache = _KEYED(dispatcher.py_func, key)
+    except Exception:  # pragma: no cover - an unusable cache never fails a run
+        pass

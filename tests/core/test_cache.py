@@ -1,0 +1,169 @@
+"""The on-disk caches of start-up products and the compiled eq. 9 path.
+
+* ``control_setup`` through the cache: a hit is bit-identical to a build
+  without cache and does not build; a corrupt file, a changed rig or a
+  disabled cache rebuild; the same rig read from another path hits.
+* the plant kernels' numba cache key: only module-level physics of the core
+  are cached, and the key follows the physics functions.
+* ``laws.solve_eq9_lines`` (compiled, fused) equals the numpy reference
+  ``estimator.spread`` + ``laws.solve_eq9`` to round-off.
+"""
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from mrdrive_core.control import cache, controllers, laws
+from mrdrive_core.control import estimator as est
+from mrdrive_core.io import diskcache
+from mrdrive_core.model.rig import load_rig
+
+
+@pytest.fixture
+def cache_dir(tmp_path, monkeypatch):
+    monkeypatch.setenv(diskcache.ENV, str(tmp_path))
+    return tmp_path
+
+
+@pytest.fixture(scope="module")
+def rig():
+    return load_rig("nominal")
+
+
+@pytest.fixture(scope="module")
+def reference(rig):
+    return controllers.control_setup(rig, cache=False)
+
+
+def _entries(root):
+    return sorted((root / cache.KIND).glob("*.pkl"))
+
+
+def _same(a, b):
+    assert np.array_equal(a.table.e, b.table.e) and np.array_equal(a.table.r, b.table.r)
+    assert np.array_equal(a.law.At, b.law.At)
+    assert np.array_equal(a.passive.k, b.passive.k)
+    assert np.array_equal(a.estimator.freq_hz, b.estimator.freq_hz)
+    assert replace(a.estimator, freq_hz=None) == replace(b.estimator, freq_hz=None)
+
+
+def _no_build(*_a, **_k):
+    raise AssertionError("built although cached")
+
+
+def test_miss_writes_hit_loads_identical(cache_dir, rig, reference, monkeypatch):
+    first = controllers.control_setup(rig)
+    assert len(_entries(cache_dir)) == 1
+    _same(first, reference)
+    monkeypatch.setattr(controllers, "_build_setup", _no_build)
+    second = controllers.control_setup(rig)
+    _same(second, reference)
+
+
+def test_corrupt_file_rebuilds(cache_dir, rig, reference):
+    controllers.control_setup(rig)
+    (f,) = _entries(cache_dir)
+    f.write_bytes(b"not a pickle")
+    _same(controllers.control_setup(rig), reference)
+    assert diskcache.load(cache.KIND, f.stem) is not None   # rewritten
+
+
+def test_foreign_entry_is_ignored(cache_dir, rig, reference):
+    key = cache.setup_key(rig)
+    assert diskcache.save(cache.KIND, "other", "x")
+    (cache_dir / cache.KIND / "other.pkl").rename(cache_dir / cache.KIND / f"{key}.pkl")
+    _same(controllers.control_setup(rig), reference)
+
+
+def test_rig_change_misses(cache_dir, rig, monkeypatch):
+    controllers.control_setup(rig)
+    d0 = rig.dampers[0]
+    other = replace(rig, dampers=(replace(d0, ring_inertia_kgm2=0.5 * d0.ring_inertia_kgm2),)
+                    + rig.dampers[1:])
+    assert cache.setup_key(other) != cache.setup_key(rig)
+    calls = []
+    build = controllers._build_setup
+
+    def counting(r, line=None):
+        calls.append(r)
+        return build(r, line)
+    monkeypatch.setattr(controllers, "_build_setup", counting)
+    s = controllers.control_setup(other)
+    assert len(calls) == 1 and len(_entries(cache_dir)) == 2
+    ref = build(other)
+    assert np.array_equal(s.table.e, ref.table.e)
+
+
+def test_same_rig_from_another_path_hits(rig):
+    moved = replace(rig, source="/elsewhere/nominal.yaml", text="# another copy\n" + rig.text)
+    assert cache.setup_key(moved) == cache.setup_key(rig)
+
+
+def test_disabled_cache_builds_and_writes_nothing(tmp_path, monkeypatch, rig):
+    monkeypatch.setenv(diskcache.ENV, "off")
+    assert diskcache.cache_root() is None
+    calls = []
+    build = controllers._build_setup
+    monkeypatch.setattr(controllers, "_build_setup",
+                        lambda r, line=None: calls.append(1) or build(r, line))
+    controllers.control_setup(rig)
+    controllers.control_setup(rig)
+    assert len(calls) == 2 and not any(tmp_path.iterdir())
+
+
+def test_code_version_follows_the_stages():
+    assert diskcache.code_version(("plant",)) != diskcache.code_version(("control",))
+    assert diskcache.key_of(("io",), "a") != diskcache.key_of(("io",), "b")
+
+
+def test_kernel_cache_key_only_for_core_physics(cache_dir):
+    from mrdrive_core.plant import kernel_cache, load, motor
+
+    prod = (motor.motor_rhs, load.retarding_torque, motor.motor_power)
+    k = kernel_cache.disk_key(*prod)
+    assert k is not None and k == kernel_cache.disk_key(*prod)
+
+    def stand_in(*a):
+        return 0.0
+    assert kernel_cache.disk_key(motor.motor_rhs, stand_in, motor.motor_power) is None
+    other = kernel_cache.disk_key(motor.motor_rhs, load.retarding_torque, motor.motor_rhs)
+    assert other is not None and other != k
+
+
+def _lines_along_startup(cfg, n=400, seed=3):
+    rng = np.random.default_rng(seed)
+    sync = cfg.sync_speed_rad_s
+    for om_m, om_t in zip(rng.uniform(0, 1.02 * sync, n), rng.uniform(0, 1.02 * sync, n)):
+        yield est.excitation_lines(cfg, om_m, om_t)[1:]
+    yield np.zeros((0, 2)), np.zeros((0, 2))                  # no usable cost
+    yield np.array([[60.0, np.nan]]), np.zeros((0, 2))        # non-finite cost
+    yield np.array([[np.nan, 1.0], [np.inf, 1.0]]), np.array([[30.0, 2.0]])
+
+
+def test_compiled_eq9_equals_reference_to_round_off(reference):
+    """Costs to 1e-12 relative (summation order and exp differ), the same
+    grid minimum, k to 1e-7 relative (the parabola's vertex divides cost
+    differences by their second difference, which amplifies round-off where
+    the cost is flat)."""
+    law, cfg = reference.law, reference.estimator
+    for le, lr in _lines_along_startup(cfg):
+        we = est.spread(cfg.freq_hz, le, cfg.line_width_hz)
+        wr = est.spread(cfg.freq_hz, lr, cfg.line_width_hz)
+        ref = laws.solve_eq9(law, we, wr)
+        got = laws.solve_eq9_lines(law, cfg.freq_hz, cfg.line_width_hz, le, lr)
+        np.testing.assert_allclose(got, ref, rtol=1e-7, atol=0)
+        with np.errstate(invalid="ignore"):
+            cost = laws.eq9_cost(law, we, wr).ravel()
+        if np.all(np.isfinite(cost)) and np.ptp(cost) > 0:
+            fast_cost = law.kernel_args[4]
+            np.testing.assert_allclose(fast_cost, cost, rtol=1e-12, atol=1e-12 * np.abs(cost).max())
+            assert int(np.argmin(fast_cost)) == int(np.argmin(cost))
+
+
+def test_compiled_eq9_mismatched_grid_falls_back(reference):
+    law, cfg = reference.law, reference.estimator
+    got = laws.solve_eq9_lines(law, cfg.freq_hz[:-1], cfg.line_width_hz,
+                               np.array([[60.0, 5.0]]), np.zeros((0, 2)))
+    assert np.array_equal(got, law.k_fallback)
