@@ -11,6 +11,11 @@ batch core's numbers for the same configuration next to the recorded ones.
 Every invocation runs its nodes on a ROS domain of its own: a free one
 claimed from MRDRIVE_RUN_DOMAINS (default 50-99, ``domains.claim_domain``)
 or ``--domain N``; so two runs on one machine never see each other's nodes.
+``--jobs`` graphs run at the same time (default 2, one per core of the
+2-core target machine), each on a domain of its own; ``--domain N`` runs
+them one after the other on N.  Before the first graph starts, the caches
+the nodes start from (plant kernels and line, FRF tables, passive optimum:
+``mrdrive_core.experiments.warm``) are filled once.
 After Ctrl-C it lists the runs it finished and the `report` command that
 builds the report from them.
 """
@@ -20,7 +25,9 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
+from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 from dataclasses import dataclass
 from datetime import datetime
 from pathlib import Path
@@ -60,6 +67,9 @@ def add_arguments(p) -> None:
                    help=f"ROS domain id of the run's nodes, 0 to {MAX_DOMAIN_ID} (default: a "
                         "free one claimed from MRDRIVE_RUN_DOMAINS, 50-99); refused when "
                         "another mrdrive process on this machine holds it")
+    p.add_argument("--jobs", type=checks.integer(1, 8), default=2,
+                   help="graphs running at the same time, each on a ROS domain of its own "
+                        "(default 2; 1 with --domain)")
     p.add_argument("--no-report", action="store_true", help="record only")
     p.add_argument("--no-build", action="store_true", help="skip scripts/setup")
     p.add_argument("--json", action="store_true", help="one JSON object on stdout at the end")
@@ -70,22 +80,42 @@ def _err(msg: str) -> None:
 
 
 class Progress:
-    """One status line per run on stderr: run i/n, its own and the overall percentage."""
+    """Status lines on stderr: per run its index i/n, its own and the
+    overall percentage (runs may overlap)."""
 
     def __init__(self, n: int):
-        self.n, self.i, self.last = n, 0, -1
+        self.n, self.i = n, 0
+        self.frac: dict[str, float] = {}
+        self.index: dict[str, int] = {}
+        self.lock = threading.Lock()
 
-    def start(self, name: str) -> None:
-        self.i += 1
-        self.name, self.last = name, -1
-        _err(f"[{self.i}/{self.n}] {name}: starting the graph")
+    def start(self, name: str) -> int:
+        with self.lock:
+            self.i += 1
+            self.index[name], self.frac[name] = self.i, 0.0
+        _err(f"[{self.index[name]}/{self.n}] {name}: starting the graph")
+        return self.index[name]
 
-    def __call__(self, frac: float) -> None:
-        pct = int(100 * frac)
-        if pct // 10 != self.last // 10:
-            self.last = pct
-            overall = 100 * (self.i - 1 + frac) / self.n
-            _err(f"[{self.i}/{self.n}] {self.name}: {pct:3d} %   (overall {overall:5.1f} %)")
+    def tag(self, name: str) -> str:
+        return f"[{self.index.get(name, self.i)}/{self.n}]"
+
+    def of(self, name: str, stop: threading.Event):
+        """The ``progress`` callback of run ``name``: prints each 10 %;
+        raises KeyboardInterrupt once ``stop`` is set (run_graph then stops
+        its nodes)."""
+        last = [-1]
+
+        def cb(frac: float) -> None:
+            if stop.is_set():
+                raise KeyboardInterrupt
+            pct = int(100 * frac)
+            if pct // 10 != last[0] // 10:
+                last[0] = pct
+                with self.lock:
+                    self.frac[name] = frac
+                    overall = 100 * sum(self.frac.values()) / self.n
+                _err(f"{self.tag(name)} {name}: {pct:3d} %   (overall {overall:5.1f} %)")
+        return cb
 
 
 @dataclass(frozen=True)
@@ -195,29 +225,67 @@ def run(args) -> int:
             return rc
     modes = MODES if args.mode == "all" else (args.mode,)
     out.mkdir(parents=True, exist_ok=True)
-    _err(f"mrdrive run: {len(rigs) * len(modes)} run(s) of {args.duration:g} s "
-         f"({args.time_mode}, {args.model}) on ROS domain {domain.domain_id} -> {out}")
     prog = Progress(len(rigs) * len(modes))
-    done, failed = [], []      # (name, GraphRun), (name, reason)
-    current = None
+    matrix = [(r, mode) for r in rigs for mode in modes]
+    order = {f"{r.name}_{m}": i for i, (r, m) in enumerate(matrix)}
+    done, failed = [], []      # (rig name, GraphRun), (name, reason)
+    running: set[str] = set()
+    stop = threading.Event()
+    domains = [domain] + (_extra_domains(args.jobs - 1, len(matrix))
+                          if args.domain is None else [])
+    more = (f" (and {', '.join(str(d.domain_id) for d in domains[1:])}: "
+            f"{len(domains)} graphs at a time)" if len(domains) > 1 else "")
+    _err(f"mrdrive run: {len(rigs) * len(modes)} run(s) of {args.duration:g} s "
+         f"({args.time_mode}, {args.model}) on ROS domain {domain.domain_id}{more} -> {out}")
     t0 = time.monotonic()
+    _warm_caches(rigs, args.model)
+    free = list(domains)
+
+    def one(r, mode, dom):
+        name = f"{r.name}_{mode}"
+        prog.start(name)
+        return run_graph(r.ref, mode, args.duration, out, time_mode=args.time_mode,
+                         model=args.model, domain_id=dom.domain_id, name=name,
+                         rig_name=r.name, progress=prog.of(name, stop),
+                         control_period_s=CONTROL_PERIOD_S)
+    pool = ThreadPoolExecutor(max_workers=len(domains))
     try:
-        for r in rigs:
-            for mode in modes:
-                name = current = f"{r.name}_{mode}"
-                prog.start(name)
+        pending, todo = {}, list(matrix)
+        try:
+            while todo or pending:
+                while todo and free:
+                    r, mode = todo.pop(0)
+                    dom = free.pop(0)
+                    running.add(f"{r.name}_{mode}")
+                    pending[pool.submit(one, r, mode, dom)] = (r, mode, dom)
+                finished, _ = wait(list(pending), timeout=0.2, return_when=FIRST_COMPLETED)
+                for fut in finished:
+                    r, mode, dom = pending.pop(fut)
+                    free.append(dom)
+                    name = f"{r.name}_{mode}"
+                    try:
+                        g = fut.result()
+                    except RunFailed as exc:
+                        running.discard(name)
+                        _err(f"{prog.tag(name)} {name}: FAILED: {exc}")
+                        failed.append((name, str(exc).splitlines()[0]))
+                        continue
+                    done.append((r.name, g))     # first: a Ctrl-C from here on keeps it
+                    running.discard(name)
+                    _err(f"{prog.tag(name)} {name}: done in {g.wall_s:.1f} s -> {g.mcap.name}")
+        except BaseException:                 # Ctrl-C (or a bug): stop every graph
+            stop.set()                        # the running graphs stop their nodes
+            for fut in list(pending):
                 try:
-                    g = run_graph(r.ref, mode, args.duration, out, time_mode=args.time_mode,
-                                  model=args.model, domain_id=domain.domain_id, name=name,
-                                  rig_name=r.name, progress=prog,
-                                  control_period_s=CONTROL_PERIOD_S)
-                except RunFailed as exc:
-                    _err(f"[{prog.i}/{prog.n}] {name}: FAILED: {exc}")
-                    failed.append((name, str(exc).splitlines()[0]))
-                    continue
-                done.append((r.name, g))     # first: a Ctrl-C from here on keeps it
-                current = None
-                _err(f"[{prog.i}/{prog.n}] {name}: done in {g.wall_s:.1f} s -> {g.mcap.name}")
+                    fut.result()
+                except BaseException:
+                    pass
+            raise
+        finally:
+            pool.shutdown(wait=True)
+            for d in domains[1:]:
+                d.close()
+        done.sort(key=lambda rg: order[f"{rg[0]}_{rg[1].mode}"])
         domain.close()
         result = {"out": str(out), "domain_id": domain.domain_id,
                   "runs": [{"rig": rn, "mode": g.mode, "mcap": str(g.mcap),
@@ -227,6 +295,8 @@ def run(args) -> int:
         if done and not args.no_report:
             report = _report(rigs, done, out, args, result)
     except KeyboardInterrupt:        # while running, or while building the report
+        current = ", ".join(sorted(running, key=order.get)) or None
+        done.sort(key=lambda rg: order[f"{rg[0]}_{rg[1].mode}"])
         _err(interrupted_message([(f"{rn}_{g.mode}", g) for rn, g in done], prog.n,
                                  current, out))
         return 130
@@ -246,6 +316,38 @@ def run(args) -> int:
         for n, why in failed:
             print(f"FAILED {n}: {why}")
     return 1 if failed else 0
+
+
+def _extra_domains(n: int, runs: int) -> list:
+    """Up to ``n`` more free domains of MRDRIVE_RUN_DOMAINS (fewer if taken)."""
+    from mrdrive_cli.domains import claim_domain, run_range
+
+    out = []
+    try:
+        lo, hi = run_range()
+    except ValueError:
+        return out
+    for _ in range(max(0, min(n, runs - 1))):
+        try:
+            out.append(claim_domain(lo, hi))
+        except RuntimeError:
+            break
+    return out
+
+
+def _warm_caches(rigs, model: str) -> None:
+    """Fill the caches the nodes start from, once, in a fresh process (so it
+    imports what scripts/setup just installed); a failure only costs speed."""
+    refs = [r.ref for r in rigs]
+    t0 = time.monotonic()
+    rc = subprocess.run([sys.executable, "-m", "mrdrive_core.experiments.warm", *refs,
+                         "--model", model], stdout=subprocess.DEVNULL,
+                        stderr=subprocess.PIPE, text=True)
+    if rc.returncode != 0:
+        _err(f"mrdrive run: warming the caches failed (the nodes build their own):\n"
+             f"{rc.stderr.strip()}")
+    else:
+        _err(f"mrdrive run: caches ready in {time.monotonic() - t0:.1f} s")
 
 
 def _report(rigs, done, out: Path, args, result: dict) -> Path:

@@ -3,6 +3,8 @@
 * ``control_setup`` through the cache: a hit is bit-identical to a build
   without cache and does not build; a corrupt file, a changed rig or a
   disabled cache rebuild; the same rig read from another path hits.
+* the plant's line and Cholesky factor through the cache equal the built
+  ones bit for bit, a changed rig misses;
 * the plant kernels' numba cache key: only module-level physics of the core
   are cached, and the key follows the physics functions.
 * ``laws.solve_eq9_lines`` (compiled, fused) equals the numpy reference
@@ -119,7 +121,8 @@ def test_code_version_follows_the_stages():
 
 
 def test_kernel_cache_key_only_for_core_physics(cache_dir):
-    from mrdrive_core.plant import kernel_cache, load, motor
+    from mrdrive_core.plant import cache as kernel_cache
+    from mrdrive_core.plant import load, motor
 
     prod = (motor.motor_rhs, load.retarding_torque, motor.motor_power)
     k = kernel_cache.disk_key(*prod)
@@ -130,6 +133,25 @@ def test_kernel_cache_key_only_for_core_physics(cache_dir):
     assert kernel_cache.disk_key(motor.motor_rhs, stand_in, motor.motor_power) is None
     other = kernel_cache.disk_key(motor.motor_rhs, load.retarding_torque, motor.motor_rhs)
     assert other is not None and other != k
+
+
+def test_plant_line_and_cholesky_cached_bit_identical(cache_dir, rig):
+    from scipy.linalg import cholesky
+
+    from mrdrive_core.model.lines import build_line
+    from mrdrive_core.plant import cache as plant_cache
+
+    ref = build_line(rig, "hybrid", None, 74)
+    for _ in range(2):   # miss, then hit
+        got = plant_cache.cached_line(rig, "hybrid", None, 74)
+        for f in ("M", "C", "K", "b_motor", "b_tool", "B_damper", "S_k", "S_c", "omega"):
+            assert np.array_equal(getattr(got, f), getattr(ref, f)), f
+        assert np.array_equal(plant_cache.cached_cholesky(ref.M), cholesky(ref.M, lower=True))
+    assert len(list((cache_dir / "line").glob("*.pkl"))) == 1
+    d0 = rig.dampers[0]
+    moved = replace(rig, dampers=(replace(d0, x_m=d0.x_m + 0.01),) + rig.dampers[1:])
+    plant_cache.cached_line(moved, "hybrid", None, 74)
+    assert len(list((cache_dir / "line").glob("*.pkl"))) == 2
 
 
 def _lines_along_startup(cfg, n=400, seed=3):

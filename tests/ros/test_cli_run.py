@@ -44,7 +44,8 @@ def interrupted(tmp_path_factory):
     rig.write_text("extends: nominal\ncontrol: {k_grid: 8}\n")
     out = d / "out"
     p = subprocess.Popen([sys.executable, "-m", "mrdrive_cli", "run", "--rig", str(rig),
-                          "--duration", "0.3", "--no-build", "--out", str(out)],
+                          "--duration", "0.3", "--no-build", "--out", str(out),
+                          "--jobs", "1"],   # one at a time: exactly one run done
                          cwd=d, env=_env(), stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, text=True, start_new_session=True)
     lines = []

@@ -10,27 +10,15 @@ the stored object is the one ``build`` returned, so a hit is bit-identical.
 """
 from __future__ import annotations
 
-from dataclasses import replace
-
 from ..io import diskcache
 
 KIND = "control-setup"
 STAGES = ("model", "control", "io")
 
 
-def rig_fingerprint(rig) -> str:
-    """Text identifying a rig's content: its repr without the file's path
-    and raw text (floats in repr round-trip exactly)."""
-    try:
-        rig = replace(rig, source="", text="")
-    except TypeError:  # not the model's Rig dataclass: use it as it is
-        pass
-    return repr(rig)
-
-
 def setup_key(rig) -> str:
     """Cache key of a rig's ControlSetup."""
-    return diskcache.key_of(STAGES, KIND, rig_fingerprint(rig))
+    return diskcache.key_of(STAGES, KIND, diskcache.rig_fingerprint(rig))
 
 
 def cached_setup(rig, build):

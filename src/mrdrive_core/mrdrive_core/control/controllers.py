@@ -77,8 +77,11 @@ def control_setup(rig, line=None, cache: bool = True) -> ControlSetup:
                          "(an undamped line runs in mode off only)")
     if cache and line is None:
         from .cache import cached_setup
-        return cached_setup(rig, _build_setup)
-    return _build_setup(rig, line)
+        setup = cached_setup(rig, _build_setup)
+    else:
+        setup = _build_setup(rig, line)
+    _laws.warm_up(setup.law, setup.estimator.freq_hz)   # not in the first control period
+    return setup
 
 
 def _build_setup(rig, line=None) -> ControlSetup:

@@ -152,6 +152,14 @@ def solve_eq9_lines(law: SemiActiveLaw, freq_hz: np.ndarray, width_hz: float,
     return k.copy()
 
 
+def warm_up(law: SemiActiveLaw, freq_hz: np.ndarray) -> None:
+    """Load (or compile) the kernel of ``solve_eq9_lines`` now, so that the
+    first solve is not slowed by it (a controller's first command)."""
+    if law.At.shape[0] == 2 * np.asarray(freq_hz).shape[0]:
+        f = float(np.asarray(freq_hz)[0])
+        solve_eq9_lines(law, freq_hz, 1.0, [[f, 1.0]], [[f, 1.0]])
+
+
 def _lines(x) -> np.ndarray:
     """(n, 2) contiguous float64 array of lines."""
     a = np.asarray(x, dtype=float)

@@ -59,6 +59,19 @@ def key_of(stages: tuple[str, ...], *parts) -> str:
     return h.hexdigest()
 
 
+def rig_fingerprint(rig) -> str:
+    """Text identifying a rig's content: its repr without the file's path
+    and raw text (floats in repr round-trip exactly), so the same rig read
+    from another place gives the same key."""
+    from dataclasses import replace
+
+    try:
+        rig = replace(rig, source="", text="")
+    except TypeError:  # not the model's Rig dataclass: use it as it is
+        pass
+    return repr(rig)
+
+
 def path_of(kind: str, key: str) -> Path | None:
     """File of entry ``key`` of ``kind`` (None when the cache is off)."""
     root = cache_root()

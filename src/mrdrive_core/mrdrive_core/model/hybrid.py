@@ -35,7 +35,6 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.optimize import brentq
 
 from .linear import LinearLine
 from .rig import Chain, Rig, build_chain
@@ -186,6 +185,7 @@ class HybridModel:
                 elif fb == 0.0:
                     out.append(b)
                 elif fa * fb < 0:
+                    from scipy.optimize import brentq  # lazy: heavy import
                     out.append(brentq(self.characteristic_function, a, b,
                                       xtol=1e-13 * b, rtol=1e-15, maxiter=200))
                 else:  # numerically degenerate bracket: fall back on bisection

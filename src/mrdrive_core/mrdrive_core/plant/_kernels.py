@@ -119,7 +119,7 @@ def _jit(fn, disk_key: str | None = None):
     except (TypeError, KeyError, ValueError):  # pragma: no cover
         disp = njit(cache=False)(fn)
     if disk_key is not None:
-        from . import kernel_cache
+        from . import cache as kernel_cache
         kernel_cache.enable(disp, disk_key)
     return disp
 
@@ -154,7 +154,7 @@ def build(motor_rhs, retarding_torque, motor_power):
     key = (id(motor_rhs), id(retarding_torque), id(motor_power))
     if key in _CACHE:
         return _CACHE[key]
-    from . import kernel_cache
+    from . import cache as kernel_cache
     dk = kernel_cache.disk_key(motor_rhs, retarding_torque, motor_power)
 
     def _jit(fn, _dk=dk):  # the module's _jit, with the triple's disk key

@@ -255,7 +255,10 @@ class Plant:
         if fem_mass not in ("consistent", "lumped"):
             raise ValueError("fem_mass must be 'consistent' or 'lumped'")
         self.rig = rig
-        self.line = line if line is not None else build_line(rig, model, n_modes, n_elements)
+        if line is None:
+            from .cache import cached_line   # the same object build_line returns
+            line = cached_line(rig, model, n_modes, n_elements)
+        self.line = line
         self.model = self.line.kind
         self.fem_mass = fem_mass if self.line.kind == "fem" else None
         if self.fem_mass == "lumped":
@@ -290,7 +293,7 @@ class Plant:
 
     # -- set-up ----------------------------------------------------------
     def _kernel_params(self) -> _kernels.KernelParams:
-        from scipy.linalg import cholesky
+        from .cache import cached_cholesky   # scipy.linalg.cholesky, kept on disk
 
         ln, n, c = self.line, self.n, np.ascontiguousarray
         M, C, K = (c(a, dtype=float) for a in (ln.M, ln.C, ln.K))
@@ -299,7 +302,7 @@ class Plant:
         J, lag, Ty, kmax = self.bank.as_arrays()
         return _kernels.KernelParams(
             n=n, nd=self.nd, ne=self.ne, M=M, Minv=np.linalg.inv(M),
-            L=c(cholesky(M, lower=True)), bwM=_kernels.bandwidth(M),
+            L=c(cached_cholesky(M)), bwM=_kernels.bandwidth(M),
             C=C, bwC=_kernels.bandwidth(C), K=K, bwK=_kernels.bandwidth(K),
             bm=bm, bt=bt, Bd=Bd, sp=_kernels.spans(bm, bt, Bd),
             J=J, lag=lag, Ty=Ty, kmax=kmax, eps=float(self.bank.omega_eps),

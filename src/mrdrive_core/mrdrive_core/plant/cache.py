@@ -1,4 +1,6 @@
-"""Numba's on-disk cache for the plant kernels built by ``_kernels.build``.
+"""The plant's start-up products on disk (``io.diskcache``): the numba
+kernels built by ``_kernels.build``, the rig's line and its mass matrix's
+Cholesky factor (``cached_line``, ``cached_cholesky``).
 
 The kernels are closures around the physics functions, and numba keys a
 closure's cache entry by the pickled cell contents, which include a random
@@ -9,6 +11,11 @@ physics triple and the code version of the ``plant`` and ``io`` stages
 or the output schema recompiles), under ``<cache>/numba``.  Only physics functions defined at
 module level in ``mrdrive_core`` are cached (tests' stand-ins are compiled in
 memory); ``MRDRIVE_CACHE=off`` disables it.
+
+The line (``model.lines.build_line``: the hybrid model's eigen-analysis, or
+the FEM assembly) is keyed by the rig's data (``diskcache.rig_fingerprint``)
+and the ``model`` stage's code, the Cholesky factor by the matrix's bytes;
+a hit is the very object once built, so results are bit-identical.
 """
 from __future__ import annotations
 
@@ -79,3 +86,28 @@ def enable(dispatcher, key: str) -> None:
         dispatcher._cache = _KEYED(dispatcher.py_func, key)
     except Exception:  # pragma: no cover - an unusable cache never fails a run
         pass
+
+
+def cached_line(rig, model: str, n_modes, n_elements: int):
+    """``model.lines.build_line(rig, model, n_modes, n_elements)`` through
+    the cache."""
+    from ..model.lines import build_line
+
+    key = diskcache.key_of(("model",), "line", diskcache.rig_fingerprint(rig), model,
+                           n_modes, n_elements)
+    return diskcache.load_or_build("line", key,
+                                   lambda: build_line(rig, model, n_modes, n_elements))
+
+
+def cached_cholesky(M):
+    """Lower Cholesky factor of the mass matrix M (``scipy.linalg.cholesky``)
+    through the cache (scipy is imported only on a miss)."""
+    import numpy as np
+
+    M = np.ascontiguousarray(M, dtype=float)
+
+    def build():
+        from scipy.linalg import cholesky
+        return cholesky(M, lower=True)
+    key = diskcache.key_of((), "cholesky", M.shape, hashlib.sha256(M.tobytes()).hexdigest())
+    return diskcache.load_or_build("cholesky", key, build)
