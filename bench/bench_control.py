@@ -17,7 +17,8 @@ Then the batch closed loop, side by side in one run (``--duration`` s
 start-up, control period 1 ms, output 2 kHz as ``compare``; plant and
 ControlSetup built before timing, best of ``--repeat``): the plant alone
 (mode off), the semi-active loop with eq. 9 through the numpy reference, and
-the semi-active loop as shipped, each as simulated s per wall s.  BLAS is pinned to one thread before numpy is imported; the
+the semi-active loop as shipped, each as simulated s per wall s and per
+CPU s of this process (the latter less sensitive to a loaded machine).  BLAS is pinned to one thread before numpy is imported; the
 process is pinned to one CPU when the OS allows.
 """
 from __future__ import annotations
@@ -114,8 +115,9 @@ def main(argv=None) -> int:
     loop = closed_loop_speeds(rig, setup, args.duration, args.repeat)
     print(f"batch closed loop, {args.duration:g} s start-up, control period 1 ms, "
           f"best of {args.repeat} (simulated s per wall s):")
-    for name, v in loop.items():
-        print(f"  {name:<44}{v:>8.2f} x real time")
+    print(f"  {'':<44}{'per wall s':>12}{'per CPU s':>12}")
+    for name, (v, vc) in loop.items():
+        print(f"  {name:<44}{v:>12.2f}{vc:>12.2f}")
     return 0
 
 
@@ -135,14 +137,15 @@ def closed_loop_speeds(rig, setup, duration, repeat) -> dict:
     from mrdrive_core.plant import plant as pl
 
     def run(mode):
-        best = float("inf")
+        best, best_cpu = float("inf"), float("inf")
         for _ in range(repeat):
             p = pl.Plant(rig)
             ctrl = None if mode == "off" else controllers.Controller(setup, mode, log=False)
-            a = time.perf_counter()
+            a, c = time.perf_counter(), time.process_time()
             pl.simulate(rig, duration_s=duration, controller=ctrl, plant=p)
             best = min(best, time.perf_counter() - a)
-        return duration / best
+            best_cpu = min(best_cpu, time.process_time() - c)
+        return duration / best, duration / best_cpu
 
     pl.simulate(rig, duration_s=0.01, plant=pl.Plant(rig))   # JIT / cache load
     out = {"plant alone (off)": run("off")}

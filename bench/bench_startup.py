@@ -58,10 +58,20 @@ def _inputs():
     return {"drive_state": (DriveState, st), "excitation_spectrum": (ExcitationSpectrum, sp)}
 
 
+def cpu_seconds(pid: int) -> float:
+    """CPU time (user + system) a process has used so far [s] (Linux)."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    except (OSError, IndexError, ValueError):
+        return float("nan")
+
+
 def time_to_ready(node, name: str, env: dict, log_dir: Path,
-                  timeout: float = 90.0) -> tuple[float, float]:
+                  timeout: float = 90.0) -> tuple[float, float, float]:
     """Seconds from starting node ``name`` to its subscription to the input
-    topic being seen here, and to its first answer."""
+    topic being seen here, to its first answer, and the CPU seconds the node
+    used until then (less sensitive to a loaded machine than wall time)."""
     import rclpy
     from mrdrive_cli.supervisor import Supervisor
     from mrdrive_common import contract
@@ -95,7 +105,7 @@ def time_to_ready(node, name: str, env: dict, log_dir: Path,
                 pub.publish(msg)
             rclpy.spin_once(node, timeout_sec=0.02)
         t_ans = time.monotonic() - t0
-        return (t_sub if t_sub is not None else t_ans), t_ans
+        return (t_sub if t_sub is not None else t_ans), t_ans, cpu_seconds(m.proc.pid)
     finally:
         sup.stop_all()
         node.destroy_subscription(sub)
@@ -127,11 +137,13 @@ def main(argv=None) -> int:
             warm = [time_to_ready(node, name, env, logs / f"{name}-warm{i}")
                     for i in range(args.repeat)]
             out["nodes"][name] = {"cold_subscribed_s": cold[0], "cold_ready_s": cold[1],
+                                  "cold_cpu_s": cold[2],
                                   "warm_subscribed_s": [w[0] for w in warm],
-                                  "warm_ready_s": [w[1] for w in warm]}
-            print(f"{name}: cold {cold[0]:.2f} / {cold[1]:.2f} s, warm " + ", ".join(
-                f"{w[0]:.2f} / {w[1]:.2f}" for w in warm) + " s (subscribed / ready)",
-                file=sys.stderr)
+                                  "warm_ready_s": [w[1] for w in warm],
+                                  "warm_cpu_s": [w[2] for w in warm]}
+            print(f"{name}: cold {cold[0]:.2f} / {cold[1]:.2f} / {cold[2]:.2f} s, warm "
+                  + ", ".join(f"{w[0]:.2f} / {w[1]:.2f} / {w[2]:.2f}" for w in warm)
+                  + " s (subscribed / ready / CPU until ready)", file=sys.stderr)
     finally:
         node.destroy_node()
         rclpy.shutdown()
@@ -139,11 +151,12 @@ def main(argv=None) -> int:
     if args.json:
         print(json.dumps(out, indent=2))
         return 0
-    print(f"{'node':<12}{'cold subscribed':>16}{'cold ready':>12}{'warm subscribed':>17}"
-          f"{'warm ready':>12}   [s], warm: best of {args.repeat}")
+    print(f"{'node':<12}{'cold subscribed':>16}{'ready':>7}{'CPU':>6}"
+          f"{'warm subscribed':>17}{'ready':>7}{'CPU':>6}   [s], warm: best of {args.repeat}")
     for name, r in out["nodes"].items():
-        print(f"{name:<12}{r['cold_subscribed_s']:>16.2f}{r['cold_ready_s']:>12.2f}"
-              f"{min(r['warm_subscribed_s']):>17.2f}{min(r['warm_ready_s']):>12.2f}")
+        print(f"{name:<12}{r['cold_subscribed_s']:>16.2f}{r['cold_ready_s']:>7.2f}"
+              f"{r['cold_cpu_s']:>6.2f}{min(r['warm_subscribed_s']):>17.2f}"
+              f"{min(r['warm_ready_s']):>7.2f}{min(r['warm_cpu_s']):>6.2f}")
     print("subscribed = its subscription to the input is seen here; ready = it answered "
           f"its first input (plant: its first state); logs in {logs}")
     return 0

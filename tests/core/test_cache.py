@@ -165,10 +165,10 @@ def _lines_along_startup(cfg, n=400, seed=3):
 
 
 def test_compiled_eq9_equals_reference_to_round_off(reference):
-    """Costs to 1e-12 relative (summation order and exp differ), the same
-    grid minimum, k to 1e-7 relative (the parabola's vertex divides cost
-    differences by their second difference, which amplifies round-off where
-    the cost is flat)."""
+    """k to 1e-7 relative: summation order and exp differ from numpy/BLAS
+    (costs agree to ~1e-15), and the parabola's vertex divides cost
+    differences by their second difference, which amplifies that round-off
+    where the cost is flat."""
     law, cfg = reference.law, reference.estimator
     for le, lr in _lines_along_startup(cfg):
         we = est.spread(cfg.freq_hz, le, cfg.line_width_hz)
@@ -176,12 +176,25 @@ def test_compiled_eq9_equals_reference_to_round_off(reference):
         ref = laws.solve_eq9(law, we, wr)
         got = laws.solve_eq9_lines(law, cfg.freq_hz, cfg.line_width_hz, le, lr)
         np.testing.assert_allclose(got, ref, rtol=1e-7, atol=0)
-        with np.errstate(invalid="ignore"):
-            cost = laws.eq9_cost(law, we, wr).ravel()
-        if np.all(np.isfinite(cost)) and np.ptp(cost) > 0:
-            fast_cost = law.kernel_args[4]
-            np.testing.assert_allclose(fast_cost, cost, rtol=1e-12, atol=1e-12 * np.abs(cost).max())
-            assert int(np.argmin(fast_cost)) == int(np.argmin(cost))
+
+
+def test_float32_screening_equals_the_full_exact_pass(reference):
+    """The float32 pass only chooses which grid points are evaluated in
+    float64: k is bit-identical to the full float64 pass (forced by a NaN
+    float32 table)."""
+    from mrdrive_core.control._eq9_kernel import eq9_from_lines
+
+    law, cfg = reference.law, reference.estimator
+    At, At32, AtT, shape, axes, start, w, nzr, cost, k = law.kernel_args
+    no_screen = np.full_like(At32, np.nan)
+    for le, lr in _lines_along_startup(cfg, seed=5):
+        le, lr = laws._lines(le), laws._lines(lr)
+        args = (shape, axes, start, law.k_min, law.k_max, law.k_fallback, w, nzr, cost)
+        k1, k2 = np.zeros(len(shape)), np.zeros(len(shape))
+        ok1 = eq9_from_lines(cfg.freq_hz, cfg.line_width_hz, le, lr, At, At32, AtT, *args, k1)
+        ok2 = eq9_from_lines(cfg.freq_hz, cfg.line_width_hz, le, lr, At, no_screen, AtT,
+                             *args, k2)
+        assert ok1 == ok2 and np.array_equal(k1, k2), (k1, k2)
 
 
 def test_compiled_eq9_mismatched_grid_falls_back(reference):

@@ -106,8 +106,11 @@ class DamperBank:
 
     def clip(self, k_cmd) -> np.ndarray:
         """Commanded coefficients limited to the device range, shape (n,)."""
-        k = np.broadcast_to(np.asarray(k_cmd, dtype=float), (self.n,))
-        return np.clip(k, self.k_min, self.k_max)
+        k = np.asarray(k_cmd, dtype=float)
+        if k.shape != (self.n,):
+            k = np.broadcast_to(k, (self.n,))
+        # = np.clip(k, k_min, k_max) (NaN stays NaN), without its wrapper's cost
+        return np.minimum(np.maximum(k, self.k_min), self.k_max)
 
     def as_arrays(self):
         """(ring_inertia, lag_s, yield_torque, k_max) as contiguous float arrays."""

@@ -284,6 +284,7 @@ class Plant:
         self._y = np.zeros(self.ny)
         self._kcmd = np.zeros(self.nd)
         self._off = True
+        self._no_lag = None
         if self.kernel == "numba":
             self._kern = _kernels.build(self.motor.rhs, self.load.torque,
                                         self.motor.power or _kernels.no_power)
@@ -437,8 +438,11 @@ class Plant:
         else:
             self._kcmd[:] = self.bank.clip(k_command)
             self._off = False
-        no_lag = self.params.lag <= 0
-        if np.any(no_lag):
+        no_lag = self._no_lag
+        if no_lag is None:   # the dampers' lags are constant: decided once
+            no_lag = self._no_lag = self.params.lag <= 0
+            self._any_no_lag = bool(np.any(no_lag))
+        if self._any_no_lag:
             ik = 2 * self.n + self.nd
             self._y[ik:ik + self.nd][no_lag] = self._kcmd[no_lag]
 
