@@ -117,17 +117,24 @@ def _refine(cost, imin, shape, axes, axis_start, k_min, k_max, k_fallback, k):
 
 
 @njit(cache=True)
-def _full(w, nzr, nnz, At, cost):
-    """The exact cost at every grid point; returns the first minimum's index,
-    or -1 when the cost is not usable (non-finite, or constant)."""
-    npnt = At.shape[1]
-    for p in range(npnt):
+def _accumulate(w, nzr, nnz, T, cost):
+    """cost[p] = sum_j w[r_j] T[r_j, p] over the non-zero rows r_j = nzr[j]
+    (ascending), accumulated in float64 whatever T's precision."""
+    for p in range(cost.shape[0]):
         cost[p] = 0.0
     for j in range(nnz):
         r = nzr[j]
         wr = w[r]
-        for p in range(npnt):
-            cost[p] += wr * At[r, p]
+        for p in range(T.shape[1]):
+            cost[p] += wr * T[r, p]
+
+
+@njit(cache=True)
+def _full(w, nzr, nnz, At, cost):
+    """The exact cost at every grid point; returns the first minimum's index,
+    or -1 when the cost is not usable (non-finite, or constant)."""
+    npnt = At.shape[1]
+    _accumulate(w, nzr, nnz, At, cost)
     cmin = cost[0]
     cmax = cost[0]
     imin = 0
@@ -156,13 +163,7 @@ def _screened(w, nzr, nnz, At32, AtT, cost, shape):
         wr = w[nzr[j]]
         if wr < 0.0 or not math.isfinite(wr):
             return -2
-    for p in range(npnt):
-        cost[p] = 0.0
-    for j in range(nnz):
-        r = nzr[j]
-        wr = w[r]
-        for p in range(npnt):
-            cost[p] += wr * At32[r, p]
+    _accumulate(w, nzr, nnz, At32, cost)
     smin = cost[0]
     smax = cost[0]
     for p in range(npnt):
