@@ -185,7 +185,8 @@ def test_float32_screening_equals_the_full_exact_pass(reference):
     from mrdrive_core.control._eq9_kernel import eq9_from_lines
 
     law, cfg = reference.law, reference.estimator
-    At, At32, AtT, shape, axes, start, w, nzr, cost, k = law.kernel_args
+    At, At32, AtT, shape, axes, start = law.kernel_args
+    w, nzr, cost = np.empty(At.shape[0]), np.empty(At.shape[0], np.int64), np.empty(At.shape[1])
     no_screen = np.full_like(At32, np.nan)
     for le, lr in _lines_along_startup(cfg, seed=5):
         le, lr = laws._lines(le), laws._lines(lr)

@@ -51,9 +51,9 @@ class SemiActiveLaw:
 
     @cached_property
     def kernel_args(self) -> tuple:
-        """The arrays of the compiled path (``solve_eq9_lines``): the table,
-        its float32 copy (NaN: no screening) and its transpose, grid shape,
-        axes concatenated and their offsets, and the work arrays."""
+        """The read-only arrays of the compiled path (``solve_eq9_lines``):
+        the table, its float32 copy (NaN: no screening) and its transpose,
+        grid shape, axes concatenated and their offsets."""
         shape = np.array(self.shape, dtype=np.int64)
         start = np.concatenate([[0], np.cumsum(shape)]).astype(np.int64)
         axes = np.ascontiguousarray(np.concatenate(self.axes), dtype=float)
@@ -61,9 +61,7 @@ class SemiActiveLaw:
         At32 = At.astype(np.float32)
         if not (np.all(At >= 0) and np.all(np.isfinite(At32))):
             At32 = np.full_like(At32, np.nan)   # screening bounds need At >= 0
-        return (At, At32, np.ascontiguousarray(At.T), shape, axes, start,
-                np.zeros(At.shape[0]), np.zeros(At.shape[0], dtype=np.int64),
-                np.zeros(At.shape[1]), np.zeros(len(self.axes)))
+        return At, At32, np.ascontiguousarray(At.T), shape, axes, start
 
 
 def semi_active_law(table: _frf.FrfTable, k_min, k_max,
@@ -152,10 +150,13 @@ def solve_eq9_lines(law: SemiActiveLaw, freq_hz: np.ndarray, width_hz: float,
     freq = np.asarray(freq_hz, dtype=float)
     if law.At.shape[0] != 2 * freq.shape[0]:
         return law.k_fallback.copy()   # as solve_eq9 for mismatched spectra
-    At, At32, AtT, shape, axes, start, w, nzr, cost, k = law.kernel_args
+    At, At32, AtT, shape, axes, start = law.kernel_args
+    n_rows, n_pts = At.shape   # work arrays per call: safe from several threads
+    k = np.empty(shape.shape[0])
     eq9_from_lines(freq, float(width_hz), _lines(lines_e), _lines(lines_r), At, At32, AtT,
-                   shape, axes, start, law.k_min, law.k_max, law.k_fallback, w, nzr, cost, k)
-    return k.copy()
+                   shape, axes, start, law.k_min, law.k_max, law.k_fallback,
+                   np.empty(n_rows), np.empty(n_rows, dtype=np.int64), np.empty(n_pts), k)
+    return k
 
 
 def warm_up(law: SemiActiveLaw, freq_hz: np.ndarray) -> None:
