@@ -1,6 +1,6 @@
 """Latency of one eq. 9 solve and one estimator update, on one core.
 
-Run:  .venv/bin/python bench/bench_control.py [--rig nominal] [--n 5000]
+Run:  .venv/bin/python bench/bench_control.py [--rig nominal] [--n 5000] [--parts]
 
 Prints p50/p99/max [ms] of
   * estimator.update (speeds -> omega_e, omega_r),
@@ -53,6 +53,9 @@ def main(argv=None) -> int:
     ap.add_argument("--n", type=int, default=5000, help="calls per measurement")
     ap.add_argument("--duration", type=float, default=1.0, help="closed-loop run [s]")
     ap.add_argument("--repeat", type=int, default=3, help="closed-loop runs, best taken")
+    ap.add_argument("--parts", action="store_true",
+                    help="also: the shipped loop's time per part (estimator, eq. 9, plant) "
+                         "and one compiled solve with the table hot vs evicted")
     args = ap.parse_args(argv)
     try:
         os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
@@ -118,7 +121,75 @@ def main(argv=None) -> int:
     print(f"  {'':<44}{'per wall s':>12}{'per CPU s':>12}")
     for name, (v, vc) in loop.items():
         print(f"  {name:<44}{v:>12.2f}{vc:>12.2f}")
+    if args.parts:
+        wall, parts = loop_parts(rig, setup, args.duration, args.repeat)
+        print(f"shipped loop by part (perf_counter around each call, best of {args.repeat}): "
+              f"{wall * 1e3:.1f} ms wall")
+        for name, v in parts.items():
+            print(f"  {name:<26}{v * 1e6 / (args.duration * 1e3):>8.1f} us/period"
+                  f"{100 * v / wall:>6.0f} %")
+        hot, cold = table_cache_effect(setup)
+        print(f"one compiled eq. 9 solve at rated speed: table hot {hot:.1f} us, "
+              f"table evicted (8 MB touched before each solve) {cold:.1f} us")
     return 0
+
+
+def loop_parts(rig, setup, duration, repeat):
+    """(wall [s], {part: seconds}) of the shipped semi-active loop, the
+    estimator update, eq. 9 (command_k) and Plant.advance timed in place."""
+    from mrdrive_core.control import controllers, estimator
+    from mrdrive_core.plant import plant as pl
+
+    acc = {}
+
+    def timed(name, fn):
+        def wrapper(*a, **k):
+            t0 = time.perf_counter()
+            try:
+                return fn(*a, **k)
+            finally:
+                acc[name] = acc.get(name, 0.0) + time.perf_counter() - t0
+        return wrapper
+    saved = (estimator.update, controllers.command_k, pl.Plant.advance)
+    estimator.update = timed("estimator.update", saved[0])
+    controllers.command_k = timed("command_k (eq. 9)", saved[1])
+    pl.Plant.advance = timed("Plant.advance", saved[2])
+    best = (float("inf"), {})
+    try:
+        for _ in range(repeat):
+            acc.clear()
+            p = pl.Plant(rig)
+            ctrl = controllers.Controller(setup, "semi-active", log=False)
+            t0 = time.perf_counter()
+            pl.simulate(rig, duration_s=duration, controller=ctrl, plant=p)
+            w = time.perf_counter() - t0
+            if w < best[0]:
+                best = (w, dict(acc))
+    finally:
+        estimator.update, controllers.command_k, pl.Plant.advance = saved
+    wall, parts = best
+    parts["rest (loop, Controller)"] = wall - sum(parts.values())
+    return wall, parts
+
+
+def table_cache_effect(setup, n=2000):
+    """Mean [us] of one compiled solve with the table hot and evicted."""
+    from mrdrive_core.control import estimator, laws
+
+    cfg = setup.estimator
+    _, le, lr = estimator.excitation_lines(cfg, cfg.rated_speed_rad_s, cfg.rated_speed_rad_s)
+    junk = np.ones(2 ** 20)   # 8 MB
+
+    def mean(evict):
+        tot = 0.0
+        for _ in range(n):
+            if evict:
+                junk.sum()
+            a = time.perf_counter()
+            laws.solve_eq9_lines(setup.law, cfg.freq_hz, cfg.line_width_hz, le, lr)
+            tot += time.perf_counter() - a
+        return tot / n * 1e6
+    return mean(False), mean(True)
 
 
 def _reference_eq9_lines(law, freq_hz, width_hz, lines_e, lines_r):
