@@ -115,6 +115,22 @@ def test_disabled_cache_builds_and_writes_nothing(tmp_path, monkeypatch, rig):
     assert len(calls) == 2 and not any(tmp_path.iterdir())
 
 
+def test_each_kind_keeps_its_most_recently_used_entries(cache_dir, monkeypatch):
+    import os
+    import time
+
+    monkeypatch.setattr(diskcache, "MAX_ENTRIES", 3)
+    for i in range(5):
+        assert diskcache.save("demo", f"k{i}", i)
+        f = cache_dir / "demo" / f"k{i}.pkl"
+        os.utime(f, (time.time() - 100 + i, time.time() - 100 + i))   # newer each time
+        diskcache._prune(f.parent)
+    assert sorted(f.stem for f in (cache_dir / "demo").glob("*.pkl")) == ["k2", "k3", "k4"]
+    assert diskcache.load("demo", "k2") == 2 and diskcache.load("demo", "k0") is None
+    assert diskcache.save("demo", "k5", 5)   # k2 was used last: k3 goes
+    assert sorted(f.stem for f in (cache_dir / "demo").glob("*.pkl")) == ["k2", "k4", "k5"]
+
+
 def test_code_version_follows_the_stages():
     assert diskcache.code_version(("plant",)) != diskcache.code_version(("control",))
     assert diskcache.key_of(("io",), "a") != diskcache.key_of(("io",), "b")

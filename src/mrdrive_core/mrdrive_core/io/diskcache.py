@@ -3,9 +3,11 @@
 Where: ``$MRDRIVE_CACHE`` if set, else ``~/.cache/mrdrive``; ``MRDRIVE_CACHE=off``
 disables it (everything is recomputed).  What: pickles keyed by a hash of
 their inputs and of the code version (``code_version``: the ``.py`` files of
-the ``mrdrive_core`` stages they depend on, Python, numpy and numba versions), so a change of the rig data or of
-the code misses.  A miss, an unreadable or a corrupt file recomputes and
-rewrites; a cache that cannot be written is skipped silently.
+the ``mrdrive_core`` stages they depend on, Python, numpy and numba
+versions), so a change of the rig data or of the code misses; each kind
+keeps its ``MAX_ENTRIES`` most recently used entries.  A miss, an
+unreadable or a corrupt file recomputes and rewrites; a cache that cannot
+be written is skipped silently.
 """
 from __future__ import annotations
 
@@ -88,11 +90,24 @@ def load(kind: str, key: str):
             tag, obj = pickle.load(fh)
     except Exception:  # corrupt or foreign: recompute
         return None
-    return obj if tag == key else None
+    if tag != key:
+        return None
+    try:
+        os.utime(p)   # most recently used: the last to be pruned
+    except OSError:
+        pass
+    return obj
+
+
+#: entries kept per kind: a sweep over rig variants (``predict``, ``sweep``)
+#: must not fill the disk; the least recently used (modification time,
+#: refreshed by ``load``) go first
+MAX_ENTRIES = 16
 
 
 def save(kind: str, key: str, obj) -> bool:
-    """Write atomically (temporary file + rename); False if not writable."""
+    """Write atomically (temporary file + rename), then keep the newest
+    ``MAX_ENTRIES`` of the kind; False if not writable."""
     p = path_of(kind, key)
     if p is None:
         return False
@@ -102,9 +117,22 @@ def save(kind: str, key: str, obj) -> bool:
         with os.fdopen(fd, "wb") as fh:
             pickle.dump((key, obj), fh, protocol=pickle.HIGHEST_PROTOCOL)
         os.replace(tmp, p)
-        return True
     except OSError:
         return False
+    _prune(p.parent)
+    return True
+
+
+def _prune(folder: Path, keep: int | None = None) -> None:
+    """Delete all but the ``keep`` (default ``MAX_ENTRIES``) most recently
+    used entries of a kind's folder."""
+    keep = MAX_ENTRIES if keep is None else keep
+    try:
+        entries = sorted(folder.glob("*.pkl"), key=lambda f: f.stat().st_mtime, reverse=True)
+        for f in entries[keep:]:
+            f.unlink(missing_ok=True)
+    except OSError:   # another process pruned first: nothing to do
+        pass
 
 
 def load_or_build(kind: str, key: str, build):
