@@ -97,3 +97,23 @@ def test_band_share_of_two_tones():
     x = np.sin(2 * np.pi * 60 * t) + 2 * np.sin(2 * np.pi * 120 * t)
     sh = ms.band_share(t, x, [(50, 70), (110, 130)])[:, 0]
     assert sh == pytest.approx([0.2, 0.8], abs=0.01)
+
+
+def test_uniform_samples_drops_repeats_and_fills_gaps():
+    """A resent first state and lost states give the same dynamic part as
+    the clean record (linear data: the interpolation is exact)."""
+    h = 1e-3
+    t = h * np.arange(1001)
+    x = np.column_stack([3.0 * t + 1.0, -2.0 * t])
+    messy_t = np.concatenate(([t[0]], t[:500], t[520:]))   # t=0 twice, 20 lost
+    messy_x = np.concatenate((x[:1], x[:500], x[520:]))
+    tu, xu, dropped, filled = ms.uniform_samples(messy_t, messy_x)
+    assert (dropped, filled) == (1, 20)
+    np.testing.assert_allclose(tu, t, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(xu, x, rtol=0, atol=1e-12)
+
+
+def test_dynamic_in_window_refuses_non_uniform_times():
+    t = np.array([0.0, 1e-3, 1e-3, 2e-3, 3e-3])
+    with pytest.raises(ValueError, match="not uniform"):
+        ms.dynamic_in_window(t, np.ones(5), 10.0, 1.0)

@@ -189,8 +189,47 @@ def dynamic_in_window(t: np.ndarray, x: np.ndarray, cutoff_hz: float,
     tw = np.asarray(t, dtype=float)[sel]
     if tw.size < 3:
         raise ValueError("fewer than 3 samples in the window")
-    fs = 1.0 / (tw[1] - tw[0])
-    return xw - butter_lowpass_filtfilt(xw, fs, float(cutoff_hz))
+    dt = np.diff(tw)
+    h = float(np.median(dt))
+    if not h > 0.0 or np.any(np.abs(dt - h) > 1e-6 * h + 1e-12):
+        raise ValueError("the window's samples are not uniform in time "
+                         "(use uniform_samples on the record first)")
+    return xw - butter_lowpass_filtfilt(xw, 1.0 / h, float(cutoff_hz))
+
+
+def uniform_samples(t: np.ndarray, x: np.ndarray):
+    """A record's samples on its uniform time grid.
+
+    A recorded run may hold a state twice (a resend) or miss some (lost
+    messages).  Repeated and out-of-order times are dropped (the first kept);
+    missing samples are filled by linear interpolation on the grid of the
+    median step.
+
+    Parameters
+    ----------
+    t : (N,) sample times [s]; x : (N,) or (N, m) samples.
+
+    Returns
+    -------
+    (t_u, x_u, n_dropped, n_filled): the uniform times [s], the samples on
+    them, and how many samples were dropped and filled.
+    """
+    t = np.asarray(t, dtype=float)
+    x = np.asarray(x, dtype=float)
+    before = np.maximum.accumulate(np.concatenate(([-np.inf], t[:-1])))
+    keep = t > before
+    tk, xk = t[keep], x[keep]
+    n_dropped = int(t.size - tk.size)
+    if tk.size < 3:
+        return tk, xk, n_dropped, 0
+    h = float(np.median(np.diff(tk)))
+    n = int(round((tk[-1] - tk[0]) / h)) + 1
+    if n == tk.size and np.allclose(np.diff(tk), h, rtol=1e-6, atol=1e-12):
+        return tk, xk, n_dropped, 0
+    tu = tk[0] + h * np.arange(n)
+    xu = (np.interp(tu, tk, xk) if xk.ndim == 1 else
+          np.column_stack([np.interp(tu, tk, xk[:, j]) for j in range(xk.shape[1])]))
+    return tu, xu, n_dropped, int(n - tk.size)
 
 
 def paper_parts(trace, t_end: float = WINDOW_S, line=None) -> dict:
@@ -202,16 +241,19 @@ def paper_parts(trace, t_end: float = WINDOW_S, line=None) -> dict:
     (None without ``line``), "t_end": the window end used [s] (the record's
     end if it is shorter)}.
     """
-    t = np.asarray(trace.t, dtype=float)
+    T = np.asarray(trace.segment_torques, dtype=float)
+    if line is not None:
+        T = np.column_stack([T, T - static_response(line, trace)])
+    t, T, n_dropped, n_filled = uniform_samples(trace.t, T)
     t_end = min(float(t_end), float(t[-1]))
     sel = window_mask(t, t_end)
-    T = np.asarray(trace.segment_torques, dtype=float)
+    n_seg = np.asarray(trace.segment_torques).shape[1]
+    T, R = T[:, :n_seg], (T[:, n_seg:] if line is not None else None)
     fc = trace.quasi_static_cutoff_hz
-    out = {"t": t[sel], "total": T[sel], "t_end": t_end,
-           "dynamic": dynamic_in_window(t, T, fc, t_end), "resonant": None}
-    if line is not None:
-        out["resonant"] = (T - static_response(line, trace))[sel]
-    return out
+    return {"t": t[sel], "total": T[sel], "t_end": t_end,
+            "dynamic": dynamic_in_window(t, T, fc, t_end),
+            "resonant": None if R is None else R[sel],
+            "dropped": n_dropped, "filled": n_filled}
 
 
 def peaks_over(x: np.ndarray, scale: float = 1.0) -> np.ndarray:
@@ -257,6 +299,8 @@ def paper_summary(parts: dict, parts_off: dict, names, mn: float,
             "resonant_percent_of_off": pct("resonant"),
             "dynamic_startup_percent_of_off": pct("dynamic", rows=early),
             "dynamic_steady_percent_of_off": pct("dynamic", rows=~early),
+            "samples_dropped": int(parts.get("dropped", 0)),
+            "samples_filled": int(parts.get("filled", 0)),
             "segments": segs}
 
 
