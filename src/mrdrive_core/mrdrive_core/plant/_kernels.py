@@ -122,6 +122,21 @@ def _jit(fn):
 JUMP_RTOL = 0.1
 
 
+@njit(cache=False, inline="always")
+def cholesky_solve(L, bw, n, f):
+    """f[:n] <- (L L^T)^-1 f[:n] in place, L lower with half bandwidth bw."""
+    for i in range(n):
+        s = f[i]
+        for j in range(max(0, i - bw), i):
+            s -= L[i, j] * f[j]
+        f[i] = s / L[i, i]
+    for i in range(n - 1, -1, -1):
+        s = f[i]
+        for j in range(i + 1, min(n, i + bw + 1)):
+            s -= L[j, i] * f[j]
+        f[i] = s / L[i, i]
+
+
 @njit(cache=True)
 def no_power(x, t, theta, omega, p, out):
     """Placeholder electrical power function: writes zeros."""
@@ -236,16 +251,7 @@ def build(motor_rhs, retarding_torque, motor_power):
             for i in range(sp[2 + d, 0], sp[2 + d, 1]):
                 f[i] += Bd[i, d] * md
         # --- M q'' = f, banded Cholesky M = L L^T (forward, back)
-        for i in range(n):
-            s = f[i]
-            for j in range(max(0, i - bwM), i):
-                s -= L[i, j] * f[j]
-            f[i] = s / L[i, i]
-        for i in range(n - 1, -1, -1):
-            s = f[i]
-            for j in range(i + 1, min(n, i + bwM + 1)):
-                s -= L[j, i] * f[j]
-            f[i] = s / L[i, i]
+        cholesky_solve(L, bwM, n, f)
         for i in range(n):
             dy[i] = y[iv + i]
             dy[iv + i] = f[i]

@@ -1,0 +1,118 @@
+"""`mrdrive limit`: the offline limit of semi-active control (the best
+open-loop k(t) with full plant knowledge), next to off / eq. 10 / eq. 9;
+the design chart over actuator lag x ring inertia; eq. 10 examined."""
+from __future__ import annotations
+
+import sys
+
+from mrdrive_cli import checks
+from mrdrive_cli.output import emit_json, print_table
+
+HELP = ("the limit of semi-active control: the best open-loop k(t) (intervals "
+        "of the actuator lag, adjoint gradient, L-BFGS-B) on the paper's measure, "
+        "with off / passive / semi-active alongside; --chart: the design chart; "
+        "--eq10: eq. 10 examined")
+
+LAG_MS = checks.number(0.1, 100.0, unit="ms")
+
+
+def add_arguments(p) -> None:
+    p.add_argument("--rig", default="nominal", help="nominal | reverse | YAML path")
+    p.add_argument("--lag-ms", type=LAG_MS, default=None,
+                   help=f"actuator lag of every damper, {LAG_MS.text} (default: the rig's); "
+                        "the schedule's intervals are as long as the lag")
+    p.add_argument("--peak-weight", type=checks.number(0.0, 10.0), default=0.0,
+                   help="weight of the smooth-peak objective next to the dynamic RMS "
+                        "(default 0: the dynamic RMS alone)")
+    p.add_argument("--max-iter", type=checks.integer(1, 5000), default=300,
+                   help="L-BFGS-B iterations per start (default 300)")
+    p.add_argument("--workers", type=checks.integer(1, 2), default=2,
+                   help="worker processes, 1 or 2 (default 2)")
+    p.add_argument("--refresh", action="store_true",
+                   help="recompute even if the result is in the cache")
+    p.add_argument("--chart", metavar="PNG",
+                   help="the design chart (lag 0.5-10 ms x ring inertia, both rigs): "
+                        "table + this PNG")
+    p.add_argument("--eq10", action="store_true",
+                   help="eq. 10 examined: its k vs the time-domain best constant and "
+                        "other passive criteria")
+    p.add_argument("--json", action="store_true", help="one JSON object on stdout")
+
+
+def _say(msg: str) -> None:
+    print(f"limit: {msg}", file=sys.stderr)
+
+
+def run(args) -> int:
+    if args.chart:
+        return _chart(args)
+    rig = checks.load_rig(args.rig)
+    checks.need_dampers(rig, "limit")
+    if args.eq10:
+        return _eq10(args, rig)
+    from mrdrive_core.experiments import limit
+
+    lag = None if args.lag_ms is None else args.lag_ms * 1e-3
+    out = limit.limit_with_laws(rig, lag_s=lag, workers=args.workers, refresh=args.refresh,
+                                log=_say, peak_weight=args.peak_weight,
+                                max_iter=args.max_iter)
+    if args.json:
+        emit_json(out)
+        return 0
+    names = list(out["segment_names"])
+    rows = [[m["mode"], m["dynamic_percent_of_off"], m["total_percent_of_off"]]
+            + [m["peaks_over_mn"][n] for n in names] for m in out["rows"]]
+    print_table(["mode", "dynamic %", "total %"] + [f"peak/Mn {n}" for n in names], rows,
+                title=f"{rig.name}: the paper's measure (dynamic RMS, window 0-1 s, % of "
+                      f"off); limit: {out['limit']['k_intervals']} intervals of "
+                      f"{out['limit']['interval_s'] * 1e3:g} ms (lag "
+                      f"{out['limit']['lag_s'] * 1e3:g} ms)")
+    lim = out["limit"]
+    print(f"\nconvergence (start {lim['best_start']}, {lim['iterations']} iterations): "
+          + " ".join(f"{v:.2f}" for v in lim["history"][::max(1, len(lim['history']) // 12)])
+          + f" -> {lim['objective']:.3f} %")
+    for name, s in lim["starts"].items():
+        print(f"  start {name:14s} {s['start_objective']:7.2f} % -> {s['objective']:7.3f} % "
+              f"in {s['iterations']} iterations ({s['elapsed_s']:.0f} s)")
+    print(f"cache: {lim['cache']} (computed in {lim['elapsed_s']:.0f} s; this call "
+          f"{out['call_s']:.1f} s)")
+    return 0
+
+
+def _eq10(args, rig) -> int:
+    from mrdrive_core.experiments import passive_design
+
+    _say(f"{rig.name}: eq. 10 vs the time-domain best constant ...")
+    out = passive_design.examine_eq10(rig)
+    if args.json:
+        emit_json(out)
+        return 0
+    rows = [[r["criterion"], round(r["k"][0], 3), round(r["k"][1], 3),
+             r["dynamic_percent_of_off"], r["predicted_percent_of_off"]] for r in out["rows"]]
+    print_table(["criterion", "k1", "k2", "dynamic % (plant)", "dynamic % (predicted)"],
+                rows, title=f"{rig.name}: constant k by each passive criterion, scored "
+                            "through the plant on the paper's measure")
+    return 0
+
+
+def _chart(args) -> int:
+    from mrdrive_core.experiments import design_chart
+
+    checks.writable_file(args.chart, "--chart")
+    out = design_chart.design_chart(workers=args.workers, refresh=args.refresh, log=_say)
+    design_chart.chart_png(out, args.chart)
+    if args.json:
+        emit_json(out)
+        return 0
+    rows = [[r["rig"], r["ring_inertia_kgm2"], r["lag_s"] * 1e3, r["limit_percent"],
+             r["laws_percent"], r["reference_percent"], r["gap_points"],
+             "-" if r["causal_percent"] is None else r["causal_percent"]]
+            for r in out["rows"]]
+    print_table(["rig", "J ring", "lag ms", "limit %", "laws % (this J)",
+                 "laws % (rig)", "below rig's laws", "causal %"], rows,
+                title="design chart: the limit over actuator lag x ring inertia "
+                      "(dynamic RMS, % of off); laws = the better of eq. 9 / eq. 10")
+    for line in out["verdict"]:
+        print(line)
+    print(f"chart: {args.chart}")
+    return 0

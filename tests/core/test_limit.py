@@ -1,0 +1,153 @@
+"""The offline limit: the plant's discrete adjoint against a closed form and
+finite differences, its forward run against ``plant.simulate``, the
+measure's filter operator, and the optimiser's guarantees (never worse than
+its start, inside the device range), the disk cache."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from _plant_fixtures import bank
+from mrdrive_core.analysis.measures import dynamic_in_window
+from mrdrive_core.experiments import limit
+from mrdrive_core.model.linear import LinearLine
+from mrdrive_core.model.rig import load_rig
+from mrdrive_core.plant import plant as P
+from mrdrive_core.plant.adjoint import Sensitivity
+
+
+@pytest.fixture(scope="module")
+def rig():
+    return load_rig("nominal")
+
+
+@pytest.fixture(scope="module")
+def short(rig):
+    """A 0.25 s run of the nominal rig, command intervals of 5 ms."""
+    sens = Sensitivity(P.Plant(rig), 0.25, control_period_s=0.005)
+    n_int = sens.n_steps // sens.steps_per_control
+    K = np.exp(np.random.default_rng(3).uniform(math.log(0.1), math.log(10.0), (n_int, 2)))
+    return sens, K
+
+
+def _per_step(sens, K):
+    return np.repeat(K, sens.steps_per_control, axis=0)[:sens.n_steps]
+
+
+def test_adjoint_matches_closed_form_on_one_dof_ring(rig):
+    """Shaft inertia m spinning at v0, a free ring J coupled by k_eff(t) =
+    c (1 - exp(-t/lag)), nothing else: the slip decays as exp(-a c g(t)),
+    a = 1/m + 1/J, g = t - lag (1 - exp(-t/lag)); the shaft speed v(T) and
+    dv(T)/dc have closed forms."""
+    m, J, v0, lag, c, T = 0.05, 0.02, 10.0, 0.004, 0.3, 0.05
+    line = LinearLine(kind="lumped", M=np.array([[m]]), C=np.zeros((1, 1)),
+                      K=np.zeros((1, 1)), b_motor=np.ones(1), b_tool=np.ones(1),
+                      B_damper=np.ones((1, 1)), C_sensor=np.ones((1, 1)),
+                      S_k=np.zeros((1, 1)), S_c=np.ones((1, 1)), sensor_names=("s",),
+                      segment_names=("v",), damper_names=("d0",), omega=np.zeros(1))
+    pl = P.Plant(rig, line=line, dampers=bank(1, ring_inertia=J, k_max=1.0, lag_s=lag),
+                 supply=False, load_on=False)
+    sens = Sensitivity(pl, T, control_period_s=0.001)
+    y0 = np.zeros(pl.ny)
+    y0[1] = v0
+    sens.y0 = y0
+    Tq = sens.torques(np.full((sens.n_steps, 1), c))
+    a = 1.0 / m + 1.0 / J
+    g = T - lag * (1.0 - math.exp(-T / lag))
+    vbar = m * v0 / (m + J)
+    v_T = vbar + J / (m + J) * v0 * math.exp(-a * c * g)
+    assert Tq[-1, 0] == pytest.approx(v_T, rel=1e-9)
+    gT = np.zeros_like(Tq)
+    gT[-1, 0] = 1.0
+    dvdc = -J / (m + J) * v0 * a * g * math.exp(-a * c * g)
+    assert sens.gradient(gT).sum() == pytest.approx(dvdc, rel=1e-7)
+
+
+def test_forward_is_the_plant_of_simulate(rig, short):
+    """The adjoint's forward run steps the plant's own kernel: the segment
+    torques equal those of ``simulate`` with the schedule as controller."""
+    sens, K = short
+    T = sens.torques(_per_step(sens, K))
+    sched = limit.Schedule(np.arange(len(K)) * 0.005, K)
+    tr = P.simulate(rig, 0.25, controller=sched, control_period_s=0.005)
+    np.testing.assert_allclose(T, tr.segment_torques, rtol=0, atol=1e-9 * np.abs(T).max())
+
+
+def test_gradient_matches_finite_differences(short):
+    """dJ/dK_ij of J = sum(w * T) by the adjoint against central differences,
+    on a run that crosses eq. 12's load steps (split steps)."""
+    sens, K = short
+    w = np.random.default_rng(5).normal(size=(sens.n_rows, sens.P.Sk.shape[0]))
+    sens.torques(_per_step(sens, K))
+    switch = sens.plant._kern.load_switch
+    assert sum(switch(sens.Y[s], sens.dt, sens.P)[0] >= 0 for s in range(sens.n_steps)) > 0
+    G = sens.gradient(w).reshape(len(K), sens.steps_per_control, 2).sum(axis=1)
+
+    def J(KK):
+        return float(np.sum(w * sens.torques(_per_step(sens, KK))))
+
+    for i, d in ((2, 0), (17, 1), (35, 0), (48, 1)):
+        h = 1e-4 * K[i, d]
+        Kp, Km = K.copy(), K.copy()
+        Kp[i, d] += h
+        Km[i, d] -= h
+        fd = (J(Kp) - J(Km)) / (2 * h)
+        assert G[i, d] == pytest.approx(fd, rel=1e-4, abs=1e-6 * np.abs(G).max())
+
+
+def test_filter_operator_is_the_measure():
+    """A x equals the measure's dynamic part of x (dynamic_in_window)."""
+    fs, n = 2000.0, 801
+    t = np.arange(n) / fs
+    x = np.column_stack([np.sin(2 * np.pi * 43 * t) * t + 3 * t, np.cos(9 * t) + t ** 2])
+    A = limit.filter_operator(n, fs, 10.0)
+    np.testing.assert_allclose(A @ x, dynamic_in_window(t, x, 10.0, t[-1]), atol=1e-12)
+
+
+@pytest.fixture(scope="module")
+def problem(rig):
+    return limit.LimitProblem(rig, limit.LimitSettings(duration_s=0.2, window_s=0.2,
+                                                       interval_s=0.01))
+
+
+def test_objective_is_the_paper_measure(problem):
+    """The optimiser's objective of a schedule equals the paper's summary of
+    the same schedule run through ``simulate`` (the compare path)."""
+    K = np.full((problem.n_int, 2), 2.0)
+    K[::2, 0] = 8.0
+    s = limit.evaluate_schedule(problem.rig, problem.times, K, 0.2, 0.2)
+    assert problem.value(problem.to_u(K)) == pytest.approx(s["dynamic_percent_of_off"],
+                                                            rel=1e-9)
+
+
+def test_optimise_never_worse_than_its_start_and_within_bounds(problem):
+    K0 = np.full((problem.n_int, 2), 1.0)
+    out = limit.optimise(problem, K0, max_iter=4)
+    assert out["objective"] <= out["start_objective"]
+    assert out["history"][0] == pytest.approx(out["start_objective"])
+    K = np.asarray(out["K"])
+    assert np.all(K >= problem.k_min - 1e-12) and np.all(K <= problem.k_max + 1e-12)
+
+
+def test_limit_for_reads_the_cache_the_second_time(rig, tmp_path, monkeypatch):
+    monkeypatch.setenv("MRDRIVE_CACHE", str(tmp_path))
+    calls = []
+
+    def fake(cases, workers=2, log=None):
+        calls.append(len(cases))
+        return [limit.LimitResult(rig=r.name, times=[0.0], k=[[1.0, 1.0]], interval_s=0.005,
+                                  lag_s=0.005, ring_inertia_kgm2=[0.02, 0.02],
+                                  dynamic_percent_of_off=50.0, total_percent_of_off=60.0,
+                                  peaks_over_mn={}, objective=50.0, iterations=1,
+                                  history=[60.0, 50.0], starts={}, best_start="k_max")
+                for r, _ in cases]
+
+    monkeypatch.setattr(limit, "compute_limits", fake)
+    a = limit.limit_for(rig)
+    b = limit.limit_for(rig)
+    c = limit.limit_for(rig, lag_s=0.002)
+    assert calls == [1, 1]
+    assert a.dynamic_percent_of_off == b.dynamic_percent_of_off == 50.0
+    assert b.cache.startswith(str(tmp_path)) and b.cache != c.cache
