@@ -36,6 +36,9 @@ def add_arguments(p) -> None:
     p.add_argument("--eq10", action="store_true",
                    help="eq. 10 examined: its k vs the time-domain best constant and "
                         "other passive criteria")
+    p.add_argument("--figures", metavar="DIR",
+                   help="write the gradient check, the convergence and the schedule "
+                        "figures of both rigs' limits (computed or cached) into DIR")
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
 
 
@@ -46,6 +49,8 @@ def _say(msg: str) -> None:
 def run(args) -> int:
     if args.chart:
         return _chart(args)
+    if args.figures:
+        return _figures(args)
     rig = checks.load_rig(args.rig)
     checks.need_dampers(rig, "limit")
     if args.eq10:
@@ -115,4 +120,23 @@ def _chart(args) -> int:
     for line in out["verdict"]:
         print(line)
     print(f"chart: {args.chart}")
+    return 0
+
+
+def _figures(args) -> int:
+    from mrdrive_core.experiments import limit, limit_figures
+
+    checks.writable_dir(args.figures, "--figures")
+    res = {name: limit.limit_for(name, workers=args.workers, log=_say).as_dict()
+           for name in ("nominal", "reverse")}
+    _say("gradient check (adjoint vs central differences, 0.4 s nominal run) ...")
+    paths, chk = limit_figures.write_all(args.figures, results=res)
+    if args.json:
+        emit_json({"figures": [str(p) for p in paths],
+                   "gradient_max_rel_error": chk["max_rel_error"]})
+        return 0
+    print(f"gradient check: max relative error {chk['max_rel_error']:.2e} over "
+          f"{len(chk['times'])} intervals x 2 dampers")
+    for p in paths:
+        print(f"wrote {p}")
     return 0

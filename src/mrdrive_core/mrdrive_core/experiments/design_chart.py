@@ -25,8 +25,9 @@ from .limit import LimitSettings, laws_summary, limits_for, rig_variant
 LAGS_S = (0.5e-3, 1e-3, 2e-3, 5e-3, 10e-3)
 #: ring inertias of the chart [kg m^2]: the identified bound and twice it
 INERTIAS_KGM2 = (RING_CAP_KGM2, 2 * RING_CAP_KGM2)
-#: starts of the chart's optimisations (two, one per worker)
-CHART_STARTS = ("best-constant", "k_max")
+#: start of the chart's optimisations (the time-domain best constant; on the
+#: rigs as they are it ends within 0.1 point of the best of four starts)
+CHART_STARTS = ("best-constant",)
 #: the target: points below the better of the paper's laws
 TARGET_POINTS = 10.0
 

@@ -379,14 +379,31 @@ class LimitResult:
         return asdict(self)
 
 
+def limit_trace(rig, result: "LimitResult", duration_s: float | None = None):
+    """The Trace of a limit's schedule run through ``plant.simulate`` on the
+    rig variant it was computed for (for ``compare``'s results dict: its
+    summary, figures and fatigue take it like any mode's run)."""
+    rig = load_rig(rig) if isinstance(rig, str) else rig
+    s = result.settings
+    var = rig_variant(rig, s.get("lag_s"), s.get("ring_inertia_kgm2"))
+    return run_schedule(var, result.times, result.k,
+                        duration_s or s.get("duration_s", WINDOW_S))
+
+
+def run_schedule(rig, times, K, duration_s: float = WINDOW_S):
+    """``plant.simulate`` with the open-loop schedule (control period = the
+    interval); returns the Trace."""
+    sched = Schedule(times, K)
+    return _plant.simulate(rig, duration_s, controller=sched, control_period_s=sched.tau)
+
+
 def evaluate_schedule(rig, times, K, duration_s: float = WINDOW_S,
                       window_s: float = WINDOW_S) -> dict:
     """The paper's summary (``paper_summary``) of an open-loop schedule run
     through ``plant.simulate`` (control period = the interval), against the
     uncontrolled run: the same path as ``compare``'s modes."""
     rig = load_rig(rig) if isinstance(rig, str) else rig
-    sched = Schedule(times, K)
-    tr = _plant.simulate(rig, duration_s, controller=sched, control_period_s=sched.tau)
+    tr = run_schedule(rig, times, K, duration_s)
     off = _plant.simulate(rig, duration_s)
     line = build_line(rig, "hybrid")
     return paper_summary(paper_parts(tr, window_s, line), paper_parts(off, window_s, line),
@@ -542,5 +559,5 @@ def limit_with_laws(rig, lag_s: float | None = None, workers: int = 2,
 
 
 __all__ = ["LimitSettings", "LimitProblem", "LimitResult", "Schedule", "best_constant",
-           "compute_limit", "compute_limits", "limits_for", "limit_with_laws", "laws_summary", "evaluate_schedule", "filter_operator", "limit_for",
+           "compute_limit", "compute_limits", "limits_for", "limit_trace", "run_schedule", "limit_with_laws", "laws_summary", "evaluate_schedule", "filter_operator", "limit_for",
            "optimise", "rig_variant", "starting_points", "cache_dir"]

@@ -282,12 +282,9 @@ def build(motor_rhs, retarding_torque, motor_power) -> AdjointKernels:
                                 lam[n + i] += Sc[g, i] * a
             t = s * dt
             y = Y[s]
-            frac = -1.0
-            th0 = 0.0
-            ts = 0.0
-            th1 = 0.0
-            if P.loadon:
-                frac, th0, ts, th1 = load_switch(y, dt, P)
+            # the plant's split of a step at a load jump (none without the tool)
+            frac, th0, ts, th1 = (load_switch(y, dt, P) if P.loadon
+                                  else (-1.0, 0.0, 0.0, 0.0))
             if frac < 0.0:
                 rk4_vjp(y, t, dt, kc[s], P, w, False, 0.0, st, lam, gk[s], v)
                 continue
