@@ -36,6 +36,10 @@ def add_arguments(p) -> None:
     p.add_argument("--eq10", action="store_true",
                    help="eq. 10 examined: its k vs the time-domain best constant and "
                         "other passive criteria")
+    p.add_argument("--damping-scale", type=checks.number(0.0, 10.0, lo_open=True),
+                   default=None,
+                   help="with --eq10: every coupling's dashpot times this factor "
+                        "(e.g. 0.1, a lightly damped line)")
     p.add_argument("--figures", metavar="DIR",
                    help="write the gradient check, the convergence and the schedule "
                         "figures of both rigs' limits (computed or cached) into DIR")
@@ -87,6 +91,9 @@ def run(args) -> int:
 def _eq10(args, rig) -> int:
     from mrdrive_core.experiments import passive_design
 
+    if args.damping_scale is not None:
+        rig = passive_design.coupling_damping_variant(rig, args.damping_scale)
+        _say(f"couplings' dashpots x {args.damping_scale:g}")
     _say(f"{rig.name}: eq. 10 vs the time-domain best constant ...")
     out = passive_design.examine_eq10(rig)
     if args.json:

@@ -151,3 +151,17 @@ def test_limit_for_reads_the_cache_the_second_time(rig, tmp_path, monkeypatch):
     assert calls == [1, 1]
     assert a.dynamic_percent_of_off == b.dynamic_percent_of_off == 50.0
     assert b.cache.startswith(str(tmp_path)) and b.cache != c.cache
+
+
+def test_startup_prediction_reproduces_the_uncontrolled_run(rig):
+    """The passive start-up criterion's linear prediction (constant k, the
+    line's exact FRFs, the run's own excitation) against the plant: at k = 0
+    the sources are exactly the uncontrolled run's, so the predicted dynamic
+    RMS must be the plant's up to sampling of the load steps and the
+    zero-padding (a few per cent at most)."""
+    from mrdrive_core.experiments.passive_design import StartupPredictor
+
+    pred = StartupPredictor(rig)
+    tr = P.simulate(rig, 1.0)
+    D = pred.A @ tr.segment_torques[:pred.n_w]
+    assert pred.r_off == pytest.approx(float(np.sqrt(np.mean(D ** 2))), rel=0.03)

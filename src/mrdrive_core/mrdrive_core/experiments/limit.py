@@ -324,8 +324,32 @@ def _problem(rig, settings) -> LimitProblem:
     return _PROBLEMS[key]
 
 
+def _task_path(rig, settings, name) -> Path:
+    """Where a finished (case, start) task is kept, so an interrupted
+    computation resumes (``cache_dir()``, next to the results)."""
+    return cache_dir() / f"limit-task-{cache_key(rig, settings)}-{name}.json"
+
+
 def _optimise_task(task):
     rig, settings, name, K0 = task
+    path = _task_path(rig, settings, name)
+    if path.is_file():
+        try:
+            return json.loads(path.read_text())
+        except (OSError, ValueError):
+            pass
+    out = _optimise_fresh(rig, settings, name, K0)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(f".{os.getpid()}.tmp")
+        tmp.write_text(json.dumps({**out, "K": np.asarray(out["K"]).tolist()}))
+        tmp.replace(path)
+    except OSError:
+        pass
+    return out
+
+
+def _optimise_fresh(rig, settings, name, K0):
     t0 = time.perf_counter()
     prob = _problem(rig, settings)
     bc = None
@@ -503,6 +527,14 @@ def limits_for(cases, workers: int = 2, refresh: bool = False, log=None) -> list
     paths = [_cache_path(r, s) for r, s in cases]
     out = [None if refresh else _read_cached(p) for p in paths]
     todo = [i for i, r in enumerate(out) if r is None]
+
+    def task_files(i):
+        return cache_dir().glob(f"limit-task-{cache_key(*cases[i])}-*.json")
+
+    if refresh:
+        for i in todo:
+            for f in task_files(i):
+                f.unlink(missing_ok=True)
     if todo:
         for i, res in zip(todo, compute_limits([cases[i] for i in todo], workers, log)):
             res.cache = str(paths[i])
@@ -510,6 +542,8 @@ def limits_for(cases, workers: int = 2, refresh: bool = False, log=None) -> list
             tmp = paths[i].with_suffix(".tmp")
             tmp.write_text(json.dumps(res.as_dict()))
             tmp.replace(paths[i])
+            for f in task_files(i):
+                f.unlink(missing_ok=True)
             out[i] = res
     return out
 

@@ -126,6 +126,17 @@ def startup_optimum(predictor: StartupPredictor, k_min, k_max) -> tuple[np.ndarr
     return _box_minimum(predictor.percent, np.asarray(k_min), np.asarray(k_max))
 
 
+def coupling_damping_variant(rig, scale: float):
+    """The rig with every coupling's dashpot [N m s/rad] times ``scale``
+    (a lightly damped line for scale < 1)."""
+    from ..model.rig import with_parameters
+
+    rig = load_rig(rig) if isinstance(rig, str) else rig
+    vals = {f"elements[{e.name}].damping_nms_rad": float(e.damping_nms_rad) * scale
+            for e in rig.elements if getattr(e, "damping_nms_rad", None) is not None}
+    return with_parameters(rig, vals)
+
+
 def examine_eq10(rig, problem: LimitProblem | None = None, setup=None) -> dict:
     """Eq. 10's k against the time-domain best constant and the two other
     criteria, each k scored through the plant on the paper's measure.
