@@ -117,10 +117,10 @@ def _chart(args) -> int:
         emit_json(out)
         return 0
     rows = [[r["rig"], r["ring_inertia_kgm2"], r["lag_s"] * 1e3, r["limit_percent"],
-             r["laws_percent"], r["reference_percent"], r["gap_points"],
-             "-" if r["causal_percent"] is None else r["causal_percent"]]
+             r["laws_percent"], r["gap_same_rings_points"], r["reference_percent"],
+             r["gap_points"], "-" if r["causal_percent"] is None else r["causal_percent"]]
             for r in out["rows"]]
-    print_table(["rig", "J ring", "lag ms", "limit %", "laws % (this J)",
+    print_table(["rig", "J ring", "lag ms", "limit %", "laws % (this J)", "below them",
                  "laws % (rig)", "below rig's laws", "causal %"], rows,
                 title="design chart: the limit over actuator lag x ring inertia "
                       "(dynamic RMS, % of off); laws = the better of eq. 9 / eq. 10")

@@ -44,8 +44,10 @@ def design_chart(rigs=("nominal", "reverse"), lags_s=LAGS_S, inertias_kgm2=INERT
                  refresh: bool = False, log=None, max_iter: int = 300,
                  starts=CHART_STARTS) -> dict:
     """The chart's rows [{rig, ring_inertia_kgm2, lag_s, limit_percent,
-    laws_percent, laws_mode, reference_percent, gap_points, causal_percent,
-    peaks_over_mn}] and the verdict lines (all limits cached, ``limits_for``)."""
+    laws_percent, laws_mode, reference_percent, gap_points (below the rig's
+    laws), gap_same_rings_points (below the laws with the same rings),
+    causal_percent, peaks_over_mn}] and the verdict lines (all limits
+    cached, ``limits_for``)."""
     say = log or (lambda msg: None)
     cases, keys = [], []
     for name in rigs:
@@ -73,6 +75,8 @@ def design_chart(rigs=("nominal", "reverse"), lags_s=LAGS_S, inertias_kgm2=INERT
                      "laws_percent": laws[(rig.name, J)][1],
                      "reference_percent": ref,
                      "gap_points": ref - lim.dynamic_percent_of_off,
+                     "gap_same_rings_points": (laws[(rig.name, J)][1]
+                                               - lim.dynamic_percent_of_off),
                      "causal_percent": cp, "peaks_over_mn": lim.peaks_over_mn,
                      "iterations": lim.iterations})
     return {"rows": rows, "verdict": verdict(rows), "target_points": TARGET_POINTS,
@@ -106,6 +110,14 @@ def verdict(rows) -> list[str]:
                              " points)")
         out.append(f"{name}: {TARGET_POINTS:g} points below the paper's laws ({ref:.1f} %) "
                    "needs " + "; ".join(parts))
+        same = [r for r in mine if r["gap_same_rings_points"] >= TARGET_POINTS]
+        for J in dict.fromkeys(r["ring_inertia_kgm2"] for r in mine):
+            okJ = [r for r in same if r["ring_inertia_kgm2"] == J]
+            lawJ = next(r["laws_percent"] for r in mine if r["ring_inertia_kgm2"] == J)
+            txt = (f"lag <= {max(r['lag_s'] for r in okJ) * 1e3:g} ms" if okJ
+                   else "no lag of the chart")
+            out.append(f"{name}: {TARGET_POINTS:g} points below the laws with the same "
+                       f"rings {J:g} kg m^2 ({lawJ:.1f} %): {txt}")
     return out
 
 
@@ -142,7 +154,7 @@ def chart_png(chart: dict, path) -> None:
         ax.set_ylabel("dynamic RMS, % of uncontrolled")
         ax.set_title(name)
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=7)
+        ax.legend(fontsize=6.5, loc="center right")
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)

@@ -116,7 +116,8 @@ class LimitProblem:
 
     ``value_grad(u)`` with u = ln K flattened (n_int * nd,) returns
     (J, dJ/du), J = dynamic RMS % of the uncontrolled run (+ peak_weight x
-    the smooth peak %).  ``schedule(u)`` the (times, K) of u.
+    the smooth peak %).  ``schedule(u)`` the K (n_int, nd) of u, ``times`` the
+    intervals' starts [s].
     """
 
     def __init__(self, rig, settings: LimitSettings = LimitSettings()):
