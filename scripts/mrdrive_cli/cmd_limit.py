@@ -51,6 +51,8 @@ def _say(msg: str) -> None:
 
 
 def run(args) -> int:
+    if args.damping_scale is not None and not args.eq10:
+        raise checks.UsageError("--damping-scale needs --eq10")
     if args.chart:
         return _chart(args)
     if args.figures:

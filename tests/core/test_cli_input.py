@@ -110,6 +110,9 @@ OPTION_CASES = [
     (["run", "--domain", "999"], "argument --domain"),
     (["identify", "--workers", "0"], "argument --workers"),
     (["predict", "--workers", "0"], "argument --workers"),
+    (["limit", "--lag-ms", "0"], "argument --lag-ms"),
+    (["limit", "--workers", "3"], "argument --workers"),
+    (["limit", "--damping-scale", "0.1"], "--damping-scale needs --eq10"),
     (["replay", "x.mcap", "--rate", "0"], "argument --rate"),
     (["replay", "x.mcap", "--wait-for", "-1"], "argument --wait-for"),
 ]
@@ -137,6 +140,8 @@ FILE_CASES = [
     (["identify", "--plot", "{d}/afile/x"], "is not a folder"),
     (["predict", "--chart", "{d}/afile/c.png"], "--chart"),
     (["predict", "--tornado", "{d}"], "is a folder, not a file"),
+    (["limit", "--chart", "{d}"], "is a folder, not a file"),
+    (["limit", "--figures", "{d}/afile/x"], "is not a folder"),
 ]
 
 
