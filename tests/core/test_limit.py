@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from _plant_fixtures import bank
+from tests.core._plant_fixtures import bank
 from mrdrive_core.analysis.measures import dynamic_in_window
 from mrdrive_core.experiments import limit
 from mrdrive_core.model.linear import LinearLine
