@@ -151,6 +151,10 @@ def test_limit_for_reads_the_cache_the_second_time(rig, tmp_path, monkeypatch):
     assert calls == [1, 1]
     assert a.dynamic_percent_of_off == b.dynamic_percent_of_off == 50.0
     assert b.cache.startswith(str(tmp_path)) and b.cache != c.cache
+    monkeypatch.setenv("MRDRIVE_CACHE", "off")
+    limit.limit_for(rig)
+    limit.limit_for(rig)
+    assert calls == [1, 1, 1, 1]
 
 
 def test_startup_prediction_reproduces_the_uncontrolled_run(rig):

@@ -29,7 +29,6 @@ Units: k in N m s/rad, times in s, torques in N m; measures in %.
 """
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 import os
@@ -328,18 +327,21 @@ def _problem(rig, settings) -> LimitProblem:
 def _task_path(rig, settings, name) -> Path:
     """Where a finished (case, start) task is kept, so an interrupted
     computation resumes (``cache_dir()``, next to the results)."""
-    return cache_dir() / f"limit-task-{cache_key(rig, settings)}-{name}.json"
+    d = cache_dir()
+    return None if d is None else d / f"limit-task-{cache_key(rig, settings)}-{name}.json"
 
 
 def _optimise_task(task):
     rig, settings, name, K0 = task
     path = _task_path(rig, settings, name)
-    if path.is_file():
+    if path is not None and path.is_file():
         try:
             return json.loads(path.read_text())
         except (OSError, ValueError):
             pass
     out = _optimise_fresh(rig, settings, name, K0)
+    if path is None:
+        return out
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_suffix(f".{os.getpid()}.tmp")
@@ -495,24 +497,38 @@ def _settings_dict(s: LimitSettings) -> dict:
 # ---------------------------------------------------------------------------
 # Disk cache
 # ---------------------------------------------------------------------------
-def cache_dir() -> Path:
-    """$MRDRIVE_CACHE or ~/.cache/mrdrive (never inside the repository)."""
-    d = os.environ.get("MRDRIVE_CACHE")
-    return Path(d) if d else Path.home() / ".cache" / "mrdrive"
+#: the core stages whose code a cached limit depends on (the plant, its
+#: line and the measure); a change of their source misses the cache
+CACHE_STAGES = ("model", "plant", "analysis")
+
+
+def cache_dir() -> Path | None:
+    """``io.diskcache.cache_root()``/limit ($MRDRIVE_CACHE or ~/.cache/mrdrive,
+    never inside the repository); None when the cache is off."""
+    from ..io.diskcache import cache_root
+
+    root = cache_root()
+    return None if root is None else root / "limit"
 
 
 def cache_key(rig, settings: LimitSettings) -> str:
-    """sha256 of the rig's data, the settings and LIMIT_VERSION (24 hex)."""
-    blob = json.dumps({"rig": rig.data, "settings": _settings_dict(settings),
-                       "version": LIMIT_VERSION}, sort_keys=True, default=str)
-    return hashlib.sha256(blob.encode()).hexdigest()[:24]
+    """sha256 (24 hex) of the code of CACHE_STAGES, the rig's content, the
+    settings and LIMIT_VERSION (the limit's own code)."""
+    from ..io.diskcache import key_of, rig_fingerprint
+
+    return key_of(CACHE_STAGES, rig_fingerprint(rig),
+                  json.dumps(_settings_dict(settings), sort_keys=True),
+                  LIMIT_VERSION)[:24]
 
 
-def _cache_path(rig, settings) -> Path:
-    return cache_dir() / f"limit-{cache_key(rig, settings)}.json"
+def _cache_path(rig, settings) -> Path | None:
+    d = cache_dir()
+    return None if d is None else d / f"limit-{cache_key(rig, settings)}.json"
 
 
-def _read_cached(path: Path):
+def _read_cached(path: Path | None):
+    if path is None:
+        return None
     try:
         d = json.loads(path.read_text())
         d["cache"] = str(path)
@@ -530,7 +546,8 @@ def limits_for(cases, workers: int = 2, refresh: bool = False, log=None) -> list
     todo = [i for i, r in enumerate(out) if r is None]
 
     def task_files(i):
-        return cache_dir().glob(f"limit-task-{cache_key(*cases[i])}-*.json")
+        d = cache_dir()
+        return [] if d is None else d.glob(f"limit-task-{cache_key(*cases[i])}-*.json")
 
     if refresh:
         for i in todo:
@@ -538,6 +555,9 @@ def limits_for(cases, workers: int = 2, refresh: bool = False, log=None) -> list
                 f.unlink(missing_ok=True)
     if todo:
         for i, res in zip(todo, compute_limits([cases[i] for i in todo], workers, log)):
+            out[i] = res
+            if paths[i] is None:
+                continue
             res.cache = str(paths[i])
             paths[i].parent.mkdir(parents=True, exist_ok=True)
             tmp = paths[i].with_suffix(".tmp")
@@ -545,7 +565,6 @@ def limits_for(cases, workers: int = 2, refresh: bool = False, log=None) -> list
             tmp.replace(paths[i])
             for f in task_files(i):
                 f.unlink(missing_ok=True)
-            out[i] = res
     return out
 
 
@@ -553,8 +572,9 @@ def limit_for(rig, lag_s: float | None = None, duration_s: float = WINDOW_S,
               ring_inertia_kgm2: float | None = None, workers: int = 2,
               refresh: bool = False, log=None, **settings_kw) -> LimitResult:
     """The cached limit of a rig (``compute_limit``): the first call computes
-    and stores it under ``cache_dir()/limit-<key>.json`` (key: the rig's data,
-    the settings, LIMIT_VERSION); later calls read it back.  ``settings_kw``:
+    and stores it under ``cache_dir()/limit-<key>.json`` (key: the code of
+    CACHE_STAGES, the rig's content, the settings, LIMIT_VERSION); later calls
+    read it back.  MRDRIVE_CACHE=off: always computed.  ``settings_kw``:
     further ``LimitSettings`` fields."""
     settings = LimitSettings(lag_s=lag_s, duration_s=duration_s,
                              ring_inertia_kgm2=ring_inertia_kgm2, **settings_kw)
