@@ -25,6 +25,10 @@ def add_arguments(p) -> None:
                                              "same figures"))
     p.add_argument("--model", choices=("hybrid", "fem"), default="hybrid",
                    help="plant model (the controller always uses the hybrid model's FRFs)")
+    p.add_argument("--no-limit", action="store_true",
+                   help="leave out the offline limit (the best open-loop k(t), "
+                        "`mrdrive limit`; read from the disk cache, else computed: "
+                        "about 4 min per rig on 2 cores the first time)")
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
     p.add_argument("--plot", metavar="DIR",
                    help="write Fig. 5/9-like torque plots and the Fig. 6-like k(t)")
@@ -47,7 +51,9 @@ def run(args) -> int:
     print(f"compare: passive k0 = {setup.passive.k.round(4).tolist()} N m s/rad; "
           "running off, passive, semi-active ...", file=sys.stderr)
     summary, results, ctrls, _ = closed_loop.compare(
-        rig, duration_s=duration, model=args.model, setup=setup)
+        rig, duration_s=duration, model=args.model, setup=setup,
+        limit=not args.no_limit,
+        limit_log=lambda msg: print(f"compare: limit: {msg}", file=sys.stderr))
     summary["plant_model"] = args.model
     if args.plot:
         figures.compare_figures(figures.out_dir(args.plot), rig, results, ctrls)

@@ -110,12 +110,17 @@ def uncontrolled_peaks(summary: dict) -> dict:
 
 def compare(rig, duration_s: float | None = None, model: str = "hybrid",
             modes=MODES, setup: ControlSetup | None = None,
-            window_s: float = WINDOW_S, **sim_kw):
+            window_s: float = WINDOW_S, limit: bool = False, limit_log=None,
+            **sim_kw):
     """Run ``modes`` (must include "off") for one rig.
 
     ``duration_s`` defaults to the rig's ``control.duration_s`` (default the
     measure's window, 1.0 s); the summary's window is [0, min(duration,
     window_s)] (``window_s`` default 1.0 s, the paper's measure).
+    ``limit``: add the offline limit (``experiments.limit.limit_for``: the
+    best open-loop k(t) at the rig's lag, from the disk cache or computed,
+    minutes on a cold cache) as mode "limit", its schedule run through the
+    same plant; its optimisation facts go to ``summary["limit"]``.
     Returns (summary dict, {mode: Trace}, {mode: controller}, setup).
     """
     rig = _load(rig)
@@ -126,4 +131,20 @@ def compare(rig, duration_s: float | None = None, model: str = "hybrid",
     for mode in modes:
         results[mode], ctrls[mode] = run_mode(rig, mode, duration_s, model,
                                               setup=setup, **sim_kw)
-    return summarise(rig, results, setup, t_end=window_s), results, ctrls, setup
+    best = None
+    if limit:
+        from . import limit as _limit
+        best = _limit.limit_for(rig, log=limit_log)
+        results["limit"] = _limit.limit_trace(rig, best, duration_s)
+        ctrls["limit"] = None
+    summary = summarise(rig, results, setup, t_end=window_s)
+    if best is not None:
+        summary["limit"] = {"lag_s": best.lag_s, "interval_s": best.interval_s,
+                            "intervals": len(best.times), "iterations": best.iterations,
+                            "best_start": best.best_start,
+                            "objective_percent": best.objective,
+                            "starts": {k: v.get("objective") for k, v in best.starts.items()},
+                            "note": "offline optimum of the open-loop k(t) with full "
+                                    "knowledge of the plant: no causal law with these "
+                                    "actuators can beat it"}
+    return summary, results, ctrls, setup
