@@ -1,4 +1,4 @@
-"""`mrdrive compare`: off / passive / semi-active start-ups, the paper's
+"""`mrdrive compare`: off / passive / semi-active / feedback start-ups, the paper's
 measure (RMS of the dynamic torques of the three segments together over
 the window 0-1 s from switch-on, % of uncontrolled) vs the paper, with the
 total and resonant RMS alongside."""
@@ -11,7 +11,8 @@ import numpy as np
 from mrdrive_cli import checks
 from mrdrive_cli.output import emit_json, print_table
 
-HELP = ("run the uncontrolled, passive (eq. 10) and semi-active (eq. 9) "
+HELP = ("run the uncontrolled, passive (eq. 10), semi-active (eq. 9) and feedback "
+        "(state feedback of the measured speeds, docs/control.md section 9) "
         "start-ups and report the paper's measure (RMS of the dynamic torques, "
         "window 0-1 s) as % of uncontrolled, total and resonant RMS alongside")
 
@@ -31,7 +32,7 @@ def add_arguments(p) -> None:
 
 
 def run(args) -> int:
-    from mrdrive_core.control.controllers import control_setup
+    from mrdrive_core.control.controllers import MODES, control_setup
     from mrdrive_core.experiments import closed_loop, figures
     from mrdrive_core.model.sections import CONTROL
 
@@ -45,9 +46,9 @@ def run(args) -> int:
           file=sys.stderr)
     setup = control_setup(rig)
     print(f"compare: passive k0 = {setup.passive.k.round(4).tolist()} N m s/rad; "
-          "running off, passive, semi-active ...", file=sys.stderr)
+          f"running {', '.join(MODES)} ...", file=sys.stderr)
     summary, results, ctrls, _ = closed_loop.compare(
-        rig, duration_s=duration, model=args.model, setup=setup)
+        rig, duration_s=duration, model=args.model, setup=setup, modes=MODES)
     summary["plant_model"] = args.model
     if args.plot:
         figures.compare_figures(figures.out_dir(args.plot), rig, results, ctrls)

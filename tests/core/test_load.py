@@ -89,7 +89,7 @@ def test_params_dict_and_array():
     lp = load.LoadParams.from_dict({"type": "step", "z": 2, "k": 2})
     assert lp == load.LoadParams()
     assert lp.Omega_n == pytest.approx(WN)
-    np.testing.assert_array_equal(lp.as_array(), [0.0, MN, WN, 2.0, 2.0, 1.0 / 1.5])
+    np.testing.assert_array_equal(lp.as_array(), [0.0, MN, WN, 2.0, 2.0, 1.0 / 1.5, 0.0])
     lit = load.LoadParams.from_dict({"reading": "literal"})
     assert lit.reading == "literal" and lit.as_array()[load.I_SCALE] == 1.0
     assert load.LoadParams.from_dict(None) == load.LoadParams()

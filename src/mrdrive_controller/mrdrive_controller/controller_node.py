@@ -1,9 +1,12 @@
-"""`ros2 run mrdrive_controller controller`: ExcitationSpectrum -> DamperCommand.
+"""`ros2 run mrdrive_controller controller`: ExcitationSpectrum (or DriveState) -> DamperCommand.
 
 Modes (parameter ``mode``, changeable while running):
 off         k = 0 (the paper's uncontrolled rig);
 passive     the constant eq. 10 optimum;
-semi-active eq. 9 solved for every spectrum.
+semi-active eq. 9 solved for every spectrum;
+feedback    state feedback of the measured speeds: answers every DriveState
+            (subscribed once the mode is first feedback) instead of the
+            spectra (:mod:`mrdrive_controller.state_feedback`).
 The FRF tables, the passive optimum and the eq. 9 law are prepared once at
 start-up by the ROS-free core (:func:`mrdrive_core.control.controllers.control_setup`);
 every command comes from :func:`mrdrive_core.control.controllers.command_k`,
@@ -21,13 +24,16 @@ from mrdrive_common.messages import command_message, lines_from_message
 from mrdrive_common.params import Param, as_choice, declare_all, load_rig_param
 from mrdrive_common.runner import reports_config_errors, run_node
 from mrdrive_core.control.controllers import MODES, command_k, control_setup
-from mrdrive_msgs.msg import DamperCommand, ExcitationSpectrum
+from mrdrive_msgs.msg import DamperCommand, DriveState, ExcitationSpectrum
+
+from .state_feedback import StateFeedback
 
 PARAMS = [
     Param("rig", "nominal", "rig file (name or path): the model behind the FRFs and the "
           "dampers' range [k_min, k_max] in N*m*s/rad", read_only=True),
     Param("mode", "semi-active", "control mode: off (k = 0), passive (eq. 10) or "
-          "semi-active (eq. 9); may be changed while running", choices=MODES),
+          "semi-active (eq. 9) or feedback (state feedback of drive_state's speeds); may be "
+          "changed while running", choices=MODES),
 ]
 
 
@@ -40,6 +46,8 @@ class ControllerNode(Node):
         p = declare_all(self, PARAMS)
         rig = load_rig_param(p["rig"])
         self.rig_name = rig.name
+        self.rig = rig
+        self.feedback = None
         self.setup = control_setup(rig)
         self.names = list(self.setup.damper_names)
         self.mode = p["mode"]
@@ -50,6 +58,8 @@ class ControllerNode(Node):
                                          contract.COMMAND_QOS)
         self.create_subscription(ExcitationSpectrum, contract.EXCITATION_SPECTRUM,
                                  self.on_spectrum, contract.SPECTRUM_QOS)
+        if self.mode == DamperCommand.MODE_FEEDBACK:
+            self._start_feedback()
         self.get_logger().info(
             f"controller: rig '{rig.name}', mode {self.mode}, range "
             f"[{self.setup.k_min.tolist()}, {self.setup.k_max.tolist()}] N*m*s/rad, passive "
@@ -62,7 +72,30 @@ class ControllerNode(Node):
             value = as_choice(c.value) if c.name == "mode" else None
             if value in MODES and value != self.mode:
                 self.get_logger().info(f"controller: mode {self.mode} -> {value}")
+                if value == DamperCommand.MODE_FEEDBACK:
+                    self._start_feedback()
                 self.mode = value
+
+    def _start_feedback(self) -> None:
+        """Mode feedback: subscribe drive_state (once; the observer starts anew)."""
+        if self.feedback is None:
+            self.feedback = StateFeedback(self.rig)
+            self.create_subscription(DriveState, contract.DRIVE_STATE, self.on_state,
+                                     contract.STATE_SUB_QOS)
+        else:
+            self.feedback = StateFeedback(self.rig)
+
+    def on_state(self, msg: DriveState) -> None:
+        """Mode feedback: one command per state (a repeat gets the same answer)."""
+        if self.mode != DamperCommand.MODE_FEEDBACK:
+            return
+        k = self.feedback.answer(msg)
+        if k is None:
+            return
+        self.k_last = k
+        self.pub.publish(command_message(self.get_clock().now().to_msg(), msg.header.stamp,
+                                         self.names, k, DamperCommand.MODE_FEEDBACK,
+                                         frame_id=self.rig_name))
 
     def compute_k(self, msg: ExcitationSpectrum, mode: str) -> np.ndarray:
         """k [N*m*s/rad] for ``mode`` (zeros for off); always finite, within range."""
@@ -80,6 +113,8 @@ class ControllerNode(Node):
 
     def on_spectrum(self, msg: ExcitationSpectrum) -> None:
         mode = self.mode  # read once: a concurrent mode change applies to the next one
+        if mode == DamperCommand.MODE_FEEDBACK:
+            return  # answered from drive_state (on_state)
         k = self.compute_k(msg, mode)
         self.k_last = k
         self.pub.publish(command_message(self.get_clock().now().to_msg(), msg.header.stamp,

@@ -10,7 +10,10 @@ commands.
 
 Modes: ``"off"`` (k = 0 exactly, the rings decoupled: the paper's
 uncontrolled rig), ``"passive"`` (the constant eq. 10 optimum),
-``"semi-active"`` (eq. 9 solved for every spectrum).
+``"semi-active"`` (eq. 9 solved for every spectrum), ``"feedback"`` (the
+state feedback of ``control.feedback``: it needs the measured speeds of
+every state, not spectra, so its one path is ``Controller`` itself, which
+the controller node calls with the speeds of each drive_state).
 
 Units: k in N m s/rad, spectra lines (frequency [Hz], amplitude [N m]).
 """
@@ -22,11 +25,12 @@ import numpy as np
 
 from ..io.channels import stamp_ns, stamp_time
 from . import estimator as _est
+from . import feedback as _fb
 from . import frf as _frf
 from . import laws as _laws
 
 #: the control modes
-MODES = ("off", "passive", "semi-active")
+MODES = ("off", "passive", "semi-active", "feedback")
 
 
 @dataclass(frozen=True)
@@ -97,6 +101,9 @@ def command_k(setup: ControlSetup, mode: str, lines_e=None, lines_r=None):
         return None
     if mode == "passive":
         return setup.passive.k.copy()
+    if mode == "feedback":
+        raise ValueError("mode feedback needs the measured speeds of every state: "
+                         "use Controller (make_controller), not command_k")
     if mode != "semi-active":
         raise ValueError(f"mode must be one of {MODES}, not {mode!r}")
     cfg = setup.estimator
@@ -128,17 +135,23 @@ class Controller:
     estimator produces the lines an ExcitationSpectrum carries, and
     ``command_k`` turns them into k.  The only mutable part is the
     estimator's filter state and an optional log of (t [s], k [N m s/rad],
-    slip [-]) for Fig. 6-like plots.
+    slip [-]) for Fig. 6-like plots.  Mode feedback reads
+    ``sample.ring_speeds`` too and runs ``feedback.FeedbackLaw`` of
+    ``design`` (a FeedbackDesign; no estimator, no ControlSetup needed).
     """
 
-    def __init__(self, setup: ControlSetup | None, mode: str, log: bool = True):
+    def __init__(self, setup: ControlSetup | None, mode: str, log: bool = True,
+                 design: "_fb.FeedbackDesign | None" = None):
         if mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, not {mode!r}")
-        if setup is None and mode != "off":
+        if mode == "feedback" and design is None:
+            raise ValueError("mode feedback needs a FeedbackDesign")
+        if setup is None and mode not in ("off", "feedback"):
             raise ValueError(f"mode {mode!r} needs a ControlSetup")
+        self.law = _fb.FeedbackLaw(design) if mode == "feedback" else None
         self.setup = setup
         self.mode = mode
-        self.cfg = setup.estimator if setup is not None else None
+        self.cfg = setup.estimator if setup is not None and self.law is None else None
         self.state = _est.EstimatorState()
         self._names = None
         self.log = [] if log else None
@@ -148,6 +161,8 @@ class Controller:
             return None
         if self.mode == "passive":
             return self.setup.passive.k.copy()
+        if self.law is not None:
+            return self._feedback(sample)
         names = tuple(getattr(sample, "sensor_names", ()))
         if names != self._names:  # rows of "motor" and "tool" in this stream
             self.cfg = _est.with_sensor_rows(self.cfg, names)
@@ -161,19 +176,31 @@ class Controller:
         return k
 
 
-def make_controller(rig, mode: str, line=None, setup: ControlSetup | None = None):
+    def _feedback(self, sample):
+        k = self.law(sample.sensor_names, sample.sensor_speeds, sample.ring_speeds)
+        if self.log is not None:
+            self.log.append((_message_time(sample.t), k.copy(), float("nan")))
+        return k
+
+
+def make_controller(rig, mode: str, line=None, setup: ControlSetup | None = None,
+                    design: "_fb.FeedbackDesign | None" = None):
     """``callable(Sample) -> k_command`` for ``plant.simulate``.
 
     Parameters
     ----------
     rig : Rig or bundled name / path.
-    mode : "off" | "passive" | "semi-active".
+    mode : "off" | "passive" | "semi-active" | "feedback".
     line : LinearLine used for the controller's FRFs (default: the rig's
-        hybrid line).
+        hybrid line) or the feedback observer's (default: its modal line).
     setup : a prebuilt ControlSetup (skips the start-up computation).
+    design : a prebuilt FeedbackDesign (mode feedback; default
+        ``feedback.rig_design(rig)``).
     """
     if mode not in MODES:
         raise ValueError(f"mode must be one of {MODES}, not {mode!r}")
     if mode == "off":
         return Controller(None, "off")
+    if mode == "feedback":
+        return Controller(None, mode, design=design or _fb.rig_design(_load(rig), line=line))
     return Controller(setup or control_setup(rig, line=line), mode)

@@ -3,7 +3,8 @@
 ``run_mode(rig, mode)`` is one start-up from standstill through the plant
 (``plant.simulate``) with the controller of ``control.controllers`` in the
 loop: the same estimator, laws and command path as the node graph.
-``compare`` runs the three modes and ``summarise`` reports the paper's
+``compare`` runs the paper's three modes (or ``modes``, e.g. with
+``"feedback"``, the state feedback of ``control.feedback``) and ``summarise`` reports the paper's
 measure (``analysis.measures``: the RMS of the *dynamic* elastic torques of
 the three named segments together over the window [0, 1.0 s] from
 switch-on, as % of the uncontrolled run) next to the paper's values, with
@@ -22,11 +23,14 @@ import numpy as np
 
 from ..analysis.measures import STARTUP_S, WINDOW_S, paper_parts, paper_summary
 from ..analysis.measures import static_response  # noqa: F401  (re-exported)
-from ..control.controllers import MODES, ControlSetup, control_setup, make_controller
+from ..control.controllers import MODES, ControlSetup, control_setup, make_controller  # noqa: F401
 from ..model.lines import build_line
 from ..model.rig import load_rig
 from ..model.sections import CONTROL
 from ..plant import plant as _plant
+
+#: the modes ``compare`` runs by default: the paper's (``MODES`` adds feedback)
+PAPER_MODES = ("off", "passive", "semi-active")
 
 #: the paper's RMS results, % of the undamped (uncontrolled) system
 PAPER_PERCENT = {
@@ -109,7 +113,7 @@ def uncontrolled_peaks(summary: dict) -> dict:
 
 
 def compare(rig, duration_s: float | None = None, model: str = "hybrid",
-            modes=MODES, setup: ControlSetup | None = None,
+            modes=PAPER_MODES, setup: ControlSetup | None = None,
             window_s: float = WINDOW_S, **sim_kw):
     """Run ``modes`` (must include "off") for one rig.
 

@@ -252,6 +252,8 @@ MOTOR = Section("motor", (
               4.774704),
     _positive("L_lr2", "H", "inner cage's own leakage inductance, referred", 9.291136e-3),
     Key("L_lr12", float, 0.0, "H", "rotor leakage common to both cages", ge=0.0),
+    Key("supply_phase_rad", float, 0.0, "rad", "phase of the supply voltage at switch-on "
+        "(v_a = V_pk cos(omega_s t + phase))"),
 ), "double-cage induction-motor parameters (per phase, referred to the stator; "
    "docs/motor.md)")
 
@@ -271,6 +273,8 @@ LOAD = Section("load", (
     Key("reading", str, "mean", "", "reading of eq. 12's mean (type step): mean = the "
         "clipped shape scaled to mean (Mn/Omega_n) Omega_r, literal = as printed "
         "(docs/motor.md)", choices=("mean", "literal")),
+    Key("phase_rad", float, 0.0, "rad", "initial phase of eq. 12's steps: sgn(sin(k theta_r "
+        "+ phase))"),
 ), "retarding torque of the working tool (eq. 12)")
 
 

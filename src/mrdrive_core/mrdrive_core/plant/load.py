@@ -55,8 +55,8 @@ LOAD_TYPES = LOAD.key("type").choices
 READINGS = LOAD.key("reading").choices
 
 #: indices into the packed parameter array
-I_TYPE, I_MN, I_OMEGA_N, I_Z, I_K, I_SCALE = 0, 1, 2, 3, 4, 5
-N_PARAMS = 6
+I_TYPE, I_MN, I_OMEGA_N, I_Z, I_K, I_SCALE, I_PHASE = 0, 1, 2, 3, 4, 5, 6
+N_PARAMS = 7
 
 #: the paper's nominal operating point: 21.5 N m at 1680 rpm
 MN_DEFAULT = LOAD.default("Mn")
@@ -81,6 +81,9 @@ class LoadParams(LOAD.fields("LoadFields")):
     reading : "mean" (default: eq. 12's clipped shape scaled to the mean
         (M_n/Omega_n) Omega_r) or "literal" (eq. 12 as printed, clipped);
         only used by type "step".
+    phase_rad : initial phase of the steps [rad]: sgn(sin(k theta_r +
+        phase)) (0: the paper's eq. 12; another value is another start of
+        the same tool, for tuning a controller on other runs).
 
     Raises ValueError naming a field out of its range.
     """
@@ -116,10 +119,11 @@ class LoadParams(LOAD.fields("LoadFields")):
         return cls.from_dict(d)
 
     def as_array(self) -> np.ndarray:
-        """Pack as ``[type_code, Mn, Omega_n, z, k, scale]`` (float64, shape
-        (6,)); ``scale`` is :attr:`scale`."""
+        """Pack as ``[type_code, Mn, Omega_n, z, k, scale, phase_rad]``
+        (float64, shape (7,)); ``scale`` is :attr:`scale`."""
         return np.array([float(LOAD_TYPES.index(self.type)), self.Mn,
-                         self.Omega_n, self.z, self.k, self.scale], dtype=np.float64)
+                         self.Omega_n, self.z, self.k, self.scale, self.phase_rad],
+                        dtype=np.float64)
 
 
 def retarding_torque_py(omega_r, theta_r, p_arr):
@@ -131,7 +135,7 @@ def retarding_torque_py(omega_r, theta_r, p_arr):
         Tool angular velocity Omega_r [rad/s] (mean over the tool element).
     theta_r : float
         Tool rotation angle theta_r [rad] (mean over the tool element).
-    p_arr : (6,) ndarray
+    p_arr : (N_PARAMS,) ndarray
         :meth:`LoadParams.as_array`.
 
     Returns
@@ -148,9 +152,9 @@ def retarding_torque_py(omega_r, theta_r, p_arr):
     lin = mn / p_arr[2] * omega_r
     if code == 2:  # proportional
         return lin
-    # eq. 12: (Mn/Omega_n) Omega_r (1 + z sgn(sin(k theta_r))), clipped at 0,
+    # eq. 12: (Mn/Omega_n) Omega_r (1 + z sgn(sin(k theta_r + phase))), clipped at 0,
     # times the reading's scale (1/m(z) for "mean", 1 for "literal")
-    s = math.sin(p_arr[4] * theta_r)
+    s = math.sin(p_arr[4] * theta_r + p_arr[6])
     sg = 1.0 if s > 0.0 else (-1.0 if s < 0.0 else 0.0)
     m = lin * (1.0 + p_arr[3] * sg)
     return m * p_arr[5] if m > 0.0 else 0.0

@@ -42,7 +42,8 @@ own leakage), i = Gamma psi with Gamma = L^-1, and the voltage equations
 (direct on line, the supply switched on at t = 0 with zero flux) are
 
     d psi_s/dt = v_s - R_s i_s,
-        v_s_a = V_pk cos(omega_s t),  v_s_b = V_pk sin(omega_s t),
+        v_s_a = V_pk cos(omega_s t + phi),  v_s_b = V_pk sin(omega_s t + phi),
+        phi = supply_phase_rad (the switch-on instant; 0 by default),
         V_pk = sqrt(2/3) V_ll (phase peak voltage), omega_s = 2 pi f_supply,
     d psi_k/dt = -R_rk i_k + p omega_mech J psi_k,  k = 1, 2,  J = [[0, -1], [1, 0]].
 
@@ -99,8 +100,8 @@ N_STATES = 6
 
 # indices into the packed parameter array (MotorParams.as_array)
 (I_VPK, I_WS, I_P, I_RS, I_RR1, I_RR2, I_GSS, I_GS1, I_GS2, I_G11, I_G12, I_G22,
- I_LM, I_VLL, I_F, I_LLS, I_LLR1, I_LLR2, I_LLR12) = range(19)
-N_PARAMS = 19
+ I_LM, I_VLL, I_F, I_LLS, I_LLR1, I_LLR2, I_LLR12, I_PHASE) = range(20)
+N_PARAMS = 20
 
 
 @dataclass(frozen=True)
@@ -120,6 +121,9 @@ class MotorParams(MOTOR.fields("MotorFields")):
     R_r1, L_lr1 : outer (starting) cage resistance [Ohm] and own leakage [H].
     R_r2, L_lr2 : inner (running) cage resistance [Ohm] and own leakage [H].
     L_lr12 : rotor leakage common to both cages [H] (>= 0).
+    supply_phase_rad : phase of the supply at switch-on [rad] (0: v_a =
+        V_pk cos(omega_s t); another value is another switch-on instant of
+        the same supply, for tuning a controller on other runs).
 
     All values are finite; all but L_lr12 are > 0.  The defaults are the
     fitted set (:func:`fit_params`, docs/motor.md).  Raises ValueError naming
@@ -177,7 +181,7 @@ class MotorParams(MOTOR.fields("MotorFields")):
 
         Layout (the ``I_*`` constants): [V_pk, omega_s, p, R_s, R_r1, R_r2,
         G_ss, G_s1, G_s2, G_11, G_12, G_22, L_m, V_ll, f_supply, L_ls, L_lr1,
-        L_lr2, L_lr12] with V_pk = sqrt(2/3) V_ll [V], omega_s [rad/s] and
+        L_lr2, L_lr12, supply_phase_rad] with V_pk = sqrt(2/3) V_ll [V], omega_s [rad/s] and
         G = L^-1 [1/H] the inverse of :meth:`inductance_matrix` (symmetric,
         upper triangle stored).
         """
@@ -186,7 +190,7 @@ class MotorParams(MOTOR.fields("MotorFields")):
                          self.R_s, self.R_r1, self.R_r2,
                          g[0, 0], g[0, 1], g[0, 2], g[1, 1], g[1, 2], g[2, 2],
                          self.L_m, self.V_ll, self.f_supply, self.L_ls, self.L_lr1,
-                         self.L_lr2, self.L_lr12], dtype=np.float64)
+                         self.L_lr2, self.L_lr12, self.supply_phase_rad], dtype=np.float64)
 
 
 # ---------------------------------------------------------------------------
@@ -236,7 +240,7 @@ def motor_rhs_py(x, t, theta_mech, omega_mech, p_arr, dx):
         module docstring).
     """
     isa, isb, i1a, i1b, i2a, i2b = _flux_to_currents(x, p_arr)
-    wt = p_arr[1] * t
+    wt = p_arr[1] * t + p_arr[19]
     we = p_arr[2] * omega_mech
     dx[0] = p_arr[0] * math.cos(wt) - p_arr[3] * isa
     dx[1] = p_arr[0] * math.sin(wt) - p_arr[3] * isb
@@ -256,7 +260,7 @@ def motor_power_py(x, t, theta_mech, omega_mech, p_arr, out):
     quantities).  Power balance: P_in = P_loss + dW_mag/dt + T_e omega_mech.
     """
     isa, isb, i1a, i1b, i2a, i2b = _flux_to_currents(x, p_arr)
-    wt = p_arr[1] * t
+    wt = p_arr[1] * t + p_arr[19]
     out[0] = 1.5 * p_arr[0] * (math.cos(wt) * isa + math.sin(wt) * isb)
     out[1] = 0.75 * (x[0] * isa + x[1] * isb + x[2] * i1a + x[3] * i1b
                      + x[4] * i2a + x[5] * i2b)

@@ -1,0 +1,234 @@
+"""The feedback law measured: tuning runs, candidates, robustness.
+
+* ``tuning_rig(rig, supply_phase_rad, load_phase_rad)``: the same rig
+  switched on at another instant of the supply and with the tool's steps at
+  another initial phase; gains are tuned on these runs and scored on the
+  rig's own (phase 0) run only.
+* ``score(rig, gains)``: one closed-loop start-up of the feedback law,
+  the paper's dynamic RMS measure (% of the uncontrolled run, window 0-1 s)
+  and the dynamic peaks per segment over Mn.
+* ``tune(rig, grid)``: the gains of a grid that minimise the mean measure
+  over the tuning runs.
+* ``robustness(rig)``: the law against the true plant with its internal
+  model off (stiffnesses x0.8 / x1.2, damping x0.3 / x3), with speeds read
+  like an encoder at the control rate plus noise, and with extra delay;
+  each case: stable (bounded), dynamic % and peaks against passive.
+
+Units: SI; k in N m s/rad, phases in rad, delays in s.
+"""
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from ..analysis.measures import WINDOW_S
+from ..control import feedback as _fb
+from ..control.controllers import Controller, control_setup
+from ..model.hybrid import modal_line
+from ..model.rig import load_rig, with_parameters
+from ..plant import plant as _plant
+from .closed_loop import summarise
+
+#: the phases of the tuning runs (supply switch-on [rad], tool steps [rad])
+TUNING_PHASES = ((np.pi / 3.0, np.pi / 2.0), (4.0 * np.pi / 3.0, 3.0 * np.pi / 2.0))
+
+
+def _load(rig):
+    return load_rig(rig) if isinstance(rig, str) else rig
+
+
+def tuning_rig(rig, supply_phase_rad: float, load_phase_rad: float):
+    """``rig`` switched on at supply phase ``supply_phase_rad`` with the
+    tool's steps at ``load_phase_rad`` (motor/load keys of docs/models.md)."""
+    return with_parameters(_load(rig), {"motor.supply_phase_rad": supply_phase_rad,
+                                        "load.phase_rad": load_phase_rad})
+
+
+def _percent(rig, off, res) -> tuple[float, dict]:
+    m = summarise(rig, {"off": off, "x": res})["modes"]["x"]
+    return (float(m["dynamic_percent_of_off"]),
+            {n: float(s["peak_dynamic_over_mn"]) for n, s in m["segments"].items()})
+
+
+@dataclass
+class Runner:
+    """Runs of one rig sharing its uncontrolled run (``off``) and set-up."""
+
+    rig: object
+    duration_s: float = WINDOW_S
+
+    def __post_init__(self):
+        self.rig = _load(self.rig)
+        self.off = _plant.simulate(self.rig, duration_s=self.duration_s)
+        self._line = None
+
+    @property
+    def line(self):
+        if self._line is None:
+            self._line = modal_line(self.rig)
+        return self._line
+
+    def run(self, controller):
+        """(dynamic % of off, {segment: dynamic peak / Mn}, Trace)."""
+        res = _plant.simulate(self.rig, duration_s=self.duration_s, controller=controller)
+        pct, peaks = _percent(self.rig, self.off, res)
+        return pct, peaks, res
+
+    def feedback(self, gains=None, line=None):
+        """A fresh batch Controller of mode feedback (observer on ``line``)."""
+        d = _fb.rig_design(self.rig, gains, line=line if line is not None else self.line)
+        return Controller(None, "feedback", design=d)
+
+
+def score(rig, gains=None, duration_s: float = WINDOW_S):
+    """(dynamic % of off, peaks) of the feedback law on ``rig``."""
+    r = Runner(rig, duration_s)
+    pct, peaks, _ = r.run(r.feedback(gains))
+    return pct, peaks
+
+
+def tune(rig, grid: dict, base=None, phases=TUNING_PHASES, duration_s: float = WINDOW_S):
+    """Grid search of FeedbackGains fields on the tuning runs of ``rig``.
+
+    grid : {field: values}; base : FeedbackGains the grid modifies.
+    Returns (best FeedbackGains, [(dict of fields, mean %, [% per run])]).
+    """
+    base = base or _fb.FeedbackGains()
+    runners = [Runner(tuning_rig(rig, a, b), duration_s) for a, b in phases]
+    rows = []
+    keys = list(grid)
+    for values in itertools.product(*(grid[k] for k in keys)):
+        g = replace(base, **dict(zip(keys, values)))
+        pcts = [r.run(r.feedback(g))[0] for r in runners]
+        rows.append((dict(zip(keys, values)), float(np.mean(pcts)), pcts))
+    best = min(rows, key=lambda row: row[1])
+    return replace(base, **best[0]), rows
+
+
+def candidates(rig, specs: dict, duration_s: float = WINDOW_S) -> dict:
+    """{name: (dynamic %, peaks)} of several FeedbackGains on ``rig``."""
+    r = Runner(rig, duration_s)
+    return {name: r.run(r.feedback(g))[:2] for name, g in specs.items()}
+
+
+# ---------------------------------------------------------------------------
+# robustness (deliverable 6)
+# ---------------------------------------------------------------------------
+def perturbed_line(line, stiffness: float = 1.0, damping: float = 1.0):
+    """The observer's model with its stiffnesses times ``stiffness`` (the
+    natural frequencies times its square root) and its damping matrix times
+    ``damping``."""
+    return replace(line, K=line.K * stiffness, C=line.C * damping,
+                   omega=line.omega * np.sqrt(stiffness))
+
+
+class Encoder:
+    """Speeds as a rig reads them: the angle of each cross-section counted by
+    an encoder of ``counts_per_rev`` counts and differenced over the control
+    period, times (1 + noise) with Gaussian noise of relative std
+    ``noise`` (seeded).  The angle is the trapezoidal integral of the true
+    speeds between calls (every call one period ``period_s`` apart)."""
+
+    def __init__(self, counts_per_rev: int = 2048, noise: float = 1e-3,
+                 period_s: float = 1e-3, seed: int = 0):
+        self.step = 2.0 * np.pi / float(counts_per_rev)
+        self.noise = float(noise)
+        self.T = float(period_s)
+        self.rng = np.random.default_rng(seed)
+        self.theta = None
+
+    def read(self, speeds, rings):
+        w = np.concatenate([np.asarray(speeds, float), np.asarray(rings, float)])
+        if self.theta is None:
+            self.theta, self.prev_w, self.prev_count = np.zeros_like(w), w, np.zeros_like(w)
+        self.theta = self.theta + 0.5 * self.T * (w + self.prev_w)
+        self.prev_w = w
+        count = np.floor(self.theta / self.step)
+        meas = (count - self.prev_count) * self.step / self.T
+        self.prev_count = count
+        meas = meas * (1.0 + self.noise * self.rng.standard_normal(meas.shape))
+        n = len(np.asarray(speeds))
+        return meas[:n], meas[n:]
+
+
+class _Sensed:
+    """The attributes of a Sample a controller reads, with measured speeds."""
+
+    def __init__(self, t, names, speeds, rings):
+        self.t, self.sensor_names, self.sensor_speeds, self.ring_speeds = t, names, speeds, rings
+
+
+class Degraded:
+    """``callable(Sample) -> k``: a controller behind an encoder (or exact
+    speeds) and an extra delay of ``delay_steps`` control periods (the held
+    command before the first delayed one: ``k0``)."""
+
+    def __init__(self, ctrl, encoder: Encoder | None = None, delay_steps: int = 0, k0=None):
+        self.ctrl, self.encoder = ctrl, encoder
+        self.queue = [k0] * int(delay_steps)
+
+    def __call__(self, sample):
+        s = sample
+        if self.encoder is not None:
+            sp, ri = self.encoder.read(sample.sensor_speeds, sample.ring_speeds)
+            s = _Sensed(sample.t, sample.sensor_names, sp, ri)
+        k = self.ctrl(s)
+        if not self.queue:
+            return k
+        self.queue.append(k)
+        return self.queue.pop(0)
+
+
+#: the robustness cases: (name, stiffness factor, damping factor, encoder, delay [s])
+ROBUSTNESS_CASES = (
+    ("nominal model", 1.0, 1.0, False, 0.0),
+    ("stiffness x0.8", 0.8, 1.0, False, 0.0),
+    ("stiffness x1.2", 1.2, 1.0, False, 0.0),
+    ("damping x0.3", 1.0, 0.3, False, 0.0),
+    ("damping x3", 1.0, 3.0, False, 0.0),
+    ("encoder 2048 + 0.1 % noise", 1.0, 1.0, True, 0.0),
+    ("extra delay 5 ms", 1.0, 1.0, False, 0.005),
+    ("all: x0.8, x0.3, encoder, 5 ms", 0.8, 0.3, True, 0.005),
+)
+
+
+def bounded(res, factor: float = 10.0) -> bool:
+    """True when the run stayed finite and its speeds within ``factor``
+    times the synchronous speed (no blow-up)."""
+    sp = np.asarray(res.sensor_speeds)
+    ri = np.asarray(res.ring_speeds)
+    lim = factor * 2.0 * np.pi * 60.0
+    return bool(np.all(np.isfinite(sp)) and np.all(np.isfinite(ri))
+                and np.max(np.abs(sp)) < lim and np.max(np.abs(ri)) < lim)
+
+
+def robustness(rig, gains=None, cases=ROBUSTNESS_CASES, duration_s: float = WINDOW_S,
+               counts_per_rev: int = 2048, noise: float = 1e-3, period_s: float = 1e-3):
+    """Each case of ``cases`` against the true plant, and passive (eq. 10).
+
+    Returns {"passive": {"dynamic_percent_of_off", "peaks"}, "cases": [{name,
+    stiffness, damping, encoder, delay_s, stable, dynamic_percent_of_off,
+    peaks, not_worse_than_passive}]}; "not worse" = dynamic % and every
+    segment's peak at most passive's.
+    """
+    r = Runner(rig, duration_s)
+    setup = control_setup(r.rig)
+    kp = setup.passive.k.copy()
+    p_pct, p_peaks, _ = r.run(lambda s: kp)
+    out = {"rig": r.rig.name, "passive": {"dynamic_percent_of_off": p_pct, "peaks": p_peaks},
+           "cases": []}
+    for name, fk, fc, enc, delay in cases:
+        line = perturbed_line(r.line, fk, fc)
+        ctrl = Degraded(r.feedback(gains, line=line),
+                        Encoder(counts_per_rev, noise, period_s) if enc else None,
+                        int(round(delay / period_s)), k0=np.asarray(setup.k_min))
+        pct, peaks, res = r.run(ctrl)
+        ok = bounded(res)
+        out["cases"].append({
+            "name": name, "stiffness": fk, "damping": fc, "encoder": bool(enc),
+            "delay_s": delay, "stable": ok, "dynamic_percent_of_off": pct, "peaks": peaks,
+            "not_worse_than_passive": bool(ok and pct <= p_pct
+                                           and all(peaks[n] <= p_peaks[n] for n in peaks))})
+    return out
