@@ -66,9 +66,11 @@ def run_graph(rig: str, mode: str, duration_s: float, out_dir: Path, *,
             sup.start("controller", "mrdrive_controller", "controller",
                       ros_args=sim + ["-p", f"rig:={rig}", "-p", f"mode:={mode}"]),
         ]
+        # drive_state's subscribers: recorder, estimator (+ controller in mode feedback)
+        n_sub = 3 if mode == "feedback" else 2
         plant = sup.start("plant", "mrdrive_sim", "plant", ros_args=[
             "-p", f"rig:={rig}", "-p", f"model:={model}", "-p", f"time_mode:={time_mode}",
-            "-p", f"duration_s:={duration_s}", "-p", "min_subscribers:=2",
+            "-p", f"duration_s:={duration_s}", "-p", f"min_subscribers:={n_sub}",
             "-p", f"control_period_s:={control_period_s}"])
         while plant.alive():
             dead = [m for m in procs if not m.alive()]

@@ -122,6 +122,37 @@ def test_closed_loop_matches_batch_compare(recorded):
     assert np.array_equal(rec.command_k[:len(k_batch)], k_batch)
 
 
+@pytest.fixture(scope="module")
+def recorded_feedback(tmp_path_factory):
+    """A lockstep run of the installed graph in mode feedback (its own domain)."""
+    from mrdrive_cli.graph import run_graph
+
+    from tests.ros.conftest import claim_test_domain
+
+    with claim_test_domain() as claim:
+        return run_graph("nominal", "feedback", DURATION, tmp_path_factory.mktemp("feedback"),
+                         domain_id=claim.domain_id)
+
+
+def test_feedback_closed_loop_matches_batch(recorded_feedback):
+    """Mode feedback: the controller answers every drive_state from its speeds;
+    lockstep through DDS = the batch core's feedback run, bit for bit (states,
+    commands, hence the paper's measure)."""
+    from mrdrive_core.experiments import closed_loop
+    from mrdrive_core.io.runlog import read_run
+
+    log = read_run(recorded_feedback.mcap)
+    batch, ctrl = closed_loop.run_mode("nominal", "feedback", DURATION, output_rate_hz=1000.0)
+    assert set(log.command_modes) == {"feedback"}
+    assert log.data.shape == batch.data.shape
+    for ch in ("sensor_speeds", "ring_speeds", "segment_torques", "damper_torques",
+               "k_effective"):
+        assert np.array_equal(getattr(log, ch), getattr(batch, ch)), ch
+    k_batch = np.array([k for _, k, _ in ctrl.log])
+    assert np.array_equal(log.command_k[:len(k_batch)], k_batch)
+    assert np.array_equal(log.command_state_t, log.t)  # one command per state
+
+
 def test_in_process_graph_and_mode_switch(graph):
     """The whole graph in one process; the controller's mode changes while running."""
     from rclpy.parameter import Parameter
