@@ -16,6 +16,7 @@ builds the report from them.
 """
 from __future__ import annotations
 
+import argparse
 import os
 import signal
 import subprocess
@@ -34,6 +35,8 @@ HELP = ("the main job: emulate the rig end to end (nominal/reverse x off/passive
 
 RIGS = ("nominal", "reverse")
 MODES = ("off", "passive", "semi-active")
+#: every mode a run can have (feedback: docs/control.md section 9; not in the default matrix)
+ALL_MODES = MODES + ("feedback",)
 ROOT = Path(__file__).resolve().parents[2]
 #: the graph's control period = the plant's state rate (1 kHz) [s]
 CONTROL_PERIOD_S = 1e-3
@@ -43,8 +46,9 @@ def add_arguments(p) -> None:
     p.add_argument("--rig", default="all",
                    help="nominal, reverse, a rig file (.yaml) or all (default: nominal and "
                         "reverse)")
-    p.add_argument("--mode", choices=MODES + ("all",), default="all",
-                   help="one control mode, or all (default)")
+    p.add_argument("--mode", type=_modes, default="all",
+                   help=f"all (default: {', '.join(MODES)}) or a comma-separated list of "
+                        f"{', '.join(ALL_MODES)} (e.g. off,feedback)")
     p.add_argument("--duration", type=checks.DURATION, default=2.0,
                    help="simulated time per run: start-up + steady operation [s], > 0 and "
                         "at most what keeps a run's recorded 1 kHz history within "
@@ -193,7 +197,7 @@ def run(args) -> int:
             domain.close()
             _err(f"mrdrive run: scripts/setup failed (exit code {rc}); its output is above")
             return rc
-    modes = MODES if args.mode == "all" else (args.mode,)
+    modes = args.mode
     out.mkdir(parents=True, exist_ok=True)
     _err(f"mrdrive run: {len(rigs) * len(modes)} run(s) of {args.duration:g} s "
          f"({args.time_mode}, {args.model}) on ROS domain {domain.domain_id} -> {out}")
@@ -246,6 +250,18 @@ def run(args) -> int:
         for n, why in failed:
             print(f"FAILED {n}: {why}")
     return 1 if failed else 0
+
+
+def _modes(text: str) -> tuple:
+    """--mode: "all" (the default matrix) or a comma-separated list of modes."""
+    if text == "all":
+        return MODES
+    modes = tuple(m.strip() for m in text.split(",") if m.strip())
+    bad = [m for m in modes if m not in ALL_MODES]
+    if bad or not modes:
+        raise argparse.ArgumentTypeError(f"unknown mode(s) {bad}; choose all or from "
+                                         f"{', '.join(ALL_MODES)}" if bad else "no mode given")
+    return modes
 
 
 def _report(rigs, done, out: Path, args, result: dict) -> Path:
