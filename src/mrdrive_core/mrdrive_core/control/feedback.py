@@ -81,7 +81,9 @@ class FeedbackGains:
     slip_on : motor slip at or below which "phased" and "tuned" lock the
         rings (k_max) [-]; None: never (the energy law / "tuned" throughout).
     n_modes : elastic modes in the observer (1..n_modes).
-    meas_sigma : speed measurement noise of the observer [rad/s].
+    meas_sigma : speed measurement noise of the observer [rad/s] (default:
+        the quantisation of a 2048-count encoder differenced over 1 ms,
+        2 pi / (2048 T sqrt(12)) = 0.886 rad/s: the rig's sensor).
     load_sigma : intensity of the noise driving T_e and M_r [N m/sqrt(s)].
     load_tau : correlation time of T_e and M_r (first-order Gauss-Markov;
         a random walk would make their common static part, which twists the
@@ -98,7 +100,7 @@ class FeedbackGains:
     beta: float = 1.0
     slip_on: float | None = None
     n_modes: int = 4
-    meas_sigma: float = 0.05
+    meas_sigma: float = 0.886
     load_sigma: float = 2000.0
     load_tau: float = 0.02
     accel_sigma: float = 50.0

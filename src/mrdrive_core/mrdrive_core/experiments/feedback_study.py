@@ -208,10 +208,13 @@ def robustness(rig, gains=None, cases=ROBUSTNESS_CASES, duration_s: float = WIND
                counts_per_rev: int = 2048, noise: float = 1e-3, period_s: float = 1e-3):
     """Each case of ``cases`` against the true plant, and passive (eq. 10).
 
-    Returns {"passive": {"dynamic_percent_of_off", "peaks"}, "cases": [{name,
-    stiffness, damping, encoder, delay_s, stable, dynamic_percent_of_off,
-    peaks, not_worse_than_passive}]}; "not worse" = dynamic % and every
-    segment's peak at most passive's.
+    Returns {"rig", "passive": {"dynamic_percent_of_off", "peaks"}, "cases":
+    [{name, stiffness, damping, encoder, delay_s, stable,
+    dynamic_percent_of_off, peaks, peak_ratio_to_passive,
+    not_worse_than_passive, peaks_not_higher}]}: "not worse" = stable and a
+    dynamic % at most passive's; "peaks not higher" = every segment's
+    dynamic peak at most passive's; peak_ratio = the largest segment peak
+    over passive's same segment peak.
     """
     r = Runner(rig, duration_s)
     setup = control_setup(r.rig)
@@ -226,9 +229,11 @@ def robustness(rig, gains=None, cases=ROBUSTNESS_CASES, duration_s: float = WIND
                         int(round(delay / period_s)), k0=np.asarray(setup.k_min))
         pct, peaks, res = r.run(ctrl)
         ok = bounded(res)
+        ratio = max(peaks[n] / p_peaks[n] for n in peaks)
         out["cases"].append({
             "name": name, "stiffness": fk, "damping": fc, "encoder": bool(enc),
             "delay_s": delay, "stable": ok, "dynamic_percent_of_off": pct, "peaks": peaks,
-            "not_worse_than_passive": bool(ok and pct <= p_pct
-                                           and all(peaks[n] <= p_peaks[n] for n in peaks))})
+            "peak_ratio_to_passive": ratio,
+            "not_worse_than_passive": bool(ok and pct <= p_pct),
+            "peaks_not_higher": bool(ratio <= 1.0)})
     return out
