@@ -90,7 +90,8 @@ def test_k_within_bounds_and_slew_limited(rig, law):
     for _ in range(400):
         speeds = rng.normal(100.0, 30.0, len(d.sensor_names))
         rings = rng.normal(100.0, 30.0, len(d.k_min))
-        ks.append(fb.step(d, st, speeds, rings))
+        k9 = rng.uniform(0.0, 12.0, len(d.k_min)) if law == "spectral" else None
+        ks.append(fb.step(d, st, speeds, rings, k9))
     ks = np.array(ks)
     assert np.all(ks >= d.k_min) and np.all(ks <= d.k_max)
     assert np.all(np.abs(np.diff(ks, axis=0)) <= d.max_step + 1e-12)
@@ -130,6 +131,23 @@ def test_controller_paths(rig, design):
         Controller(None, "feedback")
     ctrl = make_controller(rig, "feedback", design=design)
     assert ctrl.mode == "feedback" and ctrl.law.design is design
+
+
+def test_rig_gains_and_the_spectral_law_needs_eq9():
+    """reverse runs law "spectral" (its control keys), nominal the default "tuned";
+    "spectral" switches eq. 9's command: k9 (1 + beta) or k9 (1 - beta)."""
+    rev = load_rig("reverse")
+    assert fb.gains_from_rig(rev).law == "spectral"
+    assert fb.gains_from_rig(load_rig("nominal")).law == "tuned"
+    d = fb.rig_design(rev)
+    with pytest.raises(ValueError, match="ControlSetup"):
+        Controller(None, "feedback", design=d)
+    st = fb.FeedbackState.initial(d)
+    with pytest.raises(ValueError, match="k_base"):
+        fb.step(d, st, np.zeros(len(d.sensor_names)), np.zeros(2))
+    k9 = np.array([0.0101, 0.0101])   # half of k_min: 2 k9 within one slew step
+    k = fb.step(d, fb.FeedbackState.initial(d), np.zeros(len(d.sensor_names)), np.zeros(2), k9)
+    np.testing.assert_allclose(k, d.k_min)  # nothing vibrates: (1 - beta) k9, clipped
 
 
 def test_compare_reports_mode_feedback(rig):

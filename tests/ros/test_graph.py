@@ -122,16 +122,17 @@ def test_closed_loop_matches_batch_compare(recorded):
     assert np.array_equal(rec.command_k[:len(k_batch)], k_batch)
 
 
-@pytest.fixture(scope="module")
-def recorded_feedback(tmp_path_factory):
-    """A lockstep run of the installed graph in mode feedback (its own domain)."""
+@pytest.fixture(scope="module", params=["nominal", "reverse"])
+def recorded_feedback(request, tmp_path_factory):
+    """A lockstep run of the installed graph in mode feedback (its own domain);
+    nominal runs law "tuned", reverse law "spectral" (eq. 9 inside)."""
     from mrdrive_cli.graph import run_graph
 
     from tests.ros.conftest import claim_test_domain
 
     with claim_test_domain() as claim:
-        return run_graph("nominal", "feedback", DURATION, tmp_path_factory.mktemp("feedback"),
-                         domain_id=claim.domain_id)
+        return run_graph(request.param, "feedback", DURATION,
+                         tmp_path_factory.mktemp("feedback"), domain_id=claim.domain_id)
 
 
 def test_feedback_closed_loop_matches_batch(recorded_feedback):
@@ -142,7 +143,8 @@ def test_feedback_closed_loop_matches_batch(recorded_feedback):
     from mrdrive_core.io.runlog import read_run
 
     log = read_run(recorded_feedback.mcap)
-    batch, ctrl = closed_loop.run_mode("nominal", "feedback", DURATION, output_rate_hz=1000.0)
+    batch, ctrl = closed_loop.run_mode(recorded_feedback.rig, "feedback", DURATION,
+                                       output_rate_hz=1000.0)
     assert set(log.command_modes) == {"feedback"}
     assert log.data.shape == batch.data.shape
     for ch in ("sensor_speeds", "ring_speeds", "segment_torques", "damper_torques",

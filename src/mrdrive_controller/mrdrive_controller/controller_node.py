@@ -79,11 +79,11 @@ class ControllerNode(Node):
     def _start_feedback(self) -> None:
         """Mode feedback: subscribe drive_state (once; the observer starts anew)."""
         if self.feedback is None:
-            self.feedback = StateFeedback(self.rig)
+            self.feedback = StateFeedback(self.rig, self.setup)
             self.create_subscription(DriveState, contract.DRIVE_STATE, self.on_state,
                                      contract.STATE_SUB_QOS)
         else:
-            self.feedback = StateFeedback(self.rig)
+            self.feedback = StateFeedback(self.rig, self.setup)
 
     def on_state(self, msg: DriveState) -> None:
         """Mode feedback: one command per state (a repeat gets the same answer)."""

@@ -26,18 +26,24 @@ class StateFeedback:
     state, dropped).  ``stale`` counts repeats and older states, ``resets``
     new runs."""
 
-    def __init__(self, rig):
+    def __init__(self, rig, setup=None):
         self.design = rig_design(rig)
-        self.ctrl = Controller(None, "feedback", log=False, design=self.design)
+        self.setup = setup
+        self.ctrl = self._fresh()
         self.last_ns = None
         self.last_k = None
         self.stale = 0
         self.resets = 0
 
+    def _fresh(self) -> Controller:
+        """A new law (its observer at rest); law "spectral" also needs the
+        node's ControlSetup for its eq. 9 base."""
+        return Controller(self.setup, "feedback", log=False, design=self.design)
+
     def answer(self, msg):
         ns = time_ns(msg.header.stamp)
         if self.last_ns is not None and ns < self.last_ns - int(NEW_RUN_JUMP_S * 1e9):
-            self.ctrl = Controller(None, "feedback", log=False, design=self.design)
+            self.ctrl = self._fresh()
             self.last_ns = None
             self.resets += 1
         if self.last_ns is not None and ns <= self.last_ns:

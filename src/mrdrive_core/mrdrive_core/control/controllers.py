@@ -137,7 +137,8 @@ class Controller:
     estimator's filter state and an optional log of (t [s], k [N m s/rad],
     slip [-]) for Fig. 6-like plots.  Mode feedback reads
     ``sample.ring_speeds`` too and runs ``feedback.FeedbackLaw`` of
-    ``design`` (a FeedbackDesign; no estimator, no ControlSetup needed).
+    ``design`` (a FeedbackDesign; its law "spectral" also needs the
+    ControlSetup: the eq. 9 command of this state is its base).
     """
 
     def __init__(self, setup: ControlSetup | None, mode: str, log: bool = True,
@@ -146,12 +147,12 @@ class Controller:
             raise ValueError(f"mode must be one of {MODES}, not {mode!r}")
         if mode == "feedback" and design is None:
             raise ValueError("mode feedback needs a FeedbackDesign")
-        if setup is None and mode not in ("off", "feedback"):
-            raise ValueError(f"mode {mode!r} needs a ControlSetup")
         self.law = _fb.FeedbackLaw(design) if mode == "feedback" else None
+        if setup is None and mode != "off" and (self.law is None or self.law.needs_eq9):
+            raise ValueError(f"mode {mode!r} needs a ControlSetup")
         self.setup = setup
         self.mode = mode
-        self.cfg = setup.estimator if setup is not None and self.law is None else None
+        self.cfg = setup.estimator if setup is not None else None
         self.state = _est.EstimatorState()
         self._names = None
         self.log = [] if log else None
@@ -163,6 +164,13 @@ class Controller:
             return self.setup.passive.k.copy()
         if self.law is not None:
             return self._feedback(sample)
+        k, slip = self._eq9(sample)
+        if self.log is not None:
+            self.log.append((float(self.state.t), k.copy(), slip))
+        return k
+
+    def _eq9(self, sample):
+        """(eq. 9 command, slip) of this sample (the estimator steps)."""
         names = tuple(getattr(sample, "sensor_names", ()))
         if names != self._names:  # rows of "motor" and "tool" in this stream
             self.cfg = _est.with_sensor_rows(self.cfg, names)
@@ -170,14 +178,11 @@ class Controller:
         t = _message_time(getattr(sample, "t", float("nan")))
         self.state, spec = _est.update(self.cfg, self.state, t,
                                        getattr(sample, "sensor_speeds", None))
-        k = command_k(self.setup, self.mode, spec.lines_e, spec.lines_r)
-        if self.log is not None:
-            self.log.append((float(self.state.t), k.copy(), spec.slip))
-        return k
-
+        return command_k(self.setup, "semi-active", spec.lines_e, spec.lines_r), spec.slip
 
     def _feedback(self, sample):
-        k = self.law(sample.sensor_names, sample.sensor_speeds, sample.ring_speeds)
+        k9 = self._eq9(sample)[0] if self.law.needs_eq9 else None
+        k = self.law(sample.sensor_names, sample.sensor_speeds, sample.ring_speeds, k9)
         if self.log is not None:
             self.log.append((_message_time(sample.t), k.copy(), float("nan")))
         return k
@@ -202,5 +207,9 @@ def make_controller(rig, mode: str, line=None, setup: ControlSetup | None = None
     if mode == "off":
         return Controller(None, "off")
     if mode == "feedback":
-        return Controller(None, mode, design=design or _fb.rig_design(_load(rig), line=line))
+        rig = _load(rig)
+        design = design or _fb.rig_design(rig, line=line)
+        if design.gains.law == "spectral":
+            setup = setup or control_setup(rig, line=line)
+        return Controller(setup, mode, design=design)
     return Controller(setup or control_setup(rig, line=line), mode)

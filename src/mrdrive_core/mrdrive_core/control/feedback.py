@@ -48,6 +48,10 @@ what a damper can give, M_D = -k (omega - Omega) with k in [k_min, k_max]
   e_mj = Theta_m(x_j)^2 (xi'_m^2 + omega_m^2 xi_m^2) (an amplitude without
   averaging, so without delay); k_max while the motor slip is at most
   ``slip_on`` (None: never).
+* ``"spectral"``: the same energy-rate switching around the eq. 9 command
+  k9 (its excitation spectra estimated from the same measured speeds,
+  ``control.estimator``): k_j = k9_j (1 +- beta).  Needs ``k_base`` = k9 in
+  :func:`step` (the batch/node ``Controller`` supplies it).
 
 Device limits (``FeedbackDesign``): every command in [k_min, k_max] and
 slew-limited to the device's own fastest change, (k_max - k_min) T / lag
@@ -64,7 +68,7 @@ import numpy as np
 from scipy import linalg
 
 #: the candidate laws
-LAWS = ("skyhook", "energy", "lqr", "phased", "tuned")
+LAWS = ("skyhook", "energy", "lqr", "phased", "tuned", "spectral")
 
 
 @dataclass(frozen=True)
@@ -289,9 +293,21 @@ def _lqr(Ad, Bd, S, r, nm):
     return F
 
 
+def gains_from_rig(rig) -> FeedbackGains:
+    """The rig's ``control`` keys feedback_law, feedback_kappa, feedback_beta
+    over the FeedbackGains defaults."""
+    from ..model.sections import CONTROL
+
+    return FeedbackGains(law=CONTROL.get(rig.control, "feedback_law"),
+                         kappa=float(CONTROL.get(rig.control, "feedback_kappa")),
+                         beta=float(CONTROL.get(rig.control, "feedback_beta")))
+
+
 def rig_design(rig, gains: FeedbackGains | None = None, line=None,
                period_s: float = 1e-3) -> FeedbackDesign:
-    """``design`` for a Rig on its hybrid modal line (or ``line``)."""
+    """``design`` for a Rig on its hybrid modal line (or ``line``); gains
+    default to the rig's (``gains_from_rig``)."""
+    gains = gains or gains_from_rig(rig)
     if line is None:
         from ..model.hybrid import modal_line
         line = modal_line(rig)
@@ -327,10 +343,16 @@ def realise(m_star, slip, k_min, k_max):
     return np.clip(k, k_min, k_max)
 
 
-def _target(d: FeedbackDesign, st: FeedbackState, zf, slip, motor_slip):
+def _target(d: FeedbackDesign, st: FeedbackState, zf, slip, motor_slip, k_base=None):
     """The law's unlimited k for the filtered state zf."""
     g, nm = d.gains, d.n_modes
     vel = zf[nm + 1:2 * nm + 1]                    # xi'_1..m
+    if g.law == "spectral":
+        if k_base is None:
+            raise ValueError('law "spectral" needs k_base (the eq. 9 command)')
+        removing = slip * (d.B_vib.T @ vel) > 0
+        k = np.asarray(k_base, float) * np.where(removing, 1.0 + g.beta, 1.0 - g.beta)
+        return np.clip(k, d.k_min, d.k_max)
     if g.law == "skyhook":
         c = np.zeros(nm)
         c[:min(2, nm)] = np.asarray(g.c, float)[:min(2, nm)]
@@ -370,19 +392,21 @@ def _tuned(d: FeedbackDesign, xi, vel, removing, motor_slip):
     return np.clip(k, d.k_min, d.k_max)
 
 
-def step(d: FeedbackDesign, st: FeedbackState, speeds, ring_speeds) -> np.ndarray:
+def step(d: FeedbackDesign, st: FeedbackState, speeds, ring_speeds,
+         k_base=None) -> np.ndarray:
     """One control period: measure, filter, command; returns k_cmd (n_d,)
     [N m s/rad] within [k_min, k_max] and slew-limited; updates ``st``.
 
     speeds : (n_s,) measured cross-section speeds in ``d.sensor_names``
-    order [rad/s]; ring_speeds : (n_d,) [rad/s].
+    order [rad/s]; ring_speeds : (n_d,) [rad/s]; k_base : (n_d,) the eq. 9
+    command of this state (law "spectral" only) [N m s/rad].
     """
     y = np.asarray(speeds, float)
     rings = np.asarray(ring_speeds, float)
     zf = st.z + d.L @ (y - d.H @ st.z)
     slip = y[list(d.damper_rows)] - rings
     motor_slip = 1.0 - y[d.motor_row] / d.omega_sync
-    k = _target(d, st, zf, slip, motor_slip)
+    k = _target(d, st, zf, slip, motor_slip, k_base)
     lim = d.max_step
     k = np.clip(np.clip(k, st.k_cmd - lim, st.k_cmd + lim), d.k_min, d.k_max)
     u = -st.k_eff * slip
@@ -415,13 +439,18 @@ class FeedbackLaw:
         self._names = None
         self._rows = None
 
-    def __call__(self, sensor_names, sensor_speeds, ring_speeds) -> np.ndarray:
+    @property
+    def needs_eq9(self) -> bool:
+        """True for law "spectral" (the caller passes the eq. 9 command)."""
+        return self.design.gains.law == "spectral"
+
+    def __call__(self, sensor_names, sensor_speeds, ring_speeds, k_base=None) -> np.ndarray:
         names = tuple(sensor_names)
         if names != self._names:
             self._rows = list(_sensor_rows(names, self.design.sensor_names))
             self._names = names
         y = np.asarray(sensor_speeds, float)[self._rows]
-        return step(self.design, self.state, y, ring_speeds)
+        return step(self.design, self.state, y, ring_speeds, k_base)
 
 
 def estimate(d: FeedbackDesign, st: FeedbackState, speeds) -> np.ndarray:

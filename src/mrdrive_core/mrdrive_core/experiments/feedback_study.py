@@ -63,6 +63,14 @@ class Runner:
         self.rig = _load(self.rig)
         self.off = _plant.simulate(self.rig, duration_s=self.duration_s)
         self._line = None
+        self._setup = None
+
+    @property
+    def setup(self):
+        """The rig's ControlSetup (eq. 9 and 10), built on first use."""
+        if self._setup is None:
+            self._setup = control_setup(self.rig)
+        return self._setup
 
     @property
     def line(self):
@@ -79,7 +87,8 @@ class Runner:
     def feedback(self, gains=None, line=None):
         """A fresh batch Controller of mode feedback (observer on ``line``)."""
         d = _fb.rig_design(self.rig, gains, line=line if line is not None else self.line)
-        return Controller(None, "feedback", design=d)
+        return Controller(self.setup if d.gains.law == "spectral" else None, "feedback",
+                          design=d)
 
 
 def score(rig, gains=None, duration_s: float = WINDOW_S):
@@ -217,7 +226,7 @@ def robustness(rig, gains=None, cases=ROBUSTNESS_CASES, duration_s: float = WIND
     over passive's same segment peak.
     """
     r = Runner(rig, duration_s)
-    setup = control_setup(r.rig)
+    setup = r.setup
     kp = setup.passive.k.copy()
     p_pct, p_peaks, _ = r.run(lambda s: kp)
     out = {"rig": r.rig.name, "passive": {"dynamic_percent_of_off": p_pct, "peaks": p_peaks},

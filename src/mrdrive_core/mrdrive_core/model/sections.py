@@ -333,6 +333,13 @@ CONTROL = Section("control", (
               "measured speeds", 0.01),
     Key("duration_s", float, 1.0, "s", "length of the compare run (default: the paper's "
         "measure's window, 1.0 s)", gt=0.0, le=3600.0),
+    Key("feedback_law", str, "tuned", "", "law of mode feedback (docs/control.md section 9): "
+        "tuned = Lanchester-tuned energy-rate switching, spectral = eq. 9's k switched by the "
+        "energy rate", choices=("skyhook", "energy", "lqr", "phased", "tuned", "spectral")),
+    Key("feedback_kappa", float, 0.35, "-", "mode feedback, law tuned: k = kappa J omega "
+        "(1 +- beta)", gt=0.0),
+    Key("feedback_beta", float, 1.0, "-", "mode feedback: modulation depth beta of the "
+        "energy-rate switching", ge=0.0, le=1.0),
 ), "the controllers' FRF grid and estimator, compare's run length (docs/control.md)",
     rules=(_band,))
 

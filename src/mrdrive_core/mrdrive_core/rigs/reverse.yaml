@@ -23,3 +23,7 @@ segment_descriptions:
   between_dampers: shaft between the two MR dampers, now next to the power receiver
   overload_coupling: shaft next to the overload coupling (keyed hub seat)
   brake_input: shaft at the input of the driving motor (the brake's old place)
+# Mode feedback (docs/control.md section 9): the law chosen on this rig's
+# tuning runs (other supply switch-on and tool-step phases than the scored
+# run): eq. 9's command switched by the energy rate ("spectral", beta 1).
+control: {feedback_law: spectral}
