@@ -25,5 +25,8 @@ segment_descriptions:
   brake_input: shaft at the input of the driving motor (the brake's old place)
 # Mode feedback (docs/control.md section 9): the law chosen on this rig's
 # tuning runs (other supply switch-on and tool-step phases than the scored
-# run): eq. 9's command switched by the energy rate ("spectral", beta 1).
-control: {feedback_law: spectral}
+# run): eq. 9's command switched by the energy rate ("spectral"); beta 0.6,
+# the deepest modulation that stays below passive with 5 ms extra delay on
+# every tuning run (beta 1 is 0.3 points better without the delay, worse
+# than passive with it).
+control: {feedback_law: spectral, feedback_beta: 0.6}
