@@ -18,6 +18,13 @@ def add_arguments(p) -> None:
     p.add_argument("--counts", type=checks.integer(16, 1 << 24), default=2048,
                    help="encoder counts per revolution (default 2048: a 2048-line "
                         "encoder read without quadrature; 8192 with x4 decoding)")
+    p.add_argument("--tuning", action="store_true",
+                   help="instead: the gains of the rig's feedback law over its grid on the "
+                        "tuning runs (other supply and tool-step phases), without and with "
+                        "5 ms extra delay, vs passive, and the grid point the rule chooses")
+    p.add_argument("--candidates", action="store_true",
+                   help="instead: the candidate feedback laws on the scored run (dynamic %% "
+                        "and dynamic peaks / Mn)")
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
 
 
@@ -26,6 +33,10 @@ def run(args) -> int:
 
     rig = checks.load_rig(args.rig)
     checks.need_dampers(rig, "robustness (the feedback law)")
+    if args.tuning:
+        return _tuning(rig, args)
+    if args.candidates:
+        return _candidates(rig, args)
     print(f"robustness: {rig.name}: passive and {len(feedback_study.ROBUSTNESS_CASES)} "
           "feedback runs of 1 s ...", file=sys.stderr)
     out = feedback_study.robustness(rig, counts_per_rev=args.counts)
@@ -47,4 +58,40 @@ def run(args) -> int:
                  "peaks <= passive"], rows,
                 title=f"{rig.name}: feedback law robustness (window 0-1 s, the paper's "
                       f"measure; encoder {args.counts} counts/rev at 1 kHz + 0.1 % noise)")
+    return 0
+
+
+def _tuning(rig, args) -> int:
+    from mrdrive_core.experiments import feedback_study
+
+    print(f"robustness --tuning: {rig.name}: grid on the tuning runs ...", file=sys.stderr)
+    out = feedback_study.tuning_table(rig)
+    if args.json:
+        emit_json(out)
+        return 0
+    rows = [[", ".join(f"{k}={v:g}" for k, v in r["gains"].items()),
+             " / ".join(f"{x:.2f}" for x in r["percent"]), r["mean"],
+             " / ".join(f"{x:.2f}" for x in r["percent_delayed"]),
+             "yes" if r["robust"] else "no",
+             "<-" if r["gains"] == out["chosen"] else ""] for r in out["rows"]]
+    print_table(["gains", "dynamic % per tuning run", "mean", "with +5 ms", "below passive "
+                 "with +5 ms", "chosen"], rows,
+                title=f"{rig.name}: law {out['law']} on the tuning runs (supply / tool-step "
+                      f"phases {out['phases']}); passive "
+                      + " / ".join(f"{x:.2f}" for x in out["passive"]))
+    return 0
+
+
+def _candidates(rig, args) -> int:
+    from mrdrive_core.experiments import feedback_study
+
+    print(f"robustness --candidates: {rig.name} ...", file=sys.stderr)
+    out = feedback_study.candidates(rig)
+    if args.json:
+        emit_json({n: {"dynamic_percent_of_off": p, "peaks": pk} for n, (p, pk) in out.items()})
+        return 0
+    names = list(next(iter(out.values()))[1])
+    print_table(["law", "dynamic RMS % of off"] + [f"{n} peak/Mn" for n in names],
+                [[n, p] + [pk[s] for s in names] for n, (p, pk) in out.items()],
+                title=f"{rig.name}: candidate feedback laws (window 0-1 s)")
     return 0

@@ -116,10 +116,73 @@ def tune(rig, grid: dict, base=None, phases=TUNING_PHASES, duration_s: float = W
     return replace(base, **best[0]), rows
 
 
-def candidates(rig, specs: dict, duration_s: float = WINDOW_S) -> dict:
-    """{name: (dynamic %, peaks)} of several FeedbackGains on ``rig``."""
+#: the grids of ``tuning_table`` per law (the rig's law's)
+TUNING_GRIDS = {"tuned": {"kappa": (0.3, 0.35, 0.4, 0.45), "beta": (0.6, 0.8, 1.0)},
+                "spectral": {"beta": (0.3, 0.6, 0.8, 1.0)}}
+
+
+def tuning_table(rig, grid: dict | None = None, delay_s: float = 0.005,
+                 phases=TUNING_PHASES, duration_s: float = WINDOW_S) -> dict:
+    """The tuning runs of ``rig`` over a grid of its law's gains: per grid
+    point the dynamic % of each tuning run without and with ``delay_s``
+    extra delay, next to passive's on the same run.
+
+    The rule the rigs' gains follow (docs/control.md section 9): the grid
+    point with the lowest mean % among those that stay below passive with
+    the extra delay on every tuning run ("chosen").
+    """
+    rig = _load(rig)
+    base = _fb.gains_from_rig(rig)
+    grid = grid or TUNING_GRIDS.get(base.law, {})
+    runners = [Runner(tuning_rig(rig, a, b), duration_s) for a, b in phases]
+    passive = []
+    for r in runners:
+        kp = r.setup.passive.k.copy()
+        passive.append(r.run(lambda s, kp=kp: kp)[0])
+    keys = list(grid)
+    rows = []
+    for values in itertools.product(*(grid[k] for k in keys)):
+        g = replace(base, **dict(zip(keys, values)))
+        plain, late = [], []
+        for r in runners:
+            plain.append(r.run(r.feedback(g))[0])
+            late.append(r.run(Degraded(r.feedback(g), None, int(round(delay_s / 1e-3)),
+                                       k0=np.asarray(r.setup.k_min)))[0])
+        rows.append({"gains": dict(zip(keys, values)), "percent": plain,
+                     "percent_delayed": late, "mean": float(np.mean(plain)),
+                     "robust": bool(all(x <= p for x, p in zip(late, passive)))})
+    ok = [row for row in rows if row["robust"]] or rows
+    chosen = min(ok, key=lambda row: row["mean"])
+    return {"rig": rig.name, "law": base.law, "phases": [list(p) for p in phases],
+            "delay_s": delay_s, "passive": passive, "rows": rows, "chosen": chosen["gains"]}
+
+
+#: the candidate laws compared in docs/control.md section 9, each at the
+#: best point of its grid on the tuning runs of both rigs
+CANDIDATES = {
+    "clipped LQR (r = 1e-2)": _fb.FeedbackGains(law="lqr", lqr_r=1e-2),
+    "modal skyhook 1-2 (c = 10)": _fb.FeedbackGains(law="skyhook", c=(10.0, 10.0)),
+    "modal skyhook 1-2 (c = 20)": _fb.FeedbackGains(law="skyhook", c=(20.0, 20.0)),
+    "energy rate, bang-bang k_min/k_max": _fb.FeedbackGains(law="energy"),
+    "phased: energy rate, then rings locked (slip <= 0.05)":
+        _fb.FeedbackGains(law="phased", slip_on=0.05),
+    "Lanchester-tuned, no switching (kappa = 0.6)": _fb.FeedbackGains(kappa=0.6, beta=0.0),
+    "tuned: Lanchester level switched by the energy rate (0.35, 1)":
+        _fb.FeedbackGains(kappa=0.35, beta=1.0),
+    "spectral: eq. 9 switched by the energy rate (beta = 0.6)":
+        _fb.FeedbackGains(law="spectral", beta=0.6),
+    "spectral (beta = 1)": _fb.FeedbackGains(law="spectral", beta=1.0),
+}
+
+
+def candidates(rig, specs: dict | None = None, duration_s: float = WINDOW_S) -> dict:
+    """{name: (dynamic %, peaks)} of several FeedbackGains on ``rig``
+    (default ``CANDIDATES``) and of passive (eq. 10)."""
     r = Runner(rig, duration_s)
-    return {name: r.run(r.feedback(g))[:2] for name, g in specs.items()}
+    kp = r.setup.passive.k.copy()
+    out = {"passive (eq. 10)": r.run(lambda s: kp)[:2]}
+    out.update({name: r.run(r.feedback(g))[:2] for name, g in (specs or CANDIDATES).items()})
+    return out
 
 
 # ---------------------------------------------------------------------------
