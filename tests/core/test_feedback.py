@@ -230,3 +230,17 @@ def test_robustness_runs_a_short_case(rig):
     assert c["stable"] and c["delay_s"] == 0.005 and c["encoder"]
     assert np.isfinite(c["dynamic_percent_of_off"])
     assert set(c["peaks"]) == set(out["passive"]["peaks"])
+
+
+def test_tuning_table_applies_the_rule(rig):
+    """tuning_table: per grid point the tuning runs with and without the
+    extra delay next to passive; "chosen" = lowest mean among the robust."""
+    from mrdrive_core.experiments import feedback_study as fs
+
+    out = fs.tuning_table(rig, grid={"beta": (0.0, 1.0)}, duration_s=0.1,
+                          phases=fs.TUNING_PHASES[:1])
+    assert out["law"] == "tuned" and len(out["rows"]) == 2 and len(out["passive"]) == 1
+    ok = [r for r in out["rows"] if r["robust"]] or out["rows"]
+    assert out["chosen"] == min(ok, key=lambda r: r["mean"])["gains"]
+    for r in out["rows"]:
+        assert r["robust"] == (r["percent_delayed"][0] <= out["passive"][0])
