@@ -62,7 +62,7 @@ Units: SI (rad/s, N m, N m s/rad, s).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy import linalg
@@ -457,8 +457,3 @@ def estimate(d: FeedbackDesign, st: FeedbackState, speeds) -> np.ndarray:
     """The filtered state z_n|n for the measured speeds (without stepping)."""
     y = np.asarray(speeds, float)
     return st.z + d.L @ (y - d.H @ st.z)
-
-
-def with_gains(d: FeedbackDesign, **kw) -> FeedbackGains:
-    """d.gains with fields replaced (a helper for tuning)."""
-    return replace(d.gains, **kw)

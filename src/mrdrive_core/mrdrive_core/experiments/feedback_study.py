@@ -225,13 +225,6 @@ class Encoder:
         return meas[:n], meas[n:]
 
 
-class _Sensed:
-    """The attributes of a Sample a controller reads, with measured speeds."""
-
-    def __init__(self, t, names, speeds, rings):
-        self.t, self.sensor_names, self.sensor_speeds, self.ring_speeds = t, names, speeds, rings
-
-
 class Degraded:
     """``callable(Sample) -> k``: a controller behind an encoder (or exact
     speeds) and an extra delay of ``delay_steps`` control periods (the held
@@ -245,7 +238,7 @@ class Degraded:
         s = sample
         if self.encoder is not None:
             sp, ri = self.encoder.read(sample.sensor_speeds, sample.ring_speeds)
-            s = _Sensed(sample.t, sample.sensor_names, sp, ri)
+            s = _fb.Measured(sample.t, sample.sensor_names, sp, ri)
         k = self.ctrl(s)
         if not self.queue:
             return k
