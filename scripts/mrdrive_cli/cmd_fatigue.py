@@ -20,6 +20,8 @@ HELP = ("fatigue damage per start-up and per hour, lives and life factors "
         "Basquin + Miner)")
 
 MODES = ("off", "passive", "semi-active")
+#: every mode --modes accepts (feedback: docs/control.md section 9)
+ALL_MODES = MODES + ("feedback",)
 
 
 #: start-ups per operating hour: from one a year (1/8760) to one a second
@@ -33,7 +35,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "stored in the recording)")
     parser.add_argument("--modes", default=",".join(MODES),
                         help="comma-separated control modes to simulate "
-                        "(default: off,passive,semi-active)")
+                        "(default: off,passive,semi-active; feedback also accepted)")
     parser.add_argument("--mcap", nargs="+", metavar="FILE",
                         help="analyse these recordings instead of simulating "
                         "(one run per file; mode from the recording)")
@@ -102,10 +104,10 @@ def run(args) -> int:
         groups = list(by_rig.values())
     else:
         modes = [m.strip() for m in args.modes.split(",") if m.strip()]
-        bad = [m for m in modes if m not in MODES]
+        bad = [m for m in modes if m not in ALL_MODES]
         if bad or not modes:
-            raise checks.UsageError(f"--modes: unknown mode(s) {bad}; choose from {MODES}"
-                                    if bad else f"--modes: none given; choose from {MODES}")
+            raise checks.UsageError(f"--modes: unknown mode(s) {bad}; choose from {ALL_MODES}"
+                                    if bad else f"--modes: none given; choose from {ALL_MODES}")
         if args.steady_from is not None and args.steady_from >= args.duration:
             raise checks.UsageError(f"--steady-from {args.steady_from:g} s is not before "
                                     f"the end of the {args.duration:g} s run")
