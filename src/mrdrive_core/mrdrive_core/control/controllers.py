@@ -10,7 +10,10 @@ commands.
 
 Modes: ``"off"`` (k = 0 exactly, the rings decoupled: the paper's
 uncontrolled rig), ``"passive"`` (the constant eq. 10 optimum),
-``"semi-active"`` (eq. 9 solved for every spectrum).
+``"semi-active"`` (eq. 9 solved for every spectrum), ``"feedback"`` (the
+state feedback of ``control.feedback``: it needs the measured speeds of
+every state, not spectra, so its one path is ``Controller`` itself, which
+the controller node calls with the speeds of each drive_state).
 
 Units: k in N m s/rad, spectra lines (frequency [Hz], amplitude [N m]).
 """
@@ -22,11 +25,12 @@ import numpy as np
 
 from ..io.channels import stamp_ns, stamp_time
 from . import estimator as _est
+from . import feedback as _fb
 from . import frf as _frf
 from . import laws as _laws
 
 #: the control modes
-MODES = ("off", "passive", "semi-active")
+MODES = ("off", "passive", "semi-active", "feedback")
 
 
 @dataclass(frozen=True)
@@ -110,6 +114,9 @@ def command_k(setup: ControlSetup, mode: str, lines_e=None, lines_r=None):
         return None
     if mode == "passive":
         return setup.passive.k.copy()
+    if mode == "feedback":
+        raise ValueError("mode feedback needs the measured speeds of every state: "
+                         "use Controller (make_controller), not command_k")
     if mode != "semi-active":
         raise ValueError(f"mode must be one of {MODES}, not {mode!r}")
     cfg = setup.estimator   # compiled spread + eq. 9 (laws.solve_eq9_lines)
@@ -139,13 +146,20 @@ class Controller:
     estimator produces the lines an ExcitationSpectrum carries, and
     ``command_k`` turns them into k.  The only mutable part is the
     estimator's filter state and an optional log of (t [s], k [N m s/rad],
-    slip [-]) for Fig. 6-like plots.
+    slip [-]) for Fig. 6-like plots.  Mode feedback reads
+    ``sample.ring_speeds`` too and runs ``feedback.FeedbackLaw`` of
+    ``design`` (a FeedbackDesign; its law "spectral" also needs the
+    ControlSetup: the eq. 9 command of this state is its base).
     """
 
-    def __init__(self, setup: ControlSetup | None, mode: str, log: bool = True):
+    def __init__(self, setup: ControlSetup | None, mode: str, log: bool = True,
+                 design: "_fb.FeedbackDesign | None" = None):
         if mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, not {mode!r}")
-        if setup is None and mode != "off":
+        if mode == "feedback" and design is None:
+            raise ValueError("mode feedback needs a FeedbackDesign")
+        self.law = _fb.FeedbackLaw(design) if mode == "feedback" else None
+        if setup is None and mode != "off" and (self.law is None or self.law.needs_eq9):
             raise ValueError(f"mode {mode!r} needs a ControlSetup")
         self.setup = setup
         self.mode = mode
@@ -159,6 +173,15 @@ class Controller:
             return None
         if self.mode == "passive":
             return self.setup.passive.k.copy()
+        if self.law is not None:
+            return self._feedback(sample)
+        k, slip = self._eq9(sample)
+        if self.log is not None:
+            self.log.append((float(self.state.t), k.copy(), slip))
+        return k
+
+    def _eq9(self, sample):
+        """(eq. 9 command, slip) of this sample (the estimator steps)."""
         names = tuple(getattr(sample, "sensor_names", ()))
         if names != self._names:  # rows of "motor" and "tool" in this stream
             self.cfg = _est.with_sensor_rows(self.cfg, names)
@@ -166,25 +189,38 @@ class Controller:
         t = _message_time(getattr(sample, "t", float("nan")))
         self.state, spec = _est.update(self.cfg, self.state, t,
                                        getattr(sample, "sensor_speeds", None))
-        k = command_k(self.setup, self.mode, spec.lines_e, spec.lines_r)
+        return command_k(self.setup, "semi-active", spec.lines_e, spec.lines_r), spec.slip
+
+    def _feedback(self, sample):
+        k9 = self._eq9(sample)[0] if self.law.needs_eq9 else None
+        k = self.law(sample.sensor_names, sample.sensor_speeds, sample.ring_speeds, k9)
         if self.log is not None:
-            self.log.append((float(self.state.t), k.copy(), spec.slip))
+            self.log.append((_message_time(sample.t), k.copy(), float("nan")))
         return k
 
 
-def make_controller(rig, mode: str, line=None, setup: ControlSetup | None = None):
+def make_controller(rig, mode: str, line=None, setup: ControlSetup | None = None,
+                    design: "_fb.FeedbackDesign | None" = None):
     """``callable(Sample) -> k_command`` for ``plant.simulate``.
 
     Parameters
     ----------
     rig : Rig or bundled name / path.
-    mode : "off" | "passive" | "semi-active".
+    mode : "off" | "passive" | "semi-active" | "feedback".
     line : LinearLine used for the controller's FRFs (default: the rig's
-        hybrid line).
+        hybrid line) or the feedback observer's (default: its modal line).
     setup : a prebuilt ControlSetup (skips the start-up computation).
+    design : a prebuilt FeedbackDesign (mode feedback; default
+        ``feedback.rig_design(rig)``).
     """
     if mode not in MODES:
         raise ValueError(f"mode must be one of {MODES}, not {mode!r}")
     if mode == "off":
         return Controller(None, "off")
+    if mode == "feedback":
+        rig = _load(rig)
+        design = design or _fb.rig_design(rig, line=line)
+        if design.gains.law == "spectral":
+            setup = setup or control_setup(rig, line=line)
+        return Controller(setup, mode, design=design)
     return Controller(setup or control_setup(rig, line=line), mode)

@@ -252,6 +252,8 @@ MOTOR = Section("motor", (
               4.774704),
     _positive("L_lr2", "H", "inner cage's own leakage inductance, referred", 9.291136e-3),
     Key("L_lr12", float, 0.0, "H", "rotor leakage common to both cages", ge=0.0),
+    Key("supply_phase_rad", float, 0.0, "rad", "phase of the supply voltage at switch-on "
+        "(v_a = V_pk cos(omega_s t + phase))"),
 ), "double-cage induction-motor parameters (per phase, referred to the stator; "
    "docs/motor.md)")
 
@@ -271,6 +273,8 @@ LOAD = Section("load", (
     Key("reading", str, "mean", "", "reading of eq. 12's mean (type step): mean = the "
         "clipped shape scaled to mean (Mn/Omega_n) Omega_r, literal = as printed "
         "(docs/motor.md)", choices=("mean", "literal")),
+    Key("phase_rad", float, 0.0, "rad", "initial phase of eq. 12's steps: sgn(sin(k theta_r "
+        "+ phase))"),
 ), "retarding torque of the working tool (eq. 12)")
 
 
@@ -329,6 +333,13 @@ CONTROL = Section("control", (
               "measured speeds", 0.01),
     Key("duration_s", float, 1.0, "s", "length of the compare run (default: the paper's "
         "measure's window, 1.0 s)", gt=0.0, le=3600.0),
+    Key("feedback_law", str, "tuned", "", "law of mode feedback (docs/control.md section 9): "
+        "tuned = Lanchester-tuned energy-rate switching, spectral = eq. 9's k switched by the "
+        "energy rate", choices=("skyhook", "energy", "lqr", "phased", "tuned", "spectral")),
+    Key("feedback_kappa", float, 0.35, "-", "mode feedback, law tuned: k = kappa J omega "
+        "(1 +- beta)", gt=0.0),
+    Key("feedback_beta", float, 1.0, "-", "mode feedback: modulation depth beta of the "
+        "energy-rate switching", ge=0.0, le=1.0),
 ), "the controllers' FRF grid and estimator, compare's run length (docs/control.md)",
     rules=(_band,))
 
