@@ -38,12 +38,12 @@ from mrdrive_cli.domains import MAX_DOMAIN_ID
 from mrdrive_cli.output import emit_json, print_table
 
 HELP = ("the main job: emulate the rig end to end (nominal/reverse x off/passive/"
-        "semi-active), record every run to MCAP and write the report")
+        "semi-active/feedback), record every run to MCAP and write the report")
 
 RIGS = ("nominal", "reverse")
-MODES = ("off", "passive", "semi-active")
-#: every mode a run can have (feedback: docs/control.md section 9; not in the default matrix)
-ALL_MODES = MODES + ("feedback",)
+MODES = ("off", "passive", "semi-active", "feedback")
+#: every mode a run can have (feedback: docs/control.md section 9)
+ALL_MODES = MODES
 ROOT = Path(__file__).resolve().parents[2]
 #: the graph's control period = the plant's state rate (1 kHz) [s]
 CONTROL_PERIOD_S = 1e-3
@@ -71,6 +71,10 @@ def add_arguments(p) -> None:
                    help=f"ROS domain id of the run's nodes, 0 to {MAX_DOMAIN_ID} (default: a "
                         "free one claimed from MRDRIVE_RUN_DOMAINS, 50-99); refused when "
                         "another mrdrive process on this machine holds it")
+    p.add_argument("--limit", action="store_true",
+                   help="compute the offline limit (the best open-loop k(t), `mrdrive "
+                        "limit`) for the report if it is not in the cache: about 4 min "
+                        "per rig on 2 cores the first time (default: shown when cached)")
     p.add_argument("--jobs", type=checks.integer(1, 8), default=2,
                    help="graphs running at the same time, each on a ROS domain of its own "
                         "(default 2; 1 with --domain)")
@@ -132,12 +136,15 @@ class RigRef:
     rig: object
 
 
-def _batch(rig, modes, duration: float, model: str) -> dict:
-    """The ROS-free core's compare for the same configuration, at the recording rate."""
+def _batch(rig, modes, duration: float, model: str, limit="cached") -> dict:
+    """The ROS-free core's compare for the same configuration, at the recording
+    rate, with the offline limit (from the cache, or computed if ``limit`` is
+    True)."""
     from mrdrive_core.experiments import closed_loop
 
     summary, _res, _ctrl, _setup = closed_loop.compare(
-        rig, duration_s=duration, model=model, modes=modes, output_rate_hz=1000.0)
+        rig, duration_s=duration, model=model, modes=modes, output_rate_hz=1000.0,
+        limit=limit, limit_log=lambda msg: _err(f"mrdrive run: limit: {msg}"))
     return summary
 
 
@@ -374,7 +381,8 @@ def _report(rigs, done, out: Path, args, result: dict) -> Path:
         rig_modes = [g.mode for rn, g in done if rn == r.name]
         if "off" in rig_modes:
             _err(f"mrdrive run: batch core compare for {r.name} (same configuration)")
-            batch[r.name] = _batch(r.rig, rig_modes, args.duration, args.model)
+            batch[r.name] = _batch(r.rig, rig_modes, args.duration, args.model,
+                                   True if args.limit else "cached")
     from mrdrive_core.experiments.report import build_report
 
     rep = build_report([g.mcap for _, g in done], out, batch=batch,
@@ -398,4 +406,10 @@ def _summary_rows(summaries: dict, done, batch) -> list[list]:
                      b.get("dynamic_percent_of_off"), m["total_percent_of_off"],
                      m.get("resonant_percent_of_off"), m.get("paper_percent_of_off"),
                      f"{r.wall_s:.1f}"])
+    for rig_name, b in batch.items():
+        lim = b.get("modes", {}).get("limit")
+        if lim is not None:
+            rows.append([rig_name, "limit (batch only)", None, lim["dynamic_percent_of_off"],
+                         lim["total_percent_of_off"], lim.get("resonant_percent_of_off"),
+                         None, "-"])
     return rows

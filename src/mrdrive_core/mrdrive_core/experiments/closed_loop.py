@@ -125,6 +125,7 @@ def compare(rig, duration_s: float | None = None, model: str = "hybrid",
     best open-loop k(t) at the rig's lag, from the disk cache or computed,
     minutes on a cold cache) as mode "limit", its schedule run through the
     same plant; its optimisation facts go to ``summary["limit"]``.
+    ``limit="cached"``: only if it is in the cache (nothing computed).
     Returns (summary dict, {mode: Trace}, {mode: controller}, setup).
     """
     rig = _load(rig)
@@ -138,7 +139,9 @@ def compare(rig, duration_s: float | None = None, model: str = "hybrid",
     best = None
     if limit:
         from . import limit as _limit
-        best = _limit.limit_for(rig, log=limit_log)
+        best = (_limit.cached_limit(rig) if limit == "cached"
+                else _limit.limit_for(rig, log=limit_log))
+    if best is not None:
         results["limit"] = _limit.limit_trace(rig, best, duration_s)
         ctrls["limit"] = None
     summary = summarise(rig, results, setup, t_end=window_s)

@@ -581,6 +581,16 @@ def limit_for(rig, lag_s: float | None = None, duration_s: float = WINDOW_S,
     return limits_for([(rig, settings)], workers, refresh, log)[0]
 
 
+def cached_limit(rig, lag_s: float | None = None, duration_s: float = WINDOW_S,
+                 ring_inertia_kgm2: float | None = None, **settings_kw):
+    """The limit ``limit_for`` would return if it is in the disk cache, else
+    None (nothing is computed)."""
+    rig = load_rig(rig) if isinstance(rig, str) else rig
+    settings = LimitSettings(lag_s=lag_s, duration_s=duration_s,
+                             ring_inertia_kgm2=ring_inertia_kgm2, **settings_kw)
+    return _read_cached(_cache_path(rig, settings))
+
+
 def laws_summary(rig) -> dict:
     """``closed_loop.compare`` of off / passive (eq. 10) / semi-active (eq. 9)
     on the rig (the summary dict)."""

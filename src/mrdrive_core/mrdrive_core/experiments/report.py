@@ -85,7 +85,24 @@ def _rms_section(rig_name, summary, batch) -> list[str]:
                          s["peak_over_mn"], None]
                         + ([bs["dynamic_percent_of_off"] if bs else None,
                             bs["peak_dynamic_over_mn"] if bs else None] if batch else []))
-    return lines + _md_table(headers, rows)
+    for mode, b in (batch or {}).get("modes", {}).items():
+        if mode in summary["modes"]:
+            continue  # batch-only modes (the offline limit): no recording
+        rows.append([f"{mode} (batch only)", "all"] + [None] * 6
+                    + [b["dynamic_percent_of_off"], None])
+        for seg, bs in b["segments"].items():
+            rows.append([f"{mode} (batch only)", seg] + [None] * 6
+                        + [bs["dynamic_percent_of_off"], bs["peak_dynamic_over_mn"]])
+    if batch and "limit" in batch.get("modes", {}):
+        lim = batch.get("limit", {})
+        lines_lim = [f"`limit` is the offline optimum of the open-loop k(t) through the same "
+                     f"plant ({lim.get('intervals', '?')} intervals of "
+                     f"{1e3 * lim.get('interval_s', float('nan')):.3g} ms, docs/limit.md): "
+                     "no causal law with these dampers can beat it. It is not a recorded run.",
+                     ""]
+    else:
+        lines_lim = []
+    return lines + _md_table(headers, rows) + lines_lim
 
 
 @dataclass(frozen=True)

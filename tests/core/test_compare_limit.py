@@ -1,0 +1,43 @@
+"""compare's "limit" row: read from the disk cache, run through the same plant."""
+import json
+
+import numpy as np
+
+from mrdrive_core.control.controllers import control_setup
+from mrdrive_core.experiments import closed_loop, limit
+from mrdrive_core.model.rig import load_rig
+
+
+def test_compare_reads_a_cached_limit_and_runs_its_schedule(tmp_path, monkeypatch):
+    """A cached schedule holding the passive optimum's k constant gives the
+    passive run's figures (same plant, same k from t = 0), and without a
+    cache entry compare(limit="cached") adds no row and computes nothing."""
+    monkeypatch.setenv("MRDRIVE_CACHE", str(tmp_path))
+    rig = load_rig("nominal")
+    setup = control_setup(rig)
+    summary, *_ = closed_loop.compare(rig, duration_s=0.3, modes=("off",), setup=setup,
+                                      limit="cached")
+    assert "limit" not in summary["modes"] and "limit" not in summary
+
+    settings = limit.LimitSettings()
+    lag = float(rig.dampers[0].lag_s)
+    times = np.arange(0.0, 1.0, lag)
+    res = limit.LimitResult(
+        rig=rig.name, times=times.tolist(),
+        k=np.tile(setup.passive.k, (len(times), 1)).tolist(), interval_s=lag, lag_s=lag,
+        ring_inertia_kgm2=[], dynamic_percent_of_off=float("nan"),
+        total_percent_of_off=float("nan"), peaks_over_mn={}, objective=float("nan"),
+        iterations=0, history=[], starts={}, best_start="passive",
+        settings={"duration_s": 0.3})
+    path = limit._cache_path(rig, settings)
+    path.parent.mkdir(parents=True)
+    path.write_text(json.dumps(res.as_dict()))
+
+    summary, results, *_ = closed_loop.compare(rig, duration_s=0.3,
+                                               modes=("off", "passive"), setup=setup,
+                                               limit="cached")
+    got = summary["modes"]["limit"]["dynamic_percent_of_off"]
+    want = summary["modes"]["passive"]["dynamic_percent_of_off"]
+    assert summary["limit"]["best_start"] == "passive"
+    assert abs(got - want) < 0.5, (got, want)
+    assert got < 99.0          # the dampers act: not the uncontrolled run
