@@ -1,76 +1,197 @@
-"""Closed-loop latency and speed of the node graph vs the batch core.
+"""Closed-loop latency, skips and speed of the node graph, against the rclpy floor.
 
-Runs the installed graph (plant, estimator, controller, recorder) for the
-same configuration in realtime and in lockstep mode, and the ROS-free batch
-core (plant.simulate + the same controller), side by side in one run:
+In one run, side by side on the same machine:
 
-- loop latency state -> spectrum -> command -> plant (p50, p99), measured by
-  the plant from publishing a state to receiving the command answering it;
-- speed in simulated seconds per wall second (plant time from motor-on to
-  done), and the batch core's speed for the same run.
+1. the floor (bench/relay_floor.py): three minimal rclpy processes relaying
+   DriveState -> ExcitationSpectrum -> DamperCommand -> back with the
+   contract's QoS and the real message sizes, no computation,
+   SingleThreadedExecutor, the next state sent when the loop closed;
+2. the installed graph (plant, estimator, controller, recorder) for each
+   run of ``--runs``: ``time_mode:period_ms:command_every`` (default
+   realtime 1 ms, realtime 5 ms, lockstep 1 ms, and lockstep 1 ms with one
+   command per 10 states);
+3. the ROS-free batch core (plant.simulate + the same controller) at a 1 ms
+   control period.
 
-Usage: source scripts/env.sh && python bench/bench_graph.py [--duration 1.0] [--mode semi-active]
-(DDS stays on loopback).
+Per graph run: loop latency p50/p99 (the plant: state published -> the
+command answering it received) and their ratio to the floor's, skipped
+states (realtime), fail-safe trips, stale and rejected commands, sim s per
+wall s (and states per wall s as a ratio to the floor's loops per wall s),
+and the CPU time per state of each node (process CPU from the first to the
+last message, from each node's statistics line at stop).  The 1-minute
+load average is printed next to each measurement (the machine is shared).
+
+Usage: source scripts/env.sh && python bench/bench_graph.py [--duration 2]
+           [--runs realtime:1:1,lockstep:1:10] [--floor-loops 2000] [--json]
+           [--plant-param joint_states_every=10 ...] [--no-batch]
+(DDS stays on loopback; domains 150-159.)
 """
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import re
+import signal
+import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parent / "scripts"))
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 
+DEFAULT_RUNS = "realtime:1:1,realtime:5:1,lockstep:1:1,lockstep:1:10"
+NODES = ("plant", "estimator", "controller", "recorder")
 
-def plant_figures(log_dir: Path) -> dict:
-    text = (log_dir / "plant.log").read_text()
-    m = re.search(r"p50 ([\d.]+) ms, p99 ([\d.]+) ms \(n = (\d+)\); speed ([\d.]+)", text)
-    if not m:
-        raise RuntimeError(f"no latency line in {log_dir / 'plant.log'}")
-    return {"p50_ms": float(m[1]), "p99_ms": float(m[2]), "n": int(m[3]),
-            "speed": float(m[4])}
+
+def load1() -> float:
+    return round(os.getloadavg()[0], 2)
+
+
+def floor(domain: int, loops: int) -> dict:
+    """The relay floor: loop latency p50/p99 [s], loops per s, CPU per loop."""
+    from mrdrive_cli.supervisor import loopback_env
+
+    env = loopback_env(domain)
+    cmd = [sys.executable, str(HERE / "relay_floor.py")]
+    relays = {r: subprocess.Popen(cmd + [r, "--seconds", "600"], env=env, text=True,
+                                  stdout=subprocess.PIPE, start_new_session=True)
+              for r in ("estimator", "controller")}
+    try:
+        load = load1()
+        out = subprocess.run(cmd + ["plant", "--loops", str(loops)], env=env, text=True,
+                             capture_output=True, timeout=600)
+        res = json.loads(out.stdout.strip().splitlines()[-1])
+    finally:
+        for p in relays.values():
+            os.killpg(p.pid, signal.SIGTERM)
+        for r, p in relays.items():
+            text, _ = p.communicate(timeout=30)
+            try:
+                res[f"{r}_cpu_per_loop_s"] = json.loads(text.strip().splitlines()[-1])[
+                    "cpu_per_message_s"]
+            except (ValueError, IndexError):
+                res[f"{r}_cpu_per_loop_s"] = None
+    res["load1"] = load
+    return res
+
+
+def statistics(log_dir: Path) -> dict:
+    """{node: its last ``statistics: {json}`` line} of a graph run's logs."""
+    out = {}
+    for node in NODES:
+        f = log_dir / f"{node}.log"
+        if not f.is_file():
+            continue
+        found = re.findall(r"statistics: (\{.*\})", f.read_text(errors="replace"))
+        if found:
+            out[node] = json.loads(found[-1])
+    return out
+
+
+def graph_run(spec: str, duration: float, out: Path, domain: int, rig: str, mode: str,
+              plant_params: dict) -> dict:
+    from mrdrive_cli.graph import run_graph
+
+    tm, period_ms, every = spec.split(":")
+    period, every = float(period_ms) * 1e-3, int(every)
+    load = load1()
+    r = run_graph(rig, mode, duration, out, time_mode=tm, domain_id=domain,
+                  name=spec.replace(":", "_"), control_period_s=period, command_every=every,
+                  plant_params=plant_params)
+    st = statistics(r.log_dir)
+    p = st["plant"]
+    states = max(1, p["published"])
+    cpu = {n: (s.get("cpu_s", 0.0) / states) for n, s in st.items()}
+    return {"run": spec, "time_mode": tm, "period_s": period, "command_every": every,
+            "duration_s": duration, "latency_p50_s": p["latency_p50_s"],
+            "latency_p99_s": p["latency_p99_s"], "answered": p["latency_n"],
+            "states": p["published"], "skipped_states": p["overruns"],
+            "skipped_fraction": p["skipped_fraction"], "failsafe_trips": p["failsafe_trips"],
+            "stale_commands": p["stale"], "rejected_commands": p["rejected"],
+            "lockstep_timeouts": p["lockstep_timeouts"], "sim_s_per_wall_s": p["speed"],
+            "states_per_wall_s": p["published"] / p["wall_s"] if p["wall_s"] else None,
+            "cpu_per_state_s": cpu, "load1_before": load, "load1_after": load1()}
+
+
+def batch_speed(rig: str, mode: str, duration: float, every: int = 1) -> float:
+    from mrdrive_core.experiments import closed_loop
+
+    setup = closed_loop.control_setup(rig)
+    closed_loop.run_mode(rig, mode, 0.01, setup=setup)  # JIT warm-up
+    t0 = time.perf_counter()
+    closed_loop.run_mode(rig, mode, duration, setup=setup, output_rate_hz=1000.0,
+                         command_every=every)
+    return duration / (time.perf_counter() - t0)
+
+
+def _ratio(a, b):
+    return None if a is None or not b else a / b
+
+
+def print_table(result: dict) -> None:
+    f = result["floor"]
+    print(f"{result['rig']} / {result['mode']}, {result['duration_s']:g} s simulated per run")
+    print(f"floor (3 relay processes, no computation): loop p50 "
+          f"{f['latency_p50_s'] * 1e3:.3f} ms, p99 {f['latency_p99_s'] * 1e3:.3f} ms, "
+          f"{f['loops_per_s']:.0f} loops/s; CPU per loop [us]: plant "
+          f"{f['plant_cpu_per_loop_s'] * 1e6:.0f}, estimator "
+          f"{(f['estimator_cpu_per_loop_s'] or 0) * 1e6:.0f}, controller "
+          f"{(f['controller_cpu_per_loop_s'] or 0) * 1e6:.0f} (load {f['load1']})")
+    print(f"{'run':<17}{'p50 ms':>8}{'x fl':>6}{'p99 ms':>8}{'x fl':>6}{'skipped':>9}"
+          f"{'trips':>6}{'stale':>6}{'sim/wall':>9}{'st/s x fl':>10}  "
+          f"CPU us/state plant/est/ctrl/rec   load")
+    for r in result["runs"]:
+        c = r["cpu_per_state_s"]
+        cpu = "/".join(f"{c.get(n, 0) * 1e6:.0f}" for n in NODES)
+        p50, p99 = r["latency_p50_s"] or float("nan"), r["latency_p99_s"] or float("nan")
+        print(f"{r['run']:<17}{p50 * 1e3:>8.2f}{r['p50_x_floor'] or 0:>6.1f}{p99 * 1e3:>8.2f}"
+              f"{r['p99_x_floor'] or 0:>6.1f}{100 * r['skipped_fraction']:>8.2f}%"
+              f"{r['failsafe_trips']:>6}{r['stale_commands']:>6}{r['sim_s_per_wall_s']:>9.3f}"
+              f"{r['states_per_s_x_floor'] or 0:>10.2f}  {cpu:<32}"
+              f"{r['load1_before']}->{r['load1_after']}")
+    if result.get("batch_sim_s_per_wall_s"):
+        print(f"batch core (plant + estimator + eq. 9 every 1 ms): "
+              f"{result['batch_sim_s_per_wall_s']:.2f} sim s per wall s")
+    print("x fl = ratio to the floor; st/s x fl = states per wall s over the floor's loops "
+          "per wall s; skipped = realtime states not published (graph too slow)")
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--duration", type=float, default=1.0, help="simulated time per run [s]")
+    ap.add_argument("--duration", type=float, default=2.0, help="simulated time per run [s]")
     ap.add_argument("--mode", default="semi-active", choices=("off", "passive", "semi-active"))
     ap.add_argument("--rig", default="nominal")
+    ap.add_argument("--runs", default=DEFAULT_RUNS,
+                    help="comma-separated time_mode:period_ms:command_every")
+    ap.add_argument("--floor-loops", type=int, default=2000)
+    ap.add_argument("--plant-param", action="append", default=[], metavar="NAME=VALUE")
+    ap.add_argument("--no-batch", action="store_true")
+    ap.add_argument("--json", action="store_true", help="print one JSON object only")
     args = ap.parse_args()
 
-    from mrdrive_cli.graph import run_graph
-    from mrdrive_core.experiments import closed_loop
-
+    plant_params = dict(kv.split("=", 1) for kv in args.plant_param)
     out = Path(tempfile.mkdtemp(prefix="mrdrive-bench-"))
-    rows = {}
-    for i, (tm, period) in enumerate((("realtime", 1e-3), ("realtime", 5e-3),
-                                      ("lockstep", 1e-3))):
-        label = f"{tm} {period * 1e3:g} ms"
-        r = run_graph(args.rig, args.mode, args.duration, out, time_mode=tm,
-                      domain_id=150 + i, name=label.replace(" ", "_"),
-                      control_period_s=period)
-        rows[label] = plant_figures(r.log_dir)
-    setup = closed_loop.control_setup(args.rig)
-    closed_loop.run_mode(args.rig, args.mode, 0.01, setup=setup)  # JIT warm-up
-    t0 = time.perf_counter()
-    closed_loop.run_mode(args.rig, args.mode, args.duration, setup=setup, output_rate_hz=1000.0)
-    batch_speed = args.duration / (time.perf_counter() - t0)
-
-    print(f"{args.rig} / {args.mode}, {args.duration:g} s simulated; batch core with a "
-          "1 ms control period")
-    print(f"{'run':<22}{'latency p50 [ms]':>18}{'p99 [ms]':>10}{'sim s / wall s':>16}"
-          f"{'vs batch':>10}")
-    for tm, f in rows.items():
-        print(f"{'graph ' + tm:<22}{f['p50_ms']:>18.3f}{f['p99_ms']:>10.3f}{f['speed']:>16.3f}"
-              f"{f['speed'] / batch_speed:>10.4f}")
-    print(f"{'batch core':<22}{'-':>18}{'-':>10}{batch_speed:>16.3f}{1.0:>10.4f}")
-    print("latency = plant publishes a state -> receives the command answering it "
-          "(state -> spectrum -> command -> plant); realtime states the graph cannot "
-          "answer in time are skipped, see the plant log's overrun count")
+    result = {"rig": args.rig, "mode": args.mode, "duration_s": args.duration,
+              "plant_params": plant_params, "cpus": os.cpu_count(),
+              "floor": floor(150, args.floor_loops), "runs": []}
+    fl = result["floor"]
+    for i, spec in enumerate(s for s in args.runs.split(",") if s):
+        r = graph_run(spec, args.duration, out, 151 + i, args.rig, args.mode, plant_params)
+        r["p50_x_floor"] = _ratio(r["latency_p50_s"], fl["latency_p50_s"])
+        r["p99_x_floor"] = _ratio(r["latency_p99_s"], fl["latency_p99_s"])
+        r["states_per_s_x_floor"] = _ratio(r["states_per_wall_s"], fl["loops_per_s"])
+        result["runs"].append(r)
+    if not args.no_batch:
+        result["batch_sim_s_per_wall_s"] = batch_speed(args.rig, args.mode, args.duration)
+    result["logs"] = str(out)
+    if args.json:
+        print(json.dumps(result))
+    else:
+        print_table(result)
     return 0
 
 

@@ -35,12 +35,17 @@ def run_graph(rig: str, mode: str, duration_s: float, out_dir: Path, *,
               time_mode: str = "lockstep", model: str = "hybrid", domain_id: int | None = None,
               name: str | None = None, timeout_s: float | None = None,
               control_period_s: float = 1e-3, progress=None,
-              rig_name: str | None = None) -> GraphRun:
+              rig_name: str | None = None, command_every: int = 1,
+              plant_params: dict | None = None) -> GraphRun:
     """One recorded run of the graph; returns where its MCAP and logs are.
 
     ``rig`` is what the nodes' ``rig`` parameter gets (a bundled name or a
     rig file path); ``rig_name`` the name recorded in the run's metadata
     (default ``rig``).
+
+    ``command_every`` N: one spectrum and one command per N states (the
+    plant's ``command_every`` and the estimator's ``decimation``);
+    ``plant_params``: further plant parameters {name: value}.
 
     ``progress(fraction)`` is called while the plant runs, with the fraction
     of the simulated duration done (read from the plant's progress lines).
@@ -52,7 +57,8 @@ def run_graph(rig: str, mode: str, duration_s: float, out_dir: Path, *,
     env = loopback_env(domain_id)
     sim = ["-p", "use_sim_time:=true"]
     config = {"rig_name": rig_name or rig, "mode": mode, "time_mode": time_mode, "duration_s": duration_s,
-              "model": model, "control_period_s": control_period_s}
+              "model": model, "control_period_s": control_period_s,
+              "command_every": command_every}
     timeout_s = timeout_s or 120.0 + 40.0 * duration_s
     sup = Supervisor(env=env, log_dir=log_dir)
     t0 = time.monotonic()
@@ -62,14 +68,15 @@ def run_graph(rig: str, mode: str, duration_s: float, out_dir: Path, *,
                 "-p", f"output:={mcap}", "-p", f"rig:={rig}",
                 "-p", f"run_config:='{json.dumps(config)}'"]),
             sup.start("estimator", "mrdrive_controller", "estimator",
-                      ros_args=sim + ["-p", f"rig:={rig}"]),
+                      ros_args=sim + ["-p", f"rig:={rig}", "-p", f"decimation:={command_every}"]),
             sup.start("controller", "mrdrive_controller", "controller",
                       ros_args=sim + ["-p", f"rig:={rig}", "-p", f"mode:={mode}"]),
         ]
         plant = sup.start("plant", "mrdrive_sim", "plant", ros_args=[
             "-p", f"rig:={rig}", "-p", f"model:={model}", "-p", f"time_mode:={time_mode}",
             "-p", f"duration_s:={duration_s}", "-p", "min_subscribers:=2",
-            "-p", f"control_period_s:={control_period_s}"])
+            "-p", f"control_period_s:={control_period_s}", "-p", f"command_every:={command_every}",
+            *[a for k, v in (plant_params or {}).items() for a in ("-p", f"{k}:={v}")]])
         while plant.alive():
             dead = [m for m in procs if not m.alive()]
             if dead:

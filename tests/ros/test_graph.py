@@ -167,10 +167,13 @@ def test_in_process_graph_and_mode_switch(graph):
                       (contract.EXCITATION_SPECTRUM, "nominal")}
 
 
-def _cmd(k, names=("damper_1", "damper_2"), mode="semi-active"):
+def _cmd(k, names=("damper_1", "damper_2"), mode="semi-active", state=None):
+    """A command; answering ``state`` (its stamp), else stamped 0."""
     from mrdrive_msgs.msg import DamperCommand
 
     c = DamperCommand()
+    if state is not None:
+        c.state_stamp = state.header.stamp
     c.k = [float(v) for v in k]
     c.damper_names = list(names)
     c.mode = mode
@@ -187,14 +190,16 @@ def test_bad_commands_rejected_and_fail_safe(graph):
     pub = probe.create_publisher(DamperCommand, contract.DAMPER_COMMAND, contract.COMMAND_QOS)
     states = []
     probe.create_subscription(DriveState, contract.DRIVE_STATE, states.append, contract.STATE_QOS)
+    # (staleness is not tested here: tests/ros/test_stale_commands.py)
     plant = graph.add(PlantNode, rig="nominal", time_mode="realtime", command_timeout_s=1.0,
-                      min_subscribers=1)
+                      min_subscribers=1, max_command_age_periods=1e5)
     graph.start()
     wait_for(lambda: states, 60, "the first state")
     k_max = plant.check.k_max
     good = [1.0, 1.5]
-    wait_for(lambda: (pub.publish(_cmd(good)) or plant.counts["valid"] > 3), 20,
-             "valid commands to arrive")
+    # valid commands answer the latest state (an older one would be stale)
+    wait_for(lambda: (pub.publish(_cmd(good, state=states[-1]))
+                      or plant.counts["valid"] > 3), 20, "valid commands to arrive")
     bad = [[math.nan, 1.0], [math.inf, 1.0], [-0.1, 1.0], [k_max[0] * 2, 1.0], [1.0],
            [1.0, 1.0, 1.0]]
     before = plant.counts["rejected"]
@@ -204,7 +209,7 @@ def test_bad_commands_rejected_and_fail_safe(graph):
     wait_for(lambda: plant.counts["rejected"] - before >= len(bad) + 1, 20, "rejections")
     assert plant.k_cmd.tolist() == good and not plant.failsafe
     # keep commanding until k_effective follows, then stop: fail-safe after the timeout
-    wait_for(lambda: (pub.publish(_cmd(good)) or
+    wait_for(lambda: (pub.publish(_cmd(good, state=states[-1])) or
                       (states and np.allclose(states[-1].k_effective, good, rtol=0.05))),
              30, "k_effective to follow the command")
     wait_for(lambda: plant.failsafe, 30, "the fail-safe after command_timeout_s")

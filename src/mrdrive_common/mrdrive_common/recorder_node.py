@@ -123,6 +123,9 @@ class RecorderNode(ManagedNode):
                                f"(chunks flushed every {p['chunk_flush_s']} s)")
 
     def _subscribe(self, types: dict) -> None:
+        from mrdrive_common.diagnostics import MessageCost
+
+        self.cost = MessageCost()  # per-message cost, in the statistics at close
         self.counts = {}
         self._channels = {}
         for topic, type_name in types.items():
@@ -132,7 +135,8 @@ class RecorderNode(ManagedNode):
             qos = QoSProfile(depth=max(int(qos.depth), 10000), reliability=qos.reliability,
                              durability=qos.durability, history=HistoryPolicy.KEEP_LAST)
             sub = self.create_subscription(contract.message_class(type_name), topic,
-                                           lambda data, t=topic: self._on_message(t, data),
+                                           self.cost.wrap(
+                                               lambda data, t=topic: self._on_message(t, data)),
                                            qos, raw=True)
             self._subs.append(sub)
             cid = self.log.add_topic(sub.topic_name, type_name,
@@ -158,6 +162,10 @@ class RecorderNode(ManagedNode):
             self.log.close()
             self.get_logger().info(f"recorder: closed {self.log.path} ({self.counts})")
             self.log = None
+            from mrdrive_common.diagnostics import log_statistics
+
+            log_statistics(self, "recorder (" + getattr(self, "stop_reason", "stopped") + ")",
+                           self.cost.totals())
 
 
 def main(args=None):

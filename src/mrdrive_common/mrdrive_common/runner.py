@@ -34,6 +34,9 @@ SPIN_PERIOD_S = 0.1
 #: ERROR line (transient local on /rosout) reaches a console being discovered
 #: (ended 0.3 s after a /rosout subscriber is seen) [s]
 ERROR_LINGER_S = 1.5
+#: allocations between two young-generation collections once a node runs
+#: (CPython's default is 700)
+GC_GEN0_THRESHOLD = 20_000
 
 
 class ConfigError(ValueError):
@@ -87,6 +90,7 @@ class StopRequest:
     def __init__(self) -> None:
         self.requested = False
         self.spinning = False
+        self.signal_name = None   # the first signal received (SIGINT, SIGTERM)
         self._previous = {}
 
     def install(self) -> None:
@@ -99,6 +103,8 @@ class StopRequest:
         self._previous.clear()
 
     def _handle(self, signum, frame) -> None:
+        if self.signal_name is None:
+            self.signal_name = signal.Signals(signum).name
         if self.spinning and not self.requested:
             self.requested = True
             return
@@ -124,7 +130,10 @@ def run_node(factory: Callable[[], Node], args=None) -> int:
         except Exception as exc:  # unparsable --ros-args (rcl reports which rule)
             print(f"[ERROR] invalid arguments: {exc}", file=sys.stderr, flush=True)
             return 2
-        return _build_and_spin(factory, stop)
+        from mrdrive_common.profiling import profiled_process
+
+        with profiled_process():  # only with MRDRIVE_PROFILE_DIR set
+            return _build_and_spin(factory, stop)
     finally:
         stop.restore()
 
@@ -133,14 +142,19 @@ def _build_and_spin(factory, stop: StopRequest) -> int:
     node = None      # the node built by the factory
     failed = None    # a node whose start-up failed (destroyed, never closed)
     code = 0
-    executor = SingleThreadedExecutor()
+    executor = make_executor()
     try:
         try:
             node = factory()
             executor.add_node(node)
+            settle_garbage_collector()
             stop.spinning = True
-            while not stop.requested:
+            # a node that finished its job sets ``exit_code`` (raising
+            # SystemExit in a callback works with rclpy's own executor only)
+            while not stop.requested and getattr(node, "exit_code", None) is None:
                 executor.spin_once(timeout_sec=SPIN_PERIOD_S)
+            if getattr(node, "exit_code", None) is not None:
+                code = node.exit_code
         except ConfigError as exc:
             code = 2
             failed = node if node is not None else getattr(exc, "node", None)
@@ -156,6 +170,8 @@ def _build_and_spin(factory, stop: StopRequest) -> int:
         stop.spinning = False
         stop.requested = True  # from here on a signal interrupts the clean-up only
         if node is not None and failed is None:
+            # why the node stops, for its statistics line (close() may read it)
+            node.stop_reason = stop.signal_name or ("finished" if code == 0 else f"exit {code}")
             closer = getattr(node, "close", None)
             if closer is not None:
                 closer()
@@ -171,6 +187,42 @@ def _build_and_spin(factory, stop: StopRequest) -> int:
         finally:
             rclpy.try_shutdown()
     return code
+
+
+#: environment variable choosing the executor of every mrdrive node process:
+#: "single" (rclpy's SingleThreadedExecutor) or "events" (rclpy's
+#: experimental EventsExecutor, in C++: about half the CPU per message,
+#: docs/performance.md)
+EXECUTOR_ENV = "MRDRIVE_EXECUTOR"
+DEFAULT_EXECUTOR = "single"
+
+
+def make_executor():
+    """The executor named by MRDRIVE_EXECUTOR (default DEFAULT_EXECUTOR)."""
+    import os
+
+    kind = os.environ.get(EXECUTOR_ENV, DEFAULT_EXECUTOR)
+    if kind == "events":
+        from rclpy.experimental import EventsExecutor
+
+        return EventsExecutor()
+    if kind != "single":
+        raise ValueError(f"{EXECUTOR_ENV}={kind!r}: expected 'single' or 'events'")
+    return SingleThreadedExecutor()
+
+
+def settle_garbage_collector() -> None:
+    """After start-up: collect once, then freeze what survived (the rig, the
+    FRF tables, the compiled kernels, rclpy's entities) into the permanent
+    generation, so that the collector's full passes while the loop runs do
+    not traverse it again; and collect the young generation less often
+    (a node allocates a few hundred small objects per message, which die
+    young).  Measured effect: docs/performance.md."""
+    import gc
+
+    gc.collect()
+    gc.freeze()
+    gc.set_threshold(GC_GEN0_THRESHOLD, 20, 100)
 
 
 def _linger(node: Node, stop: StopRequest) -> None:

@@ -17,6 +17,7 @@ import numpy as np
 from rclpy.node import Node
 
 from mrdrive_common import contract
+from mrdrive_common.diagnostics import log_statistics, message_health
 from mrdrive_common.messages import command_message, lines_from_message
 from mrdrive_common.params import Param, as_choice, declare_all, load_rig_param
 from mrdrive_common.runner import reports_config_errors, run_node
@@ -46,10 +47,11 @@ class ControllerNode(Node):
         self.k_last = self.setup.passive.k.copy()
         self.counts = {"malformed": 0}
         self.add_post_set_parameters_callback(self._on_params)
+        self.cost = message_health(self, hardware_id=rig.name)  # /diagnostics
         self.pub = self.create_publisher(DamperCommand, contract.DAMPER_COMMAND,
                                          contract.COMMAND_QOS)
         self.create_subscription(ExcitationSpectrum, contract.EXCITATION_SPECTRUM,
-                                 self.on_spectrum, contract.SPECTRUM_QOS)
+                                 self.cost.wrap(self.on_spectrum), contract.SPECTRUM_QOS)
         self.get_logger().info(
             f"controller: rig '{rig.name}', mode {self.mode}, range "
             f"[{self.setup.k_min.tolist()}, {self.setup.k_max.tolist()}] N*m*s/rad, passive "
@@ -84,6 +86,11 @@ class ControllerNode(Node):
         self.k_last = k
         self.pub.publish(command_message(self.get_clock().now().to_msg(), msg.header.stamp,
                                          self.names, k, mode, frame_id=self.rig_name))
+
+    def close(self) -> None:
+        """On every stop (run_node): the per-message cost of the run."""
+        log_statistics(self, "controller (" + getattr(self, "stop_reason", "stopped") + ")",
+                       self.cost.totals())
 
 
 def main(args=None):

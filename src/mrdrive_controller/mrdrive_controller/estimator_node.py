@@ -15,6 +15,7 @@ import time
 from rclpy.node import Node
 
 from mrdrive_common import contract
+from mrdrive_common.diagnostics import log_statistics, message_health
 from mrdrive_common.messages import spectrum_message, time_s
 from mrdrive_common.params import Param, declare_all, load_rig_param
 from mrdrive_common.runner import reports_config_errors, run_node
@@ -55,9 +56,10 @@ class EstimatorNode(Node):
         self._jumps_unlogged = 0
         self._jump_logged_at = None   # wall time [s] of the last line about a jump
         self._frame_warned = False
+        self.cost = message_health(self, hardware_id=rig.name)  # /diagnostics
         self.pub = self.create_publisher(ExcitationSpectrum, contract.EXCITATION_SPECTRUM,
                                          contract.SPECTRUM_QOS)
-        self.create_subscription(DriveState, contract.DRIVE_STATE, self.on_state,
+        self.create_subscription(DriveState, contract.DRIVE_STATE, self.cost.wrap(self.on_state),
                                  contract.STATE_SUB_QOS)
         self.get_logger().info(
             f"estimator: rig '{rig.name}', supply {self.cfg.supply_hz} Hz, p = "
@@ -119,6 +121,11 @@ class EstimatorNode(Node):
                 "this domain?")
             self._jump_logged_at = now
             self._jumps_unlogged = 0
+
+    def close(self) -> None:
+        """On every stop (run_node): the per-message cost of the run."""
+        log_statistics(self, "estimator (" + getattr(self, "stop_reason", "stopped") + ")",
+                       self.cost.totals())
 
 
 def main(args=None):

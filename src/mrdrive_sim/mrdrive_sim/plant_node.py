@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mrdrive_common import contract
+from mrdrive_common.diagnostics import OK, WARN, HealthReporter, log_statistics
 from mrdrive_common.graph_checks import duplicate_clock_source
 from mrdrive_common.joint_states import joint_state_mirror  # noqa: F401 (public here too)
 from mrdrive_common.managed import AUTOSTART, SUCCESS, ManagedNode
@@ -53,6 +54,14 @@ PARAMS = [
           "(0 = run until stopped)", lo=0.0, hi=1e6, read_only=True),
     Param("publish_joint_states", True, "also publish the sensor_msgs/JointState mirror",
           read_only=True),
+    Param("joint_states_every", 1, "publish the JointState mirror with every N-th state only "
+          "(1 = every state) [1]", lo=1, hi=100_000, read_only=True),
+    Param("command_every", 1, "one command per N states: lockstep waits only for the answer "
+          "to every N-th state (t = 0, N*period, ...), the states between are published "
+          "without waiting and the last k is held; the estimator's decimation must be N "
+          "too [1]", lo=1, hi=1000, read_only=True),
+    Param("diagnostics_period_s", 1.0, "wall time between two reports on /diagnostics [s]",
+          lo=0.05, hi=3600.0, read_only=True),
     AUTOSTART,
     # changeable while running
     Param("lockstep_timeout_s", 2.0, "lockstep: wall time to wait for the answering command "
@@ -61,6 +70,13 @@ PARAMS = [
           "published once more (a lost best-effort message) [s]", lo=1e-3, hi=600.0),
     Param("command_timeout_s", 0.05, "simulated time without a valid command after which the "
           "dampers go to their fail-safe off-state k_min [s]", lo=1e-3, hi=1e6),
+    Param("max_command_age_periods", 5.0, "a command answering a state older than this many "
+          "control periods (plant time) is ignored and counted as stale, so that a resumed "
+          "controller cannot replay a backlog [1]", lo=0.0, hi=1e6),
+    Param("warn_skip_fraction", 1e-3, "warn when the fraction of skipped states (realtime) "
+          "over a diagnostics period exceeds this [1]", lo=0.0, hi=1.0),
+    Param("warn_latency_s", 5e-3, "warn when the loop latency p99 over a diagnostics period "
+          "exceeds this [s]", lo=0.0, hi=60.0),
     Param("exit_when_done", True, "exit the process (code 0) once duration_s is reached; "
           "false: stay up, publishing nothing more"),
     Param("min_subscribers", 1, "the start-up (t = 0) waits until drive_state has this many "
@@ -162,8 +178,11 @@ class PlantNode(ManagedNode):
         self.k_cmd = self.k_min.copy()         # fail-safe until the first valid command
         self.last_valid_t = 0.0
         self.failsafe = True
-        self.counts = {"valid": 0, "rejected": 0, "lockstep_timeouts": 0, "resends": 0,
-                       "overruns": 0, "ignored_inactive": 0}
+        self.counts = {"valid": 0, "rejected": 0, "stale": 0, "lockstep_timeouts": 0,
+                       "resends": 0, "overruns": 0, "ignored_inactive": 0, "published": 0,
+                       "failsafe_trips": 0}
+        self.command_every = int(p["command_every"])
+        self.joint_every = int(p["joint_states_every"])
         self._logged_causes: set[str] = set()
         self.step = 0
         self.n_steps = (int(round(p["duration_s"] / self.dt)) if p["duration_s"] > 0 else None)
@@ -193,6 +212,11 @@ class PlantNode(ManagedNode):
         # state -> answering command [s], the most recent 100 000 (bounded memory)
         self.latencies: deque[float] = deque(maxlen=100_000)
         self._peers_seen = None
+        self._stats_logged = False
+        self._period = _PeriodFigures(time.monotonic(), 0.0, dict(self.counts))
+        self._warned_at = -1e9
+        self.health = HealthReporter(self, self._health, hardware_id=self.rig.name,
+                                     period_s=p["diagnostics_period_s"])
 
     def _activate(self) -> None:
         self._active = True
@@ -219,6 +243,9 @@ class PlantNode(ManagedNode):
 
     def _release(self) -> None:
         self._hold()
+        if getattr(self, "health", None) is not None:
+            self.health.destroy()
+            self.health = None
         for pub in self._entities:
             self.destroy_lifecycle_publisher(pub)
         self._entities = []
@@ -274,6 +301,7 @@ class PlantNode(ManagedNode):
         self._start_timer.cancel()
         self._started = True
         self._t_on = time.monotonic()
+        self._cpu_on = time.process_time()
         self.get_logger().info("plant: motor on (t = 0)")
         self._start_stepping(resume=False)
 
@@ -303,7 +331,16 @@ class PlantNode(ManagedNode):
         if not self._active:
             self.counts["ignored_inactive"] += 1
             return
+        answered = time_ns(msg.state_stamp)
         why = self.check.why_invalid(msg.damper_names, msg.k)
+        if why is None and self._is_stale(answered):
+            self.counts["stale"] += 1
+            self._published.pop(answered, None)
+            self._log_once("stale", f"ignored a stale DamperCommand answering t = "
+                           f"{answered * 1e-9:.4f} s at t = {self.plant.t:.4f} s (older than "
+                           f"max_command_age_periods = {self.cfg['max_command_age_periods']}; "
+                           "counted, logged once)")
+            return
         if why is not None:
             self.counts["rejected"] += 1
             self._log_once(why.split(" (")[0], f"rejected DamperCommand: {why}; "
@@ -318,18 +355,27 @@ class PlantNode(ManagedNode):
             if self.failsafe and self.counts["valid"] > 1:
                 self.get_logger().info("valid commands again: fail-safe released")
             self.failsafe = False
-        answered = time_ns(msg.state_stamp)
         sent = self._published.pop(answered, None)
         if sent is not None:
-            self.latencies.append(time.monotonic() - sent)
+            lat = time.monotonic() - sent
+            self.latencies.append(lat)
+            self._period.latencies.append(lat)
         if self.lockstep and self._pending_ns is not None and answered == self._pending_ns:
             self._advance()
+
+    def _is_stale(self, state_ns: int) -> bool:
+        """A command answering the state of ``state_ns`` is stale: that state
+        is more than ``max_command_age_periods`` control periods (plant
+        time) older than the plant now."""
+        age = self.plant.t - state_ns * 1e-9
+        return age > self.cfg["max_command_age_periods"] * self.dt + 1e-9
 
     def _k_in_effect(self) -> np.ndarray | None:
         """The k to integrate with: the last valid command (None = off, k = 0),
         or the fail-safe off-state k_min."""
         if not self.failsafe and self.plant.t - self.last_valid_t > self.cfg["command_timeout_s"]:
             self.failsafe = True
+            self.counts["failsafe_trips"] += 1
             self.get_logger().warning(
                 f"no valid DamperCommand for {self.plant.t - self.last_valid_t:.3f} s "
                 f"(> command_timeout_s): dampers to fail-safe k = {self.k_min.tolist()}")
@@ -340,12 +386,15 @@ class PlantNode(ManagedNode):
 
     # -- stepping ----------------------------------------------------------
     def _advance(self) -> None:
-        if self.done:
-            return
+        """Lockstep: one control period, then the next state; the states that
+        need no answer (command_every > 1) follow at once, k held."""
         self._pending_ns = None
-        self.plant.advance(self.dt, self._k_in_effect())
-        self.step += 1
-        self._publish()
+        while not self.done:
+            self.plant.advance(self.dt, self._k_in_effect())
+            self.step += 1
+            self._publish()
+            if self._pending_ns is not None:
+                return
 
     def _lockstep_watchdog(self) -> None:
         if self._pending_ns is None or self.done:
@@ -394,12 +443,15 @@ class PlantNode(ManagedNode):
         stamp = msg.header.stamp
         self.pub_clock.publish(Clock(clock=stamp))
         self.pub_state.publish(msg)
+        self.counts["published"] += 1
         self._last_state = msg
-        if self.pub_joint is not None:
+        if self.pub_joint is not None and self.step % self.joint_every == 0:
             self.pub_joint.publish(joint_state_mirror(msg))
-        self._pending_ns = time_ns(stamp)
+        stamp_ns = time_ns(stamp)
+        # lockstep waits for the answer to every command_every-th state only
+        self._pending_ns = stamp_ns if self.step % self.command_every == 0 else None
         self._wait_since = time.monotonic()
-        self._published[self._pending_ns] = self._wait_since
+        self._published[stamp_ns] = self._wait_since
         if len(self._published) > 1000:  # unanswered states are forgotten
             self._published.pop(next(iter(self._published)))
         tenth = max(1, self.n_steps // 10) if self.n_steps else 0
@@ -410,24 +462,100 @@ class PlantNode(ManagedNode):
                                    f"(t = {s.t:.3f} s)")
         if self.n_steps is not None and self.step >= self.n_steps:
             self.done = True
-            wall = time.monotonic() - self._t_on
-            lat = np.array(self.latencies) * 1e3
-            if lat.size:
-                self.get_logger().info(
-                    f"loop latency state -> command: p50 {np.percentile(lat, 50):.3f} ms, "
-                    f"p99 {np.percentile(lat, 99):.3f} ms (n = {lat.size}); "
-                    f"speed {s.t / wall:.4f} simulated s per wall s")
-            self.get_logger().info(
-                f"plant: reached duration {self.cfg['duration_s']} s after {self.step} steps; "
-                f"commands valid {self.counts['valid']}, rejected {self.counts['rejected']}, "
-                f"lockstep resends {self.counts['resends']}, timeouts "
-                f"{self.counts['lockstep_timeouts']}, realtime overruns "
-                f"(skipped states) {self.counts['overruns']}")
+            self._pending_ns = None
+            self._wall_done = time.monotonic()
+            self._cpu_done = time.process_time()
+            self.get_logger().info(f"plant: reached duration {self.cfg['duration_s']} s after "
+                                   f"{self.step} steps")
+            self._log_statistics("duration reached")
             if self.cfg["exit_when_done"]:
                 self._timer(0.2, self._finish)
 
     def _finish(self) -> None:
-        raise SystemExit(0)
+        self.exit_code = 0  # run_node ends the process with it
+
+    # -- health --------------------------------------------------------------
+    def statistics(self) -> dict:
+        """The run's figures so far (SI units): counts, loop latency p50/p99
+        [s] (state published -> answering command received), skipped
+        fraction, real-time factor (plant s per wall s since motor on)."""
+        lat = np.asarray(self.latencies)
+        wall = ((getattr(self, "_wall_done", None) or time.monotonic()) - self._t_on
+                if self._started else 0.0)
+        c = self.counts
+        cpu = ((getattr(self, "_cpu_done", None) or time.process_time()) - self._cpu_on
+               if self._started else 0.0)
+        return {**c, "cpu_s": cpu, "cpu_per_state_s": cpu / max(1, c["published"]), "t_s": self.plant.t if self.plant is not None else 0.0,
+                "steps": self.step, "wall_s": wall,
+                "latency_p50_s": float(np.percentile(lat, 50)) if lat.size else None,
+                "latency_p99_s": float(np.percentile(lat, 99)) if lat.size else None,
+                "latency_n": int(lat.size),
+                "skipped_fraction": c["overruns"] / max(1, c["overruns"] + c["published"]),
+                "speed": (self.plant.t / wall) if wall > 0 and self.plant is not None else None,
+                "command_every": self.command_every, "time_mode": self.cfg["time_mode"],
+                "period_s": self.dt}
+
+    def _log_statistics(self, why: str) -> None:
+        self._stats_logged = True
+        log_statistics(self, f"plant ({why})", self.statistics())
+
+    def close(self) -> None:
+        """On every stop (run_node): the statistics, unless already logged
+        when the duration was reached."""
+        if self.plant is not None and not self._stats_logged:
+            self._log_statistics(getattr(self, "stop_reason", "stopped"))
+
+    def _health(self) -> tuple[int, str, dict]:
+        """The /diagnostics figures of the last period; warns (at most once
+        per 10 s) when the skip rate or the latency crosses its threshold."""
+        if self.plant is None:
+            return OK, "not configured", {}
+        now, t = time.monotonic(), self.plant.t
+        per, self._period = self._period, _PeriodFigures(now, t, dict(self.counts))
+        d = {k: self.counts[k] - per.counts[k] for k in self.counts}
+        lat = np.asarray(per.latencies)
+        p50 = float(np.percentile(lat, 50)) if lat.size else float("nan")
+        p99 = float(np.percentile(lat, 99)) if lat.size else float("nan")
+        skipped = d["overruns"] / max(1, d["overruns"] + d["published"])
+        rtf = (t - per.t) / (now - per.wall) if now > per.wall else float("nan")
+        values = {"plant time [s]": t, "states published": d["published"],
+                  "skipped states": d["overruns"], "skipped fraction [1]": skipped,
+                  "skipped states total": self.counts["overruns"],
+                  "loop latency p50 [s]": p50, "loop latency p99 [s]": p99,
+                  "answered states": int(lat.size),
+                  "fail-safe trips total": self.counts["failsafe_trips"],
+                  "fail-safe active": bool(self.failsafe and self._started),
+                  "rejected commands (invalid) total": self.counts["rejected"],
+                  "rejected commands (stale) total": self.counts["stale"],
+                  "valid commands": d["valid"], "real-time factor [1]": rtf,
+                  "lockstep timeouts total": self.counts["lockstep_timeouts"],
+                  "time mode": self.cfg["time_mode"], "active": self._active}
+        problems = []
+        if skipped > self.cfg["warn_skip_fraction"]:
+            problems.append(f"{100 * skipped:.2f} % of the states skipped")
+        if lat.size and p99 > self.cfg["warn_latency_s"]:
+            problems.append(f"loop latency p99 {p99 * 1e3:.2f} ms")
+        if d["failsafe_trips"]:
+            problems.append(f"fail-safe tripped {d['failsafe_trips']} time(s)")
+        if problems and now - self._warned_at >= 10.0:
+            self._warned_at = now
+            self.get_logger().warning("plant health: " + "; ".join(problems) + " in the last "
+                                      f"{now - per.wall:.1f} s (thresholds warn_skip_fraction,"
+                                      " warn_latency_s)")
+        if not self._started:
+            return OK, "waiting for the motor start" if self._active else "inactive", values
+        return (WARN if problems else OK), ("; ".join(problems) or "running"), values
+
+
+@dataclass
+class _PeriodFigures:
+    """Where the current diagnostics period started (wall [s], plant time
+    [s], the counts) and its loop latencies [s]."""
+
+    wall: float
+    t: float
+    counts: dict
+    latencies: list = field(default_factory=list)
 
 
 def main(args=None):

@@ -129,11 +129,22 @@ class Controller:
     ``command_k`` turns them into k.  The only mutable part is the
     estimator's filter state and an optional log of (t [s], k [N m s/rad],
     slip [-]) for Fig. 6-like plots.
+
+    ``command_every`` N: the estimator sees every sample, a new k is computed
+    for every N-th call only (calls 0, N, 2N, ...) and held in between, as
+    the graph does with the plant's ``command_every`` and the estimator's
+    ``decimation`` set to N.
     """
 
-    def __init__(self, setup: ControlSetup | None, mode: str, log: bool = True):
+    def __init__(self, setup: ControlSetup | None, mode: str, log: bool = True,
+                 command_every: int = 1):
         if mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, not {mode!r}")
+        if int(command_every) < 1:
+            raise ValueError(f"command_every must be >= 1, not {command_every!r}")
+        self.command_every = int(command_every)
+        self._calls = 0
+        self._k_held = None
         if setup is None and mode != "off":
             raise ValueError(f"mode {mode!r} needs a ControlSetup")
         self.setup = setup
@@ -155,13 +166,18 @@ class Controller:
         t = _message_time(getattr(sample, "t", float("nan")))
         self.state, spec = _est.update(self.cfg, self.state, t,
                                        getattr(sample, "sensor_speeds", None))
+        self._calls += 1
+        if (self._calls - 1) % self.command_every:
+            return self._k_held.copy()
         k = command_k(self.setup, self.mode, spec.lines_e, spec.lines_r)
+        self._k_held = k
         if self.log is not None:
             self.log.append((float(self.state.t), k.copy(), spec.slip))
         return k
 
 
-def make_controller(rig, mode: str, line=None, setup: ControlSetup | None = None):
+def make_controller(rig, mode: str, line=None, setup: ControlSetup | None = None,
+                    command_every: int = 1):
     """``callable(Sample) -> k_command`` for ``plant.simulate``.
 
     Parameters
@@ -171,9 +187,12 @@ def make_controller(rig, mode: str, line=None, setup: ControlSetup | None = None
     line : LinearLine used for the controller's FRFs (default: the rig's
         hybrid line).
     setup : a prebuilt ControlSetup (skips the start-up computation).
+    command_every : a new k every N-th call only, held in between (see
+        ``Controller``).
     """
     if mode not in MODES:
         raise ValueError(f"mode must be one of {MODES}, not {mode!r}")
     if mode == "off":
         return Controller(None, "off")
-    return Controller(setup or control_setup(rig, line=line), mode)
+    return Controller(setup or control_setup(rig, line=line), mode,
+                      command_every=command_every)

@@ -40,10 +40,13 @@ def _load(rig):
 
 
 def run_mode(rig, mode: str, duration_s: float = WINDOW_S, model: str = "hybrid",
-             setup: ControlSetup | None = None, **sim_kw):
-    """One closed-loop start-up run; returns (Trace, controller)."""
+             setup: ControlSetup | None = None, command_every: int = 1, **sim_kw):
+    """One closed-loop start-up run; returns (Trace, controller).
+
+    ``command_every`` N: one new command per N control periods, the
+    estimator fed every period (the graph's plant ``command_every``)."""
     rig = _load(rig)
-    ctrl = make_controller(rig, mode, setup=setup)
+    ctrl = make_controller(rig, mode, setup=setup, command_every=command_every)
     res = _plant.simulate(rig, duration_s=duration_s,
                          controller=None if mode == "off" else ctrl,
                          model=model, **sim_kw)
