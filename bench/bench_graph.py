@@ -5,7 +5,9 @@ In one run, side by side on the same machine:
 1. the floor (bench/relay_floor.py): three minimal rclpy processes relaying
    DriveState -> ExcitationSpectrum -> DamperCommand -> back with the
    contract's QoS and the real message sizes, no computation,
-   SingleThreadedExecutor, the next state sent when the loop closed;
+   SingleThreadedExecutor (whatever MRDRIVE_EXECUTOR the graph runs with;
+   ``--floor-events`` measures the EventsExecutor relay too), the next
+   state sent when the loop closed;
 2. the installed graph (plant, estimator, controller, recorder) for each
    run of ``--runs``: ``time_mode:period_ms:command_every`` (default
    realtime 1 ms, realtime 5 ms, lockstep 1 ms, and lockstep 1 ms with one
@@ -51,18 +53,20 @@ def load1() -> float:
     return round(os.getloadavg()[0], 2)
 
 
-def floor(domain: int, loops: int) -> dict:
+def floor(domain: int, loops: int, executor: str = "single") -> dict:
     """The relay floor: loop latency p50/p99 [s], loops per s, CPU per loop."""
     from mrdrive_cli.supervisor import loopback_env
 
     env = loopback_env(domain)
     cmd = [sys.executable, str(HERE / "relay_floor.py")]
-    relays = {r: subprocess.Popen(cmd + [r, "--seconds", "600"], env=env, text=True,
+    relays = {r: subprocess.Popen(cmd + [r, "--seconds", "600", "--executor", executor],
+                                  env=env, text=True,
                                   stdout=subprocess.PIPE, start_new_session=True)
               for r in ("estimator", "controller")}
     try:
         load = load1()
-        out = subprocess.run(cmd + ["plant", "--loops", str(loops)], env=env, text=True,
+        out = subprocess.run(cmd + ["plant", "--loops", str(loops), "--executor", executor],
+                             env=env, text=True,
                              capture_output=True, timeout=600)
         res = json.loads(out.stdout.strip().splitlines()[-1])
     finally:
@@ -141,6 +145,11 @@ def print_table(result: dict) -> None:
           f"{f['plant_cpu_per_loop_s'] * 1e6:.0f}, estimator "
           f"{(f['estimator_cpu_per_loop_s'] or 0) * 1e6:.0f}, controller "
           f"{(f['controller_cpu_per_loop_s'] or 0) * 1e6:.0f} (load {f['load1']})")
+    fe = result.get("floor_events_executor")
+    if fe:
+        print(f"floor with rclpy's EventsExecutor: loop p50 {fe['latency_p50_s'] * 1e3:.3f} ms, "
+              f"p99 {fe['latency_p99_s'] * 1e3:.3f} ms, {fe['loops_per_s']:.0f} loops/s")
+    print(f"graph nodes' executor: {result['executor']}")
     print(f"{'run':<17}{'p50 ms':>8}{'x fl':>6}{'p99 ms':>8}{'x fl':>6}{'skipped':>9}"
           f"{'trips':>6}{'stale':>6}{'sim/wall':>9}{'st/s x fl':>10}  "
           f"CPU us/state plant/est/ctrl/rec   load")
@@ -170,6 +179,8 @@ def main() -> int:
     ap.add_argument("--floor-loops", type=int, default=2000)
     ap.add_argument("--plant-param", action="append", default=[], metavar="NAME=VALUE")
     ap.add_argument("--no-batch", action="store_true")
+    ap.add_argument("--floor-events", action="store_true",
+                    help="also measure the relay floor with rclpy's EventsExecutor")
     ap.add_argument("--json", action="store_true", help="print one JSON object only")
     args = ap.parse_args()
 
@@ -177,7 +188,10 @@ def main() -> int:
     out = Path(tempfile.mkdtemp(prefix="mrdrive-bench-"))
     result = {"rig": args.rig, "mode": args.mode, "duration_s": args.duration,
               "plant_params": plant_params, "cpus": os.cpu_count(),
+              "executor": os.environ.get("MRDRIVE_EXECUTOR", "single"),
               "floor": floor(150, args.floor_loops), "runs": []}
+    if args.floor_events:
+        result["floor_events_executor"] = floor(150, args.floor_loops, "events")
     fl = result["floor"]
     for i, spec in enumerate(s for s in args.runs.split(",") if s):
         r = graph_run(spec, args.duration, out, 151 + i, args.rig, args.mode, plant_params)

@@ -6,8 +6,8 @@ answers with an ExcitationSpectrum of the same stamp -> ``controller``
 answers with a DamperCommand -> ``plant``, which publishes the next state
 only when the loop has closed.  The messages have the sizes of the real
 ones (built once, before the loop, from the nominal rig's plant and
-estimator); each process spins a SingleThreadedExecutor and does nothing
-else.  The plant prints one JSON line: loops, loop latency p50/p99 [s],
+estimator); each process spins a SingleThreadedExecutor (``--executor
+events``: rclpy's EventsExecutor) and does nothing else.  The plant prints one JSON line: loops, loop latency p50/p99 [s],
 loops per wall second, and every process its CPU time per loop [s].
 
 Usage (bench/bench_graph.py starts it; by hand, one domain, three shells):
@@ -45,7 +45,7 @@ def _messages(rig: str = "nominal"):
     return state, spectrum, command
 
 
-def run(role: str, loops: int, seconds: float) -> int:
+def run(role: str, loops: int, seconds: float, executor: str = "single") -> int:
     import numpy as np
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
@@ -58,7 +58,7 @@ def run(role: str, loops: int, seconds: float) -> int:
     state, spectrum, command = _messages()
     rclpy.init()
     node = rclpy.create_node(f"floor_{role}")
-    if os.environ.get("MRDRIVE_EXECUTOR") == "events":
+    if executor == "events":
         from rclpy.experimental import EventsExecutor
 
         ex = EventsExecutor()
@@ -145,8 +145,10 @@ def main() -> int:
     ap.add_argument("role", choices=("plant", "estimator", "controller"))
     ap.add_argument("--loops", type=int, default=2000)
     ap.add_argument("--seconds", type=float, default=60.0, help="relays: lifetime [s]")
+    ap.add_argument("--executor", default="single", choices=("single", "events"),
+                    help="single (the floor's definition) or rclpy's EventsExecutor")
     a = ap.parse_args()
-    return run(a.role, a.loops, a.seconds)
+    return run(a.role, a.loops, a.seconds, a.executor)
 
 
 if __name__ == "__main__":

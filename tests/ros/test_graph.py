@@ -122,6 +122,34 @@ def test_closed_loop_matches_batch_compare(recorded):
     assert np.array_equal(rec.command_k[:len(k_batch)], k_batch)
 
 
+def test_decimated_lockstep_matches_batch(tmp_path):
+    """One command per 5 states (plant command_every = estimator decimation
+    = 5): the lockstep graph still equals the batch core run with the same
+    decimation, bit for bit, and the plant waited for every 5th state only."""
+    from mrdrive_cli.graph import run_graph
+    from mrdrive_core.control.controllers import control_setup
+    from mrdrive_core.experiments import closed_loop
+    from mrdrive_core.io.runlog import read_run
+
+    from tests.ros.conftest import claim_test_domain
+
+    every, duration = 5, 0.3
+    with claim_test_domain() as claim:
+        run = run_graph("nominal", "semi-active", duration, tmp_path, domain_id=claim.domain_id,
+                        command_every=every)
+    log = read_run(run.mcap)
+    batch, ctrl = closed_loop.run_mode("nominal", "semi-active", duration,
+                                       setup=control_setup("nominal"), output_rate_hz=1000.0,
+                                       command_every=every)
+    n = int(round(duration / 1e-3)) + 1
+    assert len(log.t) == n and len(log.command_k) == (n - 1) // every + 1
+    np.testing.assert_allclose(log.command_state_t, log.t[::every], atol=1e-9)
+    for ch in ("sensor_speeds", "ring_speeds", "segment_torques", "k_effective"):
+        assert np.array_equal(getattr(log, ch), getattr(batch, ch)), ch
+    k_batch = np.array([k for _, k, _ in ctrl.log])
+    assert np.array_equal(log.command_k[:len(k_batch)], k_batch)
+
+
 def test_in_process_graph_and_mode_switch(graph):
     """The whole graph in one process; the controller's mode changes while running."""
     from rclpy.parameter import Parameter

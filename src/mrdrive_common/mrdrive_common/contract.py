@@ -14,6 +14,7 @@ JOINT_STATES = "joint_states"          # sensor_msgs/msg/JointState (mirror)
 EXCITATION_SPECTRUM = "excitation_spectrum"  # mrdrive_msgs/msg/ExcitationSpectrum
 DAMPER_COMMAND = "damper_command"      # mrdrive_msgs/msg/DamperCommand
 CLOCK = "/clock"                       # rosgraph_msgs/msg/Clock
+DIAGNOSTICS = "/diagnostics"           # diagnostic_msgs/msg/DiagnosticArray (health)
 
 #: state: sensor-data QoS (best effort, keep last 5, volatile)
 STATE_QOS: QoSProfile = qos_profile_sensor_data
@@ -41,6 +42,8 @@ COMMAND_QOS = _volatile_keep_last(10, ReliabilityPolicy.RELIABLE)
 JOINT_STATE_QOS = _volatile_keep_last(10, ReliabilityPolicy.RELIABLE)
 #: /clock: best effort, keep last 1 (what rclpy's time source subscribes with)
 CLOCK_QOS = _volatile_keep_last(1, ReliabilityPolicy.BEST_EFFORT)
+#: /diagnostics: reliable, keep last 10, volatile (what diagnostic aggregators use)
+DIAGNOSTICS_QOS = _volatile_keep_last(10, ReliabilityPolicy.RELIABLE)
 
 #: topic -> (type name, QoS) of everything the plant (or a rig driver) offers/takes
 PLANT_PUBLISHES = {
@@ -63,6 +66,7 @@ KNOWN_TOPICS = {
     EXCITATION_SPECTRUM: "mrdrive_msgs/msg/ExcitationSpectrum",
     DAMPER_COMMAND: "mrdrive_msgs/msg/DamperCommand",
     CLOCK: "rosgraph_msgs/msg/Clock",
+    DIAGNOSTICS: "diagnostic_msgs/msg/DiagnosticArray",
 }
 
 
@@ -78,7 +82,7 @@ def qos_for(topic: str) -> QoSProfile:
     name = topic.lstrip("/")
     return {DRIVE_STATE: STATE_QOS, JOINT_STATES: JOINT_STATE_QOS,
             EXCITATION_SPECTRUM: SPECTRUM_QOS, DAMPER_COMMAND: COMMAND_QOS,
-            "clock": CLOCK_QOS}.get(name, COMMAND_QOS)
+            "clock": CLOCK_QOS, "diagnostics": DIAGNOSTICS_QOS}.get(name, COMMAND_QOS)
 
 
 def message_class(type_name: str):

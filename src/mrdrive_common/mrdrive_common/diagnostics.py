@@ -16,15 +16,9 @@ from typing import Callable
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from mrdrive_common.contract import DIAGNOSTICS, DIAGNOSTICS_QOS
 from mrdrive_common.profiling import CostMeter
-
-DIAGNOSTICS = "/diagnostics"
-#: /diagnostics: reliable, keep last 10, volatile (what diagnostic aggregators use)
-DIAGNOSTICS_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
-                             history=HistoryPolicy.KEEP_LAST,
-                             durability=DurabilityPolicy.VOLATILE)
 OK, WARN, ERROR = (DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR)
 
 
@@ -59,7 +53,6 @@ class HealthReporter:
         self.published += 1
 
     def destroy(self) -> None:
-        self.timer.cancel()
         self.node.destroy_timer(self.timer)
         self.node.destroy_publisher(self.pub)
 

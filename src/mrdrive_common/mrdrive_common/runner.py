@@ -148,6 +148,7 @@ def _build_and_spin(factory, stop: StopRequest) -> int:
             node = factory()
             executor.add_node(node)
             settle_garbage_collector()
+            apply_scheduling(node)
             stop.spinning = True
             # a node that finished its job sets ``exit_code`` (raising
             # SystemExit in a callback works with rclpy's own executor only)
@@ -194,7 +195,7 @@ def _build_and_spin(factory, stop: StopRequest) -> int:
 #: experimental EventsExecutor, in C++: about half the CPU per message,
 #: docs/performance.md)
 EXECUTOR_ENV = "MRDRIVE_EXECUTOR"
-DEFAULT_EXECUTOR = "single"
+DEFAULT_EXECUTOR = "events"
 
 
 def make_executor():
@@ -211,6 +212,30 @@ def make_executor():
     return SingleThreadedExecutor()
 
 
+#: environment variable "name=priority,..." (e.g. "plant=20,estimator=10"):
+#: the node of that name switches to the SCHED_FIFO real-time policy at that
+#: priority (1-99) once it is built, as a rig driver's loop would run
+SCHED_ENV = "MRDRIVE_SCHED_FIFO"
+#: environment variable: "0" leaves the garbage collector as CPython sets it
+GC_ENV = "MRDRIVE_GC_FREEZE"
+
+
+def apply_scheduling(node: Node) -> None:
+    """SCHED_FIFO for this node if MRDRIVE_SCHED_FIFO names it; a warning
+    (not an error) when the system refuses it (no CAP_SYS_NICE)."""
+    import os
+
+    spec = dict(kv.split("=", 1) for kv in os.environ.get(SCHED_ENV, "").split(",") if "=" in kv)
+    prio = spec.get(node.get_name())
+    if prio is None:
+        return
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(int(prio)))
+        node.get_logger().info(f"scheduling: SCHED_FIFO priority {prio}")
+    except (OSError, ValueError) as exc:
+        node.get_logger().warning(f"scheduling: SCHED_FIFO {prio} refused ({exc})")
+
+
 def settle_garbage_collector() -> None:
     """After start-up: collect once, then freeze what survived (the rig, the
     FRF tables, the compiled kernels, rclpy's entities) into the permanent
@@ -219,7 +244,10 @@ def settle_garbage_collector() -> None:
     (a node allocates a few hundred small objects per message, which die
     young).  Measured effect: docs/performance.md."""
     import gc
+    import os
 
+    if os.environ.get(GC_ENV, "1") == "0":
+        return
     gc.collect()
     gc.freeze()
     gc.set_threshold(GC_GEN0_THRESHOLD, 20, 100)

@@ -56,6 +56,9 @@ PARAMS = [
           read_only=True),
     Param("joint_states_every", 1, "publish the JointState mirror with every N-th state only "
           "(1 = every state) [1]", lo=1, hi=100_000, read_only=True),
+    Param("clock_every", 1, "publish /clock with every N-th state only (1 = every state; "
+          "the nodes on sim time then see time advance in steps of N periods) [1]",
+          lo=1, hi=100_000, read_only=True),
     Param("command_every", 1, "one command per N states: lockstep waits only for the answer "
           "to every N-th state (t = 0, N*period, ...), the states between are published "
           "without waiting and the last k is held; the estimator's decimation must be N "
@@ -133,7 +136,9 @@ class PlantNode(ManagedNode):
         refuse_sim_time(self, "the plant publishes /clock, it is the clock; with sim time "
                         "its timers would wait for itself (leave use_sim_time false)")
         self.plant = None
-        self._timers: list = []
+        # the plant's own timers (not rclpy's Node._timers, which lists every
+        # timer of the node and from which destroy_timer removes)
+        self._step_timers: list = []
         self._entities: list = []
         self._active = False
         self._started = False
@@ -183,6 +188,7 @@ class PlantNode(ManagedNode):
                        "failsafe_trips": 0}
         self.command_every = int(p["command_every"])
         self.joint_every = int(p["joint_states_every"])
+        self.clock_every = int(p["clock_every"])
         self._logged_causes: set[str] = set()
         self.step = 0
         self.n_steps = (int(round(p["duration_s"] / self.dt)) if p["duration_s"] > 0 else None)
@@ -231,15 +237,15 @@ class PlantNode(ManagedNode):
 
     def _timer(self, period: float, callback):
         t = self.create_timer(period, callback)
-        self._timers.append(t)
+        self._step_timers.append(t)
         return t
 
     def _hold(self) -> None:
         self._active = False
-        for t in self._timers:
+        for t in self._step_timers:
             t.cancel()
             self.destroy_timer(t)
-        self._timers = []
+        self._step_timers = []
 
     def _release(self) -> None:
         self._hold()
@@ -441,7 +447,8 @@ class PlantNode(ManagedNode):
         s = self.plant.sample()
         msg = state_message(s, frame_id=self.rig.name)
         stamp = msg.header.stamp
-        self.pub_clock.publish(Clock(clock=stamp))
+        if self.step % self.clock_every == 0:
+            self.pub_clock.publish(Clock(clock=stamp))
         self.pub_state.publish(msg)
         self.counts["published"] += 1
         self._last_state = msg
