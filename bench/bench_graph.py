@@ -9,7 +9,8 @@ In one run, side by side on the same machine:
    ``--floor-events`` measures the EventsExecutor relay too), the next
    state sent when the loop closed;
 2. the installed graph (plant, estimator, controller, recorder) for each
-   run of ``--runs``: ``time_mode:period_ms:command_every`` (default
+   run of ``--runs``: ``time_mode:period_ms:command_every[:c]`` (``c``:
+   estimator and controller in one process; default
    realtime 1 ms, realtime 5 ms, lockstep 1 ms, and lockstep 1 ms with one
    command per 10 states);
 3. the ROS-free batch core (plant.simulate + the same controller) at a 1 ms
@@ -49,6 +50,13 @@ DEFAULT_RUNS = "realtime:1:1,realtime:5:1,lockstep:1:1,lockstep:1:10"
 NODES = ("plant", "estimator", "controller", "recorder")
 
 
+def _executor() -> str:
+    """The executor the graph's node processes use (mrdrive_common.runner)."""
+    from mrdrive_common.runner import DEFAULT_EXECUTOR, EXECUTOR_ENV
+
+    return os.environ.get(EXECUTOR_ENV, DEFAULT_EXECUTOR)
+
+
 def load1() -> float:
     return round(os.getloadavg()[0], 2)
 
@@ -84,15 +92,17 @@ def floor(domain: int, loops: int, executor: str = "single") -> dict:
 
 
 def statistics(log_dir: Path) -> dict:
-    """{node: its last ``statistics: {json}`` line} of a graph run's logs."""
+    """{node: its last ``<node> (<why>) statistics: {json}`` line} of a graph
+    run's logs; estimator and controller in one process (one log) count as
+    one node ``estimator_controller`` (their CPU is the process's)."""
     out = {}
-    for node in NODES:
-        f = log_dir / f"{node}.log"
-        if not f.is_file():
-            continue
-        found = re.findall(r"statistics: (\{.*\})", f.read_text(errors="replace"))
-        if found:
-            out[node] = json.loads(found[-1])
+    for f in sorted(log_dir.glob("*.log")):
+        found = re.findall(r"\]: (\w+) \([^)]*\) statistics: (\{.*\})",
+                           f.read_text(errors="replace"))
+        per_file = {node: json.loads(text) for node, text in found}
+        if len(per_file) > 1:
+            per_file = {f.stem: max(per_file.values(), key=lambda d: d.get("cpu_s", 0.0))}
+        out.update(per_file)
     return out
 
 
@@ -100,12 +110,12 @@ def graph_run(spec: str, duration: float, out: Path, domain: int, rig: str, mode
               plant_params: dict) -> dict:
     from mrdrive_cli.graph import run_graph
 
-    tm, period_ms, every = spec.split(":")
+    tm, period_ms, every, *opt = spec.split(":")
     period, every = float(period_ms) * 1e-3, int(every)
     load = load1()
     r = run_graph(rig, mode, duration, out, time_mode=tm, domain_id=domain,
                   name=spec.replace(":", "_"), control_period_s=period, command_every=every,
-                  plant_params=plant_params)
+                  plant_params=plant_params, combined="c" in opt)
     st = statistics(r.log_dir)
     p = st["plant"]
     states = max(1, p["published"])
@@ -156,6 +166,9 @@ def print_table(result: dict) -> None:
     for r in result["runs"]:
         c = r["cpu_per_state_s"]
         cpu = "/".join(f"{c.get(n, 0) * 1e6:.0f}" for n in NODES)
+        if "estimator_controller" in c:
+            cpu = (f"{c['plant'] * 1e6:.0f}/{c['estimator_controller'] * 1e6:.0f} (est+ctrl)/"
+                   f"{c.get('recorder', 0) * 1e6:.0f}")
         p50, p99 = r["latency_p50_s"] or float("nan"), r["latency_p99_s"] or float("nan")
         print(f"{r['run']:<17}{p50 * 1e3:>8.2f}{r['p50_x_floor'] or 0:>6.1f}{p99 * 1e3:>8.2f}"
               f"{r['p99_x_floor'] or 0:>6.1f}{100 * r['skipped_fraction']:>8.2f}%"
@@ -175,7 +188,8 @@ def main() -> int:
     ap.add_argument("--mode", default="semi-active", choices=("off", "passive", "semi-active"))
     ap.add_argument("--rig", default="nominal")
     ap.add_argument("--runs", default=DEFAULT_RUNS,
-                    help="comma-separated time_mode:period_ms:command_every")
+                    help="comma-separated time_mode:period_ms:command_every[:c] (c: estimator "
+                    "and controller in one process)")
     ap.add_argument("--floor-loops", type=int, default=2000)
     ap.add_argument("--plant-param", action="append", default=[], metavar="NAME=VALUE")
     ap.add_argument("--no-batch", action="store_true")
@@ -188,7 +202,7 @@ def main() -> int:
     out = Path(tempfile.mkdtemp(prefix="mrdrive-bench-"))
     result = {"rig": args.rig, "mode": args.mode, "duration_s": args.duration,
               "plant_params": plant_params, "cpus": os.cpu_count(),
-              "executor": os.environ.get("MRDRIVE_EXECUTOR", "single"),
+              "executor": _executor(),
               "floor": floor(150, args.floor_loops), "runs": []}
     if args.floor_events:
         result["floor_events_executor"] = floor(150, args.floor_loops, "events")

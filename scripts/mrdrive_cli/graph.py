@@ -36,7 +36,7 @@ def run_graph(rig: str, mode: str, duration_s: float, out_dir: Path, *,
               name: str | None = None, timeout_s: float | None = None,
               control_period_s: float = 1e-3, progress=None,
               rig_name: str | None = None, command_every: int = 1,
-              plant_params: dict | None = None) -> GraphRun:
+              plant_params: dict | None = None, combined: bool = False) -> GraphRun:
     """One recorded run of the graph; returns where its MCAP and logs are.
 
     ``rig`` is what the nodes' ``rig`` parameter gets (a bundled name or a
@@ -45,7 +45,8 @@ def run_graph(rig: str, mode: str, duration_s: float, out_dir: Path, *,
 
     ``command_every`` N: one spectrum and one command per N states (the
     plant's ``command_every`` and the estimator's ``decimation``);
-    ``plant_params``: further plant parameters {name: value}.
+    ``plant_params``: further plant parameters {name: value}; ``combined``:
+    estimator and controller in one process (``estimator_controller``).
 
     ``progress(fraction)`` is called while the plant runs, with the fraction
     of the simulated duration done (read from the plant's progress lines).
@@ -67,11 +68,15 @@ def run_graph(rig: str, mode: str, duration_s: float, out_dir: Path, *,
             sup.start("recorder", "mrdrive_common", "recorder", ros_args=[
                 "-p", f"output:={mcap}", "-p", f"rig:={rig}",
                 "-p", f"run_config:='{json.dumps(config)}'"]),
-            sup.start("estimator", "mrdrive_controller", "estimator",
-                      ros_args=sim + ["-p", f"rig:={rig}", "-p", f"decimation:={command_every}"]),
-            sup.start("controller", "mrdrive_controller", "controller",
-                      ros_args=sim + ["-p", f"rig:={rig}", "-p", f"mode:={mode}"]),
         ]
+        ctl = sim + ["-p", f"rig:={rig}", "-p", f"decimation:={command_every}", "-p",
+                     f"mode:={mode}"]
+        if combined:
+            procs.append(sup.start("estimator_controller", "mrdrive_controller",
+                                   "estimator_controller", ros_args=ctl))
+        else:
+            procs += [sup.start("estimator", "mrdrive_controller", "estimator", ros_args=ctl),
+                      sup.start("controller", "mrdrive_controller", "controller", ros_args=ctl)]
         plant = sup.start("plant", "mrdrive_sim", "plant", ros_args=[
             "-p", f"rig:={rig}", "-p", f"model:={model}", "-p", f"time_mode:={time_mode}",
             "-p", f"duration_s:={duration_s}", "-p", "min_subscribers:=2",

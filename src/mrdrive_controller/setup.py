@@ -25,6 +25,7 @@ setup(
         "console_scripts": [
             f"estimator = {PACKAGE}.estimator_node:main",
             f"controller = {PACKAGE}.controller_node:main",
+            f"estimator_controller = {PACKAGE}.estimator_controller:main",
         ],
     },
 )

@@ -112,8 +112,11 @@ class StopRequest:
         raise KeyboardInterrupt
 
 
-def run_node(factory: Callable[[], Node], args=None) -> int:
+def run_node(factory: Callable[[], Node], args=None, *more: Callable[[], Node]) -> int:
     """Init rclpy, build the node, spin until SIGINT/SIGTERM, shut down cleanly.
+
+    ``more``: further node factories, built after the first and spun in the
+    same executor, in one process (e.g. estimator and controller together).
 
     Returns the process exit code: 0 on a clean stop (also when stopped
     during start-up), the node's own code when it finishes its job
@@ -133,32 +136,39 @@ def run_node(factory: Callable[[], Node], args=None) -> int:
         from mrdrive_common.profiling import profiled_process
 
         with profiled_process():  # only with MRDRIVE_PROFILE_DIR set
-            return _build_and_spin(factory, stop)
+            return _build_and_spin((factory, *more), stop)
     finally:
         stop.restore()
 
 
-def _build_and_spin(factory, stop: StopRequest) -> int:
-    node = None      # the node built by the factory
+def _exit_code(nodes) -> int | None:
+    """The ``exit_code`` of the first node that finished its job, or None."""
+    return next((n.exit_code for n in nodes if getattr(n, "exit_code", None) is not None), None)
+
+
+def _build_and_spin(factories, stop: StopRequest) -> int:
+    nodes = []       # the nodes built by the factories (in one executor)
     failed = None    # a node whose start-up failed (destroyed, never closed)
     code = 0
     executor = make_executor()
     try:
         try:
-            node = factory()
-            executor.add_node(node)
+            for factory in factories:
+                nodes.append(factory())
+                executor.add_node(nodes[-1])
             settle_garbage_collector()
-            apply_scheduling(node)
+            for node in nodes:
+                apply_scheduling(node)
             stop.spinning = True
             # a node that finished its job sets ``exit_code`` (raising
             # SystemExit in a callback works with rclpy's own executor only)
-            while not stop.requested and getattr(node, "exit_code", None) is None:
+            while not stop.requested and _exit_code(nodes) is None:
                 executor.spin_once(timeout_sec=SPIN_PERIOD_S)
-            if getattr(node, "exit_code", None) is not None:
-                code = node.exit_code
+            if _exit_code(nodes) is not None:
+                code = _exit_code(nodes)
         except ConfigError as exc:
             code = 2
-            failed = node if node is not None else getattr(exc, "node", None)
+            failed = getattr(exc, "node", None) or (nodes[-1] if nodes else None)
             if failed is not None:
                 log_config_error(failed, exc)
                 _linger(failed, stop)
@@ -170,7 +180,7 @@ def _build_and_spin(factory, stop: StopRequest) -> int:
             code = exc.code if isinstance(exc.code, int) else 0
         stop.spinning = False
         stop.requested = True  # from here on a signal interrupts the clean-up only
-        if node is not None and failed is None:
+        for node in nodes if failed is None else ():
             # why the node stops, for its statistics line (close() may read it)
             node.stop_reason = stop.signal_name or ("finished" if code == 0 else f"exit {code}")
             closer = getattr(node, "close", None)
@@ -180,10 +190,10 @@ def _build_and_spin(factory, stop: StopRequest) -> int:
         pass
     finally:
         try:
-            if node is not None:
+            for node in nodes:
                 executor.remove_node(node)
             executor.shutdown(timeout_sec=1.0)
-            for n in {id(x): x for x in (node, failed) if x is not None}.values():
+            for n in {id(x): x for x in (*nodes, failed) if x is not None}.values():
                 n.destroy_node()
         finally:
             rclpy.try_shutdown()
@@ -230,8 +240,12 @@ def apply_scheduling(node: Node) -> None:
     if prio is None:
         return
     try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(int(prio)))
-        node.get_logger().info(f"scheduling: SCHED_FIFO priority {prio}")
+        # every thread of the process (the executor's timer thread and the
+        # DDS receive threads wake the loop, not only the main thread)
+        tids = [int(t) for t in os.listdir("/proc/self/task")]
+        for tid in tids:
+            os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(int(prio)))
+        node.get_logger().info(f"scheduling: SCHED_FIFO priority {prio} ({len(tids)} threads)")
     except (OSError, ValueError) as exc:
         node.get_logger().warning(f"scheduling: SCHED_FIFO {prio} refused ({exc})")
 

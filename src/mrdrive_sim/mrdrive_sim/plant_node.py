@@ -217,6 +217,10 @@ class PlantNode(ManagedNode):
         self._published: dict[int, float] = {}   # state stamp [ns] -> wall time published
         # state -> answering command [s], the most recent 100 000 (bounded memory)
         self.latencies: deque[float] = deque(maxlen=100_000)
+        # realtime: lateness of each tick and its own wall time [s], to tell
+        # a late wake-up (scheduling) from a slow tick (work) when states skip
+        self.tick_late: deque[float] = deque(maxlen=100_000)
+        self.tick_cost: deque[float] = deque(maxlen=100_000)
         self._peers_seen = None
         self._stats_logged = False
         self._period = _PeriodFigures(time.monotonic(), 0.0, dict(self.counts))
@@ -321,10 +325,15 @@ class PlantNode(ManagedNode):
             elif not resume:
                 self._publish()
         else:
-            # plant time resumes from the current step, not from the held interval
-            self._wall0 = time.monotonic() - self.step * self.dt
             if not resume:
                 self._publish()
+            # plant time resumes from the current step, not from the held
+            # interval; the grid of due times is laid when the timer starts,
+            # so that a tick fires just after its state is due and a late
+            # wake-up of up to one period skips nothing (laid before the
+            # first publish, the grid ran that publish's duration ahead of
+            # the timer: ticks came ~1 ms late, and any jitter skipped)
+            self._wall0 = time.monotonic() - self.step * self.dt
             self._timer(self.dt, self._realtime_tick)
 
     # -- commands ----------------------------------------------------------
@@ -432,9 +441,12 @@ class PlantNode(ManagedNode):
         overruns), never time: the plant stays paced like the rig."""
         if self.done:
             return
-        due = int((time.monotonic() - self._wall0) / self.dt + 1e-9) - self.step
+        now = time.monotonic()
+        due = int((now - self._wall0) / self.dt + 1e-9) - self.step
         if due <= 0:
             return
+        # how late this tick runs after the state it publishes was due [s]
+        self.tick_late.append(now - self._wall0 - (self.step + 1) * self.dt)
         if self.n_steps is not None:
             due = min(due, self.n_steps - self.step)
         if due > 1:
@@ -442,6 +454,7 @@ class PlantNode(ManagedNode):
         self.plant.advance(due * self.dt, self._k_in_effect())
         self.step += due
         self._publish()
+        self.tick_cost.append(time.monotonic() - now)
 
     def _publish(self) -> None:
         s = self.plant.sample()
@@ -499,6 +512,9 @@ class PlantNode(ManagedNode):
                 "latency_n": int(lat.size),
                 "skipped_fraction": c["overruns"] / max(1, c["overruns"] + c["published"]),
                 "speed": (self.plant.t / wall) if wall > 0 and self.plant is not None else None,
+                **{f"tick_{name}_{q}_s": (float(np.percentile(v, int(q[1:]))) if len(v) else None)
+                   for name, v in (("late", self.tick_late), ("cost", self.tick_cost))
+                   for q in ("p50", "p99", "p100")},
                 "command_every": self.command_every, "time_mode": self.cfg["time_mode"],
                 "period_s": self.dt}
 
