@@ -122,10 +122,12 @@ def test_closed_loop_matches_batch_compare(recorded):
     assert np.array_equal(rec.command_k[:len(k_batch)], k_batch)
 
 
-def test_decimated_lockstep_matches_batch(tmp_path):
+@pytest.mark.parametrize("every,combined", [(5, False), (1, True)])
+def test_decimated_or_combined_lockstep_matches_batch(tmp_path, every, combined):
     """One command per 5 states (plant command_every = estimator decimation
-    = 5): the lockstep graph still equals the batch core run with the same
-    decimation, bit for bit, and the plant waited for every 5th state only."""
+    = 5), or estimator and controller in one process: the lockstep graph
+    still equals the batch core run with the same decimation, bit for bit,
+    and the plant waited for every N-th state only."""
     from mrdrive_cli.graph import run_graph
     from mrdrive_core.control.controllers import control_setup
     from mrdrive_core.experiments import closed_loop
@@ -133,10 +135,10 @@ def test_decimated_lockstep_matches_batch(tmp_path):
 
     from tests.ros.conftest import claim_test_domain
 
-    every, duration = 5, 0.3
+    duration = 0.3
     with claim_test_domain() as claim:
         run = run_graph("nominal", "semi-active", duration, tmp_path, domain_id=claim.domain_id,
-                        command_every=every)
+                        command_every=every, combined=combined)
     log = read_run(run.mcap)
     batch, ctrl = closed_loop.run_mode("nominal", "semi-active", duration,
                                        setup=control_setup("nominal"), output_rate_hz=1000.0,
