@@ -221,6 +221,7 @@ class PlantNode(ManagedNode):
         # a late wake-up (scheduling) from a slow tick (work) when states skip
         self.tick_late: deque[float] = deque(maxlen=100_000)
         self.tick_cost: deque[float] = deque(maxlen=100_000)
+        self.late_ticks: deque[tuple] = deque(maxlen=20)  # the last 20 skipping ticks
         self._peers_seen = None
         self._stats_logged = False
         self._period = _PeriodFigures(time.monotonic(), 0.0, dict(self.counts))
@@ -446,7 +447,10 @@ class PlantNode(ManagedNode):
         if due <= 0:
             return
         # how late this tick runs after the state it publishes was due [s]
-        self.tick_late.append(now - self._wall0 - (self.step + 1) * self.dt)
+        late = now - self._wall0 - (self.step + 1) * self.dt
+        self.tick_late.append(late)
+        if late > self.dt:  # this tick skips states: when (plant time [s]), how late [s]
+            self.late_ticks.append((round(self.plant.t, 4), round(late, 6)))
         if self.n_steps is not None:
             due = min(due, self.n_steps - self.step)
         if due > 1:
@@ -515,6 +519,7 @@ class PlantNode(ManagedNode):
                 **{f"tick_{name}_{q}_s": (float(np.percentile(v, int(q[1:]))) if len(v) else None)
                    for name, v in (("late", self.tick_late), ("cost", self.tick_cost))
                    for q in ("p50", "p99", "p100")},
+                "late_ticks_last": list(self.late_ticks),
                 "command_every": self.command_every, "time_mode": self.cfg["time_mode"],
                 "period_s": self.dt}
 
