@@ -32,6 +32,7 @@ from mrdrive_common.messages import state_message, time_ns
 from mrdrive_common.params import Param, declare_all, load_rig_param, refuse_sim_time
 from mrdrive_common.runner import ConfigError, reports_config_errors, run_node
 from mrdrive_msgs.msg import DamperCommand, DriveState
+from rclpy.clock import Clock as RclClock, ClockType
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
@@ -139,6 +140,7 @@ class PlantNode(ManagedNode):
         # the plant's own timers (not rclpy's Node._timers, which lists every
         # timer of the node and from which destroy_timer removes)
         self._step_timers: list = []
+        self._steady = RclClock(clock_type=ClockType.STEADY_TIME)
         self._entities: list = []
         self._active = False
         self._started = False
@@ -241,7 +243,10 @@ class PlantNode(ManagedNode):
         self._start_stepping(resume=True)
 
     def _timer(self, period: float, callback):
-        t = self.create_timer(period, callback)
+        # the steady clock, the clock of the realtime grid (time.monotonic):
+        # the node's default (system time) is slewed against it, and a timer
+        # whose phase drifts across the grid's due times skips states
+        t = self.create_timer(period, callback, clock=self._steady)
         self._step_timers.append(t)
         return t
 
