@@ -34,9 +34,6 @@ SPIN_PERIOD_S = 0.1
 #: ERROR line (transient local on /rosout) reaches a console being discovered
 #: (ended 0.3 s after a /rosout subscriber is seen) [s]
 ERROR_LINGER_S = 1.5
-#: allocations between two young-generation collections once a node runs
-#: (CPython's default is 700)
-GC_GEN0_THRESHOLD = 20_000
 
 
 class ConfigError(ValueError):
@@ -226,7 +223,9 @@ def make_executor():
 #: the node of that name switches to the SCHED_FIFO real-time policy at that
 #: priority (1-99) once it is built, as a rig driver's loop would run
 SCHED_ENV = "MRDRIVE_SCHED_FIFO"
-#: environment variable: "0" leaves the garbage collector as CPython sets it
+#: environment variable: "1" freezes the start-up objects (settle_garbage_collector);
+#: default "0", the collector as CPython sets it (docs/performance.md: the
+#: freeze saved ~10 % CPU in lockstep but did not reduce realtime skips)
 GC_ENV = "MRDRIVE_GC_FREEZE"
 
 
@@ -253,18 +252,17 @@ def apply_scheduling(node: Node) -> None:
 def settle_garbage_collector() -> None:
     """After start-up: collect once, then freeze what survived (the rig, the
     FRF tables, the compiled kernels, rclpy's entities) into the permanent
-    generation, so that the collector's full passes while the loop runs do
-    not traverse it again; and collect the young generation less often
-    (a node allocates a few hundred small objects per message, which die
-    young).  Measured effect: docs/performance.md."""
+    generation, so that the collector's passes while the loop runs do not
+    traverse it again.  The young generation keeps CPython's threshold:
+    collecting it less often (20 000) made each collection long enough to
+    skip realtime states (docs/performance.md)."""
     import gc
     import os
 
-    if os.environ.get(GC_ENV, "1") == "0":
+    if os.environ.get(GC_ENV, "0") != "1":
         return
     gc.collect()
     gc.freeze()
-    gc.set_threshold(GC_GEN0_THRESHOLD, 20, 100)
 
 
 def _linger(node: Node, stop: StopRequest) -> None:
