@@ -155,6 +155,36 @@ def test_feedback_closed_loop_matches_batch(recorded_feedback):
     assert np.array_equal(log.command_state_t, log.t)  # one command per state
 
 
+@pytest.mark.parametrize("every,combined", [(5, False), (1, True)])
+def test_decimated_or_combined_lockstep_matches_batch(tmp_path, every, combined):
+    """One command per 5 states (plant command_every = estimator decimation
+    = 5), or estimator and controller in one process: the lockstep graph
+    still equals the batch core run with the same decimation, bit for bit,
+    and the plant waited for every N-th state only."""
+    from mrdrive_cli.graph import run_graph
+    from mrdrive_core.control.controllers import control_setup
+    from mrdrive_core.experiments import closed_loop
+    from mrdrive_core.io.runlog import read_run
+
+    from tests.ros.conftest import claim_test_domain
+
+    duration = 0.3
+    with claim_test_domain() as claim:
+        run = run_graph("nominal", "semi-active", duration, tmp_path, domain_id=claim.domain_id,
+                        command_every=every, combined=combined)
+    log = read_run(run.mcap)
+    batch, ctrl = closed_loop.run_mode("nominal", "semi-active", duration,
+                                       setup=control_setup("nominal"), output_rate_hz=1000.0,
+                                       command_every=every)
+    n = int(round(duration / 1e-3)) + 1
+    assert len(log.t) == n and len(log.command_k) == (n - 1) // every + 1
+    np.testing.assert_allclose(log.command_state_t, log.t[::every], atol=1e-9)
+    for ch in ("sensor_speeds", "ring_speeds", "segment_torques", "k_effective"):
+        assert np.array_equal(getattr(log, ch), getattr(batch, ch)), ch
+    k_batch = np.array([k for _, k, _ in ctrl.log])
+    assert np.array_equal(log.command_k[:len(k_batch)], k_batch)
+
+
 def test_in_process_graph_and_mode_switch(graph):
     """The whole graph in one process; the controller's mode changes while running."""
     from rclpy.parameter import Parameter
@@ -200,10 +230,13 @@ def test_in_process_graph_and_mode_switch(graph):
                       (contract.EXCITATION_SPECTRUM, "nominal")}
 
 
-def _cmd(k, names=("damper_1", "damper_2"), mode="semi-active"):
+def _cmd(k, names=("damper_1", "damper_2"), mode="semi-active", state=None):
+    """A command; answering ``state`` (its stamp), else stamped 0."""
     from mrdrive_msgs.msg import DamperCommand
 
     c = DamperCommand()
+    if state is not None:
+        c.state_stamp = state.header.stamp
     c.k = [float(v) for v in k]
     c.damper_names = list(names)
     c.mode = mode
@@ -220,14 +253,16 @@ def test_bad_commands_rejected_and_fail_safe(graph):
     pub = probe.create_publisher(DamperCommand, contract.DAMPER_COMMAND, contract.COMMAND_QOS)
     states = []
     probe.create_subscription(DriveState, contract.DRIVE_STATE, states.append, contract.STATE_QOS)
+    # (staleness is not tested here: tests/ros/test_stale_commands.py)
     plant = graph.add(PlantNode, rig="nominal", time_mode="realtime", command_timeout_s=1.0,
-                      min_subscribers=1)
+                      min_subscribers=1, max_command_age_periods=1e5)
     graph.start()
     wait_for(lambda: states, 60, "the first state")
     k_max = plant.check.k_max
     good = [1.0, 1.5]
-    wait_for(lambda: (pub.publish(_cmd(good)) or plant.counts["valid"] > 3), 20,
-             "valid commands to arrive")
+    # valid commands answer the latest state (an older one would be stale)
+    wait_for(lambda: (pub.publish(_cmd(good, state=states[-1]))
+                      or plant.counts["valid"] > 3), 20, "valid commands to arrive")
     bad = [[math.nan, 1.0], [math.inf, 1.0], [-0.1, 1.0], [k_max[0] * 2, 1.0], [1.0],
            [1.0, 1.0, 1.0]]
     before = plant.counts["rejected"]
@@ -237,7 +272,7 @@ def test_bad_commands_rejected_and_fail_safe(graph):
     wait_for(lambda: plant.counts["rejected"] - before >= len(bad) + 1, 20, "rejections")
     assert plant.k_cmd.tolist() == good and not plant.failsafe
     # keep commanding until k_effective follows, then stop: fail-safe after the timeout
-    wait_for(lambda: (pub.publish(_cmd(good)) or
+    wait_for(lambda: (pub.publish(_cmd(good, state=states[-1])) or
                       (states and np.allclose(states[-1].k_effective, good, rtol=0.05))),
              30, "k_effective to follow the command")
     wait_for(lambda: plant.failsafe, 30, "the fail-safe after command_timeout_s")

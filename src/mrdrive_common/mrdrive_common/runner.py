@@ -87,6 +87,7 @@ class StopRequest:
     def __init__(self) -> None:
         self.requested = False
         self.spinning = False
+        self.signal_name = None   # the first signal received (SIGINT, SIGTERM)
         self._previous = {}
 
     def install(self) -> None:
@@ -99,6 +100,8 @@ class StopRequest:
         self._previous.clear()
 
     def _handle(self, signum, frame) -> None:
+        if self.signal_name is None:
+            self.signal_name = signal.Signals(signum).name
         if self.spinning and not self.requested:
             self.requested = True
             return
@@ -106,8 +109,11 @@ class StopRequest:
         raise KeyboardInterrupt
 
 
-def run_node(factory: Callable[[], Node], args=None) -> int:
+def run_node(factory: Callable[[], Node], args=None, *more: Callable[[], Node]) -> int:
     """Init rclpy, build the node, spin until SIGINT/SIGTERM, shut down cleanly.
+
+    ``more``: further node factories, built after the first and spun in the
+    same executor, in one process (e.g. estimator and controller together).
 
     Returns the process exit code: 0 on a clean stop (also when stopped
     during start-up), the node's own code when it finishes its job
@@ -124,26 +130,42 @@ def run_node(factory: Callable[[], Node], args=None) -> int:
         except Exception as exc:  # unparsable --ros-args (rcl reports which rule)
             print(f"[ERROR] invalid arguments: {exc}", file=sys.stderr, flush=True)
             return 2
-        return _build_and_spin(factory, stop)
+        from mrdrive_common.profiling import profiled_process
+
+        with profiled_process():  # only with MRDRIVE_PROFILE_DIR set
+            return _build_and_spin((factory, *more), stop)
     finally:
         stop.restore()
 
 
-def _build_and_spin(factory, stop: StopRequest) -> int:
-    node = None      # the node built by the factory
+def _exit_code(nodes) -> int | None:
+    """The ``exit_code`` of the first node that finished its job, or None."""
+    return next((n.exit_code for n in nodes if getattr(n, "exit_code", None) is not None), None)
+
+
+def _build_and_spin(factories, stop: StopRequest) -> int:
+    nodes = []       # the nodes built by the factories (in one executor)
     failed = None    # a node whose start-up failed (destroyed, never closed)
     code = 0
-    executor = SingleThreadedExecutor()
+    executor = make_executor()
     try:
         try:
-            node = factory()
-            executor.add_node(node)
+            for factory in factories:
+                nodes.append(factory())
+                executor.add_node(nodes[-1])
+            settle_garbage_collector()
+            for node in nodes:
+                apply_scheduling(node)
             stop.spinning = True
-            while not stop.requested:
+            # a node that finished its job sets ``exit_code`` (raising
+            # SystemExit in a callback works with rclpy's own executor only)
+            while not stop.requested and _exit_code(nodes) is None:
                 executor.spin_once(timeout_sec=SPIN_PERIOD_S)
+            if _exit_code(nodes) is not None:
+                code = _exit_code(nodes)
         except ConfigError as exc:
             code = 2
-            failed = node if node is not None else getattr(exc, "node", None)
+            failed = getattr(exc, "node", None) or (nodes[-1] if nodes else None)
             if failed is not None:
                 log_config_error(failed, exc)
                 _linger(failed, stop)
@@ -155,7 +177,9 @@ def _build_and_spin(factory, stop: StopRequest) -> int:
             code = exc.code if isinstance(exc.code, int) else 0
         stop.spinning = False
         stop.requested = True  # from here on a signal interrupts the clean-up only
-        if node is not None and failed is None:
+        for node in nodes if failed is None else ():
+            # why the node stops, for its statistics line (close() may read it)
+            node.stop_reason = stop.signal_name or ("finished" if code == 0 else f"exit {code}")
             closer = getattr(node, "close", None)
             if closer is not None:
                 closer()
@@ -163,14 +187,82 @@ def _build_and_spin(factory, stop: StopRequest) -> int:
         pass
     finally:
         try:
-            if node is not None:
+            for node in nodes:
                 executor.remove_node(node)
             executor.shutdown(timeout_sec=1.0)
-            for n in {id(x): x for x in (node, failed) if x is not None}.values():
+            for n in {id(x): x for x in (*nodes, failed) if x is not None}.values():
                 n.destroy_node()
         finally:
             rclpy.try_shutdown()
     return code
+
+
+#: environment variable choosing the executor of every mrdrive node process:
+#: "single" (rclpy's SingleThreadedExecutor) or "events" (rclpy's
+#: experimental EventsExecutor, in C++: about half the CPU per message,
+#: docs/performance.md)
+EXECUTOR_ENV = "MRDRIVE_EXECUTOR"
+DEFAULT_EXECUTOR = "events"
+
+
+def make_executor():
+    """The executor named by MRDRIVE_EXECUTOR (default DEFAULT_EXECUTOR)."""
+    import os
+
+    kind = os.environ.get(EXECUTOR_ENV, DEFAULT_EXECUTOR)
+    if kind == "events":
+        from rclpy.experimental import EventsExecutor
+
+        return EventsExecutor()
+    if kind != "single":
+        raise ValueError(f"{EXECUTOR_ENV}={kind!r}: expected 'single' or 'events'")
+    return SingleThreadedExecutor()
+
+
+#: environment variable "name=priority,..." (e.g. "plant=20,estimator=10"):
+#: the node of that name switches to the SCHED_FIFO real-time policy at that
+#: priority (1-99) once it is built, as a rig driver's loop would run
+SCHED_ENV = "MRDRIVE_SCHED_FIFO"
+#: environment variable: "1" freezes the start-up objects (settle_garbage_collector);
+#: default "0", the collector as CPython sets it (docs/performance.md: the
+#: freeze saved ~10 % CPU in lockstep but did not reduce realtime skips)
+GC_ENV = "MRDRIVE_GC_FREEZE"
+
+
+def apply_scheduling(node: Node) -> None:
+    """SCHED_FIFO for this node if MRDRIVE_SCHED_FIFO names it; a warning
+    (not an error) when the system refuses it (no CAP_SYS_NICE)."""
+    import os
+
+    spec = dict(kv.split("=", 1) for kv in os.environ.get(SCHED_ENV, "").split(",") if "=" in kv)
+    prio = spec.get(node.get_name())
+    if prio is None:
+        return
+    try:
+        # every thread of the process (the executor's timer thread and the
+        # DDS receive threads wake the loop, not only the main thread)
+        tids = [int(t) for t in os.listdir("/proc/self/task")]
+        for tid in tids:
+            os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(int(prio)))
+        node.get_logger().info(f"scheduling: SCHED_FIFO priority {prio} ({len(tids)} threads)")
+    except (OSError, ValueError) as exc:
+        node.get_logger().warning(f"scheduling: SCHED_FIFO {prio} refused ({exc})")
+
+
+def settle_garbage_collector() -> None:
+    """After start-up: collect once, then freeze what survived (the rig, the
+    FRF tables, the compiled kernels, rclpy's entities) into the permanent
+    generation, so that the collector's passes while the loop runs do not
+    traverse it again.  The young generation keeps CPython's threshold:
+    collecting it less often (20 000) made each collection long enough to
+    skip realtime states (docs/performance.md)."""
+    import gc
+    import os
+
+    if os.environ.get(GC_ENV, "0") != "1":
+        return
+    gc.collect()
+    gc.freeze()
 
 
 def _linger(node: Node, stop: StopRequest) -> None:

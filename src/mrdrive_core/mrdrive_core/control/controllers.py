@@ -150,12 +150,25 @@ class Controller:
     ``sample.ring_speeds`` too and runs ``feedback.FeedbackLaw`` of
     ``design`` (a FeedbackDesign; its law "spectral" also needs the
     ControlSetup: the eq. 9 command of this state is its base).
+
+    ``command_every`` N (mode semi-active): the estimator sees every sample,
+    a new k is computed for every N-th call only (calls 0, N, 2N, ...) and
+    held in between, as the graph does with the plant's ``command_every``
+    and the estimator's ``decimation`` set to N.  Mode feedback answers
+    every state (N must be 1).
     """
 
     def __init__(self, setup: ControlSetup | None, mode: str, log: bool = True,
-                 design: "_fb.FeedbackDesign | None" = None):
+                 design: "_fb.FeedbackDesign | None" = None, command_every: int = 1):
         if mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, not {mode!r}")
+        if int(command_every) < 1:
+            raise ValueError(f"command_every must be >= 1, not {command_every!r}")
+        if mode == "feedback" and int(command_every) != 1:
+            raise ValueError("mode feedback answers every state: command_every must be 1")
+        self.command_every = int(command_every)
+        self._calls = 0
+        self._k_held = None
         if mode == "feedback" and design is None:
             raise ValueError("mode feedback needs a FeedbackDesign")
         self.law = _fb.FeedbackLaw(design) if mode == "feedback" else None
@@ -181,7 +194,8 @@ class Controller:
         return k
 
     def _eq9(self, sample):
-        """(eq. 9 command, slip) of this sample (the estimator steps)."""
+        """(eq. 9 command, slip) of this sample (the estimator steps; a new
+        command every ``command_every``-th call, the last one held between)."""
         names = tuple(getattr(sample, "sensor_names", ()))
         if names != self._names:  # rows of "motor" and "tool" in this stream
             self.cfg = _est.with_sensor_rows(self.cfg, names)
@@ -189,7 +203,11 @@ class Controller:
         t = _message_time(getattr(sample, "t", float("nan")))
         self.state, spec = _est.update(self.cfg, self.state, t,
                                        getattr(sample, "sensor_speeds", None))
-        return command_k(self.setup, "semi-active", spec.lines_e, spec.lines_r), spec.slip
+        self._calls += 1
+        if (self._calls - 1) % self.command_every:
+            return self._k_held.copy(), spec.slip
+        self._k_held = command_k(self.setup, "semi-active", spec.lines_e, spec.lines_r)
+        return self._k_held.copy(), spec.slip
 
     def _feedback(self, sample):
         k9 = self._eq9(sample)[0] if self.law.needs_eq9 else None
@@ -200,7 +218,7 @@ class Controller:
 
 
 def make_controller(rig, mode: str, line=None, setup: ControlSetup | None = None,
-                    design: "_fb.FeedbackDesign | None" = None):
+                    design: "_fb.FeedbackDesign | None" = None, command_every: int = 1):
     """``callable(Sample) -> k_command`` for ``plant.simulate``.
 
     Parameters
@@ -212,6 +230,8 @@ def make_controller(rig, mode: str, line=None, setup: ControlSetup | None = None
     setup : a prebuilt ControlSetup (skips the start-up computation).
     design : a prebuilt FeedbackDesign (mode feedback; default
         ``feedback.rig_design(rig)``).
+    command_every : mode semi-active: a new k every N-th call only, held in
+        between (see ``Controller``).
     """
     if mode not in MODES:
         raise ValueError(f"mode must be one of {MODES}, not {mode!r}")
@@ -222,5 +242,6 @@ def make_controller(rig, mode: str, line=None, setup: ControlSetup | None = None
         design = design or _fb.rig_design(rig, line=line)
         if design.gains.law == "spectral":
             setup = setup or control_setup(rig, line=line)
-        return Controller(setup, mode, design=design)
-    return Controller(setup or control_setup(rig, line=line), mode)
+        return Controller(setup, mode, design=design, command_every=command_every)
+    return Controller(setup or control_setup(rig, line=line), mode,
+                      command_every=command_every)
