@@ -33,6 +33,10 @@ def add_arguments(p) -> None:
     p.add_argument("--chart", metavar="PNG",
                    help="the design chart (lag 0.5-10 ms x ring inertia, both rigs): "
                         "table + this PNG")
+    p.add_argument("--feedback-grid", action="store_true",
+                   help="the feedback law (mode feedback) over the design chart's grid "
+                        "(lag x ring inertia, both rigs) without the limits: minutes, not "
+                        "the chart's half hour")
     p.add_argument("--eq10", action="store_true",
                    help="eq. 10 examined: its k vs the time-domain best constant and "
                         "other passive criteria")
@@ -55,6 +59,8 @@ def run(args) -> int:
         raise checks.UsageError("--damping-scale needs --eq10")
     if args.chart:
         return _chart(args)
+    if args.feedback_grid:
+        return _feedback_grid(args)
     if args.figures:
         return _figures(args)
     rig = checks.load_rig(args.rig)
@@ -113,7 +119,8 @@ def _chart(args) -> int:
     from mrdrive_core.experiments import design_chart
 
     checks.writable_file(args.chart, "--chart")
-    out = design_chart.design_chart(workers=args.workers, refresh=args.refresh, log=_say)
+    out = design_chart.design_chart(workers=args.workers, refresh=args.refresh, log=_say,
+                                    causal=design_chart.feedback_percent)
     design_chart.chart_png(out, args.chart)
     if args.json:
         emit_json(out)
@@ -129,6 +136,21 @@ def _chart(args) -> int:
     for line in out["verdict"]:
         print(line)
     print(f"chart: {args.chart}")
+    return 0
+
+
+def _feedback_grid(args) -> int:
+    from mrdrive_core.experiments import design_chart
+
+    rows = design_chart.feedback_grid(workers=args.workers)
+    if args.json:
+        emit_json({"rows": rows})
+        return 0
+    print_table(["rig", "J ring", "lag ms", "feedback %"],
+                [[r["rig"], r["ring_inertia_kgm2"], r["lag_s"] * 1e3, r["feedback_percent"]]
+                 for r in rows],
+                title="the feedback law over actuator lag x ring inertia (dynamic RMS, "
+                      "% of off)")
     return 0
 
 

@@ -41,3 +41,17 @@ def test_compare_reads_a_cached_limit_and_runs_its_schedule(tmp_path, monkeypatc
     assert summary["limit"]["best_start"] == "passive"
     assert abs(got - want) < 0.5, (got, want)
     assert got < 99.0          # the dampers act: not the uncontrolled run
+
+
+def test_feedback_grid_case_on_the_rig_as_it_is_equals_compare():
+    """The design chart's causal column at the rig's own lag and rings is the
+    feedback mode of compare on the rig itself (rig_variant is the identity)."""
+    from mrdrive_core.experiments import design_chart
+
+    rig = load_rig("nominal")
+    lag = float(rig.dampers[0].lag_s)
+    J = float(rig.dampers[0].ring_inertia_kgm2)
+    row = design_chart._feedback_case(("nominal", lag, J))
+    summary, *_ = closed_loop.compare(rig, modes=("off", "feedback"))
+    assert row["feedback_percent"] == summary["modes"]["feedback"]["dynamic_percent_of_off"]
+    assert 0.0 < row["feedback_percent"] < 100.0

@@ -194,7 +194,7 @@ def dynamic_in_window(t: np.ndarray, x: np.ndarray, cutoff_hz: float,
     if not h > 0.0 or np.any(np.abs(dt - h) > 1e-6 * h + 1e-12):
         raise ValueError("the window's samples are not uniform in time "
                          "(use uniform_samples on the record first)")
-    return xw - butter_lowpass_filtfilt(xw, 1.0 / h, float(cutoff_hz))
+    return xw - butter_lowpass_filtfilt(xw, 1.0 / (tw[1] - tw[0]), float(cutoff_hz))
 
 
 def uniform_samples(t: np.ndarray, x: np.ndarray):

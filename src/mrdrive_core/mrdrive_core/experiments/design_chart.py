@@ -39,6 +39,33 @@ def best_law(summary: dict) -> tuple[str, float]:
                key=lambda kv: kv[1])
 
 
+def feedback_percent(rig) -> float:
+    """The feedback law's dynamic % of off on a rig (variant): ``compare``
+    of off and feedback (the law designed for that rig's lag and rings,
+    its gains from the rig's control keys). The chart's ``causal`` column."""
+    from .closed_loop import compare
+
+    return compare(rig, modes=("off", "feedback"))[0]["modes"]["feedback"][
+        "dynamic_percent_of_off"]
+
+
+def _feedback_case(case) -> dict:
+    name, lag, J = case
+    return {"rig": name, "lag_s": lag, "ring_inertia_kgm2": J,
+            "feedback_percent": feedback_percent(rig_variant(load_rig(name), lag, J))}
+
+
+def feedback_grid(rigs=("nominal", "reverse"), lags_s=LAGS_S,
+                  inertias_kgm2=INERTIAS_KGM2, workers: int = 2) -> list[dict]:
+    """The feedback law over the chart's grid (no limit computed): rows
+    {rig, lag_s, ring_inertia_kgm2, feedback_percent}, through
+    ``sweep.map_parallel``."""
+    from .sweep import map_parallel
+
+    cases = [(r, lag, J) for r in rigs for J in inertias_kgm2 for lag in lags_s]
+    return map_parallel(_feedback_case, cases, workers)
+
+
 def design_chart(rigs=("nominal", "reverse"), lags_s=LAGS_S, inertias_kgm2=INERTIAS_KGM2,
                  causal: Optional[Callable] = None, workers: int = 2,
                  refresh: bool = False, log=None, max_iter: int = 300,
