@@ -38,7 +38,7 @@ def _mrdrive(*args, domain_id=None, cwd=None, timeout=120):
 
 @pytest.fixture(scope="module")
 def interrupted(tmp_path_factory):
-    """`run --rig <file>` of all three modes, Ctrl-C once the first run is done."""
+    """`run --rig <file>` of all four modes (off, passive, semi-active, feedback), Ctrl-C once the first run is done."""
     d = tmp_path_factory.mktemp("run")
     rig = d / "my_rig.yaml"
     rig.write_text("extends: nominal\ncontrol: {k_grid: 8}\n")
@@ -71,7 +71,7 @@ def test_run_takes_a_rig_path_and_a_domain_of_its_own(interrupted):
     from mrdrive_core.io.runlog import read_run, rig_of
 
     _, lines, d, out = interrupted
-    head = next(line for line in lines if line.startswith("mrdrive run: 3 run(s)"))
+    head = next(line for line in lines if line.startswith("mrdrive run: 4 run(s)"))
     dom = int(re.search(r"on ROS domain (\d+)", head).group(1))
     lo, hi = test_range()
     assert lo <= dom <= hi, head
@@ -86,7 +86,7 @@ def test_ctrl_c_lists_the_finished_runs_and_the_report_command(interrupted, tmp_
     assert rc == 130, lines
     i = next(i for i, line in enumerate(lines) if "interrupted; all nodes stopped" in line)
     tail = lines[i:]
-    assert "Finished 1 of 3 run(s):" in tail[0], tail
+    assert "Finished 1 of 4 run(s):" in tail[0], tail
     assert tail[1].split() == ["my_rig_off", "out/my_rig_off.mcap"], tail
     if tail[2].startswith("  (interrupted:"):   # unless Ctrl-C came between two runs
         assert "my_rig_passive" in tail[2] and "partial recording is not listed" in tail[2]

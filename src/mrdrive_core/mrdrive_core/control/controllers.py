@@ -189,8 +189,8 @@ class Controller:
         if self.law is not None:
             return self._feedback(sample)
         k, slip = self._eq9(sample)
-        if self.log is not None:
-            self.log.append((float(self.state.t), k.copy(), slip))
+        if self.log is not None and (self._calls - 1) % self.command_every == 0:
+            self.log.append((float(self.state.t), k.copy(), slip))  # new commands only
         return k
 
     def _eq9(self, sample):
