@@ -35,7 +35,7 @@ def test_compare_reads_a_cached_limit_and_runs_its_schedule(tmp_path, monkeypatc
 
     summary, results, *_ = closed_loop.compare(rig, duration_s=0.3,
                                                modes=("off", "passive"), setup=setup,
-                                               limit="cached")
+                                               limit="cached", output_rate_hz=1000.0)
     got = summary["modes"]["limit"]["dynamic_percent_of_off"]
     want = summary["modes"]["passive"]["dynamic_percent_of_off"]
     assert summary["limit"]["best_start"] == "passive"
@@ -55,3 +55,12 @@ def test_feedback_grid_case_on_the_rig_as_it_is_equals_compare():
     summary, *_ = closed_loop.compare(rig, modes=("off", "feedback"))
     assert row["feedback_percent"] == summary["modes"]["feedback"]["dynamic_percent_of_off"]
     assert 0.0 < row["feedback_percent"] < 100.0
+
+
+def test_summarise_refuses_runs_sampled_at_different_rates():
+    rig = load_rig("nominal")
+    off, _ = closed_loop.run_mode(rig, "off", 0.1, output_rate_hz=1000.0)
+    fast, _ = closed_loop.run_mode(rig, "off", 0.1, output_rate_hz=2000.0)
+    import pytest
+    with pytest.raises(ValueError, match="sampled at different times"):
+        closed_loop.summarise(rig, {"off": off, "other": fast})

@@ -100,7 +100,12 @@ def summarise(rig, results: dict, setup: ControlSetup | None = None,
         out["k_max"] = setup.k_max.tolist()
     names = list(off.segment_names)
     for mode, res in results.items():
-        m = paper_summary(_parts(res), p0, names, mn)
+        parts = _parts(res)
+        n = min(len(parts["t"]), len(p0["t"]))
+        if not np.allclose(parts["t"][:n], p0["t"][:n], rtol=0.0, atol=1e-6):
+            raise ValueError(f"run {mode!r} and the uncontrolled run are sampled at "
+                             "different times (same output rate needed)")
+        m = paper_summary(parts, p0, names, mn)
         ke = np.asarray(res.k_effective)
         m["paper_percent_of_off"] = paper.get(mode, 100.0 if mode == "off" else None)
         m["k_mean"] = ke.mean(axis=0).tolist() if ke.size else []
@@ -145,7 +150,7 @@ def compare(rig, duration_s: float | None = None, model: str = "hybrid",
         best = (_limit.cached_limit(rig) if limit == "cached"
                 else _limit.limit_for(rig, log=limit_log))
     if best is not None:
-        results["limit"] = _limit.limit_trace(rig, best, duration_s)
+        results["limit"] = _limit.limit_trace(rig, best, duration_s, model=model, **sim_kw)
         ctrls["limit"] = None
     summary = summarise(rig, results, setup, t_end=window_s)
     if best is not None:

@@ -406,22 +406,24 @@ class LimitResult:
         return asdict(self)
 
 
-def limit_trace(rig, result: "LimitResult", duration_s: float | None = None):
+def limit_trace(rig, result: "LimitResult", duration_s: float | None = None, **sim_kw):
     """The Trace of a limit's schedule run through ``plant.simulate`` on the
     rig variant it was computed for (for ``compare``'s results dict: its
-    summary, figures and fatigue take it like any mode's run)."""
+    summary, figures and fatigue take it like any mode's run); ``sim_kw``
+    as the other runs it is compared with (e.g. ``output_rate_hz``)."""
     rig = load_rig(rig) if isinstance(rig, str) else rig
     s = result.settings
     var = rig_variant(rig, s.get("lag_s"), s.get("ring_inertia_kgm2"))
     return run_schedule(var, result.times, result.k,
-                        duration_s or s.get("duration_s", WINDOW_S))
+                        duration_s or s.get("duration_s", WINDOW_S), **sim_kw)
 
 
-def run_schedule(rig, times, K, duration_s: float = WINDOW_S):
+def run_schedule(rig, times, K, duration_s: float = WINDOW_S, **sim_kw):
     """``plant.simulate`` with the open-loop schedule (control period = the
     interval); returns the Trace."""
     sched = Schedule(times, K)
-    return _plant.simulate(rig, duration_s, controller=sched, control_period_s=sched.tau)
+    return _plant.simulate(rig, duration_s, controller=sched, control_period_s=sched.tau,
+                           **sim_kw)
 
 
 def evaluate_schedule(rig, times, K, duration_s: float = WINDOW_S,
