@@ -29,7 +29,7 @@ def add_arguments(p) -> None:
     p.add_argument("--no-limit", action="store_true",
                    help="leave out the offline limit (the best open-loop k(t), "
                         "`mrdrive limit`; read from the disk cache, else computed: "
-                        "about 4 min per rig on 2 cores the first time)")
+                        "1.5-3 min per rig on 2 cores the first time)")
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
     p.add_argument("--plot", metavar="DIR",
                    help="write Fig. 5/9-like torque plots and the Fig. 6-like k(t)")

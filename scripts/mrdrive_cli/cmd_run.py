@@ -73,7 +73,7 @@ def add_arguments(p) -> None:
                         "another mrdrive process on this machine holds it")
     p.add_argument("--limit", action="store_true",
                    help="compute the offline limit (the best open-loop k(t), `mrdrive "
-                        "limit`) for the report if it is not in the cache: about 4 min "
+                        "limit`) for the report if it is not in the cache: 1.5-3 min "
                         "per rig on 2 cores the first time (default: shown when cached)")
     p.add_argument("--jobs", type=checks.integer(1, 8), default=2,
                    help="graphs running at the same time, each on a ROS domain of its own "
