@@ -63,6 +63,7 @@ Units: SI (rad/s, N m, N m s/rad, s).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 from scipy import linalg
@@ -159,17 +160,22 @@ class FeedbackDesign:
         lag = np.asarray(self.lag_s, float)
         return np.where(lag > 0, self.period_s / np.where(lag > 0, lag, 1.0), np.inf)
 
-    @property
+    @cached_property
     def decay(self) -> np.ndarray:
         """exp(-T/lag) per damper (0 without lag): the lag over one period."""
         return np.exp(-self._periods_per_lag())
 
-    @property
+    @cached_property
     def max_step(self) -> np.ndarray:
         """Largest command change per period [N m s/rad] (the slew limit):
         slew (k_max - k_min) T / lag, at most the full range."""
         full = self.k_max - self.k_min
         return np.minimum(full, self.gains.slew * full * self._periods_per_lag())
+
+    @cached_property
+    def damper_index(self) -> np.ndarray:
+        """``damper_rows`` as an index array (the slips' rows of the speeds)."""
+        return np.asarray(self.damper_rows, dtype=np.intp)
 
 
 def _continuous(line, nm: int, load_tau: float):
@@ -404,7 +410,7 @@ def step(d: FeedbackDesign, st: FeedbackState, speeds, ring_speeds,
     y = np.asarray(speeds, float)
     rings = np.asarray(ring_speeds, float)
     zf = st.z + d.L @ (y - d.H @ st.z)
-    slip = y[list(d.damper_rows)] - rings
+    slip = y[d.damper_index] - rings
     motor_slip = 1.0 - y[d.motor_row] / d.omega_sync
     k = _target(d, st, zf, slip, motor_slip, k_base)
     lim = d.max_step
