@@ -194,24 +194,42 @@ def test_compiled_eq9_equals_reference_to_round_off(reference):
         np.testing.assert_allclose(got, ref, rtol=1e-7, atol=0)
 
 
-def test_float32_screening_equals_the_full_exact_pass(reference):
-    """The float32 pass only chooses which grid points are evaluated in
-    float64: k is bit-identical to the full float64 pass (forced by a NaN
-    float32 table)."""
-    from mrdrive_core.control._eq9_kernel import eq9_from_lines
+def test_screenings_equal_the_full_exact_pass(reference):
+    """The low-rank bound and the float32 pass only choose which grid points
+    are evaluated in float64: k is bit-identical to the full float64 pass
+    (forced by no low-rank factors and a NaN float32 table), and the
+    low-rank bound does decide most solves on its own."""
+    from mrdrive_core.control import _eq9_kernel as kern
 
     law, cfg = reference.law, reference.estimator
     At, At32, AtT, shape, axes, start = law.kernel_args
-    w, nzr, cost = np.empty(At.shape[0]), np.empty(At.shape[0], np.int64), np.empty(At.shape[1])
+    B, C, E, block, _ = law.lowrank_args
+    none = (B[:0].copy(), C[:0].copy(), E, block, *law.lowrank_work)
+    w, runs, cost = np.empty(At.shape[0]), np.empty(2 * 5003, np.int64), np.empty(At.shape[1])
     no_screen = np.full_like(At32, np.nan)
+    decided = n = 0
     for le, lr in _lines_along_startup(cfg, seed=5):
         le, lr = laws._lines(le), laws._lines(lr)
-        args = (shape, axes, start, law.k_min, law.k_max, law.k_fallback, w, nzr, cost)
-        k1, k2 = np.zeros(len(shape)), np.zeros(len(shape))
-        ok1 = eq9_from_lines(cfg.freq_hz, cfg.line_width_hz, le, lr, At, At32, AtT, *args, k1)
-        ok2 = eq9_from_lines(cfg.freq_hz, cfg.line_width_hz, le, lr, At, no_screen, AtT,
-                             *args, k2)
-        assert ok1 == ok2 and np.array_equal(k1, k2), (k1, k2)
+        args = (shape, axes, start, law.k_min, law.k_max, law.k_fallback, w, runs, cost)
+        ks = [np.zeros(len(shape)) for _ in range(3)]
+        oks = [kern.eq9_from_lines(cfg.freq_hz, cfg.line_width_hz, le, lr, At, a32, AtT,
+                                   *args, k, *lr_args)
+               for k, a32, lr_args in zip(ks, (At32, At32, no_screen),
+                                          ((B, C, E, block, *law.lowrank_work), none, none))]
+        assert oks[0] == oks[1] == oks[2], oks
+        assert np.array_equal(ks[0], ks[2]) and np.array_equal(ks[1], ks[2]), ks
+        n += 1
+        w[:] = 0.0
+        n_runs = kern.spread_into(w, 0, cfg.freq_hz, le, cfg.line_width_hz, 4.0, 0.0, runs, 0)
+        n_runs = kern.spread_into(w, len(cfg.freq_hz), cfg.freq_hz, lr, cfg.line_width_hz, 4.0,
+                                  0.0, runs, n_runs)
+        n_runs = kern.merge_runs(runs, n_runs)
+        assert np.array_equal(np.flatnonzero(w),      # the runs are the non-zero rows
+                              np.concatenate([np.arange(runs[2 * i], runs[2 * i + 1])
+                                              for i in range(n_runs)] + [[]]).astype(int))
+        decided += kern._lowrank_screened(w, runs, n_runs, B, C, E, block, AtT, cost, shape,
+                                          *law.lowrank_work) >= 0
+    assert decided >= 0.5 * n, (decided, n)
 
 
 def test_compiled_eq9_mismatched_grid_falls_back(reference):

@@ -47,11 +47,35 @@ def _upper(f, x):
 
 
 @njit(cache=True)
-def spread_into(out, off, freq, lines, width, n_sigma):
+def uniform_step(freq):
+    """The grid's spacing [Hz] when it is exactly uniform, else 0."""
+    n = freq.shape[0]
+    if n < 2:
+        return 0.0
+    step = freq[1] - freq[0]
+    for j in range(2, n):
+        if freq[j] - freq[j - 1] != step:
+            return 0.0
+    return step if step > 0 else 0.0
+
+
+@njit(cache=True)
+def spread_into(out, off, freq, lines, width, n_sigma, step, runs, n_runs):
     """Add the Gaussian-spread lines (n, 2) [Hz, N m] to out[off:off+n_f]
-    [N m/Hz] (``estimator.spread``)."""
+    [N m/Hz] (``estimator.spread``); the rows each line writes are appended
+    to the runs runs[:2 n_runs] (start, end pairs; a window overlapping or
+    touching the last run extends it); returns the new number of runs.
+
+    On a uniform grid (``step`` > 0 [Hz], see ``uniform_step``) the
+    Gaussian is stepped along the bins by the exact recurrence
+    g_{j+1} = g_j r_j, r_{j+1} = r_j e^{-delta^2} (delta = step / width):
+    two exponentials per line instead of one per bin (a line at a low tool
+    speed has thousands of harmonics); the values agree with the direct
+    exponential to round-off (a few ulp per bin)."""
     sig = max(width, 1e-6)
     norm = 1.0 / (sig * math.sqrt(2 * math.pi))
+    delta = step / sig
+    q = math.exp(-delta * delta)
     for i in range(lines.shape[0]):
         f0 = lines[i, 0]
         amp = lines[i, 1]
@@ -60,10 +84,29 @@ def spread_into(out, off, freq, lines, width, n_sigma):
         a = _lower(freq, f0 - n_sigma * sig)
         b = _upper(freq, f0 + n_sigma * sig)
         if b > a and amp != 0:
+            s0 = off + a
+            e0 = off + b
+            last = 2 * (n_runs - 1)
+            if n_runs > 0 and runs[last] <= s0 <= runs[last + 1]:
+                runs[last + 1] = max(runs[last + 1], e0)
+            else:
+                runs[2 * n_runs] = s0
+                runs[2 * n_runs + 1] = e0
+                n_runs += 1
             an = amp * norm
-            for j in range(a, b):
-                d = (freq[j] - f0) / sig
-                out[off + j] += an * math.exp(-0.5 * d * d)
+            if step > 0.0:
+                d = (freq[a] - f0) / sig
+                g = math.exp(-0.5 * d * d)
+                r = math.exp(-d * delta - 0.5 * delta * delta)
+                for j in range(a, b):
+                    out[off + j] += an * g
+                    g *= r
+                    r *= q
+            else:
+                for j in range(a, b):
+                    d = (freq[j] - f0) / sig
+                    out[off + j] += an * math.exp(-0.5 * d * d)
+    return n_runs
 
 
 #: relative margin of the float32 screening (table entries rounded to float32
@@ -74,14 +117,66 @@ SCREEN_RTOL = 1e-6
 
 
 @njit(cache=True)
-def _exact_cost(w, nzr, nnz, AtT, p):
-    """sum_r w[r] AtT[p, r] over the non-zero rows nzr[:nnz] (ascending: the
-    same products in the same order as the full pass)."""
+def merge_runs(runs, n_runs):
+    """Sort the runs (start, end pairs) by start and merge those that
+    overlap or touch, in place; returns the number of runs left (they cover
+    every row written by ``spread_into``, each once)."""
+    for i in range(1, n_runs):        # insertion sort: the runs come nearly sorted
+        a0, b0 = runs[2 * i], runs[2 * i + 1]
+        j = i - 1
+        while j >= 0 and runs[2 * j] > a0:
+            runs[2 * j + 2] = runs[2 * j]
+            runs[2 * j + 3] = runs[2 * j + 1]
+            j -= 1
+        runs[2 * j + 2] = a0
+        runs[2 * j + 3] = b0
+    n = 0
+    for i in range(n_runs):
+        a0, b0 = runs[2 * i], runs[2 * i + 1]
+        if n > 0 and a0 <= runs[2 * n - 1]:
+            runs[2 * n - 1] = max(runs[2 * n - 1], b0)
+        else:
+            runs[2 * n] = a0
+            runs[2 * n + 1] = b0
+            n += 1
+    return n
+
+
+@njit(cache=True, fastmath={"reassoc", "contract"})
+def _dot_runs(w, row, runs, n_runs):
+    """sum_r w[r] row[r] over the runs: THE exact cost of a grid point
+    (row = AtT[p]) on every path (low-rank, float32, full), so all paths
+    give the same bits; the sum is vectorised (reassociated) within a run,
+    deterministically."""
     c = 0.0
-    for j in range(nnz):
-        r = nzr[j]
-        c += w[r] * AtT[p, r]
+    for k in range(n_runs):
+        a = runs[2 * k]
+        b = runs[2 * k + 1]
+        ws = w[a:b]        # views indexed from 0: no negative-index wrap, so
+        rs = row[a:b]      # the loop vectorises
+        acc = 0.0
+        for i in range(b - a):
+            acc += ws[i] * rs[i]
+        c += acc
     return c
+
+
+@njit(cache=True)
+def _exact_cost(w, runs, n_runs, AtT, p):
+    """The exact cost of grid point p (``_dot_runs``)."""
+    return _dot_runs(w, AtT[p], runs, n_runs)
+
+
+@njit(cache=True)
+def _weights_usable(w, runs, n_runs):
+    """True when every non-zero weight is finite and non-negative (what the
+    screenings' bounds assume)."""
+    for k in range(n_runs):
+        for r in range(runs[2 * k], runs[2 * k + 1]):
+            wr = w[r]
+            if wr < 0.0 or not math.isfinite(wr):
+                return False
+    return True
 
 
 @njit(cache=True)
@@ -117,24 +212,26 @@ def _refine(cost, imin, shape, axes, axis_start, k_min, k_max, k_fallback, k):
 
 
 @njit(cache=True)
-def _accumulate(w, nzr, nnz, T, cost):
-    """cost[p] = sum_j w[r_j] T[r_j, p] over the non-zero rows r_j = nzr[j]
-    (ascending), accumulated in float64 whatever T's precision."""
+def _accumulate(w, runs, n_runs, T, cost):
+    """cost[p] = sum_r w[r] T[r, p] over the runs' rows, in float64 whatever
+    T's precision (the float32 screening pass)."""
     for p in range(cost.shape[0]):
         cost[p] = 0.0
-    for j in range(nnz):
-        r = nzr[j]
-        wr = w[r]
-        for p in range(T.shape[1]):
-            cost[p] += wr * T[r, p]
+    for k in range(n_runs):
+        for r in range(runs[2 * k], runs[2 * k + 1]):
+            wr = w[r]
+            row = T[r]
+            for p in range(cost.shape[0]):
+                cost[p] += wr * row[p]
 
 
 @njit(cache=True)
-def _full(w, nzr, nnz, At, cost):
+def _full(w, runs, n_runs, AtT, cost):
     """The exact cost at every grid point; returns the first minimum's index,
     or -1 when the cost is not usable (non-finite, or constant)."""
-    npnt = At.shape[1]
-    _accumulate(w, nzr, nnz, At, cost)
+    npnt = AtT.shape[0]
+    for p in range(npnt):
+        cost[p] = _exact_cost(w, runs, n_runs, AtT, p)
     cmin = cost[0]
     cmax = cost[0]
     imin = 0
@@ -151,7 +248,7 @@ def _full(w, nzr, nnz, At, cost):
 
 
 @njit(cache=True)
-def _screened(w, nzr, nnz, At32, AtT, cost, shape):
+def _screened(w, runs, n_runs, At32, AtT, cost, shape):
     """The first minimum of the exact cost found through a float32 pass:
     exact costs (``_exact_cost``) of the points within SCREEN_RTOL of the
     screened minimum and of the minimum's axis neighbours are written into
@@ -159,11 +256,9 @@ def _screened(w, nzr, nnz, At32, AtT, cost, shape):
     when the screening cannot decide (negative or non-finite weights, a
     cost near overflow or flat): then the full pass must run."""
     npnt = At32.shape[1]
-    for j in range(nnz):
-        wr = w[nzr[j]]
-        if wr < 0.0 or not math.isfinite(wr):
-            return -2
-    _accumulate(w, nzr, nnz, At32, cost)
+    if not _weights_usable(w, runs, n_runs):
+        return -2
+    _accumulate(w, runs, n_runs, At32, cost)
     smin = cost[0]
     smax = cost[0]
     for p in range(npnt):
@@ -179,50 +274,270 @@ def _screened(w, nzr, nnz, At32, AtT, cost, shape):
     best = 0.0
     for p in range(npnt):           # ascending: ties go to the first, as argmin
         if cost[p] <= cap:
-            c = _exact_cost(w, nzr, nnz, AtT, p)
+            c = _exact_cost(w, runs, n_runs, AtT, p)
             if imin < 0 or c < best:
                 best = c
                 imin = p
+    _exact_neighbours(w, runs, n_runs, AtT, cost, shape, imin, best)  # refinement's
+    return imin
+
+
+#: candidates above which the low-rank screening gives way to the float32 pass
+LOWRANK_MAX_CANDIDATES = 32
+
+
+@njit(cache=True)
+def _exact_neighbours(w, runs, n_runs, AtT, cost, shape, imin, best):
+    """Exact costs of the refinement's axis neighbours of imin into cost."""
     nd = shape.shape[0]
     stride = 1
-    for a in range(nd - 1, -1, -1):  # the refinement's neighbours, exactly
+    for a in range(nd - 1, -1, -1):
         n = shape[a]
         i = (imin // stride) % n
         if 0 < i < n - 1:
-            cost[imin - stride] = _exact_cost(w, nzr, nnz, AtT, imin - stride)
-            cost[imin + stride] = _exact_cost(w, nzr, nnz, AtT, imin + stride)
+            cost[imin - stride] = _exact_cost(w, runs, n_runs, AtT, imin - stride)
+            cost[imin + stride] = _exact_cost(w, runs, n_runs, AtT, imin + stride)
         stride *= n
     cost[imin] = best
+
+
+@njit(cache=True, fastmath={"reassoc", "contract"})
+def _project(w, runs, n_runs, Bt, block, z, wb):
+    """z = B^T w and wb[b] = ||w over block b||^2 over the runs (vectorised
+    dot products; screening values only, so the order may change)."""
+    z[:] = 0.0
+    wb[:] = 0.0
+    for k in range(n_runs):
+        a = runs[2 * k]
+        b = runs[2 * k + 1]
+        ws = w[a:b]
+        for q in range(Bt.shape[0]):
+            bs = Bt[q, a:b]
+            acc = 0.0
+            for i in range(b - a):
+                acc += ws[i] * bs[i]
+            z[q] += acc
+        lo = a
+        while lo < b:              # the run's part in each block
+            blk = lo // block
+            hi = min(b, (blk + 1) * block)
+            seg = w[lo:hi]
+            acc = 0.0
+            for i in range(hi - lo):
+                acc += seg[i] * seg[i]
+            wb[blk] += acc
+            lo = hi
+
+
+@njit(cache=True, fastmath={"reassoc", "contract"})
+def _lowrank_values(z, wb, C, E, a, bnd):
+    """a = z^T C and bnd = sqrt(wb)^T E (wb: squared block norms); only
+    screening values, so the summation may be reordered (vectorised)."""
+    for p in range(a.shape[0]):
+        a[p] = 0.0
+        bnd[p] = 0.0
+    for q in range(C.shape[0]):
+        zq = z[q]
+        for p in range(a.shape[0]):
+            a[p] += zq * C[q, p]
+    for b in range(E.shape[0]):
+        if wb[b] > 0.0:
+            nw = math.sqrt(wb[b])
+            for p in range(a.shape[0]):
+                bnd[p] += nw * E[b, p]
+
+
+@njit(cache=True)
+def _lowrank_screened(w, runs, n_runs, Bt, C, E, block, AtT, cost, shape, work, iwork):
+    """The first minimum of the exact cost found through a low-rank bound.
+
+    At = B C + R (Bt = B^T (r, 2 n_f), C (r, n_p): the leading singular
+    triplets),
+    E[b, p] >= ||R[rows of block b, p]||_2.  For every grid point the cost
+    w^T At[:, p] lies within bnd_p = sum_b ||w_b||_2 E[b, p] of the
+    low-rank value a_p = (w^T B) C[:, p] (Cauchy-Schwarz per block of
+    ``block`` rows), so the exact minimum is among the points whose lower
+    bound a_p - bnd_p is below min_q (a_q + bnd_q); only those are evaluated
+    exactly, in the order and with the products of the full pass.  Returns
+    the index (exact costs of it and of its axis neighbours in ``cost``), or
+    -2 when the bound cannot decide (no factors, negative or non-finite
+    weights, overflow, more than LOWRANK_MAX_CANDIDATES candidates): then
+    the float32 screening runs.  work (r + n_blocks + n_p,), iwork
+    (LOWRANK_MAX_CANDIDATES + 2 n_d,) int64: work arrays."""
+    r = Bt.shape[0]
+    npnt = C.shape[1]
+    nb = E.shape[0]
+    if r == 0:
+        return -2
+    z = work[:r]
+    wb = work[r:r + nb]
+    bnd = work[r + nb:r + nb + npnt]
+    if not _weights_usable(w, runs, n_runs):
+        return -2
+    _project(w, runs, n_runs, Bt, block, z, wb)
+    _lowrank_values(z, wb, C, E, cost, bnd)
+    up = math.inf
+    mag = 0.0
+    for p in range(npnt):
+        up = min(up, cost[p] + bnd[p])
+        mag = max(mag, abs(cost[p]) + bnd[p])
+    if not (mag < 1e300):
+        return -2
+    cap = up + 1e-9 * mag      # rounding of the low-rank products: far below
+    n_cand = 0
+    for p in range(npnt):
+        if cost[p] - bnd[p] <= cap:
+            n_cand += 1
+    if n_cand > LOWRANK_MAX_CANDIDATES:
+        return -2
+    n_cand = 0
+    for p in range(npnt):           # ascending: ties go to the first, as argmin
+        if cost[p] - bnd[p] <= cap:
+            iwork[n_cand] = p
+            n_cand += 1
+    imin = -1
+    best = 0.0
+    for i in range(n_cand):
+        c = _exact_cost(w, runs, n_runs, AtT, iwork[i])
+        if imin < 0 or c < best:
+            best = c
+            imin = iwork[i]
+    _exact_neighbours(w, runs, n_runs, AtT, cost, shape, imin, best)
     return imin
 
 
 @njit(cache=True)
 def eq9_from_lines(freq, width, lines_e, lines_r, At, At32, AtT, shape, axes,
-                   axis_start, k_min, k_max, k_fallback, w, nzr, cost, k):
+                   axis_start, k_min, k_max, k_fallback, w, runs, cost, k,
+                   Bt, C, E, block, work, iwork):
     """k [N m s/rad] into ``k``; returns False when the fallback was used.
 
     At (2 n_f, n_p) the law's table, At32 the same rounded to float32, AtT
-    its transpose (n_p, 2 n_f); w (2 n_f,), nzr (2 n_f,) int64 (the non-zero
-    rows of w), cost (n_p,): work arrays; axes:
+    its transpose (n_p, 2 n_f); w (2 n_f,), runs (2 n_lines,) int64 (the
+    runs of rows the lines write), cost (n_p,): work arrays; axes:
     the k axes concatenated, axis_start (n_d + 1,) their offsets; shape
-    (n_d,) the grid shape.  The float32 pass only selects which grid points
-    are evaluated exactly: the result is that of the full exact pass."""
+    (n_d,) the grid shape; Bt, C, E, block: the low-rank bound of
+    ``_lowrank_screened`` (Bt with 0 rows: none), work and iwork its work
+    arrays.  The low-rank bound, or else the float32 pass,
+    only selects which grid points are evaluated exactly: the result is
+    that of the full exact pass."""
     nf = freq.shape[0]
     for i in range(w.shape[0]):
         w[i] = 0.0
-    spread_into(w, 0, freq, lines_e, width, 4.0)
-    spread_into(w, nf, freq, lines_r, width, 4.0)
-    nnz = 0
-    for r in range(w.shape[0]):
-        if w[r] != 0.0:      # NaN too, as numpy's flatnonzero
-            nzr[nnz] = r
-            nnz += 1
-    imin = _screened(w, nzr, nnz, At32, AtT, cost, shape)
+    if runs.shape[0] < 2 * (lines_e.shape[0] + lines_r.shape[0]):
+        raise ValueError("eq9_from_lines: runs needs 2 entries per line")
+    step = uniform_step(freq)
+    n_runs = spread_into(w, 0, freq, lines_e, width, 4.0, step, runs, 0)
+    n_runs = spread_into(w, nf, freq, lines_r, width, 4.0, step, runs, n_runs)
+    n_runs = merge_runs(runs, n_runs)
+    imin = _lowrank_screened(w, runs, n_runs, Bt, C, E, block, AtT, cost, shape, work, iwork)
     if imin == -2:
-        imin = _full(w, nzr, nnz, At, cost)
+        imin = _screened(w, runs, n_runs, At32, AtT, cost, shape)
+    if imin == -2:
+        imin = _full(w, runs, n_runs, AtT, cost)
     if imin < 0:
         for d in range(shape.shape[0]):
             k[d] = k_fallback[d]
         return False
     _refine(cost, imin, shape, axes, axis_start, k_min, k_max, k_fallback, k)
     return True
+
+
+# ---------------------------------------------------------------------------
+# The estimator's step and eq. 9 in one call (the batch Controller's path)
+# ---------------------------------------------------------------------------
+#: indices of ``semi_active_step``'s constants vector (``estimator_constants``)
+(C_SYNC, C_SN, C_SB, C_FMAX, C_SUPPLY, C_AFS, C_MN, C_ASLIP, C_BR, C_OMN, C_Z, C_K,
+ C_TAU, C_LIM) = range(14)
+#: most retarding-torque lines of ``estimator.excitation_lines``: the odd
+#: harmonics 1, 3, ... below 2 * (1e4 // 2) + 2
+MAX_LINES_R = 5001
+
+
+@njit(cache=True)
+def excitation_lines_into(c, motor_speed, tool_speed, lines_e, lines_r):
+    """``estimator.excitation_lines`` (the same operations in the same
+    order, so bit-identical) into lines_e (2, 2) and lines_r (MAX_LINES_R,
+    2); returns (slip [-], number of retarding lines)."""
+    s = 1.0 - motor_speed / c[C_SYNC]
+    s = min(max(s, 0.0), 1.0)
+    g = min(max((s - c[C_SN]) / max(1.0 - c[C_SN], 1e-9), 0.0), 1.0)
+    mn = c[C_MN]
+    sq = max(s, 1e-9)
+    t_qs = 2 * c[C_BR] * mn / (sq / c[C_SB] + c[C_SB] / sq)
+    lines_e[0, 0] = c[C_SUPPLY]
+    lines_e[0, 1] = c[C_AFS] * mn * g
+    lines_e[1, 0] = s * c[C_SUPPLY]
+    lines_e[1, 1] = c[C_ASLIP] * t_qs
+    om = abs(tool_speed)
+    z = c[C_Z]
+    a_sq = mn / c[C_OMN] * om * min(z, (1 + z) / 2)
+    f1 = c[C_K] * om / (2 * np.pi)
+    n_r = 0
+    if f1 > 1e-9 and a_sq > 0:
+        top = 2 * int(min(c[C_FMAX] / f1, 1e4) // 2) + 2
+        for n in range(1, top, 2):
+            nf = n * f1
+            if nf <= c[C_FMAX]:
+                lines_r[n_r, 0] = nf
+                lines_r[n_r, 1] = 4 * a_sq / (n * np.pi)
+                n_r += 1
+    return s, n_r
+
+
+@njit(cache=True)
+def filter_speeds(c, state, t, speeds, mi, ti):
+    """``estimator.update``'s sanitising and low-pass of the (motor, tool)
+    speeds, in place on state = [t [s], motor, tool [rad/s]] (same
+    operations as the scalar Python path).  mi, ti: rows of the motor and
+    the tool in ``speeds`` (negative: from the end); rows out of range keep
+    the filtered values, as the Python path's IndexError does."""
+    m = state[1]
+    r = state[2]
+    n = speeds.shape[0]
+    if -n <= mi < n and -n <= ti < n:
+        raw_m = speeds[mi if mi >= 0 else n + mi]
+        raw_r = speeds[ti if ti >= 0 else n + ti]
+        lim = c[C_LIM]
+        if math.isfinite(raw_m):
+            m = min(max(raw_m, -lim), lim)
+        if math.isfinite(raw_r):
+            r = min(max(raw_r, -lim), lim)
+    t_old = state[0]
+    if not math.isfinite(t_old) or not math.isfinite(t):
+        if math.isfinite(t_old):
+            m, r = state[1], state[2]
+        t_new = t if math.isfinite(t) else t_old
+    else:
+        dt = min(max(t - t_old, 0.0), 1.0)
+        a = dt / (c[C_TAU] + dt) if c[C_TAU] > 0 else 1.0
+        s0, s1 = state[1], state[2]
+        m, r = s0 + a * (m - s0), s1 + a * (r - s1)
+        t_new = max(t, t_old)
+    state[0] = t_new
+    state[1] = m
+    state[2] = r
+
+
+@njit(cache=True)
+def semi_active_step(c, state, t, speeds, mi, ti, solve, lines_e, lines_r,
+                     freq, width, At, At32, AtT, shape, axes, axis_start, k_min, k_max,
+                     k_fallback, w, runs, cost, Bt, C, E, block, work, iwork, clip_lo,
+                     clip_hi, k):
+    """One estimator step and, when ``solve``, eq. 9 for its lines into k
+    (``controllers.command_k``: non-finite -> fallback, then clipped to
+    [clip_lo, clip_hi]); returns the slip [-]."""
+    filter_speeds(c, state, t, speeds, mi, ti)
+    s, n_r = excitation_lines_into(c, state[1], state[2], lines_e, lines_r)
+    if solve:
+        eq9_from_lines(freq, width, lines_e, lines_r[:n_r], At, At32, AtT, shape, axes,
+                       axis_start, k_min, k_max, k_fallback, w, runs, cost, k, Bt, C, E,
+                       block, work, iwork)
+        ok = True
+        for d in range(k.shape[0]):
+            if not math.isfinite(k[d]):
+                ok = False
+        for d in range(k.shape[0]):
+            v = k[d] if ok else k_fallback[d]
+            k[d] = min(max(v, clip_lo[d]), clip_hi[d])
+    return s

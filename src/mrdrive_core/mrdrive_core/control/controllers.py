@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..io.channels import stamp_ns, stamp_time
+from ..io.channels import Sample, stamp_ns, stamp_time
 from . import estimator as _est
 from . import feedback as _fb
 from . import frf as _frf
@@ -177,9 +177,18 @@ class Controller:
         self.setup = setup
         self.mode = mode
         self.cfg = setup.estimator if setup is not None else None
-        self.state = _est.EstimatorState()
+        self._step = None
         self._names = None
+        self._schema = self._speeds_cols = None   # of the last Sample (fast path)
         self.log = [] if log else None
+
+    @property
+    def state(self) -> _est.EstimatorState:
+        """The estimator's filter state after the last sample."""
+        if self._step is None:
+            return _est.EstimatorState()
+        st = self._step.state
+        return _est.EstimatorState(t=float(st[0]), speeds=st[1:3].copy())
 
     def __call__(self, sample):
         if self.mode == "off":
@@ -190,24 +199,32 @@ class Controller:
             return self._feedback(sample)
         k, slip = self._eq9(sample)
         if self.log is not None and (self._calls - 1) % self.command_every == 0:
-            self.log.append((float(self.state.t), k.copy(), slip))  # new commands only
+            self.log.append((float(self._step.state[0]), k.copy(), slip))  # new commands only
         return k
 
     def _eq9(self, sample):
         """(eq. 9 command, slip) of this sample (the estimator steps; a new
         command every ``command_every``-th call, the last one held between)."""
-        names = tuple(getattr(sample, "sensor_names", ()))
-        if names != self._names:  # rows of "motor" and "tool" in this stream
-            self.cfg = _est.with_sensor_rows(self.cfg, names)
-            self._names = names
-        t = _message_time(getattr(sample, "t", float("nan")))
-        self.state, spec = _est.update(self.cfg, self.state, t,
-                                       getattr(sample, "sensor_speeds", None))
+        schema = getattr(sample, "schema", None)
+        if schema is not None and schema is self._schema:   # a Sample, as the last one
+            t, speeds = sample.data[0], sample.data[self._speeds_cols]
+        else:
+            names = tuple(getattr(sample, "sensor_names", ()))
+            if names != self._names:  # rows of "motor" and "tool" in this stream
+                self.cfg = _est.with_sensor_rows(self.cfg, names)
+                self._names = names
+                state = None if self._step is None else self._step.state
+                self._step = Eq9Step(self.setup, self.cfg, state)
+            t, speeds = getattr(sample, "t", float("nan")), getattr(sample, "sensor_speeds", None)
+            if isinstance(sample, Sample):
+                self._schema, self._speeds_cols = schema, schema.columns("sensor_speeds")
+        t = _message_time(t)
         self._calls += 1
-        if (self._calls - 1) % self.command_every:
-            return self._k_held.copy(), spec.slip
-        self._k_held = command_k(self.setup, "semi-active", spec.lines_e, spec.lines_r)
-        return self._k_held.copy(), spec.slip
+        solve = not (self._calls - 1) % self.command_every
+        slip = self._step(t, speeds, solve)
+        if solve:
+            self._k_held = self._step.k.copy()
+        return self._k_held.copy(), slip
 
     def _feedback(self, sample):
         k9 = self._eq9(sample)[0] if self.law.needs_eq9 else None
@@ -215,6 +232,54 @@ class Controller:
         if self.log is not None:
             self.log.append((_message_time(sample.t), k.copy(), float("nan")))
         return k
+
+
+class Eq9Step:
+    """``estimator.update`` followed by ``command_k(setup, "semi-active",
+    ...)`` of its lines, compiled into one call (``_eq9_kernel.
+    semi_active_step``): the same operations, so the same k to the last bit
+    as the estimator and controller nodes' path (tested), without its
+    per-step Python objects.  ``state`` = [t [s], motor, tool speed
+    [rad/s]] (the EstimatorState, mutable); ``k`` [N m s/rad] the last
+    command."""
+
+    def __init__(self, setup: ControlSetup, cfg: _est.EstimatorConfig, state=None):
+        from . import _eq9_kernel as _kern
+
+        sync, sn, sb, fmax = _est._constants(cfg)
+        self.c = np.array([sync, sn, sb, fmax, cfg.supply_hz, cfg.a_fs, cfg.rated_torque_nm,
+                           cfg.a_slip, cfg.breakdown_ratio, cfg.rated_speed_rad_s,
+                           cfg.load_z, cfg.load_k, cfg.tau_s, 2 * cfg.sync_speed_rad_s])
+        self.state = (np.array([np.nan, 0.0, 0.0]) if state is None
+                      else np.array(state, dtype=float))
+        self.rows = (int(cfg.motor_index), int(cfg.tool_index))
+        law = setup.law
+        freq = np.ascontiguousarray(cfg.freq_hz, dtype=float)
+        At, At32, AtT, shape, axes, start = law.kernel_args
+        B, C, E, block, _ = law.lowrank_args
+        if At.shape[0] != 2 * freq.shape[0]:   # as solve_eq9_lines: the fallback
+            At32 = np.full_like(At32, np.nan)
+            At = AtT = np.full_like(At, np.nan)
+        self.k = np.empty(shape.shape[0])
+        self._args = (np.empty((2, 2)), np.empty((_kern.MAX_LINES_R, 2)), freq,
+                      float(cfg.line_width_hz), At, At32, AtT, shape, axes, start,
+                      law.k_min, law.k_max, law.k_fallback, np.empty(At.shape[0]),
+                      np.empty(2 * (2 + _kern.MAX_LINES_R), dtype=np.int64), np.empty(At.shape[1]),
+                      B, C, E, block, *law.lowrank_work,
+                      np.asarray(setup.k_min, float), np.asarray(setup.k_max, float), self.k)
+        self._kernel = _kern.semi_active_step
+
+    def __call__(self, t: float, sensor_speeds, solve: bool = True) -> float:
+        """Step with a measurement (t [s], sensor speeds [rad/s]); returns
+        the slip [-]; with ``solve`` the command is in ``self.k``."""
+        v = sensor_speeds
+        if not (isinstance(v, np.ndarray) and v.dtype == np.float64 and v.ndim == 1):
+            try:
+                v = np.asarray(v, dtype=float).reshape(-1)
+            except (TypeError, ValueError):
+                v = np.empty(0)
+        return self._kernel(self.c, self.state, float(t), v, self.rows[0], self.rows[1],
+                            bool(solve), *self._args)
 
 
 def make_controller(rig, mode: str, line=None, setup: ControlSetup | None = None,

@@ -23,6 +23,12 @@ import numpy as np
 from . import frf as _frf
 
 
+#: rank and row block of eq. 9's low-rank screening bound (``lowrank_args``);
+#: on the rigs' 1600 x 256 tables 16 / 16 leave ~3 candidates per solve
+LOWRANK_RANK = 16
+LOWRANK_BLOCK = 16
+
+
 @dataclass(frozen=True)
 class SemiActiveLaw:
     """Everything an eq. 9 solve needs, prepared once at start-up.
@@ -62,6 +68,38 @@ class SemiActiveLaw:
         if not (np.all(At >= 0) and np.all(np.isfinite(At32))):
             At32 = np.full_like(At32, np.nan)   # screening bounds need At >= 0
         return At, At32, np.ascontiguousarray(At.T), shape, axes, start
+
+    @cached_property
+    def lowrank_args(self) -> tuple:
+        """(B^T, C, E, block, work size) of the compiled path's low-rank
+        bound: At = B C + R with the ``LOWRANK_RANK`` leading singular
+        triplets, E
+        the 2-norms of R over blocks of ``LOWRANK_BLOCK`` rows, inflated
+        for their rounding (``_eq9_kernel._lowrank_screened``).  B^T has no
+        rows (no bound) when At is not finite or negative somewhere."""
+        At = self.kernel_args[0]
+        block = LOWRANK_BLOCK
+        nb = -(-At.shape[0] // block)
+        r = min(LOWRANK_RANK, *At.shape)
+        if not (np.all(np.isfinite(At)) and np.all(At >= 0)) or r == 0:
+            return (np.zeros((0, At.shape[0])), np.zeros((0, At.shape[1])),
+                    np.zeros((nb, At.shape[1])), block, nb + At.shape[1])
+        U, S, Vt = np.linalg.svd(At, full_matrices=False)
+        B = np.ascontiguousarray(U[:, :r])
+        C = np.ascontiguousarray(S[:r, None] * Vt[:r])
+        R = np.zeros((nb * block, At.shape[1]))
+        R[:At.shape[0]] = At - B @ C
+        E = np.sqrt(np.einsum("bip,bip->bp", *(2 * [R.reshape(nb, block, -1)])))
+        E = E * (1 + 1e-6) + 1e-12 * float(np.max(np.abs(At)))
+        return (np.ascontiguousarray(B.T), C, np.ascontiguousarray(E), block,
+                r + nb + At.shape[1])
+
+    @property
+    def lowrank_work(self) -> tuple[np.ndarray, np.ndarray]:
+        """Fresh (float, int64) work arrays of the low-rank screening."""
+        from ._eq9_kernel import LOWRANK_MAX_CANDIDATES
+        return (np.empty(self.lowrank_args[4]),
+                np.empty(LOWRANK_MAX_CANDIDATES + 2 * len(self.axes), dtype=np.int64))
 
 
 def semi_active_law(table: _frf.FrfTable, k_min, k_max,
@@ -151,11 +189,15 @@ def solve_eq9_lines(law: SemiActiveLaw, freq_hz: np.ndarray, width_hz: float,
     if law.At.shape[0] != 2 * freq.shape[0]:
         return law.k_fallback.copy()   # as solve_eq9 for mismatched spectra
     At, At32, AtT, shape, axes, start = law.kernel_args
+    B, C, E, block, _ = law.lowrank_args
     n_rows, n_pts = At.shape   # work arrays per call: safe from several threads
     k = np.empty(shape.shape[0])
-    eq9_from_lines(freq, float(width_hz), _lines(lines_e), _lines(lines_r), At, At32, AtT,
+    le, lr = _lines(lines_e), _lines(lines_r)
+    eq9_from_lines(freq, float(width_hz), le, lr, At, At32, AtT,
                    shape, axes, start, law.k_min, law.k_max, law.k_fallback,
-                   np.empty(n_rows), np.empty(n_rows, dtype=np.int64), np.empty(n_pts), k)
+                   np.empty(n_rows), np.empty(2 * (len(le) + len(lr)), dtype=np.int64),
+                   np.empty(n_pts), k,
+                   B, C, E, block, *law.lowrank_work)
     return k
 
 
