@@ -17,6 +17,9 @@ probe provides one (it waits 0.3 s once its peers are seen, and
 
 Usage: source scripts/env.sh && python bench/bench_startup.py [--repeat 2] [--json]
 (DDS stays on loopback, on a ROS domain claimed for the bench).
+Row ``plant_no_window`` is the plant with ``discovery_s:=0``: what the
+duplicate-plant guard's wait costs (``bench/bench_discovery.py`` measures
+how long that wait must be).
 """
 from __future__ import annotations
 
@@ -39,6 +42,12 @@ NODES = {  # name: (package, executable, parameters, input topic, output topic)
     "plant": ("mrdrive_sim", "plant", ["rig:=nominal", "time_mode:=lockstep",
                                        "duration_s:=0.05", "min_subscribers:=1"],
               "damper_command", "drive_state"),   # (a command publisher, no messages)
+    # the same without the duplicate-plant guard's discovery window (issue 15):
+    # what the window costs in start-up
+    "plant_no_window": ("mrdrive_sim", "plant", ["rig:=nominal", "time_mode:=lockstep",
+                                                 "duration_s:=0.05", "min_subscribers:=1",
+                                                 "discovery_s:=0.0"],
+                        "damper_command", "drive_state"),
 }
 
 

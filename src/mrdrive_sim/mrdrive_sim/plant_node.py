@@ -236,7 +236,7 @@ class PlantNode(ManagedNode):
         if not self._started:
             self._wait_since = time.monotonic()
             self._peers_seen = None
-            self._start_timer = self._timer(0.05, self._try_start)
+            self._start_timer = self._timer(0.02, self._try_start)
             return
         # resume where deactivate held it
         self.get_logger().info(f"plant: activated again, resuming at t = {self._t_text()} s")
@@ -302,13 +302,13 @@ class PlantNode(ManagedNode):
             self._refuse_to_run(why)
             return
         now = time.monotonic()
-        if not settled:
-            return  # the graph is not known well enough yet to rule out a second clock
         ready = (self.count_subscribers(contract.DRIVE_STATE) >= self.cfg["min_subscribers"]
                  and (self.cfg["min_subscribers"] == 0
                       or self.count_publishers(contract.DAMPER_COMMAND) >= 1))
         if ready and self._peers_seen is None:
-            self._peers_seen = now
+            self._peers_seen = now   # their settling runs within the discovery window
+        if not settled:
+            return  # the graph is not known well enough yet to rule out a second clock
         waited = now - self._wait_since
         if not ((ready and now - self._peers_seen > 0.3) or waited > self.cfg["start_timeout_s"]):
             return

@@ -96,6 +96,7 @@ def _build_setup(rig, line=None) -> ControlSetup:
     kmax = np.array([d.k_max for d in rig.dampers], dtype=float)
     passive = _laws.passive_optimum(model, table, kmin, kmax)
     law = _laws.semi_active_law(table, kmin, kmax, k_fallback=passive.k)
+    law.lowrank_args   # its SVD (0.5 s) computed once, kept with the set-up in the cache
     cfg = _est.config_from_rig(rig, model.freq_hz)
     return ControlSetup(model=model, table=table, passive=passive, law=law,
                         estimator=cfg, k_min=kmin, k_max=kmax,
