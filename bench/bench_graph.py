@@ -25,7 +25,7 @@ last message, from each node's statistics line at stop).  The 1-minute
 load average is printed next to each measurement (the machine is shared).
 
 Usage: source scripts/env.sh && python bench/bench_graph.py [--duration 2]
-           [--runs realtime:1:1,lockstep:1:10] [--floor-loops 2000] [--json]
+           [--runs realtime:1:1,lockstep:1:10] [--floor-loops 2000] [--timer-floor 30] [--json]
            [--plant-param joint_states_every=10 ...] [--no-batch]
 (DDS stays on loopback; domains 150-159.)
 """
@@ -124,7 +124,11 @@ def graph_run(spec: str, duration: float, out: Path, domain: int, rig: str, mode
             "duration_s": duration, "latency_p50_s": p["latency_p50_s"],
             "latency_p99_s": p["latency_p99_s"], "answered": p["latency_n"],
             "states": p["published"], "skipped_states": p["overruns"],
-            "skipped_fraction": p["skipped_fraction"], "failsafe_trips": p["failsafe_trips"],
+            "skipped_fraction": p["skipped_fraction"],
+            "late_states": p.get("late_states", 0),
+            "late_fraction": p.get("late_states", 0) / max(1, p["overruns"] + p["published"]),
+            "tick_late_max_s": p.get("tick_late_p100_s"),
+            "failsafe_trips": p["failsafe_trips"],
             "stale_commands": p["stale"], "rejected_commands": p["rejected"],
             "lockstep_timeouts": p["lockstep_timeouts"], "sim_s_per_wall_s": p["speed"],
             "states_per_wall_s": p["published"] / p["wall_s"] if p["wall_s"] else None,
@@ -160,7 +164,13 @@ def print_table(result: dict) -> None:
         print(f"floor with rclpy's EventsExecutor: loop p50 {fe['latency_p50_s'] * 1e3:.3f} ms, "
               f"p99 {fe['latency_p99_s'] * 1e3:.3f} ms, {fe['loops_per_s']:.0f} loops/s")
     print(f"graph nodes' executor: {result['executor']}")
-    print(f"{'run':<17}{'p50 ms':>8}{'x fl':>6}{'p99 ms':>8}{'x fl':>6}{'skipped':>9}"
+    tf = result.get("timer_floor")
+    if tf:
+        print(f"timer floor (a bare {tf['period_s'] * 1e3:g} ms sleep loop, no ROS, SCHED_FIFO "
+              f"{tf['fifo']}): {100 * tf['missed_fraction']:.3f} % of the deadlines missed, "
+              f"late p99 {tf['late_p99_s'] * 1e3:.3f} ms, max {tf['late_max_s'] * 1e3:.1f} ms "
+              f"(load {tf['load_average_1min']:.1f})")
+    print(f"{'run':<17}{'p50 ms':>8}{'x fl':>6}{'p99 ms':>8}{'x fl':>6}{'skipped':>9}{'late':>8}"
           f"{'trips':>6}{'stale':>6}{'sim/wall':>9}{'st/s x fl':>10}  "
           f"CPU us/state plant/est/ctrl/rec   load")
     for r in result["runs"]:
@@ -172,6 +182,7 @@ def print_table(result: dict) -> None:
         p50, p99 = r["latency_p50_s"] or float("nan"), r["latency_p99_s"] or float("nan")
         print(f"{r['run']:<17}{p50 * 1e3:>8.2f}{r['p50_x_floor'] or 0:>6.1f}{p99 * 1e3:>8.2f}"
               f"{r['p99_x_floor'] or 0:>6.1f}{100 * r['skipped_fraction']:>8.2f}%"
+              f"{100 * r.get('late_fraction', 0):>7.2f}%"
               f"{r['failsafe_trips']:>6}{r['stale_commands']:>6}{r['sim_s_per_wall_s']:>9.3f}"
               f"{r['states_per_s_x_floor'] or 0:>10.2f}  {cpu:<32}"
               f"{r['load1_before']}->{r['load1_after']}")
@@ -179,7 +190,8 @@ def print_table(result: dict) -> None:
         print(f"batch core (plant + estimator + eq. 9 every 1 ms): "
               f"{result['batch_sim_s_per_wall_s']:.2f} sim s per wall s")
     print("x fl = ratio to the floor; st/s x fl = states per wall s over the floor's loops "
-          "per wall s; skipped = realtime states not published (graph too slow)")
+          "per wall s; skipped = realtime states not published (graph too slow); late = "
+          "published after a stall (catch_up_states)")
 
 
 def main() -> int:
@@ -195,6 +207,9 @@ def main() -> int:
     ap.add_argument("--no-batch", action="store_true")
     ap.add_argument("--floor-events", action="store_true",
                     help="also measure the relay floor with rclpy's EventsExecutor")
+    ap.add_argument("--timer-floor", type=float, default=0.0, metavar="S",
+                    help="also run bench_timer_floor.py for S s (SCHED_FIFO 20): the share of "
+                    "1 ms deadlines a bare loop misses on this machine")
     ap.add_argument("--json", action="store_true", help="print one JSON object only")
     args = ap.parse_args()
 
@@ -206,6 +221,11 @@ def main() -> int:
               "floor": floor(150, args.floor_loops), "runs": []}
     if args.floor_events:
         result["floor_events_executor"] = floor(150, args.floor_loops, "events")
+    if args.timer_floor > 0:
+        res = subprocess.run([sys.executable, str(HERE / "bench_timer_floor.py"), "--json",
+                              "--duration", str(args.timer_floor), "--fifo", "20"],
+                             capture_output=True, text=True, check=True)
+        result["timer_floor"] = json.loads(res.stdout)
     fl = result["floor"]
     for i, spec in enumerate(s for s in args.runs.split(",") if s):
         r = graph_run(spec, args.duration, out, 151 + i, args.rig, args.mode, plant_params)

@@ -60,6 +60,10 @@ PARAMS = [
     Param("clock_every", 1, "publish /clock with every N-th state only (1 = every state; "
           "the nodes on sim time then see time advance in steps of N periods) [1]",
           lo=1, hi=100_000, read_only=True),
+    Param("catch_up_states", 20, "realtime: after a stall the plant publishes each state "
+          "that fell due meanwhile, up to this many (the newest; older ones are skipped and "
+          "counted), as a rig's driver delivers the samples it buffered; 1: only the newest "
+          "[1]", lo=1, hi=10000, read_only=True),
     Param("command_every", 1, "one command per N states: lockstep waits only for the answer "
           "to every N-th state (t = 0, N*period, ...), the states between are published "
           "without waiting and the last k is held; the estimator's decimation must be N "
@@ -186,9 +190,11 @@ class PlantNode(ManagedNode):
         self.last_valid_t = 0.0
         self.failsafe = True
         self.counts = {"valid": 0, "rejected": 0, "stale": 0, "lockstep_timeouts": 0,
-                       "resends": 0, "overruns": 0, "ignored_inactive": 0, "published": 0,
+                       "resends": 0, "overruns": 0, "late_states": 0,
+                       "ignored_inactive": 0, "published": 0,
                        "failsafe_trips": 0}
         self.command_every = int(p["command_every"])
+        self.catch_up = int(p["catch_up_states"])
         self.joint_every = int(p["joint_states_every"])
         self.clock_every = int(p["clock_every"])
         self._logged_causes: set[str] = set()
@@ -442,9 +448,12 @@ class PlantNode(ManagedNode):
 
     def _realtime_tick(self) -> None:
         """Keep plant time with the wall clock: integrate every control period
-        that is due (k held), publish the newest state once.  When the graph
-        cannot keep up with the state rate, states are skipped (counted as
-        overruns), never time: the plant stays paced like the rig."""
+        that is due (k held) and publish its state.  After a stall (the
+        process or the machine held up for more than a period) the states
+        that fell due meanwhile are published one after the other, up to
+        ``catch_up_states`` of the newest (counted as late states); older
+        ones are skipped (counted as overruns), never time: the plant stays
+        paced like the rig."""
         if self.done:
             return
         now = time.monotonic()
@@ -454,15 +463,21 @@ class PlantNode(ManagedNode):
         # how late this tick runs after the state it publishes was due [s]
         late = now - self._wall0 - (self.step + 1) * self.dt
         self.tick_late.append(late)
-        if late > self.dt:  # this tick skips states: when (plant time [s]), how late [s]
+        if late > self.dt:  # a stall: states fell due meanwhile; when (plant time [s]), how late [s]
             self.late_ticks.append((round(self.plant.t, 4), round(late, 6)))
         if self.n_steps is not None:
             due = min(due, self.n_steps - self.step)
-        if due > 1:
-            self.counts["overruns"] += due - 1
-        self.plant.advance(due * self.dt, self._k_in_effect())
-        self.step += due
-        self._publish()
+        n_pub = min(due, self.catch_up)
+        k = self._k_in_effect()
+        if due > n_pub:       # too far behind: the oldest states are not published
+            self.counts["overruns"] += due - n_pub
+            self.plant.advance((due - n_pub) * self.dt, k)
+            self.step += due - n_pub
+        self.counts["late_states"] += n_pub - 1
+        for _ in range(n_pub):  # the same integration as one advance of n_pub periods
+            self.plant.advance(self.dt, k)
+            self.step += 1
+            self._publish()
         self.tick_cost.append(time.monotonic() - now)
 
     def _publish(self) -> None:
@@ -554,6 +569,8 @@ class PlantNode(ManagedNode):
         values = {"plant time [s]": t, "states published": d["published"],
                   "skipped states": d["overruns"], "skipped fraction [1]": skipped,
                   "skipped states total": self.counts["overruns"],
+                  "late states (published after a stall)": d["late_states"],
+                  "late states total": self.counts["late_states"],
                   "loop latency p50 [s]": p50, "loop latency p99 [s]": p99,
                   "answered states": int(lat.size),
                   "fail-safe trips total": self.counts["failsafe_trips"],
