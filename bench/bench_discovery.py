@@ -9,7 +9,9 @@ participant (a node in a new process, as a new plant is) is created and the time
 ``graph_checks.duplicate_clock_source`` reports the first one is taken:
 *seen* (a /clock publisher, its node not identified yet) and *identified*
 (the node's name known).  ``--hogs K`` keeps K busy processes running
-meanwhile (a loaded 2-core machine).
+meanwhile (a loaded 2-core machine).  Both with Fast DDS's default discovery
+timing and with the graph's profile (src/mrdrive_common/config/
+fastdds_discovery.xml), side by side.
 
 Usage: source scripts/env.sh && python bench/bench_discovery.py [--repeat 20] [--hogs 2] [--json]
 (DDS on loopback, on a ROS domain claimed for the bench).
@@ -83,39 +85,53 @@ def main(argv=None) -> int:
 
     claim = claim_domain(200, 230)
     os.environ["ROS_DOMAIN_ID"] = str(claim.domain_id)
-    env = loopback_env(claim.domain_id)
-    first = subprocess.Popen([sys.executable, "-c", _FIRST], env=env, stdout=subprocess.PIPE,
-                             text=True)
     hogs = [subprocess.Popen([sys.executable, "-c", "while True: pass"])
             for _ in range(args.hogs)]
+    out = {"domain_id": claim.domain_id, "repeat": args.repeat, "hogs": args.hogs,
+           "profiles": {}}
+    try:
+        for label in ("fastdds_defaults", "mrdrive_profile"):
+            env = loopback_env(claim.domain_id)     # sets the graph's profile
+            if label == "fastdds_defaults":
+                env.pop("FASTDDS_DEFAULT_PROFILES_FILE", None)
+            out["profiles"][label] = _measure(env, args.repeat)
+    finally:
+        for p in hogs:
+            p.kill()
+            p.wait()
+        claim.close()
+    out["load_average_1min"] = os.getloadavg()[0]
+    if args.json:
+        print(json.dumps(out))
+        return 0
+    print(f"{args.repeat} fresh participants per profile, {args.hogs} busy processes, "
+          f"load {out['load_average_1min']:.1f}")
+    for label, r in out["profiles"].items():
+        for key in ("seen_s", "identified_s"):
+            v = r[key]
+            print(f"  {label:<17} {key[:-2]:<11} p50 {v['p50'] * 1e3:7.1f} ms  p99 "
+                  f"{v['p99'] * 1e3:7.1f} ms  max {v['max'] * 1e3:7.1f} ms")
+    return 0
+
+
+def _measure(env: dict, repeat: int) -> dict:
+    """The first plant up, then ``repeat`` probes, in environment ``env``."""
+    first = subprocess.Popen([sys.executable, "-c", _FIRST], env=env, stdout=subprocess.PIPE,
+                             text=True)
     try:
         if first.stdout.readline().strip() != "up":
             raise RuntimeError("the first plant did not start")
         time.sleep(1.0)
-        runs = [one_probe(env) for _ in range(args.repeat)]
+        runs = [one_probe(env) for _ in range(repeat)]
     finally:
-        for p in hogs + [first]:
-            p.kill()
-            p.wait()
-        claim.close()
+        first.kill()
+        first.wait()
     seen = [r[0] for r in runs]
     ident = [r[1] for r in runs]
-    out = {"domain_id": claim.domain_id, "repeat": args.repeat, "hogs": args.hogs,
-           "load_average_1min": os.getloadavg()[0],
-           "seen_s": {"p50": _percentile(seen, 50), "p99": _percentile(seen, 99),
-                      "max": max(seen)},
-           "identified_s": {"p50": _percentile(ident, 50), "p99": _percentile(ident, 99),
-                            "max": max(ident)}}
-    if args.json:
-        print(json.dumps(out))
-    else:
-        print(f"{args.repeat} fresh participants, {args.hogs} busy processes, "
-              f"load {out['load_average_1min']:.1f}")
-        for key in ("seen_s", "identified_s"):
-            v = out[key]
-            print(f"  {key[:-2]:<11} p50 {v['p50'] * 1e3:7.1f} ms  p99 {v['p99'] * 1e3:7.1f} ms"
-                  f"  max {v['max'] * 1e3:7.1f} ms")
-    return 0
+    return {"seen_s": {"p50": _percentile(seen, 50), "p99": _percentile(seen, 99),
+                       "max": max(seen)},
+            "identified_s": {"p50": _percentile(ident, 50), "p99": _percentile(ident, 99),
+                             "max": max(ident)}}
 
 
 if __name__ == "__main__":

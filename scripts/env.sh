@@ -1,11 +1,14 @@
 # Source this (bash): the one environment of every shell, test and CI step.
 #   - activates the project venv, sources the ros2_ws overlay;
 #   - DDS discovery stays on loopback (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST);
-#   - a default ROS_DOMAIN_ID (tests set their own).
+#   - a default ROS_DOMAIN_ID (tests set their own);
+#   - the graph's Fast DDS discovery timing (src/mrdrive_common/config/fastdds_discovery.xml).
 _mrdrive_root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 export MRDRIVE_ROOT="$_mrdrive_root"
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-42}"
+# faster participant discovery (the plant's duplicate guard waits for it)
+export FASTDDS_DEFAULT_PROFILES_FILE="${FASTDDS_DEFAULT_PROFILES_FILE:-$_mrdrive_root/src/mrdrive_common/config/fastdds_discovery.xml}"
 export MPLBACKEND="${MPLBACKEND:-Agg}"
 # shellcheck source=/dev/null
 source "$_mrdrive_root/.venv/bin/activate"

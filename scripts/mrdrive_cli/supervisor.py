@@ -24,10 +24,18 @@ def executable_path(package: str, executable: str) -> Path:
     return path
 
 
+#: the graph's Fast DDS discovery timing (see the file)
+DISCOVERY_PROFILE = (Path(__file__).resolve().parents[2] / "src" / "mrdrive_common" / "config"
+                     / "fastdds_discovery.xml")
+
+
 def loopback_env(domain_id: int | None = None, base: dict | None = None) -> dict:
-    """A copy of the environment with DDS on loopback and the given domain."""
+    """A copy of the environment with DDS on loopback and the given domain
+    (and the graph's discovery timing unless FASTDDS_DEFAULT_PROFILES_FILE
+    is set)."""
     env = dict(os.environ if base is None else base)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env.setdefault("FASTDDS_DEFAULT_PROFILES_FILE", str(DISCOVERY_PROFILE))
     if domain_id is not None:
         env["ROS_DOMAIN_ID"] = str(domain_id)
     env.setdefault("PYTHONUNBUFFERED", "1")

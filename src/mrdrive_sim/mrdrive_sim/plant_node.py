@@ -91,8 +91,10 @@ PARAMS = [
           "subscribers and damper_command a publisher [1]", lo=0, hi=100),
     Param("start_timeout_s", 60.0, "wall time to wait for those peers before starting "
           "anyway [s]", lo=0.0, hi=3600.0),
-    Param("discovery_s", 2.0, "the motor is not switched on before the node is this old, so "
-          "that discovery has shown a second plant or clock on the domain (then: exit 2) "
+    Param("discovery_s", 1.5, "the motor is not switched on before the node is this old, so "
+          "that discovery has shown a second plant or clock on the domain (then: exit 2); "
+          "covers discovery with the graph's Fast DDS profile (FASTDDS_DEFAULT_PROFILES_FILE, "
+          "measured by bench/bench_discovery.py); raise it without that profile "
           "[s] (wall time)", lo=0.0, hi=600.0),
 ]
 
