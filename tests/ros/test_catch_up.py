@@ -14,21 +14,30 @@ PERIOD_S = 5e-3
 STALL_S = 0.06       # 12 periods
 
 
-def _run_with_a_stall(graph, catch_up: int):
+def _run_with_a_stall(graph, catch_up: int, answer: bool = False, timeout_s: float = 60.0):
     from mrdrive_common import contract
     from mrdrive_msgs.msg import DamperCommand, DriveState
     from mrdrive_sim.plant_node import PlantNode
 
     plant = graph.add(PlantNode, rig="nominal", time_mode="realtime", control_period_s=PERIOD_S,
-                      min_subscribers=1, discovery_s=0.5, command_timeout_s=60.0,
+                      min_subscribers=1, discovery_s=0.5, command_timeout_s=timeout_s,
                       catch_up_states=catch_up)
     probe = graph.probe()
     stamps = []
-    probe.create_subscription(DriveState, contract.DRIVE_STATE,
-                              lambda m: stamps.append(m.header.stamp.sec * 10**9
-                                                      + m.header.stamp.nanosec),
+    pub = probe.create_publisher(DamperCommand, contract.DAMPER_COMMAND, contract.COMMAND_QOS)
+
+    def on_state(m):
+        stamps.append(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec)
+        if answer:   # a controller answering every state at once
+            c = DamperCommand()
+            c.state_stamp = m.header.stamp
+            c.damper_names = ["damper_1", "damper_2"]
+            c.k = [1.0, 1.5]
+            c.mode = "semi-active"
+            pub.publish(c)
+
+    probe.create_subscription(DriveState, contract.DRIVE_STATE, on_state,
                               contract.STATE_SUB_QOS)
-    probe.create_publisher(DamperCommand, contract.DAMPER_COMMAND, contract.COMMAND_QOS)
     stalled = []
 
     def stall():   # holds the executor that spins the plant, once
@@ -62,3 +71,11 @@ def test_without_catch_up_the_states_of_a_stall_are_skipped(graph, catch_up):
     assert plant.counts["overruns"] >= 8, plant.counts
     assert plant.counts["late_states"] == 0, plant.counts
     assert max(_gaps(stamps)) >= 8
+
+
+def test_the_plants_own_stall_does_not_trip_the_fail_safe(graph):
+    """A controller answering every state, a command timeout shorter than the
+    plant's stall: the silence was the plant's, not the controller's."""
+    plant, stamps = _run_with_a_stall(graph, catch_up=20, answer=True, timeout_s=0.03)
+    assert plant.counts["late_states"] >= 8, plant.counts
+    assert plant.counts["valid"] > 60 and plant.counts["failsafe_trips"] == 0, plant.counts

@@ -77,7 +77,8 @@ PARAMS = [
     Param("lockstep_resend_s", 1.0, "lockstep: wall time after which the unanswered state is "
           "published once more (a lost best-effort message) [s]", lo=1e-3, hi=600.0),
     Param("command_timeout_s", 0.05, "simulated time without a valid command after which the "
-          "dampers go to their fail-safe off-state k_min [s]", lo=1e-3, hi=1e6),
+          "dampers go to their fail-safe off-state k_min (realtime: a stall of the plant "
+          "itself does not count) [s]", lo=1e-3, hi=1e6),
     Param("max_command_age_periods", 5.0, "a command answering a state older than this many "
           "control periods (plant time) is ignored and counted as stale, so that a resumed "
           "controller cannot replay a backlog [1]", lo=0.0, hi=1e6),
@@ -471,6 +472,10 @@ class PlantNode(ManagedNode):
             due = min(due, self.n_steps - self.step)
         n_pub = min(due, self.catch_up)
         k = self._k_in_effect()
+        if due > 1 and not self.failsafe:
+            # the controller could not answer states that were not published
+            # yet: the plant's own stall does not count towards command_timeout_s
+            self.last_valid_t += (due - 1) * self.dt
         if due > n_pub:       # too far behind: the oldest states are not published
             self.counts["overruns"] += due - n_pub
             self.plant.advance((due - n_pub) * self.dt, k)
