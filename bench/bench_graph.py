@@ -135,15 +135,23 @@ def graph_run(spec: str, duration: float, out: Path, domain: int, rig: str, mode
             "cpu_per_state_s": cpu, "load1_before": load, "load1_after": load1()}
 
 
-def batch_speed(rig: str, mode: str, duration: float, every: int = 1) -> float:
+def batch_speed(rig: str, mode: str, duration: float, every: int = 1,
+                repeat: int = 3) -> float:
+    """Simulated s per wall s of the batch closed loop, best of ``repeat``
+    (the rig file parsed and the control set-up built before timing)."""
     from mrdrive_core.experiments import closed_loop
+    from mrdrive_core.model.rig import load_rig
 
+    rig = load_rig(rig)
     setup = closed_loop.control_setup(rig)
     closed_loop.run_mode(rig, mode, 0.01, setup=setup)  # JIT warm-up
-    t0 = time.perf_counter()
-    closed_loop.run_mode(rig, mode, duration, setup=setup, output_rate_hz=1000.0,
-                         command_every=every)
-    return duration / (time.perf_counter() - t0)
+    best = float("inf")
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        closed_loop.run_mode(rig, mode, duration, setup=setup, output_rate_hz=1000.0,
+                             command_every=every)
+        best = min(best, time.perf_counter() - t0)
+    return duration / best
 
 
 def _ratio(a, b):
