@@ -85,6 +85,7 @@ def control_setup(rig, line=None, cache: bool = True) -> ControlSetup:
     else:
         setup = _build_setup(rig, line)
     _laws.warm_up(setup.law, setup.estimator.freq_hz)   # not in the first control period
+    Eq9Step(setup, setup.estimator)(float("nan"), None)  # the batch / feedback path's kernel too
     return setup
 
 
