@@ -1,0 +1,395 @@
+"""Receding-horizon (model-predictive) semi-active control, measured.
+
+At every decision instant t_i = i tau (tau = the actuator's lag, 5 ms on
+the rigs), from a state y_i of the plant, the next H intervals of the
+command K[i..i+H-1] (piecewise constant, in [k_min, k_max]) are optimised
+on a model of the plant, the first interval is applied, and the horizon
+moves on by one interval (warm start: the previous solution shifted by one).
+The model is the plant itself (``plant.Plant``'s kernel, actuator lag
+included) and the gradient its discrete adjoint (``plant.adjoint``), so the
+only differences to the offline limit (``experiments.limit``) are the
+horizon and the objective.
+
+Objective: the paper's measure restricted to a sliding window.  The
+measure is D = (I - F) T over 0-1 s with F a zero-phase low-pass (a
+non-causal filter, ``analysis.measures``).  Over the local window
+[max(0, t_i - past), min(t_i + H tau, window end)] the same filter
+operator A_loc = I - F_loc (``limit.filter_operator`` of the local length)
+is applied to the torques T_loc of the three segments: the past rows are
+those already run (fixed), the future rows the model's prediction, and
+
+    J_i = 100^2 mean(D_loc^2) / R_off^2        (% of off, squared)
+
+is minimised over the future intervals (the past rows' D still depends on
+the future through the zero-phase filter, so they stay in the sum).  At the
+window's end the local window ends where the measure's does, with the same
+mirror extension; at its start, where it starts, with the same odd
+extension.  ``past_s`` (a few periods of the filter's cut-off) keeps the
+artificial start of the local window away from the decision instant.
+
+State the model starts from:
+
+* ``oracle``: the true plant's state at t_i (full knowledge; bounds what
+  any receding-horizon law can reach on this plant);
+* ``causal`` (``CausalState``): what a rig can know: the measured speeds
+  of ``drive_state`` (cross-sections, rings), the switch-on time and the
+  supply (nameplate): the modal state from the feedback law's Kalman
+  observer (``control.feedback``), the rigid-body speed and angle from the
+  measured motor speed, the motor's electrical state from its own model
+  driven by the known supply and the measured motor speed, k_eff from the
+  commands through the known lag.
+
+Time: the horizon model starts at t = 0 of its own clock; the supply's
+phase is advanced by omega_s t_i (motor parameter ``supply_phase_rad``, the
+only explicit time dependence of the plant), so the model's supply equals
+the plant's at every instant.
+
+Units: SI; k in N m s/rad, times in s, torques in N m; measures in %.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..analysis.measures import WINDOW_S
+from ..model.lines import first_elastic_hz
+from ..model.rig import load_rig
+from ..plant import plant as _plant
+from ..plant.adjoint import Sensitivity
+from .limit import filter_operator, rig_variant
+
+#: motor parameter indices (``plant.motor.MotorParams.as_array``)
+_I_OMEGA_S, _I_PHASE = 1, 19
+
+
+@dataclass(frozen=True)
+class RecedingSettings:
+    """horizon : H, intervals optimised per decision [-]; past_s : fixed past
+    rows in the local window [s]; max_iter : L-BFGS-B iterations per
+    decision; interval_s : decision period = interval length [s] (None: the
+    actuator lag); window_s : end of the measure's window [s];
+    output_rate_hz : row rate of the model's torques [Hz] (the measure's)."""
+
+    horizon: int = 20
+    past_s: float = 0.25
+    max_iter: int = 5
+    interval_s: float | None = None
+    window_s: float = WINDOW_S
+    output_rate_hz: float = 2000.0
+
+
+class HorizonModel:
+    """The plant over H intervals from any state, with its adjoint.
+
+    ``torques(y0, t0, K)``: segment torques (H spi_rows + 1, n_seg) [N m]
+    of the model run from the state y0 at time t0 [s] with K (H, nd); row 0
+    is y0's.  ``grad_K(gT)``: dJ/dK (H, nd) for dJ/dT = gT of the last run.
+    """
+
+    def __init__(self, rig, horizon: int, tau: float, output_rate_hz: float = 2000.0):
+        self.plant = _plant.Plant(rig)
+        self.H, self.tau = int(horizon), float(tau)
+        self.sens = Sensitivity(self.plant, self.H * self.tau, output_rate_hz,
+                                control_period_s=self.tau)
+        self.spi = self.sens.steps_per_control
+        self.rows_per_interval = int(round(self.tau * output_rate_hz))
+        self._P0 = self.sens.P
+        self.nd = self.plant.nd
+        self.k_min, self.k_max = self.plant.bank.k_min.copy(), self.plant.bank.k_max.copy()
+
+    def _at_time(self, t0: float) -> None:
+        pm = self._P0.pm.copy()
+        pm[_I_PHASE] += pm[_I_OMEGA_S] * float(t0)
+        self.sens.P = self._P0._replace(pm=pm)
+
+    def torques(self, y0, t0: float, K) -> np.ndarray:
+        self._at_time(t0)
+        self.sens.y0 = np.asarray(y0, dtype=float)
+        return self.sens.torques(np.repeat(np.asarray(K, float), self.spi, axis=0))
+
+    def state_after(self, intervals: int = 1) -> np.ndarray:
+        """The model's state after ``intervals`` of the last run."""
+        return self.sens.Y[intervals * self.spi].copy()
+
+    def grad_K(self, gT) -> np.ndarray:
+        gk = self.sens.gradient(gT)
+        return gk.reshape(self.H, self.spi, self.nd).sum(axis=1)
+
+
+class LocalMeasure:
+    """The paper's measure over a sliding local window (module docstring).
+
+    ``value_grad(T_past, T_future)``: (J, dJ/dT_future) with T_past the
+    fixed rows up to and including the decision instant's, T_future the
+    predicted rows after it (those beyond the window's end are ignored).
+    """
+
+    def __init__(self, fs: float, fc: float, r_off: float, window_s: float):
+        self.fs, self.fc, self.r_off = float(fs), float(fc), float(r_off)
+        self.n_window = int(round(window_s * fs)) + 1
+        self._A = {}
+
+    def A(self, n: int) -> np.ndarray:
+        if n not in self._A:
+            self._A[n] = filter_operator(n, self.fs, self.fc)
+        return self._A[n]
+
+    def value_grad(self, T_past, T_future, row_past0: int):
+        """row_past0: global row index of T_past[0] (for the window's end)."""
+        n_f = max(0, min(len(T_future), self.n_window - row_past0 - len(T_past)))
+        T = np.vstack([T_past, T_future[:n_f]])
+        A = self.A(len(T))
+        D = A @ T
+        c = 1e4 / (self.r_off ** 2 * D.size)
+        J = c * float(np.sum(D * D))
+        g = 2.0 * c * (A.T @ D)
+        gf = np.zeros_like(T_future)
+        gf[:n_f] = g[len(T_past):]
+        return J, gf
+
+
+class RecedingLaw:
+    """``callable(Sample) -> k`` for ``plant.simulate`` with control period
+    tau: one horizon optimisation per call.
+
+    state_source : ``callable(sample, law) -> (y, t)``: the state the model
+        starts from and its time [s] (``OracleState``, ``CausalState``).
+    The past rows are the model's own torques of the intervals applied
+    (for the oracle the true ones to round-off).  ``stats`` collects the
+    per-decision wall time [s] and J.
+    """
+
+    def __init__(self, rig, settings: RecedingSettings, state_source, r_off: float,
+                 fc: float | None = None):
+        self.rig = load_rig(rig) if isinstance(rig, str) else rig
+        self.s = settings
+        pl = _plant.Plant(self.rig)
+        tau = settings.interval_s or float(np.max(pl.bank.lag_s))
+        self.model = HorizonModel(self.rig, settings.horizon, tau, settings.output_rate_hz)
+        fc = fc if fc is not None else 0.25 * first_elastic_hz(self.model.plant.line)
+        self.measure = LocalMeasure(settings.output_rate_hz, fc, r_off, settings.window_s)
+        self.source = state_source
+        self.n_past = int(round(settings.past_s * settings.output_rate_hz))
+        self.rows = []          # (n, n_seg) torques of the applied intervals, row 0 at t = 0
+        self.K = None           # (H, nd) warm start
+        self.i = 0
+        self.stats = {"wall_s": [], "J": [], "nfev": []}
+        self.lo = np.log(self.model.k_min)
+        self.hi = np.log(self.model.k_max)
+
+    def _past(self):
+        if not self.rows:
+            return None, 0
+        T = np.asarray(self.rows)
+        r0 = max(0, len(T) - 1 - self.n_past)
+        return T[r0:], r0
+
+    def decide(self, y, t0):
+        from scipy.optimize import minimize
+
+        m, H, nd = self.model, self.model.H, self.model.nd
+        if self.K is None:
+            self.K = np.tile(np.sqrt(m.k_min * m.k_max), (H, 1))
+        past, r0 = self._past()
+
+        def fun(u):
+            K = np.exp(u.reshape(H, nd))
+            T = m.torques(y, t0, K)
+            # the decision instant's row from the state the model starts from
+            Tp = T[:1] if past is None else np.vstack([past[:-1], T[:1]])
+            J, gf = self.measure.value_grad(Tp, T[1:], r0)
+            gT = np.zeros_like(T)
+            gT[1:] = gf
+            return J, (m.grad_K(gT) * K).ravel()
+
+        u0 = np.clip(np.log(self.K), self.lo, self.hi).ravel()
+        res = minimize(fun, u0, jac=True, method="L-BFGS-B",
+                       bounds=list(zip(np.tile(self.lo, H), np.tile(self.hi, H))),
+                       options=dict(maxiter=int(self.s.max_iter), maxcor=20))
+        K = np.clip(np.exp(res.x.reshape(H, nd)), m.k_min, m.k_max)
+        T = m.torques(y, t0, K)
+        return K, T, float(res.fun), int(res.nfev)
+
+    def __call__(self, sample):
+        t_start = time.perf_counter()
+        y, t0 = self.source(sample, self)
+        K, T, J, nfev = self.decide(y, t0)
+        rpi = self.model.rows_per_interval
+        if not self.rows:
+            self.rows.append(T[0])
+        self.rows[-1] = T[0]
+        self.rows.extend(T[1:rpi + 1])
+        self.K = np.vstack([K[1:], K[-1:]])
+        self.i += 1
+        self.stats["wall_s"].append(time.perf_counter() - t_start)
+        self.stats["J"].append(J)
+        self.stats["nfev"].append(nfev)
+        return K[0].copy()
+
+
+class OracleState:
+    """The true plant's state (full knowledge): ``plant`` is the Plant the
+    run integrates (``simulate(plant=...)``)."""
+
+    def __init__(self, plant):
+        self.plant = plant
+
+    def __call__(self, sample, law):
+        return self.plant.state, float(sample.t)
+
+
+def off_rms(rig, settings: RecedingSettings = RecedingSettings()) -> float:
+    """R_off: the pooled dynamic RMS [N m] of the uncontrolled run (as the
+    limit's normalisation)."""
+    from .limit import LimitProblem, LimitSettings
+
+    return LimitProblem(rig, LimitSettings(max_iter=0, starts=())).r_off
+
+
+def run_oracle(rig, settings: RecedingSettings = RecedingSettings(),
+               duration_s: float = WINDOW_S):
+    """One start-up under the receding-horizon law on the true state.
+    Returns (Trace, law)."""
+    rig = load_rig(rig) if isinstance(rig, str) else rig
+    plant = _plant.Plant(rig)
+    law = RecedingLaw(rig, settings, OracleState(plant), off_rms(rig, settings))
+    tr = _plant.simulate(rig, duration_s, controller=law,
+                         control_period_s=law.model.tau, plant=plant)
+    return tr, law
+
+
+class CausalState:
+    """The state a real rig can know, at every control period T (1 ms).
+
+    * modes 1..m (angles) and 0..m (speeds): the feedback law's steady-state
+      Kalman observer (``control.feedback.design``; its measurement update
+      at t is the estimate); modes above m: 0;
+    * the rigid-body angle: from the tool's angle, the measured tool speed
+      integrated (trapezoidal), so that b_tool . q is the tool angle (eq.
+      12's steps depend on it);
+    * ring speeds: measured; k_eff: the commands through the known lag;
+    * the motor's electrical state: its own model (``plant.motor``) run
+      from the switch-on with the known supply and the measured motor speed
+      (linear between samples, RK4 in ``substeps`` per period).
+
+    ``__call__(sample, law)`` returns (y, t) at the last ``update``.
+    """
+
+    def __init__(self, rig, period_s: float = 1e-3, gains=None, substeps: int = 10):
+        from ..control import feedback as _fb
+
+        rig = load_rig(rig) if isinstance(rig, str) else rig
+        self.d = _fb.rig_design(rig, gains, period_s=period_s)
+        self.plant = _plant.Plant(rig)          # the model's constants
+        P = self.plant.params
+        self.n, self.nd, self.ne = self.plant.n, self.plant.nd, self.plant.ne
+        self.bt = np.asarray(P.bt, float)
+        self.pm = np.asarray(P.pm, float)
+        self.motor_rhs = self.plant.motor.rhs_py
+        self.T, self.sub = float(period_s), int(substeps)
+        self.z = np.zeros(self.d.Ad.shape[0])
+        self.zf = self.z.copy()
+        self.k_eff = np.zeros(self.nd)
+        self.xe = np.array(self.plant.motor.x0, dtype=float)
+        self.theta_tool = 0.0
+        self.prev = None            # (t, omega_motor, omega_tool) of the last sample
+        self.rings = np.zeros(self.nd)
+        self.t = 0.0
+        self._rows = None
+
+    def _motor(self, t0, w0, w1):
+        h = self.T / self.sub
+        x, dx = self.xe, np.zeros(self.ne)
+        for s in range(self.sub):
+            t = t0 + s * h
+            ks = []
+            for c in (0.0, 0.5, 0.5, 1.0):
+                xs = x if not ks else x + c * h * ks[-1]
+                w = w0 + (w1 - w0) * (s + c) / self.sub
+                self.motor_rhs(xs, t + c * h, 0.0, w, self.pm, dx)
+                ks.append(dx.copy())
+            x = x + h / 6.0 * (ks[0] + 2 * ks[1] + 2 * ks[2] + ks[3])
+        self.xe = x
+
+    def update(self, sample, k_cmd):
+        """The measurement update at ``sample`` (t, speeds, rings), then the
+        time update over the next period with the held command k_cmd
+        (None: off, k = 0)."""
+        d = self.d
+        names = tuple(sample.sensor_names)
+        if self._rows is None:
+            self._rows = [names.index(n) for n in d.sensor_names]
+            self._im, self._it = names.index("motor"), names.index("tool")
+        sp = np.asarray(sample.sensor_speeds, float)
+        y = sp[self._rows]
+        rings = np.asarray(sample.ring_speeds, float)
+        t = float(sample.t)
+        wm, wt = float(sp[self._im]), float(sp[self._it])
+        if self.prev is not None:
+            t_p, wm_p, wt_p = self.prev
+            self._motor(t_p, wm_p, wm)
+            self.theta_tool += 0.5 * (wt_p + wt) * (t - t_p)
+        self.prev = (t, wm, wt)
+        self.zf = self.z + d.L @ (y - d.H @ self.z)
+        self.rings, self.t = rings, t
+        slip = y[d.damper_index] - rings
+        self._slip = slip
+        return slip
+
+    def advance(self, k_cmd):
+        """The observer's time update with the command held over the period."""
+        d = self.d
+        k = np.zeros(self.nd) if k_cmd is None else np.asarray(k_cmd, float)
+        self.z = d.Ad @ self.zf + d.Bd @ (-self.k_eff * self._slip)
+        self.k_eff = k + (self.k_eff - k) * d.decay
+
+    def __call__(self, sample, law):
+        nm, n, nd = self.d.n_modes, self.n, self.nd
+        y = np.zeros(self.plant.ny)
+        q, v = y[:n], y[n:2 * n]
+        q[1:nm + 1] = self.zf[:nm]
+        v[:nm + 1] = self.zf[nm:2 * nm + 1]
+        q[0] = (self.theta_tool - self.bt[1:] @ q[1:]) / self.bt[0]
+        y[2 * n:2 * n + nd] = self.rings
+        y[2 * n + nd:2 * n + 2 * nd] = self.k_eff
+        y[2 * n + 2 * nd:2 * n + 2 * nd + self.ne] = self.xe
+        return y, self.t
+
+
+class CausalLaw:
+    """``callable(Sample) -> k`` for ``plant.simulate`` at the observer's
+    period T (1 ms): the estimate is updated every call, a new horizon is
+    optimised every ``every`` calls (every = tau / T) and its first
+    interval held in between."""
+
+    def __init__(self, rig, settings: RecedingSettings, r_off: float, period_s: float = 1e-3,
+                 gains=None):
+        self.est = CausalState(rig, period_s, gains)
+        self.law = RecedingLaw(rig, settings, self.est, r_off)
+        self.every = int(round(self.law.model.tau / period_s))
+        self.calls = 0
+        self.k = None
+
+    def __call__(self, sample):
+        self.est.update(sample, self.k)
+        if self.calls % self.every == 0:
+            self.k = self.law(sample)
+        self.calls += 1
+        self.est.advance(self.k)
+        return self.k.copy()
+
+
+def run_causal(rig, settings: RecedingSettings = RecedingSettings(),
+               duration_s: float = WINDOW_S, period_s: float = 1e-3, gains=None,
+               model_rig=None):
+    """One start-up under the causal receding-horizon law (the model and
+    observer built on ``model_rig``, default the rig itself).  Returns
+    (Trace, CausalLaw)."""
+    rig = load_rig(rig) if isinstance(rig, str) else rig
+    mrig = rig if model_rig is None else model_rig
+    ctrl = CausalLaw(mrig, settings, off_rms(mrig, settings), period_s, gains)
+    tr = _plant.simulate(rig, duration_s, controller=ctrl, control_period_s=period_s)
+    return tr, ctrl
