@@ -30,6 +30,9 @@ def add_arguments(p) -> None:
                    help="leave out the offline limit (the best open-loop k(t), "
                         "`mrdrive limit`; read from the disk cache, else computed: "
                         "1.5-3 min per rig on 2 cores the first time)")
+    p.add_argument("--receding", action="store_true",
+                   help="add mode receding: the receding-horizon law on the plant's model "
+                        "(docs/control.md section 9.8; batch only, about 30 s per rig)")
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
     p.add_argument("--plot", metavar="DIR",
                    help="write Fig. 5/9-like torque plots and the Fig. 6-like k(t)")
@@ -49,10 +52,11 @@ def run(args) -> int:
     print(f"compare: {rig.name}, plant {args.model}: building FRF tables ...",
           file=sys.stderr)
     setup = control_setup(rig)
+    modes = tuple(MODES) + (("receding",) if args.receding else ())
     print(f"compare: passive k0 = {setup.passive.k.round(4).tolist()} N m s/rad; "
-          f"running {', '.join(MODES)} ...", file=sys.stderr)
+          f"running {', '.join(modes)} ...", file=sys.stderr)
     summary, results, ctrls, _ = closed_loop.compare(
-        rig, duration_s=duration, model=args.model, setup=setup, modes=MODES,
+        rig, duration_s=duration, model=args.model, setup=setup, modes=modes,
         limit=not args.no_limit,
         limit_log=lambda msg: print(f"compare: limit: {msg}", file=sys.stderr))
     summary["plant_model"] = args.model

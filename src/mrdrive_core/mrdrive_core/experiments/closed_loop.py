@@ -48,9 +48,15 @@ def run_mode(rig, mode: str, duration_s: float = WINDOW_S, model: str = "hybrid"
     """One closed-loop start-up run; returns (Trace, controller).
 
     ``command_every`` N: one new command per N control periods, the
-    estimator fed every period (the graph's plant ``command_every``)."""
+    estimator fed every period (the graph's plant ``command_every``).
+    Mode ``"receding"`` (batch only, docs/control.md section 9.8): the
+    receding-horizon law of ``experiments.receding`` (tens of seconds per run)."""
     rig = _load(rig)
-    ctrl = make_controller(rig, mode, setup=setup, command_every=command_every)
+    if mode == "receding":      # the plant's model in the loop: experiments stage
+        from .receding import make_controller as receding_controller
+        ctrl = receding_controller(rig)
+    else:
+        ctrl = make_controller(rig, mode, setup=setup, command_every=command_every)
     res = _plant.simulate(rig, duration_s=duration_s,
                          controller=None if mode == "off" else ctrl,
                          model=model, **sim_kw)

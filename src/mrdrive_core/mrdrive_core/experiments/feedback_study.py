@@ -270,7 +270,8 @@ def bounded(res, factor: float = 10.0) -> bool:
 
 
 def robustness(rig, gains=None, cases=ROBUSTNESS_CASES, duration_s: float = WINDOW_S,
-               counts_per_rev: int = 2048, noise: float = 1e-3, period_s: float = 1e-3):
+               counts_per_rev: int = 2048, noise: float = 1e-3, period_s: float = 1e-3,
+               controller=None):
     """Each case of ``cases`` against the true plant, and passive (eq. 10).
 
     Returns {"rig", "passive": {"dynamic_percent_of_off", "peaks"}, "cases":
@@ -279,7 +280,9 @@ def robustness(rig, gains=None, cases=ROBUSTNESS_CASES, duration_s: float = WIND
     not_worse_than_passive, peaks_not_higher}]}: "not worse" = stable and a
     dynamic % at most passive's; "peaks not higher" = every segment's
     dynamic peak at most passive's; peak_ratio = the largest segment peak
-    over passive's same segment peak.
+    over passive's same segment peak.  ``controller(rig, line)``: the law
+    under test built on the (perturbed) hybrid ``line`` (default: the
+    feedback law of ``gains``).
     """
     r = Runner(rig, duration_s)
     setup = r.setup
@@ -289,7 +292,9 @@ def robustness(rig, gains=None, cases=ROBUSTNESS_CASES, duration_s: float = WIND
            "cases": []}
     for name, fk, fc, enc, delay in cases:
         line = perturbed_line(r.line, fk, fc)
-        ctrl = Degraded(r.feedback(gains, line=line),
+        law = (r.feedback(gains, line=line) if controller is None
+               else controller(r.rig, line))
+        ctrl = Degraded(law,
                         Encoder(counts_per_rev, noise, period_s) if enc else None,
                         int(round(delay / period_s)), k0=np.asarray(setup.k_min))
         pct, peaks, res = r.run(ctrl)

@@ -58,7 +58,7 @@ from ..analysis.measures import WINDOW_S
 from ..model.lines import first_elastic_hz
 from ..model.rig import load_rig
 from ..plant import plant as _plant
-from ..plant.adjoint import Sensitivity
+from ..plant.adjoint import Sensitivity, _step_for
 from .limit import filter_operator, rig_variant
 
 #: motor parameter indices (``plant.motor.MotorParams.as_array``)
@@ -89,8 +89,9 @@ class HorizonModel:
     is y0's.  ``grad_K(gT)``: dJ/dK (H, nd) for dJ/dT = gT of the last run.
     """
 
-    def __init__(self, rig, horizon: int, tau: float, output_rate_hz: float = 2000.0):
-        self.plant = _plant.Plant(rig)
+    def __init__(self, rig, horizon: int, tau: float, output_rate_hz: float = 2000.0,
+                 line=None):
+        self.plant = _plant.Plant(rig, line=line)
         self.H, self.tau = int(horizon), float(tau)
         self.sens = Sensitivity(self.plant, self.H * self.tau, output_rate_hz,
                                 control_period_s=self.tau)
@@ -163,12 +164,13 @@ class RecedingLaw:
     """
 
     def __init__(self, rig, settings: RecedingSettings, state_source, r_off: float,
-                 fc: float | None = None):
+                 fc: float | None = None, line=None):
         self.rig = load_rig(rig) if isinstance(rig, str) else rig
         self.s = settings
         pl = _plant.Plant(self.rig)
         tau = settings.interval_s or float(np.max(pl.bank.lag_s))
-        self.model = HorizonModel(self.rig, settings.horizon, tau, settings.output_rate_hz)
+        self.model = HorizonModel(self.rig, settings.horizon, tau, settings.output_rate_hz,
+                                  line)
         fc = fc if fc is not None else 0.25 * first_elastic_hz(self.model.plant.line)
         self.measure = LocalMeasure(settings.output_rate_hz, fc, r_off, settings.window_s)
         self.source = state_source
@@ -275,15 +277,30 @@ class CausalState:
       from the switch-on with the known supply and the measured motor speed
       (linear between samples, RK4 in ``substeps`` per period).
 
+    ``observer="model"`` instead: the whole state propagated by the plant's
+    own model over each period with the held command (its loads from its
+    motor and tool models, not Gauss-Markov processes), its modes 0..m
+    corrected by the same Kalman gain on the innovation of the measured
+    speeds, the rings set to the measured ring speeds.  With an exact model
+    and the known switch-on the innovation stays at round-off: the state is
+    then known without measurement, and the correction is what is left
+    against model errors.
+
     ``__call__(sample, law)`` returns (y, t) at the last ``update``.
     """
 
-    def __init__(self, rig, period_s: float = 1e-3, gains=None, substeps: int = 10):
+    def __init__(self, rig, period_s: float = 1e-3, gains=None, substeps: int = 10,
+                 observer: str = "kalman", line=None):
+        if observer not in ("kalman", "model"):
+            raise ValueError("observer must be 'kalman' or 'model'")
+        self.observer = observer
         from ..control import feedback as _fb
 
         rig = load_rig(rig) if isinstance(rig, str) else rig
-        self.d = _fb.rig_design(rig, gains, period_s=period_s)
-        self.plant = _plant.Plant(rig)          # the model's constants
+        self.d = _fb.rig_design(rig, gains, period_s=period_s, line=line)
+        self.plant = _plant.Plant(rig, line=line)   # the model's constants
+        # the step simulate takes at this period with 2 kHz rows
+        self.plant.dt = _step_for(self.plant, 1.0 / 2000.0, period_s)
         P = self.plant.params
         self.n, self.nd, self.ne = self.plant.n, self.plant.nd, self.plant.ne
         self.bt = np.asarray(P.bt, float)
@@ -337,16 +354,43 @@ class CausalState:
         self.rings, self.t = rings, t
         slip = y[d.damper_index] - rings
         self._slip = slip
+        if self.observer == "model":
+            self._model_update(y, rings)
         return slip
+
+    def _model_update(self, y_meas, rings):
+        """Observer "model": the Kalman correction of the propagated state."""
+        n, nd, nm = self.n, self.nd, self.d.n_modes
+        if not hasattr(self, "yhat"):
+            self.plant.reset()
+            self.yhat = self.plant.state
+        yh = self.yhat
+        z = np.zeros(self.d.Ad.shape[0])
+        z[:nm] = yh[1:nm + 1]
+        z[nm:2 * nm + 1] = yh[n:n + nm + 1]
+        dz = self.d.L @ (y_meas - self.plant.params.Cs @ yh[n:2 * n])
+        yh[1:nm + 1] += dz[:nm]
+        yh[n:n + nm + 1] += dz[nm:2 * nm + 1]
+        yh[2 * n:2 * n + nd] = rings
+        self.zf = z + dz
 
     def advance(self, k_cmd):
         """The observer's time update with the command held over the period."""
         d = self.d
+        if self.observer == "model":
+            p = self.plant
+            p._y[:] = self.yhat
+            p._t_base, p._steps = self.t, 0
+            p.advance(self.T, k_cmd)
+            self.yhat = p.state
+            return
         k = np.zeros(self.nd) if k_cmd is None else np.asarray(k_cmd, float)
         self.z = d.Ad @ self.zf + d.Bd @ (-self.k_eff * self._slip)
         self.k_eff = k + (self.k_eff - k) * d.decay
 
     def __call__(self, sample, law):
+        if self.observer == "model":
+            return self.yhat.copy(), self.t
         nm, n, nd = self.d.n_modes, self.n, self.nd
         y = np.zeros(self.plant.ny)
         q, v = y[:n], y[n:2 * n]
@@ -366,9 +410,9 @@ class CausalLaw:
     interval held in between."""
 
     def __init__(self, rig, settings: RecedingSettings, r_off: float, period_s: float = 1e-3,
-                 gains=None):
-        self.est = CausalState(rig, period_s, gains)
-        self.law = RecedingLaw(rig, settings, self.est, r_off)
+                 gains=None, observer: str = "kalman", line=None):
+        self.est = CausalState(rig, period_s, gains, observer=observer, line=line)
+        self.law = RecedingLaw(rig, settings, self.est, r_off, line=line)
         self.every = int(round(self.law.model.tau / period_s))
         self.calls = 0
         self.k = None
@@ -384,12 +428,142 @@ class CausalLaw:
 
 def run_causal(rig, settings: RecedingSettings = RecedingSettings(),
                duration_s: float = WINDOW_S, period_s: float = 1e-3, gains=None,
-               model_rig=None):
+               model_rig=None, observer: str = "kalman", line=None):
     """One start-up under the causal receding-horizon law (the model and
-    observer built on ``model_rig``, default the rig itself).  Returns
+    observer built on ``model_rig``, default the rig itself, and on its
+    hybrid ``line`` if given, e.g. a perturbed one).  Returns
     (Trace, CausalLaw)."""
     rig = load_rig(rig) if isinstance(rig, str) else rig
     mrig = rig if model_rig is None else model_rig
-    ctrl = CausalLaw(mrig, settings, off_rms(mrig, settings), period_s, gains)
+    ctrl = CausalLaw(mrig, settings, off_rms(mrig, settings), period_s, gains, observer,
+                     line)
     tr = _plant.simulate(rig, duration_s, controller=ctrl, control_period_s=period_s)
     return tr, ctrl
+
+
+#: the parts of the state ``MixedState`` can take from the causal estimate
+STATE_PARTS = ("modal", "high", "angle", "electrical", "k_eff")
+
+
+class MixedState:
+    """The true plant's state with the ``parts`` (of STATE_PARTS) replaced by
+    the causal estimate's (which part of the estimate costs what):
+    modal = modes 0..m of the observer, high = the modes above m (0 in the
+    estimate), angle = the rigid-body angle, electrical = the motor's
+    electrical state, k_eff = the observer's copy of k_eff."""
+
+    def __init__(self, plant, est: CausalState, parts=STATE_PARTS):
+        bad = set(parts) - set(STATE_PARTS)
+        if bad:
+            raise ValueError(f"unknown parts {sorted(bad)}; of {STATE_PARTS}")
+        self.plant, self.est, self.parts = plant, est, tuple(parts)
+
+    def __call__(self, sample, law):
+        y = self.plant.state
+        ye, t = self.est(sample, law)
+        n, nd, nm = self.est.n, self.est.nd, self.est.d.n_modes
+        idx = {"modal": np.r_[1:nm + 1, n:n + nm + 1],
+               "high": np.r_[nm + 1:n, n + nm + 1:2 * n],
+               "angle": np.r_[0:1],
+               "electrical": np.r_[2 * n + 2 * nd:2 * n + 2 * nd + self.est.ne],
+               "k_eff": np.r_[2 * n + nd:2 * n + 2 * nd]}
+        for p in self.parts:
+            y[idx[p]] = ye[idx[p]]
+        return y, t
+
+
+def run_mixed(rig, parts, settings: RecedingSettings = RecedingSettings(),
+              duration_s: float = WINDOW_S, period_s: float = 1e-3):
+    """``run_causal`` with the true state except ``parts`` (``MixedState``)."""
+    rig = load_rig(rig) if isinstance(rig, str) else rig
+    plant = _plant.Plant(rig)
+    ctrl = CausalLaw(rig, settings, off_rms(rig, settings), period_s)
+    ctrl.law.source = MixedState(plant, ctrl.est, parts)
+    tr = _plant.simulate(rig, duration_s, controller=ctrl, control_period_s=period_s,
+                         plant=plant)
+    return tr, ctrl
+
+
+#: the decision settings of mode "receding" (docs/control.md section 9.8)
+DEFAULT_SETTINGS = RecedingSettings(horizon=20, max_iter=5, past_s=0.25)
+
+
+def make_controller(rig, settings: RecedingSettings = DEFAULT_SETTINGS,
+                    observer: str = "model", period_s: float = 1e-3, line=None) -> CausalLaw:
+    """The controller of mode ``"receding"`` for ``plant.simulate`` at the
+    control period ``period_s`` (the estimate every period, a new horizon
+    every actuator lag): ``CausalLaw`` on the rig's own model (or ``line``)."""
+    rig = load_rig(rig) if isinstance(rig, str) else rig
+    return CausalLaw(rig, settings, off_rms(rig, settings), period_s, observer=observer,
+                     line=line)
+
+
+# ---------------------------------------------------------------------------
+# The study (docs/control.md section 9.8)
+# ---------------------------------------------------------------------------
+#: the state sources of the study: the true state, and the two causal estimates
+SOURCES = ("oracle", "kalman", "model")
+
+
+def run(rig, source: str, settings: RecedingSettings = DEFAULT_SETTINGS,
+        duration_s: float = WINDOW_S, line=None):
+    """One start-up of the receding law with the state ``source`` (SOURCES);
+    ``line``: the controller's model (causal sources only).  (Trace, law)."""
+    if source == "oracle":
+        if line is not None:
+            raise ValueError("the oracle runs on the true state and model")
+        return run_oracle(rig, settings, duration_s)
+    if source not in SOURCES:
+        raise ValueError(f"source must be one of {SOURCES}, not {source!r}")
+    return run_causal(rig, settings, duration_s, observer=source, line=line)
+
+
+def study(rig, horizons=(10, 20, 40), sources=SOURCES, max_iter: int = 5,
+          tuning: bool = False, duration_s: float = WINDOW_S, log=None) -> dict:
+    """The receding law per (source, horizon) on the scored run, or with
+    ``tuning`` on the tuning runs of the feedback study (other supply and
+    tool-step phases, ``feedback_study.TUNING_PHASES``).
+
+    Returns {"rig", "runs": [{run, source, horizon, max_iter,
+    dynamic_percent_of_off, peaks (dynamic / Mn per segment), wall_s,
+    decision_ms (mean wall time per decision), evaluations (mean objective
+    and gradient evaluations per decision)}]}."""
+    from . import feedback_study as fs
+
+    base = load_rig(rig) if isinstance(rig, str) else rig
+    say = log or (lambda msg: None)
+    runs = ([("scored", base)] if not tuning else
+            [(f"supply {a:.3g}, tool {b:.3g} rad", fs.tuning_rig(base, a, b))
+             for a, b in fs.TUNING_PHASES])
+    out = {"rig": base.name, "runs": []}
+    for name, r in runs:
+        runner = fs.Runner(r, duration_s)
+        for source in sources:
+            for H in horizons:
+                s = RecedingSettings(horizon=int(H), max_iter=int(max_iter),
+                                     past_s=DEFAULT_SETTINGS.past_s)
+                t0 = time.perf_counter()
+                tr, law = run(r, source, s, duration_s)
+                wall = time.perf_counter() - t0
+                law = getattr(law, "law", law)
+                pct, peaks = fs._percent(r, runner.off, tr)
+                row = {"run": name, "source": source, "horizon": int(H),
+                       "max_iter": int(max_iter), "dynamic_percent_of_off": pct,
+                       "peaks": peaks, "wall_s": wall,
+                       "decision_ms": 1e3 * float(np.mean(law.stats["wall_s"])),
+                       "evaluations": float(np.mean(law.stats["nfev"]))}
+                say(f"{base.name} {name} {source} H={H}: {pct:.2f} % ({wall:.0f} s)")
+                out["runs"].append(row)
+    return out
+
+
+def robustness(rig, observer: str = "model", settings: RecedingSettings = DEFAULT_SETTINGS,
+               duration_s: float = WINDOW_S) -> dict:
+    """``feedback_study.robustness``'s cases for the causal receding law
+    (its model and observer on the perturbed line)."""
+    from . import feedback_study as fs
+
+    def controller(r, line):
+        return make_controller(r, settings, observer=observer, line=line)
+
+    return fs.robustness(rig, duration_s=duration_s, controller=controller)

@@ -1,0 +1,83 @@
+"""`mrdrive receding`: the receding-horizon (model-predictive) semi-active law,
+on the true state (oracle) and on causal estimates, per horizon."""
+from __future__ import annotations
+
+import sys
+
+from mrdrive_cli import checks
+from mrdrive_cli.output import emit_json, print_table
+
+HELP = ("the receding-horizon law (docs/control.md section 9.8): every actuator lag "
+        "the next H intervals of k optimised on the plant's model and adjoint, the "
+        "first applied; from the true state (oracle) or a causal estimate (kalman, "
+        "model); dynamic RMS %, dynamic peaks, wall time per decision")
+
+
+def _ints(text):
+    return tuple(int(x) for x in text.split(","))
+
+
+def add_arguments(p) -> None:
+    p.add_argument("--rig", default="nominal", help="nominal | reverse | YAML path")
+    p.add_argument("--horizon", type=_ints, default=(10, 20, 40),
+                   help="horizons H [intervals of one lag], comma-separated (10,20,40)")
+    p.add_argument("--source", default="oracle,kalman,model",
+                   help="state sources, comma-separated: oracle (the true state), kalman "
+                        "(the feedback law's modal observer + motor model), model (the "
+                        "plant's model propagated, Kalman-corrected)")
+    p.add_argument("--max-iter", type=checks.integer(1, 1000), default=5,
+                   help="L-BFGS-B iterations per decision (5)")
+    p.add_argument("--tuning", action="store_true",
+                   help="on the tuning runs (other supply / tool-step phases) instead")
+    p.add_argument("--robustness", action="store_true",
+                   help="instead: the robustness cases of `mrdrive robustness` for the "
+                        "causal law (--source kalman|model, first --horizon)")
+    p.add_argument("--json", action="store_true", help="one JSON object on stdout")
+
+
+def run(args) -> int:
+    from mrdrive_core.experiments import receding
+
+    rig = checks.load_rig(args.rig)
+    checks.need_dampers(rig, "receding")
+    sources = tuple(s.strip() for s in args.source.split(",") if s.strip())
+    bad = [s for s in sources if s not in receding.SOURCES]
+    if bad:
+        print(f"receding: unknown source(s) {bad}; of {receding.SOURCES}", file=sys.stderr)
+        return 2
+    if args.robustness:
+        return _robustness(rig, args, sources[0], receding)
+    out = receding.study(rig, args.horizon, sources, args.max_iter, args.tuning,
+                         log=lambda m: print(f"receding: {m}", file=sys.stderr))
+    if args.json:
+        emit_json(out)
+        return 0
+    rows = [[r["run"], r["source"], r["horizon"], r["dynamic_percent_of_off"],
+             " / ".join(f"{v:.2f}" for v in r["peaks"].values()), r["decision_ms"],
+             r["wall_s"]] for r in out["runs"]]
+    print_table(["run", "state", "H", "dynamic RMS % of off", "dyn. peaks / Mn",
+                 "ms per decision", "run wall s"], rows,
+                title=f"{rig.name}: receding-horizon law, {args.max_iter} L-BFGS-B "
+                      "iterations per decision (window 0-1 s)")
+    return 0
+
+
+def _robustness(rig, args, source, receding) -> int:
+    if source == "oracle":
+        print("receding --robustness: needs a causal source (kalman or model)",
+              file=sys.stderr)
+        return 2
+    s = receding.RecedingSettings(horizon=args.horizon[0], max_iter=args.max_iter,
+                                  past_s=receding.DEFAULT_SETTINGS.past_s)
+    out = receding.robustness(rig, source, s)
+    if args.json:
+        emit_json(out)
+        return 0
+    rows = [[c["name"], "yes" if c["stable"] else "NO", c["dynamic_percent_of_off"],
+             c["peak_ratio_to_passive"], "yes" if c["not_worse_than_passive"] else "NO"]
+            for c in out["cases"]]
+    print_table(["case", "stable", "dynamic RMS % of off", "max peak / passive",
+                 "RMS <= passive"], rows,
+                title=f"{rig.name}: receding law ({source}, H={s.horizon}) robustness; "
+                      f"passive {out['passive']['dynamic_percent_of_off']:.2f} %")
+    return 0
