@@ -99,3 +99,17 @@ def test_model_observer_tracks_the_plant_on_the_exact_model(rig):
         np.testing.assert_allclose(y[:2 * n + 2 * plant.nd + plant.ne],
                                    yt[:2 * n + 2 * plant.nd + plant.ne],
                                    rtol=1e-7, atol=1e-9)
+
+
+def test_mode_receding_runs_through_run_mode(rig):
+    """``closed_loop.run_mode(rig, "receding")``: the causal law (model
+    observer, the default horizon) in the loop, commands inside the range."""
+    from mrdrive_core.experiments import closed_loop
+
+    tr, ctrl = closed_loop.run_mode(rig, "receding", duration_s=0.02)
+    assert isinstance(ctrl, receding.CausalLaw)
+    assert ctrl.law.model.H == receding.DEFAULT_SETTINGS.horizon
+    k = np.asarray(tr.k_command)[1:]
+    lo = np.array([d.k_min for d in rig.dampers])
+    hi = np.array([d.k_max for d in rig.dampers])
+    assert np.all(k >= lo - 1e-12) and np.all(k <= hi + 1e-12)

@@ -484,8 +484,9 @@ def run_mixed(rig, parts, settings: RecedingSettings = RecedingSettings(),
     return tr, ctrl
 
 
-#: the decision settings of mode "receding" (docs/control.md section 9.8)
-DEFAULT_SETTINGS = RecedingSettings(horizon=20, max_iter=5, past_s=0.25)
+#: the decision settings of mode "receding": H = 40, the lowest mean of every
+#: horizon and source on the tuning runs (docs/control.md section 9.8)
+DEFAULT_SETTINGS = RecedingSettings(horizon=40, max_iter=5, past_s=0.25)
 
 
 def make_controller(rig, settings: RecedingSettings = DEFAULT_SETTINGS,
