@@ -113,3 +113,29 @@ def test_mode_receding_runs_through_run_mode(rig):
     lo = np.array([d.k_min for d in rig.dampers])
     hi = np.array([d.k_max for d in rig.dampers])
     assert np.all(k >= lo - 1e-12) and np.all(k <= hi + 1e-12)
+
+
+def test_known_delay_plans_after_the_commands_in_flight(rig):
+    """delay_intervals = 1 behind a one-interval transport delay: the
+    command the law's estimate runs with over each interval is the one the
+    plant holds, and the first one is k_min (nothing sent yet)."""
+    from mrdrive_core.experiments.feedback_study import Degraded
+
+    s = receding.RecedingSettings(horizon=3, max_iter=2, delay_intervals=1)
+    law = receding.CausalLaw(rig, s, 1.0, observer="model")
+    applied = []
+    advance = law.est.advance
+
+    def spy(k):             # the command the estimate runs with, every 1 ms
+        applied.append(np.array(k, float))
+        advance(k)
+
+    law.est.advance = spy
+    kmin = np.array([d.k_min for d in rig.dampers])
+    ctrl = Degraded(law, None, law.every, k0=kmin)
+    tr = P.simulate(rig, 0.03, controller=ctrl, control_period_s=1e-3)
+    held = np.asarray(tr.k_command)
+    np.testing.assert_allclose(applied[0], kmin)
+    assert len(applied) == 30
+    for c, k in enumerate(applied):       # rows at 2 kHz: call c holds rows 2c+1, 2c+2
+        np.testing.assert_allclose(held[2 * c + 1], k, rtol=1e-12)

@@ -71,7 +71,11 @@ class RecedingSettings:
     rows in the local window [s]; max_iter : L-BFGS-B iterations per
     decision; interval_s : decision period = interval length [s] (None: the
     actuator lag); window_s : end of the measure's window [s];
-    output_rate_hz : row rate of the model's torques [Hz] (the measure's)."""
+    output_rate_hz : row rate of the model's torques [Hz] (the measure's);
+    delay_intervals : a known transport delay of the command, in intervals
+        [-]: the first ``delay_intervals`` intervals of the horizon hold the
+        commands already sent (fixed), and the decision returned is the one
+        that will act after them."""
 
     horizon: int = 20
     past_s: float = 0.25
@@ -79,6 +83,7 @@ class RecedingSettings:
     interval_s: float | None = None
     window_s: float = WINDOW_S
     output_rate_hz: float = 2000.0
+    delay_intervals: int = 0
 
 
 class HorizonModel:
@@ -181,6 +186,11 @@ class RecedingLaw:
         self.stats = {"wall_s": [], "J": [], "nfev": []}
         self.lo = np.log(self.model.k_min)
         self.hi = np.log(self.model.k_max)
+        self.n_fixed = int(settings.delay_intervals)
+        if not 0 <= self.n_fixed < self.model.H:
+            raise ValueError("need 0 <= delay_intervals < horizon")
+        # the commands sent but not acting yet (the device starts at k_min)
+        self.sent = [self.model.k_min.copy() for _ in range(self.n_fixed)]
 
     def _past(self):
         if not self.rows:
@@ -192,26 +202,31 @@ class RecedingLaw:
     def decide(self, y, t0):
         from scipy.optimize import minimize
 
-        m, H, nd = self.model, self.model.H, self.model.nd
+        m, H, nd, nf = self.model, self.model.H, self.model.nd, self.n_fixed
         if self.K is None:
             self.K = np.tile(np.sqrt(m.k_min * m.k_max), (H, 1))
         past, r0 = self._past()
+        fixed = np.asarray(self.sent, float).reshape(nf, nd)
+        nfree = H - nf
+
+        def full(u):
+            return np.vstack([fixed, np.exp(u.reshape(nfree, nd))])
 
         def fun(u):
-            K = np.exp(u.reshape(H, nd))
+            K = full(u)
             T = m.torques(y, t0, K)
             # the decision instant's row from the state the model starts from
             Tp = T[:1] if past is None else np.vstack([past[:-1], T[:1]])
             J, gf = self.measure.value_grad(Tp, T[1:], r0)
             gT = np.zeros_like(T)
             gT[1:] = gf
-            return J, (m.grad_K(gT) * K).ravel()
+            return J, (m.grad_K(gT) * K)[nf:].ravel()
 
-        u0 = np.clip(np.log(self.K), self.lo, self.hi).ravel()
+        u0 = np.clip(np.log(self.K[nf:]), self.lo, self.hi).ravel()
         res = minimize(fun, u0, jac=True, method="L-BFGS-B",
-                       bounds=list(zip(np.tile(self.lo, H), np.tile(self.hi, H))),
+                       bounds=list(zip(np.tile(self.lo, nfree), np.tile(self.hi, nfree))),
                        options=dict(maxiter=int(self.s.max_iter), maxcor=20))
-        K = np.clip(np.exp(res.x.reshape(H, nd)), m.k_min, m.k_max)
+        K = np.clip(full(res.x), m.k_min, m.k_max)
         T = m.torques(y, t0, K)
         return K, T, float(res.fun), int(res.nfev)
 
@@ -225,11 +240,14 @@ class RecedingLaw:
         self.rows[-1] = T[0]
         self.rows.extend(T[1:rpi + 1])
         self.K = np.vstack([K[1:], K[-1:]])
+        nf = self.n_fixed
+        self.applied = K[0].copy()          # what acts over this interval
+        self.sent = [k.copy() for k in K[1:nf + 1]]
         self.i += 1
         self.stats["wall_s"].append(time.perf_counter() - t_start)
         self.stats["J"].append(J)
         self.stats["nfev"].append(nfev)
-        return K[0].copy()
+        return K[nf].copy()
 
 
 class OracleState:
@@ -407,7 +425,9 @@ class CausalLaw:
     """``callable(Sample) -> k`` for ``plant.simulate`` at the observer's
     period T (1 ms): the estimate is updated every call, a new horizon is
     optimised every ``every`` calls (every = tau / T) and its first
-    interval held in between."""
+    interval held in between.  With ``settings.delay_intervals`` the law
+    returns the decision that acts after the known delay, and its estimate
+    runs with the command acting now."""
 
     def __init__(self, rig, settings: RecedingSettings, r_off: float, period_s: float = 1e-3,
                  gains=None, observer: str = "kalman", line=None):
@@ -422,7 +442,7 @@ class CausalLaw:
         if self.calls % self.every == 0:
             self.k = self.law(sample)
         self.calls += 1
-        self.est.advance(self.k)
+        self.est.advance(self.law.applied)
         return self.k.copy()
 
 
