@@ -32,6 +32,9 @@ def add_arguments(p) -> None:
     p.add_argument("--robustness", action="store_true",
                    help="instead: the robustness cases of `mrdrive robustness` for the "
                         "causal law (--source kalman|model, first --horizon)")
+    p.add_argument("--known-delay", action="store_true",
+                   help="with --robustness: the law is told each case's extra delay and "
+                        "plans after the commands in flight")
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
 
 
@@ -69,7 +72,7 @@ def _robustness(rig, args, source, receding) -> int:
         return 2
     s = receding.RecedingSettings(horizon=args.horizon[0], max_iter=args.max_iter,
                                   past_s=receding.DEFAULT_SETTINGS.past_s)
-    out = receding.robustness(rig, source, s)
+    out = receding.robustness(rig, source, s, known_delay=args.known_delay)
     if args.json:
         emit_json(out)
         return 0
@@ -78,6 +81,7 @@ def _robustness(rig, args, source, receding) -> int:
             for c in out["cases"]]
     print_table(["case", "stable", "dynamic RMS % of off", "max peak / passive",
                  "RMS <= passive"], rows,
-                title=f"{rig.name}: receding law ({source}, H={s.horizon}) robustness; "
+                title=f"{rig.name}: receding law ({source}, H={s.horizon}"
+                      f"{', delay known' if args.known_delay else ''}) robustness; "
                       f"passive {out['passive']['dynamic_percent_of_off']:.2f} %")
     return 0

@@ -280,9 +280,10 @@ def robustness(rig, gains=None, cases=ROBUSTNESS_CASES, duration_s: float = WIND
     not_worse_than_passive, peaks_not_higher}]}: "not worse" = stable and a
     dynamic % at most passive's; "peaks not higher" = every segment's
     dynamic peak at most passive's; peak_ratio = the largest segment peak
-    over passive's same segment peak.  ``controller(rig, line)``: the law
-    under test built on the (perturbed) hybrid ``line`` (default: the
-    feedback law of ``gains``).
+    over passive's same segment peak.  ``controller(rig, line, delay_s)``:
+    the law under test built on the (perturbed) hybrid ``line``, told the
+    case's extra delay [s] (it may ignore it; default: the feedback law of
+    ``gains``, which does).
     """
     r = Runner(rig, duration_s)
     setup = r.setup
@@ -293,7 +294,7 @@ def robustness(rig, gains=None, cases=ROBUSTNESS_CASES, duration_s: float = WIND
     for name, fk, fc, enc, delay in cases:
         line = perturbed_line(r.line, fk, fc)
         law = (r.feedback(gains, line=line) if controller is None
-               else controller(r.rig, line))
+               else controller(r.rig, line, delay))
         ctrl = Degraded(law,
                         Encoder(counts_per_rev, noise, period_s) if enc else None,
                         int(round(delay / period_s)), k0=np.asarray(setup.k_min))

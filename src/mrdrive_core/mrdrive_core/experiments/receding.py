@@ -579,12 +579,20 @@ def study(rig, horizons=(10, 20, 40), sources=SOURCES, max_iter: int = 5,
 
 
 def robustness(rig, observer: str = "model", settings: RecedingSettings = DEFAULT_SETTINGS,
-               duration_s: float = WINDOW_S) -> dict:
+               duration_s: float = WINDOW_S, known_delay: bool = False) -> dict:
     """``feedback_study.robustness``'s cases for the causal receding law
-    (its model and observer on the perturbed line)."""
+    (its model and observer on the perturbed line); ``known_delay``: the
+    law is told each case's extra delay (``delay_intervals``, whole
+    intervals of the lag), else it plans as if there were none."""
+    from dataclasses import replace
+
     from . import feedback_study as fs
 
-    def controller(r, line):
-        return make_controller(r, settings, observer=observer, line=line)
+    def controller(r, line, delay_s):
+        s = settings
+        if known_delay and delay_s > 0:
+            tau = float(np.max([d.lag_s for d in r.dampers]))
+            s = replace(settings, delay_intervals=int(round(delay_s / tau)))
+        return make_controller(r, s, observer=observer, line=line)
 
     return fs.robustness(rig, duration_s=duration_s, controller=controller)
