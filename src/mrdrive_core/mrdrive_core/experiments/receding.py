@@ -31,13 +31,20 @@ State the model starts from:
 
 * ``oracle``: the true plant's state at t_i (full knowledge; bounds what
   any receding-horizon law can reach on this plant);
-* ``causal`` (``CausalState``): what a rig can know: the measured speeds
+* ``kalman`` (``CausalState``): what a rig can know: the measured speeds
   of ``drive_state`` (cross-sections, rings), the switch-on time and the
   supply (nameplate): the modal state from the feedback law's Kalman
-  observer (``control.feedback``), the rigid-body speed and angle from the
-  measured motor speed, the motor's electrical state from its own model
-  driven by the known supply and the measured motor speed, k_eff from the
-  commands through the known lag.
+  observer (``control.feedback``), the rigid-body angle from the measured
+  tool speed, the motor's electrical state from its own model driven by
+  the known supply and the measured motor speed, k_eff from the commands
+  through the known lag;
+* ``model`` (``CausalState(observer="model")``): the plant's own model
+  propagated from the switch-on with the commands, its low modes corrected
+  by the same Kalman gain on the measured speeds.
+
+``MixedState`` replaces parts of the true state by the estimate's (what
+each part costs); ``study`` and ``robustness`` are the measurements of
+docs/control.md section 9.8.
 
 Time: the horizon model starts at t = 0 of its own clock; the supply's
 phase is advanced by omega_s t_i (motor parameter ``supply_phase_rad``, the
@@ -48,7 +55,6 @@ Units: SI; k in N m s/rad, times in s, torques in N m; measures in %.
 """
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass
 
@@ -349,10 +355,10 @@ class CausalState:
             x = x + h / 6.0 * (ks[0] + 2 * ks[1] + 2 * ks[2] + ks[3])
         self.xe = x
 
-    def update(self, sample, k_cmd):
-        """The measurement update at ``sample`` (t, speeds, rings), then the
-        time update over the next period with the held command k_cmd
-        (None: off, k = 0)."""
+    def update(self, sample, k_cmd=None):
+        """The measurement update at ``sample`` (t, speeds, rings); returns
+        the slips at the dampers [rad/s].  (``advance`` is the time update;
+        k_cmd is not used here.)"""
         d = self.d
         names = tuple(sample.sensor_names)
         if self._rows is None:
