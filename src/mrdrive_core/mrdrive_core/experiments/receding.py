@@ -1,0 +1,604 @@
+"""Receding-horizon (model-predictive) semi-active control, measured.
+
+At every decision instant t_i = i tau (tau = the actuator's lag, 5 ms on
+the rigs), from a state y_i of the plant, the next H intervals of the
+command K[i..i+H-1] (piecewise constant, in [k_min, k_max]) are optimised
+on a model of the plant, the first interval is applied, and the horizon
+moves on by one interval (warm start: the previous solution shifted by one).
+The model is the plant itself (``plant.Plant``'s kernel, actuator lag
+included) and the gradient its discrete adjoint (``plant.adjoint``), so the
+only differences to the offline limit (``experiments.limit``) are the
+horizon and the objective.
+
+Objective: the paper's measure restricted to a sliding window.  The
+measure is D = (I - F) T over 0-1 s with F a zero-phase low-pass (a
+non-causal filter, ``analysis.measures``).  Over the local window
+[max(0, t_i - past), min(t_i + H tau, window end)] the same filter
+operator A_loc = I - F_loc (``limit.filter_operator`` of the local length)
+is applied to the torques T_loc of the three segments: the past rows are
+those already run (fixed), the future rows the model's prediction, and
+
+    J_i = 100^2 mean(D_loc^2) / R_off^2        (% of off, squared)
+
+is minimised over the future intervals (the past rows' D still depends on
+the future through the zero-phase filter, so they stay in the sum).  At the
+window's end the local window ends where the measure's does, with the same
+mirror extension; at its start, where it starts, with the same odd
+extension.  ``past_s`` (a few periods of the filter's cut-off) keeps the
+artificial start of the local window away from the decision instant.
+
+State the model starts from:
+
+* ``oracle``: the true plant's state at t_i (full knowledge; bounds what
+  any receding-horizon law can reach on this plant);
+* ``kalman`` (``CausalState``): what a rig can know: the measured speeds
+  of ``drive_state`` (cross-sections, rings), the switch-on time and the
+  supply (nameplate): the modal state from the feedback law's Kalman
+  observer (``control.feedback``), the rigid-body angle from the measured
+  tool speed, the motor's electrical state from its own model driven by
+  the known supply and the measured motor speed, k_eff from the commands
+  through the known lag;
+* ``model`` (``CausalState(observer="model")``): the plant's own model
+  propagated from the switch-on with the commands, its low modes corrected
+  by the same Kalman gain on the measured speeds.
+
+``MixedState`` replaces parts of the true state by the estimate's (what
+each part costs); ``study`` and ``robustness`` are the measurements of
+docs/control.md section 9.8.
+
+Time: the horizon model starts at t = 0 of its own clock; the supply's
+phase is advanced by omega_s t_i (motor parameter ``supply_phase_rad``, the
+only explicit time dependence of the plant), so the model's supply equals
+the plant's at every instant.
+
+Units: SI; k in N m s/rad, times in s, torques in N m; measures in %.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..analysis.measures import WINDOW_S
+from ..model.lines import first_elastic_hz
+from ..model.rig import load_rig
+from ..plant import plant as _plant
+from ..plant.adjoint import Sensitivity, _step_for
+from .limit import filter_operator, rig_variant
+
+#: motor parameter indices (``plant.motor.MotorParams.as_array``)
+_I_OMEGA_S, _I_PHASE = 1, 19
+
+
+@dataclass(frozen=True)
+class RecedingSettings:
+    """horizon : H, intervals optimised per decision [-]; past_s : fixed past
+    rows in the local window [s]; max_iter : L-BFGS-B iterations per
+    decision; interval_s : decision period = interval length [s] (None: the
+    actuator lag); window_s : end of the measure's window [s];
+    output_rate_hz : row rate of the model's torques [Hz] (the measure's);
+    delay_intervals : a known transport delay of the command, in intervals
+        [-]: the first ``delay_intervals`` intervals of the horizon hold the
+        commands already sent (fixed), and the decision returned is the one
+        that will act after them."""
+
+    horizon: int = 20
+    past_s: float = 0.25
+    max_iter: int = 5
+    interval_s: float | None = None
+    window_s: float = WINDOW_S
+    output_rate_hz: float = 2000.0
+    delay_intervals: int = 0
+
+
+class HorizonModel:
+    """The plant over H intervals from any state, with its adjoint.
+
+    ``torques(y0, t0, K)``: segment torques (H spi_rows + 1, n_seg) [N m]
+    of the model run from the state y0 at time t0 [s] with K (H, nd); row 0
+    is y0's.  ``grad_K(gT)``: dJ/dK (H, nd) for dJ/dT = gT of the last run.
+    """
+
+    def __init__(self, rig, horizon: int, tau: float, output_rate_hz: float = 2000.0,
+                 line=None):
+        self.plant = _plant.Plant(rig, line=line)
+        self.H, self.tau = int(horizon), float(tau)
+        self.sens = Sensitivity(self.plant, self.H * self.tau, output_rate_hz,
+                                control_period_s=self.tau)
+        self.spi = self.sens.steps_per_control
+        self.rows_per_interval = int(round(self.tau * output_rate_hz))
+        self._P0 = self.sens.P
+        self.nd = self.plant.nd
+        self.k_min, self.k_max = self.plant.bank.k_min.copy(), self.plant.bank.k_max.copy()
+
+    def _at_time(self, t0: float) -> None:
+        pm = self._P0.pm.copy()
+        pm[_I_PHASE] += pm[_I_OMEGA_S] * float(t0)
+        self.sens.P = self._P0._replace(pm=pm)
+
+    def torques(self, y0, t0: float, K) -> np.ndarray:
+        self._at_time(t0)
+        self.sens.y0 = np.asarray(y0, dtype=float)
+        return self.sens.torques(np.repeat(np.asarray(K, float), self.spi, axis=0))
+
+    def state_after(self, intervals: int = 1) -> np.ndarray:
+        """The model's state after ``intervals`` of the last run."""
+        return self.sens.Y[intervals * self.spi].copy()
+
+    def grad_K(self, gT) -> np.ndarray:
+        gk = self.sens.gradient(gT)
+        return gk.reshape(self.H, self.spi, self.nd).sum(axis=1)
+
+
+class LocalMeasure:
+    """The paper's measure over a sliding local window (module docstring).
+
+    ``value_grad(T_past, T_future)``: (J, dJ/dT_future) with T_past the
+    fixed rows up to and including the decision instant's, T_future the
+    predicted rows after it (those beyond the window's end are ignored).
+    """
+
+    def __init__(self, fs: float, fc: float, r_off: float, window_s: float):
+        self.fs, self.fc, self.r_off = float(fs), float(fc), float(r_off)
+        self.n_window = int(round(window_s * fs)) + 1
+        self._A = {}
+
+    def A(self, n: int) -> np.ndarray:
+        if n not in self._A:
+            self._A[n] = filter_operator(n, self.fs, self.fc)
+        return self._A[n]
+
+    def value_grad(self, T_past, T_future, row_past0: int):
+        """row_past0: global row index of T_past[0] (for the window's end)."""
+        n_f = max(0, min(len(T_future), self.n_window - row_past0 - len(T_past)))
+        T = np.vstack([T_past, T_future[:n_f]])
+        A = self.A(len(T))
+        D = A @ T
+        c = 1e4 / (self.r_off ** 2 * D.size)
+        J = c * float(np.sum(D * D))
+        g = 2.0 * c * (A.T @ D)
+        gf = np.zeros_like(T_future)
+        gf[:n_f] = g[len(T_past):]
+        return J, gf
+
+
+class RecedingLaw:
+    """``callable(Sample) -> k`` for ``plant.simulate`` with control period
+    tau: one horizon optimisation per call.
+
+    state_source : ``callable(sample, law) -> (y, t)``: the state the model
+        starts from and its time [s] (``OracleState``, ``CausalState``).
+    The past rows are the model's own torques of the intervals applied
+    (for the oracle the true ones to round-off).  ``stats`` collects the
+    per-decision wall time [s] and J.
+    """
+
+    def __init__(self, rig, settings: RecedingSettings, state_source, r_off: float,
+                 fc: float | None = None, line=None):
+        self.rig = load_rig(rig) if isinstance(rig, str) else rig
+        self.s = settings
+        pl = _plant.Plant(self.rig)
+        tau = settings.interval_s or float(np.max(pl.bank.lag_s))
+        self.model = HorizonModel(self.rig, settings.horizon, tau, settings.output_rate_hz,
+                                  line)
+        fc = fc if fc is not None else 0.25 * first_elastic_hz(self.model.plant.line)
+        self.measure = LocalMeasure(settings.output_rate_hz, fc, r_off, settings.window_s)
+        self.source = state_source
+        self.n_past = int(round(settings.past_s * settings.output_rate_hz))
+        self.rows = []          # (n, n_seg) torques of the applied intervals, row 0 at t = 0
+        self.K = None           # (H, nd) warm start
+        self.i = 0
+        self.stats = {"wall_s": [], "J": [], "nfev": []}
+        self.lo = np.log(self.model.k_min)
+        self.hi = np.log(self.model.k_max)
+        self.n_fixed = int(settings.delay_intervals)
+        if not 0 <= self.n_fixed < self.model.H:
+            raise ValueError("need 0 <= delay_intervals < horizon")
+        # the commands sent but not acting yet (the device starts at k_min)
+        self.sent = [self.model.k_min.copy() for _ in range(self.n_fixed)]
+
+    def _past(self):
+        if not self.rows:
+            return None, 0
+        T = np.asarray(self.rows)
+        r0 = max(0, len(T) - 1 - self.n_past)
+        return T[r0:], r0
+
+    def decide(self, y, t0):
+        from scipy.optimize import minimize
+
+        m, H, nd, nf = self.model, self.model.H, self.model.nd, self.n_fixed
+        if self.K is None:
+            self.K = np.tile(np.sqrt(m.k_min * m.k_max), (H, 1))
+        past, r0 = self._past()
+        fixed = np.asarray(self.sent, float).reshape(nf, nd)
+        nfree = H - nf
+
+        def full(u):
+            return np.vstack([fixed, np.exp(u.reshape(nfree, nd))])
+
+        def fun(u):
+            K = full(u)
+            T = m.torques(y, t0, K)
+            # the decision instant's row from the state the model starts from
+            Tp = T[:1] if past is None else np.vstack([past[:-1], T[:1]])
+            J, gf = self.measure.value_grad(Tp, T[1:], r0)
+            gT = np.zeros_like(T)
+            gT[1:] = gf
+            return J, (m.grad_K(gT) * K)[nf:].ravel()
+
+        u0 = np.clip(np.log(self.K[nf:]), self.lo, self.hi).ravel()
+        res = minimize(fun, u0, jac=True, method="L-BFGS-B",
+                       bounds=list(zip(np.tile(self.lo, nfree), np.tile(self.hi, nfree))),
+                       options=dict(maxiter=int(self.s.max_iter), maxcor=20))
+        K = np.clip(full(res.x), m.k_min, m.k_max)
+        T = m.torques(y, t0, K)
+        return K, T, float(res.fun), int(res.nfev)
+
+    def __call__(self, sample):
+        t_start = time.perf_counter()
+        y, t0 = self.source(sample, self)
+        K, T, J, nfev = self.decide(y, t0)
+        rpi = self.model.rows_per_interval
+        if not self.rows:
+            self.rows.append(T[0])
+        self.rows[-1] = T[0]
+        self.rows.extend(T[1:rpi + 1])
+        self.K = np.vstack([K[1:], K[-1:]])
+        nf = self.n_fixed
+        self.applied = K[0].copy()          # what acts over this interval
+        self.sent = [k.copy() for k in K[1:nf + 1]]
+        self.i += 1
+        self.stats["wall_s"].append(time.perf_counter() - t_start)
+        self.stats["J"].append(J)
+        self.stats["nfev"].append(nfev)
+        return K[nf].copy()
+
+
+class OracleState:
+    """The true plant's state (full knowledge): ``plant`` is the Plant the
+    run integrates (``simulate(plant=...)``)."""
+
+    def __init__(self, plant):
+        self.plant = plant
+
+    def __call__(self, sample, law):
+        return self.plant.state, float(sample.t)
+
+
+def off_rms(rig, settings: RecedingSettings = RecedingSettings()) -> float:
+    """R_off: the pooled dynamic RMS [N m] of the uncontrolled run (as the
+    limit's normalisation)."""
+    from .limit import LimitProblem, LimitSettings
+
+    return LimitProblem(rig, LimitSettings(max_iter=0, starts=())).r_off
+
+
+def run_oracle(rig, settings: RecedingSettings = RecedingSettings(),
+               duration_s: float = WINDOW_S):
+    """One start-up under the receding-horizon law on the true state.
+    Returns (Trace, law)."""
+    rig = load_rig(rig) if isinstance(rig, str) else rig
+    plant = _plant.Plant(rig)
+    law = RecedingLaw(rig, settings, OracleState(plant), off_rms(rig, settings))
+    tr = _plant.simulate(rig, duration_s, controller=law,
+                         control_period_s=law.model.tau, plant=plant)
+    return tr, law
+
+
+class CausalState:
+    """The state a real rig can know, at every control period T (1 ms).
+
+    * modes 1..m (angles) and 0..m (speeds): the feedback law's steady-state
+      Kalman observer (``control.feedback.design``; its measurement update
+      at t is the estimate); modes above m: 0;
+    * the rigid-body angle: from the tool's angle, the measured tool speed
+      integrated (trapezoidal), so that b_tool . q is the tool angle (eq.
+      12's steps depend on it);
+    * ring speeds: measured; k_eff: the commands through the known lag;
+    * the motor's electrical state: its own model (``plant.motor``) run
+      from the switch-on with the known supply and the measured motor speed
+      (linear between samples, RK4 in ``substeps`` per period).
+
+    ``observer="model"`` instead: the whole state propagated by the plant's
+    own model over each period with the held command (its loads from its
+    motor and tool models, not Gauss-Markov processes), its modes 0..m
+    corrected by the same Kalman gain on the innovation of the measured
+    speeds, the rings set to the measured ring speeds.  With an exact model
+    and the known switch-on the innovation stays at round-off: the state is
+    then known without measurement, and the correction is what is left
+    against model errors.
+
+    ``__call__(sample, law)`` returns (y, t) at the last ``update``.
+    """
+
+    def __init__(self, rig, period_s: float = 1e-3, gains=None, substeps: int = 10,
+                 observer: str = "kalman", line=None):
+        if observer not in ("kalman", "model"):
+            raise ValueError("observer must be 'kalman' or 'model'")
+        self.observer = observer
+        from ..control import feedback as _fb
+
+        rig = load_rig(rig) if isinstance(rig, str) else rig
+        self.d = _fb.rig_design(rig, gains, period_s=period_s, line=line)
+        self.plant = _plant.Plant(rig, line=line)   # the model's constants
+        # the step simulate takes at this period with 2 kHz rows
+        self.plant.dt = _step_for(self.plant, 1.0 / 2000.0, period_s)
+        P = self.plant.params
+        self.n, self.nd, self.ne = self.plant.n, self.plant.nd, self.plant.ne
+        self.bt = np.asarray(P.bt, float)
+        self.pm = np.asarray(P.pm, float)
+        self.motor_rhs = self.plant.motor.rhs_py
+        self.T, self.sub = float(period_s), int(substeps)
+        self.z = np.zeros(self.d.Ad.shape[0])
+        self.zf = self.z.copy()
+        self.k_eff = np.zeros(self.nd)
+        self.xe = np.array(self.plant.motor.x0, dtype=float)
+        self.theta_tool = 0.0
+        self.prev = None            # (t, omega_motor, omega_tool) of the last sample
+        self.rings = np.zeros(self.nd)
+        self.t = 0.0
+        self._rows = None
+
+    def _motor(self, t0, w0, w1):
+        h = self.T / self.sub
+        x, dx = self.xe, np.zeros(self.ne)
+        for s in range(self.sub):
+            t = t0 + s * h
+            ks = []
+            for c in (0.0, 0.5, 0.5, 1.0):
+                xs = x if not ks else x + c * h * ks[-1]
+                w = w0 + (w1 - w0) * (s + c) / self.sub
+                self.motor_rhs(xs, t + c * h, 0.0, w, self.pm, dx)
+                ks.append(dx.copy())
+            x = x + h / 6.0 * (ks[0] + 2 * ks[1] + 2 * ks[2] + ks[3])
+        self.xe = x
+
+    def update(self, sample, k_cmd=None):
+        """The measurement update at ``sample`` (t, speeds, rings); returns
+        the slips at the dampers [rad/s].  (``advance`` is the time update;
+        k_cmd is not used here.)"""
+        d = self.d
+        names = tuple(sample.sensor_names)
+        if self._rows is None:
+            self._rows = [names.index(n) for n in d.sensor_names]
+            self._im, self._it = names.index("motor"), names.index("tool")
+        sp = np.asarray(sample.sensor_speeds, float)
+        y = sp[self._rows]
+        rings = np.asarray(sample.ring_speeds, float)
+        t = float(sample.t)
+        wm, wt = float(sp[self._im]), float(sp[self._it])
+        if self.prev is not None:
+            t_p, wm_p, wt_p = self.prev
+            self._motor(t_p, wm_p, wm)
+            self.theta_tool += 0.5 * (wt_p + wt) * (t - t_p)
+        self.prev = (t, wm, wt)
+        self.zf = self.z + d.L @ (y - d.H @ self.z)
+        self.rings, self.t = rings, t
+        slip = y[d.damper_index] - rings
+        self._slip = slip
+        if self.observer == "model":
+            self._model_update(y, rings)
+        return slip
+
+    def _model_update(self, y_meas, rings):
+        """Observer "model": the Kalman correction of the propagated state."""
+        n, nd, nm = self.n, self.nd, self.d.n_modes
+        if not hasattr(self, "yhat"):
+            self.plant.reset()
+            self.yhat = self.plant.state
+        yh = self.yhat
+        z = np.zeros(self.d.Ad.shape[0])
+        z[:nm] = yh[1:nm + 1]
+        z[nm:2 * nm + 1] = yh[n:n + nm + 1]
+        dz = self.d.L @ (y_meas - self.plant.params.Cs @ yh[n:2 * n])
+        yh[1:nm + 1] += dz[:nm]
+        yh[n:n + nm + 1] += dz[nm:2 * nm + 1]
+        yh[2 * n:2 * n + nd] = rings
+        self.zf = z + dz
+
+    def advance(self, k_cmd):
+        """The observer's time update with the command held over the period."""
+        d = self.d
+        if self.observer == "model":
+            p = self.plant
+            p._y[:] = self.yhat
+            p._t_base, p._steps = self.t, 0
+            p.advance(self.T, k_cmd)
+            self.yhat = p.state
+            return
+        k = np.zeros(self.nd) if k_cmd is None else np.asarray(k_cmd, float)
+        self.z = d.Ad @ self.zf + d.Bd @ (-self.k_eff * self._slip)
+        self.k_eff = k + (self.k_eff - k) * d.decay
+
+    def __call__(self, sample, law):
+        if self.observer == "model":
+            return self.yhat.copy(), self.t
+        nm, n, nd = self.d.n_modes, self.n, self.nd
+        y = np.zeros(self.plant.ny)
+        q, v = y[:n], y[n:2 * n]
+        q[1:nm + 1] = self.zf[:nm]
+        v[:nm + 1] = self.zf[nm:2 * nm + 1]
+        q[0] = (self.theta_tool - self.bt[1:] @ q[1:]) / self.bt[0]
+        y[2 * n:2 * n + nd] = self.rings
+        y[2 * n + nd:2 * n + 2 * nd] = self.k_eff
+        y[2 * n + 2 * nd:2 * n + 2 * nd + self.ne] = self.xe
+        return y, self.t
+
+
+class CausalLaw:
+    """``callable(Sample) -> k`` for ``plant.simulate`` at the observer's
+    period T (1 ms): the estimate is updated every call, a new horizon is
+    optimised every ``every`` calls (every = tau / T) and its first
+    interval held in between.  With ``settings.delay_intervals`` the law
+    returns the decision that acts after the known delay, and its estimate
+    runs with the command acting now."""
+
+    def __init__(self, rig, settings: RecedingSettings, r_off: float, period_s: float = 1e-3,
+                 gains=None, observer: str = "kalman", line=None):
+        self.est = CausalState(rig, period_s, gains, observer=observer, line=line)
+        self.law = RecedingLaw(rig, settings, self.est, r_off, line=line)
+        self.every = int(round(self.law.model.tau / period_s))
+        self.calls = 0
+        self.k = None
+
+    def __call__(self, sample):
+        self.est.update(sample, self.k)
+        if self.calls % self.every == 0:
+            self.k = self.law(sample)
+        self.calls += 1
+        self.est.advance(self.law.applied)
+        return self.k.copy()
+
+
+def run_causal(rig, settings: RecedingSettings = RecedingSettings(),
+               duration_s: float = WINDOW_S, period_s: float = 1e-3, gains=None,
+               model_rig=None, observer: str = "kalman", line=None):
+    """One start-up under the causal receding-horizon law (the model and
+    observer built on ``model_rig``, default the rig itself, and on its
+    hybrid ``line`` if given, e.g. a perturbed one).  Returns
+    (Trace, CausalLaw)."""
+    rig = load_rig(rig) if isinstance(rig, str) else rig
+    mrig = rig if model_rig is None else model_rig
+    ctrl = CausalLaw(mrig, settings, off_rms(mrig, settings), period_s, gains, observer,
+                     line)
+    tr = _plant.simulate(rig, duration_s, controller=ctrl, control_period_s=period_s)
+    return tr, ctrl
+
+
+#: the parts of the state ``MixedState`` can take from the causal estimate
+STATE_PARTS = ("modal", "high", "angle", "electrical", "k_eff")
+
+
+class MixedState:
+    """The true plant's state with the ``parts`` (of STATE_PARTS) replaced by
+    the causal estimate's (which part of the estimate costs what):
+    modal = modes 0..m of the observer, high = the modes above m (0 in the
+    estimate), angle = the rigid-body angle, electrical = the motor's
+    electrical state, k_eff = the observer's copy of k_eff."""
+
+    def __init__(self, plant, est: CausalState, parts=STATE_PARTS):
+        bad = set(parts) - set(STATE_PARTS)
+        if bad:
+            raise ValueError(f"unknown parts {sorted(bad)}; of {STATE_PARTS}")
+        self.plant, self.est, self.parts = plant, est, tuple(parts)
+
+    def __call__(self, sample, law):
+        y = self.plant.state
+        ye, t = self.est(sample, law)
+        n, nd, nm = self.est.n, self.est.nd, self.est.d.n_modes
+        idx = {"modal": np.r_[1:nm + 1, n:n + nm + 1],
+               "high": np.r_[nm + 1:n, n + nm + 1:2 * n],
+               "angle": np.r_[0:1],
+               "electrical": np.r_[2 * n + 2 * nd:2 * n + 2 * nd + self.est.ne],
+               "k_eff": np.r_[2 * n + nd:2 * n + 2 * nd]}
+        for p in self.parts:
+            y[idx[p]] = ye[idx[p]]
+        return y, t
+
+
+def run_mixed(rig, parts, settings: RecedingSettings = RecedingSettings(),
+              duration_s: float = WINDOW_S, period_s: float = 1e-3):
+    """``run_causal`` with the true state except ``parts`` (``MixedState``)."""
+    rig = load_rig(rig) if isinstance(rig, str) else rig
+    plant = _plant.Plant(rig)
+    ctrl = CausalLaw(rig, settings, off_rms(rig, settings), period_s)
+    ctrl.law.source = MixedState(plant, ctrl.est, parts)
+    tr = _plant.simulate(rig, duration_s, controller=ctrl, control_period_s=period_s,
+                         plant=plant)
+    return tr, ctrl
+
+
+#: the decision settings of mode "receding": H = 40, the lowest mean of every
+#: horizon and source on the tuning runs (docs/control.md section 9.8)
+DEFAULT_SETTINGS = RecedingSettings(horizon=40, max_iter=5, past_s=0.25)
+
+
+def make_controller(rig, settings: RecedingSettings = DEFAULT_SETTINGS,
+                    observer: str = "model", period_s: float = 1e-3, line=None) -> CausalLaw:
+    """The controller of mode ``"receding"`` for ``plant.simulate`` at the
+    control period ``period_s`` (the estimate every period, a new horizon
+    every actuator lag): ``CausalLaw`` on the rig's own model (or ``line``)."""
+    rig = load_rig(rig) if isinstance(rig, str) else rig
+    return CausalLaw(rig, settings, off_rms(rig, settings), period_s, observer=observer,
+                     line=line)
+
+
+# ---------------------------------------------------------------------------
+# The study (docs/control.md section 9.8)
+# ---------------------------------------------------------------------------
+#: the state sources of the study: the true state, and the two causal estimates
+SOURCES = ("oracle", "kalman", "model")
+
+
+def run(rig, source: str, settings: RecedingSettings = DEFAULT_SETTINGS,
+        duration_s: float = WINDOW_S, line=None):
+    """One start-up of the receding law with the state ``source`` (SOURCES);
+    ``line``: the controller's model (causal sources only).  (Trace, law)."""
+    if source == "oracle":
+        if line is not None:
+            raise ValueError("the oracle runs on the true state and model")
+        return run_oracle(rig, settings, duration_s)
+    if source not in SOURCES:
+        raise ValueError(f"source must be one of {SOURCES}, not {source!r}")
+    return run_causal(rig, settings, duration_s, observer=source, line=line)
+
+
+def study(rig, horizons=(10, 20, 40), sources=SOURCES, max_iter: int = 5,
+          tuning: bool = False, duration_s: float = WINDOW_S, log=None) -> dict:
+    """The receding law per (source, horizon) on the scored run, or with
+    ``tuning`` on the tuning runs of the feedback study (other supply and
+    tool-step phases, ``feedback_study.TUNING_PHASES``).
+
+    Returns {"rig", "runs": [{run, source, horizon, max_iter,
+    dynamic_percent_of_off, peaks (dynamic / Mn per segment), wall_s,
+    decision_ms (mean wall time per decision), evaluations (mean objective
+    and gradient evaluations per decision)}]}."""
+    from . import feedback_study as fs
+
+    base = load_rig(rig) if isinstance(rig, str) else rig
+    say = log or (lambda msg: None)
+    runs = ([("scored", base)] if not tuning else
+            [(f"supply {a:.3g}, tool {b:.3g} rad", fs.tuning_rig(base, a, b))
+             for a, b in fs.TUNING_PHASES])
+    out = {"rig": base.name, "runs": []}
+    for name, r in runs:
+        runner = fs.Runner(r, duration_s)
+        for source in sources:
+            for H in horizons:
+                s = RecedingSettings(horizon=int(H), max_iter=int(max_iter),
+                                     past_s=DEFAULT_SETTINGS.past_s)
+                t0 = time.perf_counter()
+                tr, law = run(r, source, s, duration_s)
+                wall = time.perf_counter() - t0
+                law = getattr(law, "law", law)
+                pct, peaks = fs._percent(r, runner.off, tr)
+                row = {"run": name, "source": source, "horizon": int(H),
+                       "max_iter": int(max_iter), "dynamic_percent_of_off": pct,
+                       "peaks": peaks, "wall_s": wall,
+                       "decision_ms": 1e3 * float(np.mean(law.stats["wall_s"])),
+                       "evaluations": float(np.mean(law.stats["nfev"]))}
+                say(f"{base.name} {name} {source} H={H}: {pct:.2f} % ({wall:.0f} s)")
+                out["runs"].append(row)
+    return out
+
+
+def robustness(rig, observer: str = "model", settings: RecedingSettings = DEFAULT_SETTINGS,
+               duration_s: float = WINDOW_S, known_delay: bool = False) -> dict:
+    """``feedback_study.robustness``'s cases for the causal receding law
+    (its model and observer on the perturbed line); ``known_delay``: the
+    law is told each case's extra delay (``delay_intervals``, whole
+    intervals of the lag), else it plans as if there were none."""
+    from dataclasses import replace
+
+    from . import feedback_study as fs
+
+    def controller(r, line, delay_s):
+        s = settings
+        if known_delay and delay_s > 0:
+            tau = float(np.max([d.lag_s for d in r.dampers]))
+            s = replace(settings, delay_intervals=int(round(delay_s / tau)))
+        return make_controller(r, s, observer=observer, line=line)
+
+    return fs.robustness(rig, duration_s=duration_s, controller=controller)
