@@ -16,6 +16,7 @@ STALL_S = 0.06       # 12 periods
 
 def _run_with_a_stall(graph, catch_up: int, answer: bool = False, timeout_s: float = 60.0):
     from mrdrive_common import contract
+    from mrdrive_common.messages import command_message, time_ns
     from mrdrive_msgs.msg import DamperCommand, DriveState
     from mrdrive_sim.plant_node import PlantNode
 
@@ -27,14 +28,11 @@ def _run_with_a_stall(graph, catch_up: int, answer: bool = False, timeout_s: flo
     pub = probe.create_publisher(DamperCommand, contract.DAMPER_COMMAND, contract.COMMAND_QOS)
 
     def on_state(m):
-        stamps.append(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec)
+        stamps.append(time_ns(m.header.stamp))
         if answer:   # a controller answering every state at once
-            c = DamperCommand()
-            c.state_stamp = m.header.stamp
-            c.damper_names = ["damper_1", "damper_2"]
-            c.k = [1.0, 1.5]
-            c.mode = "semi-active"
-            pub.publish(c)
+            pub.publish(command_message(m.header.stamp, m.header.stamp,
+                                        ["damper_1", "damper_2"], [1.0, 1.5],
+                                        DamperCommand.MODE_SEMI_ACTIVE))
 
     probe.create_subscription(DriveState, contract.DRIVE_STATE, on_state,
                               contract.STATE_SUB_QOS)

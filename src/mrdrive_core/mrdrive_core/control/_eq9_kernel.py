@@ -446,7 +446,7 @@ def eq9_from_lines(freq, width, lines_e, lines_r, At, At32, AtT, shape, axes,
 # ---------------------------------------------------------------------------
 # The estimator's step and eq. 9 in one call (the batch Controller's path)
 # ---------------------------------------------------------------------------
-#: indices of ``semi_active_step``'s constants vector (``estimator_constants``)
+#: indices of ``semi_active_step``'s constants vector (built by ``controllers.Eq9Step``)
 (C_SYNC, C_SN, C_SB, C_FMAX, C_SUPPLY, C_AFS, C_MN, C_ASLIP, C_BR, C_OMN, C_Z, C_K,
  C_TAU, C_LIM) = range(14)
 #: most retarding-torque lines of ``estimator.excitation_lines``: the odd

@@ -259,9 +259,9 @@ class Eq9Step:
         freq = np.ascontiguousarray(cfg.freq_hz, dtype=float)
         At, At32, AtT, shape, axes, start = law.kernel_args
         B, C, E, block, _ = law.lowrank_args
-        if At.shape[0] != 2 * freq.shape[0]:   # as solve_eq9_lines: the fallback
-            At32 = np.full_like(At32, np.nan)
-            At = AtT = np.full_like(At, np.nan)
+        if At.shape[0] != 2 * freq.shape[0]:   # one grid by construction (control_setup)
+            raise ValueError(f"the eq. 9 table has {At.shape[0]} rows, the estimator's grid "
+                             f"{freq.shape[0]} frequencies: not one control set-up")
         self.k = np.empty(shape.shape[0])
         self._args = (np.empty((2, 2)), np.empty((_kern.MAX_LINES_R, 2)), freq,
                       float(cfg.line_width_hz), At, At32, AtT, shape, axes, start,
