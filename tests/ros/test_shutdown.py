@@ -198,7 +198,10 @@ def test_every_node_stops_cleanly_under_load(warm_starter, tmp_path):
                 "-p", f"output:={tmp_path / f'rec_{i}.mcap'}", "-p", "topics:=[drive_state]",
                 "-p", "chunk_flush_s:=0.05"], 50),
             "replayer": ("replayer", 2, "p", lambda ns, i: [
-                "-p", f"input:={tmp_path / f'replay_{i}.mcap'}", "-p", "settle_s:=0.0"], 200),
+                "-p", f"input:={tmp_path / f'replay_{i}.mcap'}", "-p", "settle_s:=0.0",
+                # replay once the probe's subscription is matched: a replay that ends
+                # before discovery (seconds under this load) counts nothing
+                "-p", "min_subscribers:=1"], 200),
         }
         results, errors, timeline = [], [], []
 
