@@ -189,10 +189,7 @@ def _build_and_spin(factories, stop: StopRequest) -> int:
         try:
             for node in nodes:
                 executor.remove_node(node)
-            if not executor.shutdown(timeout_sec=1.0):
-                # still busy (a loaded machine): destroying its nodes under a running
-                # executor crashed rclpy (SIGSEGV in destroy_node, test_shutdown)
-                executor.shutdown(timeout_sec=10.0)
+            executor.shutdown(timeout_sec=1.0)
             for n in {id(x): x for x in (*nodes, failed) if x is not None}.values():
                 n.destroy_node()
         finally:
