@@ -11,6 +11,7 @@ from __future__ import annotations
 import fcntl
 import os
 import tempfile
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -27,6 +28,7 @@ class DomainClaim:
 
     def close(self) -> None:
         if self._fd >= 0:
+            _stamp(self._fd)      # released now: the next claimer lets it rest
             os.close(self._fd)
             self._fd = -1
 
@@ -43,9 +45,39 @@ def _lock_dir() -> Path:
     return d
 
 
-def claim_domain(lo: int = 100, hi: int = 199, start: int | None = None) -> DomainClaim:
-    """Claim the first free domain id in [lo, hi], searching from ``start``
-    (default: a per-process offset, so concurrent claimers rarely contend).
+#: how long a released domain rests before it is claimed again [s]: the DDS
+#: lease duration (20 s, src/mrdrive_common/config/fastdds_discovery.xml) plus
+#: a margin.  A node of a process that died without leaving the graph stays
+#: listed by its peers for that long, and a plant refuses to start while
+#: "another /plant" is listed on its domain.
+REST_S = 25.0
+
+
+def _stamp(fd: int) -> None:
+    """Mark the lock file of ``fd`` as claimed or released now (its mtime)."""
+    try:
+        os.utime(fd)
+    except OSError:
+        pass
+
+
+def _rested_for(path: Path, now: float) -> float:
+    """Seconds since the domain of lock file ``path`` was last claimed or
+    released (infinite for a domain never claimed)."""
+    try:
+        return now - path.stat().st_mtime
+    except FileNotFoundError:
+        return float("inf")
+
+
+def claim_domain(lo: int = 100, hi: int = 199, start: int | None = None,
+                 rest_s: float = REST_S) -> DomainClaim:
+    """Claim a free domain id in [lo, hi], searching from ``start`` (default:
+    a per-process offset, so concurrent claimers rarely contend).
+
+    A domain claimed or released less than ``rest_s`` ago is taken only when
+    no rested one is free (then the longest-rested of them): a node that was
+    killed, or is being destroyed, may still be listed on it.
 
     Raises RuntimeError when every id of the range is taken.
     """
@@ -54,14 +86,20 @@ def claim_domain(lo: int = 100, hi: int = 199, start: int | None = None) -> Doma
     n = hi - lo + 1
     first = (os.getpid() * 13) % n if start is None else (int(start) - lo) % n
     d = _lock_dir()
-    for i in range(n):
-        dom = lo + (first + i) % n
+    now = time.time()
+    order = [lo + (first + i) % n for i in range(n)]
+    rest = {dom: _rested_for(d / f"mrdrive-domain-{dom}.lock", now) for dom in order}
+    # rested domains first, in search order; then the others, longest-rested first
+    order = ([dom for dom in order if rest[dom] >= rest_s]
+             + sorted((dom for dom in order if rest[dom] < rest_s), key=lambda x: -rest[x]))
+    for dom in order:
         fd = os.open(d / f"mrdrive-domain-{dom}.lock", os.O_CREAT | os.O_RDWR, 0o666)
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
             os.close(fd)
             continue
+        _stamp(fd)
         return DomainClaim(dom, fd)
     raise RuntimeError(f"no free ROS domain id in [{lo}, {hi}]")
 

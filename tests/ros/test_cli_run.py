@@ -56,6 +56,12 @@ def interrupted(tmp_path_factory):
             if "my_rig_off: done in" in line:
                 break
             assert time.monotonic() < deadline, lines
+        else:   # the run ended without finishing its first graph
+            p.wait(timeout=60)
+            logs = sorted((out / "logs").glob("*/*.log")) if (out / "logs").is_dir() else []
+            pytest.fail("mrdrive run ended (exit code %s) before my_rig_off was done:\n%s\n%s"
+                        % (p.returncode, "\n".join(lines),
+                           "\n".join(f"== {f}\n{f.read_text()[-2000:]}" for f in logs)))
         p.send_signal(signal.SIGINT)          # what Ctrl-C sends to the process
         _, rest = p.communicate(timeout=60)
         lines += rest.splitlines()

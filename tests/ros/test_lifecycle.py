@@ -141,3 +141,25 @@ def test_recorder_lifecycle_transitions(graph, tmp_path):
     assert lc.set("cleanup") and lc.state() == "unconfigured" and rec.log is None
     assert mcaplog.is_complete(out)
     assert sum(1 for _ in mcaplog.read_messages(out)) == recorded
+
+
+def test_a_destroyed_plant_leaves_the_graph_while_its_process_goes_on(domain_id, rclpy_node):
+    """rclpy's LifecycleNode keeps its rcl node alive in its state machine
+    after destroy_node(): the plant stayed listed ("another /plant") for as
+    long as the Python object lived.  A test domain handed back would then
+    refuse the next test's plant."""
+    from mrdrive_sim.plant_node import PlantNode
+
+    from tests.ros.conftest import InProcessGraph
+
+    def listed() -> bool:
+        return ("plant", "/") in rclpy_node.get_node_names_and_namespaces()
+
+    g = InProcessGraph(domain_id)
+    plant = g.add(PlantNode, rig="nominal", time_mode="realtime", control_period_s=0.005,
+                  min_subscribers=1, discovery_s=0.5)
+    g.start()
+    wait_for(listed, 30, "the plant on the graph")
+    g.close()                  # `plant` still refers to the node object
+    wait_for(lambda: not listed(), 10, "the destroyed plant to leave the graph")
+    assert plant.step >= 0

@@ -72,6 +72,17 @@ class ManagedNode(LifecycleNode):
         self.release()  # back to unconfigured
         return SUCCESS
 
+    def destroy_node(self) -> None:
+        """Destroy the node and its lifecycle state machine.
+
+        rclpy's LifecycleNode does not destroy its state machine, which holds
+        the rcl node: the node stays on the DDS graph (listed by every peer
+        of its domain) until the Python object is garbage collected.  A plant
+        destroyed in a process that goes on, such as a test, would then be
+        "another /plant" on its domain for the next one."""
+        super().destroy_node()
+        self._state_machine.destroy_when_not_in_use()
+
     def lifecycle_state(self) -> str:
         """Label of the current lifecycle state (unconfigured, inactive, active, ...)."""
         return self._state_machine.current_state[1]
