@@ -258,7 +258,7 @@ def test_every_node_stops_cleanly_under_load(warm_starter, tmp_path):
             t.start()
         for t in threads:
             t.join(600)
-        assert not errors, errors
+        assert not errors, "\n".join(errors)
         assert len(results) == N_STOPS * len(kinds)
         bad = [(label, i, code, [s for s in FORBIDDEN if s in out])
                for label, i, code, out in results

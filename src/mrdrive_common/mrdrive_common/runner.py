@@ -159,8 +159,12 @@ def _build_and_spin(factories, stop: StopRequest) -> int:
             stop.spinning = True
             # a node that finished its job sets ``exit_code`` (raising
             # SystemExit in a callback works with rclpy's own executor only)
+            drain = LostEventDrain(nodes) if _is_events(executor) else None
             while not stop.requested and _exit_code(nodes) is None:
+                t_spin = time.monotonic()
                 executor.spin_once(timeout_sec=SPIN_PERIOD_S)
+                if drain is not None:
+                    drain.poll(idle=time.monotonic() - t_spin >= 0.9 * SPIN_PERIOD_S)
             if _exit_code(nodes) is not None:
                 code = _exit_code(nodes)
         except ConfigError as exc:
@@ -205,6 +209,93 @@ EXECUTOR_ENV = "MRDRIVE_EXECUTOR"
 DEFAULT_EXECUTOR = "events"
 
 
+def without_default_qos_event_handlers() -> None:
+    """From now on, publishers and subscriptions of this process get no QoS
+    event handlers unless they ask for some.
+
+    rclpy gives every publisher and subscription two by default (a warning
+    on an incompatible QoS or type of a matched peer).  With the
+    EventsExecutor each is a Fast DDS listener callback, and destroying one
+    while discovery events arrive races with it (rclpy#1644, rclcpp#2437):
+    under load a node process then ended with SIGSEGV in ``destroy_node``
+    (two processes) or hung there (one) in 2 of 10 runs of
+    tests/ros/test_shutdown.py (60 stops each), and in none of 6 runs
+    without the handlers (docs/nodes.md).  What is lost is rclpy's
+    "offering incompatible QoS" warning; the SingleThreadedExecutor
+    (MRDRIVE_EXECUTOR=single) keeps it.
+    """
+    import functools
+
+    import rclpy.node
+    from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
+
+    rclpy.node.PublisherEventCallbacks = functools.partial(PublisherEventCallbacks,
+                                                           use_default_callbacks=False)
+    rclpy.node.SubscriptionEventCallbacks = functools.partial(SubscriptionEventCallbacks,
+                                                              use_default_callbacks=False)
+
+
+def _is_events(executor) -> bool:
+    return not isinstance(executor, SingleThreadedExecutor)
+
+
+class LostEventDrain:
+    """Messages whose "new message" event the EventsExecutor lost, taken
+    and handled by polling the subscriptions.
+
+    Under heavy discovery churn a subscription of an EventsExecutor node
+    sometimes never dispatched again although its publisher was matched
+    (tests/ros/test_shutdown.py: a controller idle in ``spin_once`` for 90 s,
+    publisher and subscriber matched both ways).  :meth:`poll` takes what is
+    still waiting on every subscription when the executor was idle for a
+    whole spin period (nothing was dispatched, so a waiting message lost its
+    event), and at least every ``every_s`` otherwise.  When the executor has
+    the message's event queued, the poll handles the message first and the
+    event then finds nothing: no message is handled twice or dropped.
+    ``recovered`` counts the messages found on an idle executor (lost
+    events); the first is logged.
+    """
+
+    def __init__(self, nodes, every_s: float = 1.0):
+        self.nodes, self.every_s = list(nodes), every_s
+        self.recovered = 0
+        self._next = time.monotonic() + every_s
+
+    def poll(self, idle: bool) -> None:
+        now = time.monotonic()
+        if not idle and now < self._next:
+            return
+        self._next = now + self.every_s
+        for node in self.nodes:
+            for sub in list(node.subscriptions):
+                self._drain(node, sub, idle)
+
+    def _drain(self, node, sub, idle: bool) -> None:
+        from rclpy.impl.implementation_singleton import rclpy_implementation
+        from rclpy.subscription import Subscription
+
+        InvalidHandle = rclpy_implementation.InvalidHandle
+
+        while True:
+            try:
+                with sub.handle:
+                    taken = sub.handle.take_message(sub.msg_type, sub.raw)
+            except InvalidHandle:   # destroyed meanwhile
+                return
+            if taken is None:
+                return
+            if idle:
+                self.recovered += 1
+                if self.recovered == 1:
+                    node.get_logger().warning(
+                        f"events executor: a message on {sub.topic_name} waited while the "
+                        "executor was idle (its event was lost); taken by polling")
+            if sub._callback_type == Subscription.CallbackType.MessageOnly:
+                sub.callback(taken[0])
+            else:
+                sub.callback(*taken)
+
+
 def make_executor():
     """The executor named by MRDRIVE_EXECUTOR (default DEFAULT_EXECUTOR)."""
     import os
@@ -213,6 +304,7 @@ def make_executor():
     if kind == "events":
         from rclpy.experimental import EventsExecutor
 
+        without_default_qos_event_handlers()
         return EventsExecutor()
     if kind != "single":
         raise ValueError(f"{EXECUTOR_ENV}={kind!r}: expected 'single' or 'events'")
