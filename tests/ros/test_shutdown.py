@@ -11,8 +11,9 @@ The node processes come from the warm-start fork server (warm_start.py):
 each is the installed executable's ``main()`` in a process of its own, but
 without paying the imports and the plant's kernel compilation (8 s) sixty
 times.  The six kinds run side by side, two starts of a kind overlapping:
-the plants on a domain of their own per time mode, the other four on a third
-domain; every start in a namespace of its own (a plant with its /clock
+each kind on a domain of its own (with one probe node there: six domains kept
+the discovery churn per domain low enough that no start went without its
+traffic), every start in a namespace of its own (a plant with its /clock
 remapped into it).  The test's own nodes generate the load (states, spectra
 at 250 Hz) and answer the plants (commands); each stop comes after 60-200
 messages went through the node (0.2-0.3 s of traffic).
@@ -163,22 +164,21 @@ def test_every_node_stops_cleanly_under_load(warm_starter, tmp_path):
 
     t_test = time.monotonic()
     n_children = len(warm_starter.children)
-    claims = [claim_test_domain() for _ in range(3)]
+    claims = [claim_test_domain() for _ in range(6)]   # one domain per node kind
     graphs = [InProcessGraph(c.domain_id) for c in claims]
     try:
         probes = [Probe(g, f"shutdown_probe_{k}") for k, g in enumerate(graphs)]
         for i in range(N_STOPS):
             probes[0].answers_plant(f"/k{i}")
             probes[1].answers_plant(f"/k{i}")
-            load = probes[2]
-            load.feeds(f"/e{i}", DriveState, contract.DRIVE_STATE, contract.STATE_QOS, _state)
-            load.counts(f"/e{i}", ExcitationSpectrum, contract.EXCITATION_SPECTRUM,
+            probes[2].feeds(f"/e{i}", DriveState, contract.DRIVE_STATE, contract.STATE_QOS, _state)
+            probes[2].counts(f"/e{i}", ExcitationSpectrum, contract.EXCITATION_SPECTRUM,
                         contract.SPECTRUM_QOS)
-            load.feeds(f"/c{i}", ExcitationSpectrum, contract.EXCITATION_SPECTRUM,
+            probes[3].feeds(f"/c{i}", ExcitationSpectrum, contract.EXCITATION_SPECTRUM,
                        contract.SPECTRUM_QOS, _spectrum)
-            load.counts(f"/c{i}", DamperCommand, contract.DAMPER_COMMAND, contract.COMMAND_QOS)
-            load.feeds(f"/r{i}", DriveState, contract.DRIVE_STATE, contract.STATE_QOS, _state)
-            load.counts(f"/p{i}", DriveState, contract.DRIVE_STATE, contract.STATE_SUB_QOS)
+            probes[3].counts(f"/c{i}", DamperCommand, contract.DAMPER_COMMAND, contract.COMMAND_QOS)
+            probes[4].feeds(f"/r{i}", DriveState, contract.DRIVE_STATE, contract.STATE_QOS, _state)
+            probes[5].counts(f"/p{i}", DriveState, contract.DRIVE_STATE, contract.STATE_SUB_QOS)
             _replay_file(tmp_path / f"replay_{i}.mcap", f"/p{i}/{contract.DRIVE_STATE}")
         for g in graphs:
             g.start()
@@ -193,11 +193,11 @@ def test_every_node_stops_cleanly_under_load(warm_starter, tmp_path):
             "plant realtime": ("plant", 1, "k", lambda ns, i: plant(ns, "-p",
                                                                     "time_mode:=realtime"), 200),
             "estimator": ("estimator", 2, "e", lambda ns, i: [], 60),
-            "controller": ("controller", 2, "c", lambda ns, i: [], 60),
-            "recorder": ("recorder", 2, "r", lambda ns, i: [
+            "controller": ("controller", 3, "c", lambda ns, i: [], 60),
+            "recorder": ("recorder", 4, "r", lambda ns, i: [
                 "-p", f"output:={tmp_path / f'rec_{i}.mcap'}", "-p", "topics:=[drive_state]",
                 "-p", "chunk_flush_s:=0.05"], 50),
-            "replayer": ("replayer", 2, "p", lambda ns, i: [
+            "replayer": ("replayer", 5, "p", lambda ns, i: [
                 "-p", f"input:={tmp_path / f'replay_{i}.mcap'}", "-p", "settle_s:=0.0",
                 # replay once the probe's subscription is matched: a replay that ends
                 # before discovery (seconds under this load) counts nothing
