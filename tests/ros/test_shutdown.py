@@ -11,9 +11,9 @@ The node processes come from the warm-start fork server (warm_start.py):
 each is the installed executable's ``main()`` in a process of its own, but
 without paying the imports and the plant's kernel compilation (8 s) sixty
 times.  The six kinds run side by side, two starts of a kind overlapping:
-each kind on a domain of its own (with one probe node there: six domains kept
-the discovery churn per domain low enough that no start went without its
-traffic), every start in a namespace of its own (a plant with its /clock
+each kind on a domain of its own, with one probe node there (with the
+runner's EventsExecutor guards, 4 of 4 runs passed on six domains and 1 of
+2 on three, where a start could go 90 s without its traffic), every start in a namespace of its own (a plant with its /clock
 remapped into it).  The test's own nodes generate the load (states, spectra
 at 250 Hz) and answer the plants (commands); each stop comes after 60-200
 messages went through the node (0.2-0.3 s of traffic).
