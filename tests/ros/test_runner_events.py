@@ -59,3 +59,37 @@ def test_the_drain_takes_a_message_no_event_dispatched(graph):
     drain.poll(idle=True)
     assert [m.data for m in got] == ["a", "b"] and drain.recovered == 2
     node.destroy_node()
+
+
+def test_the_qos_watch_warns_once_of_a_peer_that_cannot_match(graph, rclpy_node):
+    """What rclpy's default handlers said, by graph inspection: a best-effort
+    publisher cannot serve a reliable subscription; a type differs."""
+    import time
+
+    import rclpy
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import Int32, String
+
+    from mrdrive_common.runner import QosWatch
+
+    node = rclpy.create_node("watched", context=graph.ctx)
+    node.create_subscription(String, "qos_test", lambda m: None,
+                             QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+    other = graph.probe("qos_peer")
+    other.create_publisher(String, "qos_test",
+                           QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
+    rclpy_node.create_publisher(Int32, "qos_test", 10)   # another participant
+    watch = QosWatch([node])
+    wait_for(lambda: node.count_publishers("qos_test") >= 2, 30, "both peers in the graph")
+    found = []
+    # (a peer whose node is not identified yet is looked at again next time)
+    wait_for(lambda: found.extend(watch.check()) or len(found) >= 2, 30, "two warnings")
+    t0 = time.perf_counter()
+    assert watch.check() == []           # once per peer
+    cost = time.perf_counter() - t0
+    assert len(found) == 2, found
+    assert any("incompatible QoS" in w and "qos_peer" in w for w in found), found
+    assert any("test_probe" in w and "has type std_msgs/msg/Int32, not std_msgs/msg/String" in w
+               for w in found), found
+    print(f"QosWatch.check: {cost * 1e3:.2f} ms")
+    node.destroy_node()

@@ -160,11 +160,13 @@ def _build_and_spin(factories, stop: StopRequest) -> int:
             # a node that finished its job sets ``exit_code`` (raising
             # SystemExit in a callback works with rclpy's own executor only)
             drain = LostEventDrain(nodes) if _is_events(executor) else None
+            qos_watch = QosWatch(nodes) if drain is not None else None
             while not stop.requested and _exit_code(nodes) is None:
                 t_spin = time.monotonic()
                 executor.spin_once(timeout_sec=SPIN_PERIOD_S)
                 if drain is not None:
                     drain.poll(idle=time.monotonic() - t_spin >= 0.9 * SPIN_PERIOD_S)
+                    qos_watch.poll()
             if _exit_code(nodes) is not None:
                 code = _exit_code(nodes)
         except ConfigError as exc:
@@ -220,9 +222,8 @@ def without_default_qos_event_handlers() -> None:
     under load a node process then ended with SIGSEGV in ``destroy_node``
     (two processes) or hung there (one) in 2 of 10 runs of
     tests/ros/test_shutdown.py (60 stops each), and in none of 6 runs
-    without the handlers (docs/nodes.md).  What is lost is rclpy's
-    "offering incompatible QoS" warning; the SingleThreadedExecutor
-    (MRDRIVE_EXECUTOR=single) keeps it.
+    without the handlers (docs/nodes.md).  Their warnings (a peer offering
+    an incompatible QoS or type) come from :class:`QosWatch` instead.
     """
     import functools
 
@@ -294,6 +295,66 @@ class LostEventDrain:
                 sub.callback(taken[0])
             else:
                 sub.callback(*taken)
+
+
+class QosWatch:
+    """rclpy's warnings on an incompatible peer, by graph inspection, for the
+    nodes that have no default QoS event handlers
+    (:func:`without_default_qos_event_handlers`).
+
+    At ``first_s`` after start-up and then every ``every_s``, :meth:`check`
+    compares each publisher and subscription of the nodes with the peers on
+    its topic and warns once per peer whose QoS cannot match ours (no
+    message would flow between them) or whose type differs.
+    """
+
+    def __init__(self, nodes, first_s: float = 1.0, every_s: float = 10.0):
+        self.nodes, self.every_s = list(nodes), every_s
+        self._next = time.monotonic() + first_s
+        self._warned: set = set()
+
+    def poll(self) -> None:
+        now = time.monotonic()
+        if now >= self._next:
+            self._next = now + self.every_s
+            self.check()
+
+    def check(self) -> list[str]:
+        """The warnings logged by this check (new peers only)."""
+        from rclpy.qos import QoSCompatibility, qos_check_compatible
+
+        new = []
+        for node in self.nodes:
+            ends = [(p, "publisher", node.get_subscriptions_info_by_topic)
+                    for p in node.publishers]
+            ends += [(s, "subscription", node.get_publishers_info_by_topic)
+                     for s in node.subscriptions]
+            for end, kind, peers_of in ends:
+                try:
+                    peers = peers_of(end.topic_name)
+                except Exception:   # destroyed meanwhile
+                    continue
+                mine = end.msg_type.__module__.split(".")[0] + "/msg/" + end.msg_type.__name__
+                for peer in peers:
+                    key = (end.topic_name, kind, bytes(peer.endpoint_gid))
+                    if key in self._warned or peer.node_name == "_NODE_NAME_UNKNOWN_":
+                        continue   # said already, or its node is not identified yet
+                    offer, ask = ((end.qos_profile, peer.qos_profile) if kind == "publisher"
+                                  else (peer.qos_profile, end.qos_profile))
+                    compat, why = qos_check_compatible(offer, ask)
+                    who = f"{peer.node_namespace.rstrip('/')}/{peer.node_name}"
+                    text = None
+                    if compat == QoSCompatibility.ERROR:
+                        text = (f"{kind} on {end.topic_name}: the peer of node {who} has an "
+                                f"incompatible QoS, no message will flow between them ({why})")
+                    elif peer.topic_type != mine:
+                        text = (f"{kind} on {end.topic_name}: the peer of node {who} has type "
+                                f"{peer.topic_type}, not {mine}")
+                    if text is not None:
+                        self._warned.add(key)
+                        node.get_logger().warning(text)
+                        new.append(text)
+        return new
 
 
 def make_executor():
