@@ -254,7 +254,7 @@ class LostEventDrain:
     the message's event queued, the poll handles the message first and the
     event then finds nothing: no message is handled twice or dropped.
     ``recovered`` counts the messages found on an idle executor (lost
-    events); the first is logged.
+    events, or rarely one that came as the wait ended); the first is logged.
     """
 
     def __init__(self, nodes, every_s: float = 1.0):
@@ -290,7 +290,8 @@ class LostEventDrain:
                 if self.recovered == 1:
                     node.get_logger().warning(
                         f"events executor: a message on {sub.topic_name} waited while the "
-                        "executor was idle (its event was lost); taken by polling")
+                        "executor was idle (its event was lost, or it came as the wait "
+                        "ended); taken by polling")
             if sub._callback_type == Subscription.CallbackType.MessageOnly:
                 sub.callback(taken[0])
             else:
@@ -325,22 +326,30 @@ class QosWatch:
 
         new = []
         for node in self.nodes:
-            ends = [(p, "publisher", node.get_subscriptions_info_by_topic)
-                    for p in node.publishers]
-            ends += [(s, "subscription", node.get_publishers_info_by_topic)
-                     for s in node.subscriptions]
-            for end, kind, peers_of in ends:
+            ends = [(p, "publisher", node.get_publishers_info_by_topic,
+                     node.get_subscriptions_info_by_topic) for p in node.publishers]
+            ends += [(s, "subscription", node.get_subscriptions_info_by_topic,
+                      node.get_publishers_info_by_topic) for s in node.subscriptions]
+            me = (node.get_name(), node.get_namespace())
+            for end, kind, ours_of, peers_of in ends:
                 try:
+                    # our endpoint as the graph has it: the QoS a peer is matched
+                    # against (defaults resolved, e.g. deadline 0 -> infinite)
+                    ours = [e for e in ours_of(end.topic_name)
+                            if (e.node_name, e.node_namespace) == me]
                     peers = peers_of(end.topic_name)
                 except Exception:   # destroyed meanwhile
                     continue
+                if not ours:
+                    continue        # not in the graph yet
                 mine = end.msg_type.__module__.split(".")[0] + "/msg/" + end.msg_type.__name__
                 for peer in peers:
                     key = (end.topic_name, kind, bytes(peer.endpoint_gid))
                     if key in self._warned or peer.node_name == "_NODE_NAME_UNKNOWN_":
                         continue   # said already, or its node is not identified yet
-                    offer, ask = ((end.qos_profile, peer.qos_profile) if kind == "publisher"
-                                  else (peer.qos_profile, end.qos_profile))
+                    offer, ask = ((ours[0].qos_profile, peer.qos_profile)
+                                  if kind == "publisher"
+                                  else (peer.qos_profile, ours[0].qos_profile))
                     compat, why = qos_check_compatible(offer, ask)
                     who = f"{peer.node_namespace.rstrip('/')}/{peer.node_name}"
                     text = None
