@@ -12,11 +12,13 @@ DRIVE_STATE = "mrdrive_msgs/msg/DriveState"
 
 
 def write_states(path, n_states: int, period_s: float = 1e-3, *, declared_s: float | None,
-                 resend_every: int = 0, cut_fraction: float | None = None) -> Path:
+                 resend_every: int = 0, cut_fraction: float | None = None,
+                 drop: range | tuple = ()) -> Path:
     """Write ``n_states`` DriveStates at t = i * period_s (``resend_every``: each
     such state published twice, as the lockstep plant resends); metadata
     duration_s = ``declared_s``.  ``cut_fraction``: keep only that fraction
-    of the file's bytes afterwards, as a crash leaves it (no footer)."""
+    of the file's bytes afterwards, as a crash leaves it (no footer).  ``drop``:
+    indices of states not written (lost on the way to the recorder)."""
     path = Path(path)
     enc = serialize_dynamic(DRIVE_STATE, mcaplog.message_definition(DRIVE_STATE))[DRIVE_STATE]
     meta = {"mode": "off", "control_period_s": repr(period_s)}
@@ -26,6 +28,8 @@ def write_states(path, n_states: int, period_s: float = 1e-3, *, declared_s: flo
     with mcaplog.McapLog(path, meta, chunk_flush_s=0.05, background_flush=False) as log:
         cid = log.add_topic("/drive_state", DRIVE_STATE, type_hash_str="RIHS01_" + "0" * 64)
         for i in range(n_states):
+            if i in drop:
+                continue
             ns = int(round(i * period_s * 1e9))
             msg = {"header": {"stamp": {"sec": ns // 10**9, "nanosec": ns % 10**9}},
                    "sensor_names": ["motor", "tool"], "sensor_speeds": [0.1 * i, 0.1 * i],

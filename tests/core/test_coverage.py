@@ -65,3 +65,14 @@ def test_not_a_recording(tmp_path, content, reason):
         pass
     with pytest.raises(cv.NotARecording, match="holds no messages"):
         cv.coverage(tmp_path / "none.mcap")
+
+
+def test_states_lost_inside_the_run_are_reported(tmp_path):
+    """A complete file of the whole span with states missing in between (a
+    best-effort state the recorder never got) is not a whole recording."""
+    f = write_states(tmp_path / "gap.mcap", 501, declared_s=0.5, drop=range(100, 154))
+    c = cv.coverage(f)
+    assert c.complete and not c.short and c.missing_states == 54
+    assert c.warning() == ("gap.mcap misses 54 of the 501 states between t = 0.000 and "
+                           "0.500 s (lost on the way to the recorder)")
+    assert cv.coverage_of_run(read_run(f)).missing_states == 54   # the report's path

@@ -1,4 +1,4 @@
-"""How much of its run a recording holds: truncated and short MCAP files.
+"""How much of its run a recording holds: truncated, short and gapped MCAP files.
 
 A recorder killed by a crash leaves a file without its MCAP footer (readable
 up to its last complete chunk, ``mcaplog``); a run stopped early leaves a
@@ -76,6 +76,15 @@ class Coverage:
         tol = 0.5 * (self.period_s or 1e-3)
         return self.held_s < self.declared_s - tol
 
+    @property
+    def missing_states(self) -> int:
+        """States within the recorded span that the file does not hold (lost on
+        the way to the recorder, e.g. a best-effort state while it was starved);
+        0 when the run declared no period."""
+        if not self.period_s or self.first_s is None or self.n_states < 2:
+            return 0
+        return max(0, int(round(self.held_s / self.period_s)) + 1 - self.n_states)
+
     def warning(self) -> str | None:
         """One line saying what is missing, or None for a whole recording."""
         name = Path(self.path).name
@@ -91,6 +100,11 @@ class Coverage:
                          + (f" of {exp}" if exp else "") + " states)")
         elif not self.complete:
             parts.append(f"holds {self.held_s:.3f} s ({self.n_states} states)")
+        if self.missing_states:
+            span = int(round(self.held_s / self.period_s)) + 1
+            parts.append(f"misses {self.missing_states} of the {span} states between "
+                         f"t = {self.first_s:.3f} and {self.last_s:.3f} s (lost on the way "
+                         "to the recorder)")
         if not parts:
             return None
         return f"{name} " + "; ".join(parts)
