@@ -97,6 +97,19 @@ def integer(lo: int | None = None, hi: int | None = None):
     return parse
 
 
+def integer_list(lo: int | None = None, hi: int | None = None):
+    """An argparse ``type``: comma-separated whole numbers, each within [lo, hi]
+    (a tuple)."""
+    one = integer(lo, hi)
+
+    def parse(s: str) -> tuple:
+        return tuple(one(x.strip()) for x in s.split(","))
+
+    parse.text = f"comma-separated {one.text}s"
+    parse.__name__ = "integer list"
+    return parse
+
+
 #: the recording rate of compare's and sweep's runs: ``plant.simulate``'s
 #: default ``output_rate_hz`` [Hz] (a test keeps them equal)
 SIMULATION_RATE_HZ = 2000.0

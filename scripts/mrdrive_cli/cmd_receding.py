@@ -13,13 +13,9 @@ HELP = ("the receding-horizon law (docs/control.md section 9.8): every actuator 
         "model); dynamic RMS %, dynamic peaks, wall time per decision")
 
 
-def _ints(text):
-    return tuple(int(x) for x in text.split(","))
-
-
 def add_arguments(p) -> None:
     p.add_argument("--rig", default="nominal", help="nominal | reverse | YAML path")
-    p.add_argument("--horizon", type=_ints, default=(10, 20, 40),
+    p.add_argument("--horizon", type=checks.integer_list(1, 1000), default=(10, 20, 40),
                    help="horizons H [intervals of one lag], comma-separated (10,20,40)")
     p.add_argument("--source", default="oracle,kalman,model",
                    help="state sources, comma-separated: oracle (the true state), kalman "
@@ -46,8 +42,7 @@ def run(args) -> int:
     sources = tuple(s.strip() for s in args.source.split(",") if s.strip())
     bad = [s for s in sources if s not in receding.SOURCES]
     if bad:
-        print(f"receding: unknown source(s) {bad}; of {receding.SOURCES}", file=sys.stderr)
-        return 2
+        raise checks.UsageError(f"--source: unknown source(s) {bad}; of {receding.SOURCES}")
     if args.robustness:
         return _robustness(rig, args, sources[0], receding)
     out = receding.study(rig, args.horizon, sources, args.max_iter, args.tuning,
@@ -67,9 +62,7 @@ def run(args) -> int:
 
 def _robustness(rig, args, source, receding) -> int:
     if source == "oracle":
-        print("receding --robustness: needs a causal source (kalman or model)",
-              file=sys.stderr)
-        return 2
+        raise checks.UsageError("--robustness needs a causal --source (kalman or model)")
     s = receding.RecedingSettings(horizon=args.horizon[0], max_iter=args.max_iter,
                                   past_s=receding.DEFAULT_SETTINGS.past_s)
     out = receding.robustness(rig, source, s, known_delay=args.known_delay)

@@ -160,6 +160,6 @@ def test_a_destroyed_plant_leaves_the_graph_while_its_process_goes_on(domain_id,
                   min_subscribers=1, discovery_s=0.5)
     g.start()
     wait_for(listed, 30, "the plant on the graph")
-    g.close()                  # `plant` still refers to the node object
+    g.close()                  # `plant` (a local) still refers to the node object
     wait_for(lambda: not listed(), 10, "the destroyed plant to leave the graph")
-    assert plant.step >= 0
+    del plant

@@ -26,7 +26,9 @@ from typing import Callable
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
+from rclpy.subscription import Subscription
 
 #: longest wait between two checks of the stop flag while spinning [s]
 SPIN_PERIOD_S = 0.1
@@ -272,16 +274,11 @@ class LostEventDrain:
                 self._drain(node, sub, idle)
 
     def _drain(self, node, sub, idle: bool) -> None:
-        from rclpy.impl.implementation_singleton import rclpy_implementation
-        from rclpy.subscription import Subscription
-
-        InvalidHandle = rclpy_implementation.InvalidHandle
-
         while True:
             try:
                 with sub.handle:
                     taken = sub.handle.take_message(sub.msg_type, sub.raw)
-            except InvalidHandle:   # destroyed meanwhile
+            except _rclpy.InvalidHandle:   # destroyed meanwhile
                 return
             if taken is None:
                 return

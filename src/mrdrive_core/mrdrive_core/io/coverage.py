@@ -77,13 +77,20 @@ class Coverage:
         return self.held_s < self.declared_s - tol
 
     @property
+    def span_states(self) -> int | None:
+        """States from the first to the last recorded one, one per period (None:
+        no period declared, or fewer than two states)."""
+        if not self.period_s or self.first_s is None or self.n_states < 2:
+            return None
+        return int(round(self.held_s / self.period_s)) + 1
+
+    @property
     def missing_states(self) -> int:
         """States within the recorded span that the file does not hold (lost on
         the way to the recorder, e.g. a best-effort state while it was starved);
-        0 when the run declared no period."""
-        if not self.period_s or self.first_s is None or self.n_states < 2:
-            return 0
-        return max(0, int(round(self.held_s / self.period_s)) + 1 - self.n_states)
+        0 when the span is not known."""
+        span = self.span_states
+        return 0 if span is None else max(0, span - self.n_states)
 
     def warning(self) -> str | None:
         """One line saying what is missing, or None for a whole recording."""
@@ -101,10 +108,9 @@ class Coverage:
         elif not self.complete:
             parts.append(f"holds {self.held_s:.3f} s ({self.n_states} states)")
         if self.missing_states:
-            span = int(round(self.held_s / self.period_s)) + 1
-            parts.append(f"misses {self.missing_states} of the {span} states between "
-                         f"t = {self.first_s:.3f} and {self.last_s:.3f} s (lost on the way "
-                         "to the recorder)")
+            parts.append(f"misses {self.missing_states} of the {self.span_states} states "
+                         f"between t = {self.first_s:.3f} and {self.last_s:.3f} s (lost on "
+                         "the way to the recorder)")
         if not parts:
             return None
         return f"{name} " + "; ".join(parts)
