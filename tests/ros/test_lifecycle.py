@@ -141,6 +141,16 @@ def test_recorder_lifecycle_transitions(graph, tmp_path):
     assert lc.set("cleanup") and lc.state() == "unconfigured" and rec.log is None
     assert mcaplog.is_complete(out)
     assert sum(1 for _ in mcaplog.read_messages(out)) == recorded
+    # a configure after the cleanup never shortens the file: it writes the next name
+    size = out.stat().st_size
+    assert lc.set("configure") and lc.set("activate")
+    second = tmp_path / "lc.1.mcap"
+    assert rec.log is not None and rec.log.path == second
+    wait_for(lambda: rec.counts["drive_state"] >= 20, 30, "recording again")
+    assert lc.set("deactivate") and lc.set("cleanup")
+    assert out.stat().st_size == size
+    assert sum(1 for _ in mcaplog.read_messages(out)) == recorded
+    assert mcaplog.is_complete(second) and sum(1 for _ in mcaplog.read_messages(second)) >= 20
 
 
 def test_a_destroyed_plant_leaves_the_graph_while_its_process_goes_on(domain_id, rclpy_node):

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
@@ -132,6 +132,25 @@ def refuse_sim_time(node, why: str) -> None:
 
     # added after the node's time source: rclpy calls the newest callback
     # first, so the time source never sees a refused change
+    node.add_on_set_parameters_callback(on_set)
+
+
+def refuse_after_start(node, names: Sequence[str], started: Callable[[], bool],
+                       what: str) -> None:
+    """Refuse ``ros2 param set`` of the start-up parameters ``names`` once
+    ``started()`` is true (they would be accepted and do nothing), with
+    ``what`` (e.g. "the replay has started") in the reason."""
+    names = frozenset(names)
+
+    def on_set(changes):
+        if started():
+            for c in changes:
+                if c.name in names:
+                    return SetParametersResult(
+                        successful=False,
+                        reason=f"parameter '{c.name}' acts at start-up only and {what}")
+        return SetParametersResult(successful=True)
+
     node.add_on_set_parameters_callback(on_set)
 
 

@@ -7,14 +7,24 @@ every ``chunk_flush_s``).  SIGINT closes the file cleanly; after a SIGKILL
 the file is readable up to the last flushed chunk.
 
 A managed (lifecycle) node: configure = validate the parameters, open the
-file (a new configure after a cleanup writes it anew) and subscribe;
-activate = record; deactivate = pause (messages arriving are dropped,
-counted); cleanup = close the file.  With ``autostart`` (default) it is
-configured and activated at once.
+file and subscribe; activate = record; deactivate = pause (messages
+arriving are dropped, counted); cleanup = close the file.  With
+``autostart`` (default) it is configured and activated at once.
+
+Nothing recorded is ever overwritten: an ``output`` that exists when the
+node starts is refused (exit 2, as ``ros2 bag record`` refuses an existing
+bag); a configure after a cleanup writes the next free name
+``<stem>.1.mcap``, ``<stem>.2.mcap``, … and logs it.  A full disk or a
+file-size limit closes a valid file with every chunk written so far, logs
+one line and ends the node with exit code 2.  ``/diagnostics`` reports what
+was written, what was dropped and the disk space left (levels:
+docs/recording.md).
 """
 from __future__ import annotations
 
 import json
+import shutil
+import struct
 import sys
 import time
 from pathlib import Path
@@ -40,6 +50,9 @@ PARAMS = [
     AUTOSTART,
 ]
 
+#: free space on the output's file system below which /diagnostics warns [B]
+LOW_DISK_BYTES = 100_000_000
+
 
 def _qos_yaml(qos) -> str:
     from mrdrive_core.io.mcaplog import qos_profile_yaml
@@ -63,6 +76,12 @@ class RecorderNode(ManagedNode):
         self._recording = False
         self.counts = {}
         self.dropped_inactive = 0
+        self.missed_states = 0          # drive_state stamps missing from the grid
+        self._gaps = _StampGaps()
+        self._written: list[Path] = []  # the files this node wrote (never overwritten)
+        self.failure: str | None = None
+        self._period_counts = 0
+        self.health = _health_reporter(self)
         if self.cfg["autostart"]:
             self.autostart()
 
@@ -111,9 +130,14 @@ class RecorderNode(ManagedNode):
             if type_name is None:
                 raise ConfigError(f"parameter 'topics': no contract type known for {topic!r}")
             types[topic] = type_name
-        out = Path(p["output"])
-        out.parent.mkdir(parents=True, exist_ok=True)
-        self.log = McapLog(out, metadata=meta, chunk_flush_s=p["chunk_flush_s"])
+        out = self._output_path(Path(p["output"]))
+        try:
+            out.parent.mkdir(parents=True, exist_ok=True)
+            self.log = McapLog(out, metadata=meta, chunk_flush_s=p["chunk_flush_s"])
+        except OSError as exc:
+            raise ConfigError(f"parameter 'output': cannot write {str(out)!r}: "
+                              f"{exc.strerror or exc}") from None
+        self._written.append(out)
         try:
             self._subscribe(types)
         except BaseException:  # also a stop (SIGINT) while starting: a complete file
@@ -121,6 +145,23 @@ class RecorderNode(ManagedNode):
             raise
         self.get_logger().info(f"recorder: {len(p['topics'])} topics -> {out} "
                                f"(chunks flushed every {p['chunk_flush_s']} s)")
+
+    def _output_path(self, out: Path) -> Path:
+        """``out``, or the next free rotated name if this node wrote ``out``
+        before (configure after cleanup); an ``out`` that existed before is
+        refused: a recording is never overwritten."""
+        if not out.exists():
+            return out
+        if out.resolve() not in [w.resolve() for w in self._written]:
+            raise ConfigError(f"parameter 'output': {str(out)!r} exists; refusing to "
+                              "overwrite a recording (give a new file name)")
+        for n in range(1, 10000):
+            cand = out.with_name(f"{out.stem}.{n}{out.suffix}")
+            if not cand.exists():
+                self.get_logger().info(f"recorder: {out} was written before the cleanup; "
+                                       f"this configure writes {cand}")
+                return cand
+        raise ConfigError(f"parameter 'output': no free name next to {str(out)!r}")
 
     def _subscribe(self, types: dict) -> None:
         from mrdrive_common.diagnostics import MessageCost
@@ -143,14 +184,58 @@ class RecorderNode(ManagedNode):
                                      _qos_yaml(contract.qos_for(topic)))
             self.counts[topic] = 0
             self._channels[topic] = cid
+        self._state_topics = {t for t, ty in types.items() if ty == contract.KNOWN_TOPICS.get(
+            contract.DRIVE_STATE)}
 
     def _on_message(self, topic: str, data: bytes) -> None:
         if not self._recording:
             self.dropped_inactive += 1
             return
+        if self.log is None:
+            return
         now = time.time_ns()
-        self.log.write(self._channels[topic], data, now, now)
+        try:
+            self.log.write(self._channels[topic], data, now, now)
+        except OSError as exc:  # LogFullError: the file is closed, valid, with what fitted
+            self._fail(exc)
+            return
         self.counts[topic] += 1
+        self._period_counts += 1
+        if topic in self._state_topics:
+            self.missed_states += self._gaps.add(data)
+
+    def _fail(self, exc: OSError) -> None:
+        """The file could not be written: one line, then exit code 2."""
+        self._recording = False
+        self.failure = f"{exc}"
+        self.get_logger().error(f"recorder: cannot write the recording: {exc}; "
+                                "stopping (exit 2)")
+        if self.health is not None:
+            self.health.report()
+        self.log = None
+        self.exit_code = 2  # run_node ends the process with it
+
+    def health_values(self) -> tuple[int, str, dict]:
+        out = Path(self.cfg["output"] or ".")
+        try:
+            free = shutil.disk_usage(out.parent if out.parent.exists() else ".").free
+        except OSError:
+            free = None
+        got, self._period_counts = self._period_counts, 0
+        state = ("active" if self._recording else
+                 "inactive (paused)" if self.log is not None else "unconfigured")
+        level, message = recorder_health(state=state, failure=self.failure, got=got,
+                                         missed=self.missed_states, free_bytes=free,
+                                         low_bytes=LOW_DISK_BYTES)
+        vals = {"file": str(self.log.path) if self.log is not None else
+                (str(self._written[-1]) if self._written else ""),
+                "messages_written": sum(self.counts.values()),
+                "bytes_written": self.log.bytes_written if self.log is not None else 0,
+                "dropped_while_inactive": self.dropped_inactive,
+                "states_missing": self.missed_states,
+                "disk_free_bytes": free if free is not None else "unknown"}
+        vals.update({f"written {t}": n for t, n in self.counts.items()})
+        return level, message, vals
 
     def close(self) -> None:
         """Close the file (idempotent): the end of a run, or cleanup."""
@@ -159,13 +244,66 @@ class RecorderNode(ManagedNode):
             self.destroy_subscription(sub)
         self._subs = []
         if self.log is not None:
-            self.log.close()
+            try:
+                self.log.close()
+            except OSError as exc:     # the last chunk did not fit
+                self._fail(exc)
+                return
             self.get_logger().info(f"recorder: closed {self.log.path} ({self.counts})")
             self.log = None
             from mrdrive_common.diagnostics import log_statistics
 
             log_statistics(self, "recorder (" + getattr(self, "stop_reason", "stopped") + ")",
                            self.cost.totals())
+
+
+class _StampGaps:
+    """States missing from the drive_state grid, counted from the raw CDR
+    stamps (little-endian CDR: 4-byte encapsulation, then header.stamp as
+    int32 s, uint32 ns).  The grid step is the smallest positive stamp
+    difference seen; a difference of n steps counts n - 1 missing states."""
+
+    def __init__(self) -> None:
+        self.last_ns: int | None = None
+        self.step_ns: int | None = None
+
+    def add(self, cdr: bytes) -> int:
+        if len(cdr) < 12 or cdr[1] != 1:    # not CDR_LE: not counted
+            return 0
+        sec, nsec = struct.unpack_from("<iI", cdr, 4)
+        ns = sec * 1_000_000_000 + nsec
+        last, self.last_ns = self.last_ns, ns
+        if last is None or ns <= last:
+            return 0
+        dt = ns - last
+        if self.step_ns is None or dt < self.step_ns:
+            self.step_ns = dt
+            return 0
+        return max(0, int(round(dt / self.step_ns)) - 1)
+
+
+def _health_reporter(node: RecorderNode):
+    from mrdrive_common.diagnostics import HealthReporter
+
+    return HealthReporter(node, node.health_values)
+
+
+def recorder_health(*, state: str, failure: str | None, got: int, missed: int,
+                    free_bytes: int | None, low_bytes: int) -> tuple[int, str]:
+    """The recorder's /diagnostics level and message (docs/recording.md)."""
+    from diagnostic_msgs.msg import DiagnosticStatus as S
+
+    if failure:
+        return S.ERROR, f"recording lost its file: {failure}"
+    if state != "active":
+        return S.WARN, f"{state}: not recording"
+    if free_bytes is not None and free_bytes < low_bytes:
+        return S.WARN, f"recording; disk nearly full ({free_bytes / 1e6:.1f} MB left)"
+    if got == 0:
+        return S.WARN, "recording; no message in the last period"
+    if missed:
+        return S.WARN, f"recording; {missed} states missing from the grid so far"
+    return S.OK, "recording"
 
 
 def main(args=None):

@@ -4,7 +4,10 @@ Reads the file with the ROS-free :mod:`mrdrive_core.io.mcaplog` reader
 (complete or truncated files), publishes the serialized messages unchanged
 on their recorded topics, spaced by their recorded log times divided by
 ``rate`` — ``/clock`` included, so nodes with ``use_sim_time`` follow the
-log's time.  Exits 0 when the file is done.
+log's time.  Exits 0 when the file is done; a file that is not MCAP (or
+cannot be read) is refused with one line and exit code 2.  The start-up
+parameters (``min_subscribers``, ``settle_s``, ``start_timeout_s``) can be
+set until the replay starts and are refused, with the reason, after it.
 """
 from __future__ import annotations
 
@@ -15,7 +18,7 @@ from rclpy.node import Node
 
 from mrdrive_common import contract
 from mrdrive_common.runner import ConfigError, reports_config_errors, run_node
-from mrdrive_common.params import Param, declare_all
+from mrdrive_common.params import Param, declare_all, refuse_after_start
 
 PARAMS = [
     Param("input", "", "MCAP file to replay (required)", read_only=True),
@@ -43,6 +46,9 @@ class ReplayerNode(Node):
         if not p["input"]:
             raise ConfigError("parameter 'input': an MCAP file path is required")
         try:
+            with open(p["input"], "rb") as f:
+                if f.read(len(mcaplog.MCAP_MAGIC)) != mcaplog.MCAP_MAGIC:
+                    raise ValueError("not an MCAP file (no MCAP magic at its start)")
             schemas = mcaplog.read_schemas(p["input"])
         except (OSError, ValueError) as exc:
             raise ConfigError(f"parameter 'input': cannot read {p['input']!r}: {exc}") from None
@@ -61,6 +67,8 @@ class ReplayerNode(Node):
         self._wait0 = time.monotonic()
         self.get_logger().info(f"replayer: {len(self.messages)} messages on {topics} from "
                                f"{p['input']} at rate {self.rate:g}")
+        refuse_after_start(self, ("min_subscribers", "settle_s", "start_timeout_s"),
+                           lambda: self._t0_wall is not None, "the replay has started")
         self.create_timer(0.0005, self._tick)
 
     def _tick(self) -> None:
@@ -89,7 +97,7 @@ class ReplayerNode(Node):
             self.create_timer(0.5, self._finish)  # let reliable messages drain
 
     def _finish(self) -> None:
-        raise SystemExit(0)
+        self.exit_code = 0  # run_node ends the process with it (no exception in a timer)
 
 
 def main(args=None):

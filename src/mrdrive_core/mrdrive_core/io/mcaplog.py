@@ -23,12 +23,23 @@ background thread), so a SIGKILLed recorder loses at most about
 ``chunk_flush_s`` of data; `read_messages` reads such a truncated file up
 to its last complete chunk.
 
+A full disk (ENOSPC, EDQUOT) or a file-size limit (EFBIG, ``ulimit -f``)
+does not empty the file: the writer cuts it back to the end of the last
+chunk that was written whole, appends a Data End record and a summary-less
+Footer (50 bytes, a valid MCAP file without a summary section) and raises
+`LogFullError`; every message of the chunks written before stays readable.
+Chunks are also closed by size (``chunk_size``, 256 KiB uncompressed by
+default), so the first chunk reaches the disk early even when the start-up
+messages are large.
+
 Times: nanoseconds (int).  See ``docs/recording.md``.
 """
 from __future__ import annotations
 
+import errno
 import os
 import re
+import struct
 import sys
 import threading
 import time
@@ -48,12 +59,68 @@ DEFINITION_SEPARATOR = "=" * 80
 DURATION_INFINITE = (9223372036, 854775807)
 #: MCAP magic bytes; a complete file ends with them.
 _MAGIC = b"\x89MCAP0\r\n"
+MCAP_MAGIC = _MAGIC
 
 _PRIMITIVES = frozenset((
     "bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16",
     "uint16", "int32", "uint32", "int64", "uint64", "string", "wstring",
 ))
 _LIBRARY = "mrdrive mcaplog"
+#: errno values that mean "no room for the file" (full disk, quota, size limit)
+_NO_ROOM = frozenset((errno.ENOSPC, errno.EFBIG, errno.EDQUOT))
+
+
+class LogFullError(OSError):
+    """The log could not be written (full disk, quota or file-size limit).
+
+    The file was closed as a valid MCAP file holding every chunk written
+    before the failure; ``n_kept`` messages of ``n_messages`` are in it.
+    """
+
+    def __init__(self, path, cause: OSError, n_kept: int, n_messages: int):
+        super().__init__(cause.errno, f"{path}: {cause.strerror or cause}; closed with "
+                         f"{n_kept} of {n_messages} messages")
+        self.cause = cause
+        self.n_kept = n_kept
+        self.n_messages = n_messages
+
+
+class _Sink:
+    """An unbuffered file for the mcap Writer: every ``write`` goes to the
+    OS at once (the Writer hands over whole records), and ``tell`` is the
+    offset of the bytes the OS took.  Unbuffered so that after a failed
+    write nothing is left in a Python buffer that a later flush or close
+    would try to write again."""
+
+    def __init__(self, path: Path):
+        self.fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+        self.offset = 0
+
+    def write(self, data) -> int:
+        view = memoryview(data)
+        while view:
+            n = os.write(self.fd, view)
+            self.offset += n
+            view = view[n:]
+        return len(data)
+
+    def tell(self) -> int:
+        return self.offset
+
+    def flush(self) -> None:
+        pass
+
+    def close(self) -> None:
+        if self.fd >= 0:
+            os.close(self.fd)
+            self.fd = -1
+
+
+def _summaryless_end() -> bytes:
+    """Data End (crc 0) + Footer (no summary) + magic: 50 bytes."""
+    data_end = struct.pack("<BQI", 0x0F, 4, 0)
+    footer = struct.pack("<BQQQI", 0x02, 20, 0, 0, 0)
+    return data_end + footer + _MAGIC
 
 
 # ---------------------------------------------------------------------------
@@ -282,6 +349,8 @@ class McapLog:
     fsync : also ``os.fsync`` at each flush (survives power loss; slower).
     background_flush : run a daemon thread that flushes a chunk open longer
         than ``chunk_flush_s`` of wall time even if no message arrives.
+    chunk_size : a chunk is also closed once it holds more than this many
+        uncompressed bytes [B].
 
     Notes
     -----
@@ -294,7 +363,7 @@ class McapLog:
     def __init__(self, path, metadata: Mapping[str, str] | None = None,
                  chunk_flush_s: float = 0.25, *, compression: str = "zstd",
                  fsync: bool = False, background_flush: bool = True,
-                 chunk_size: int = 4 * 1024 * 1024) -> None:
+                 chunk_size: int = 256 * 1024) -> None:
         if chunk_flush_s <= 0:
             raise ValueError("chunk_flush_s must be positive")
         self.path = Path(path)
@@ -303,8 +372,11 @@ class McapLog:
         self._fsync = bool(fsync)
         comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
                 "": CompressionType.NONE, "none": CompressionType.NONE}[compression]
-        self._file = open(self.path, "wb")
+        self._file = _Sink(self.path)
         self._writer = Writer(self._file, chunk_size=chunk_size, compression=comp)
+        self._good_offset = 0        # end of the last whole chunk on disk [B]
+        self._good_messages = 0      # messages up to there
+        self.error: LogFullError | None = None
         try:
             from mcap import __version__ as mcap_version
         except ImportError:  # pragma: no cover
@@ -391,7 +463,11 @@ class McapLog:
             return
         for rec in records:
             rec.write(rb)
-        self._writer.flush()
+        try:
+            self._writer.flush()
+        except OSError as exc:
+            self._fail(exc)
+        self._good_offset = self._file.tell()
 
     # -- writing -----------------------------------------------------------
     def write(self, channel_id: int, cdr_bytes: bytes, log_time_ns: int,
@@ -408,11 +484,17 @@ class McapLog:
                 log_time_ns = self._last_log_ns
                 self.n_clamped += 1
             self._last_log_ns = log_time_ns
-            self._writer.add_message(
-                channel_id=channel_id, log_time=log_time_ns, data=bytes(cdr_bytes),
-                publish_time=int(publish_time_ns) if publish_time_ns is not None
-                else log_time_ns, sequence=int(sequence))
             self.n_messages += 1
+            try:
+                self._writer.add_message(
+                    channel_id=channel_id, log_time=log_time_ns, data=bytes(cdr_bytes),
+                    publish_time=int(publish_time_ns) if publish_time_ns is not None
+                    else log_time_ns, sequence=int(sequence))
+            except OSError as exc:     # a chunk closed by size could not be written
+                self._fail(exc)
+            if self._file.tell() != self._good_offset:   # a chunk was closed by size
+                self._good_offset = self._file.tell()
+                self._good_messages = self.n_messages
             now = time.monotonic()
             if self._pending == 0:
                 self._pending_first_log_ns = log_time_ns
@@ -430,12 +512,43 @@ class McapLog:
             self._flush_now()
 
     def _flush_now(self) -> None:
-        self._writer.flush()          # closes the chunk, writes its indexes
-        if self._fsync:
-            os.fsync(self._file.fileno())
+        try:
+            self._writer.flush()          # closes the chunk, writes its indexes
+            if self._fsync:
+                os.fsync(self._file.fd)
+        except OSError as exc:
+            self._fail(exc)
         if self._pending:
             self.n_flushes += 1
         self._pending = 0
+        self._good_offset = self._file.tell()
+        self._good_messages = self.n_messages
+
+    def _fail(self, exc: OSError):
+        """A write failed: keep what was written whole, end the file validly
+        and raise `LogFullError` (or the error itself if it is not a lack of
+        room)."""
+        if exc.errno not in _NO_ROOM:
+            raise exc
+        self._closed = True
+        try:
+            os.ftruncate(self._file.fd, self._good_offset)
+            os.lseek(self._file.fd, self._good_offset, os.SEEK_SET)
+            os.write(self._file.fd, _summaryless_end())
+        except OSError:
+            pass   # the file then ends at the last whole chunk: still readable
+        self._file.close()
+        self.error = LogFullError(self.path, exc, self._good_messages, self.n_messages)
+        raise self.error from exc
+
+    @property
+    def bytes_written(self) -> int:
+        """Bytes the operating system has taken so far [B]."""
+        return self._file.tell()
+
+    def _raise_failed(self) -> None:
+        if self.error is not None:
+            raise self.error
 
     def _flusher(self) -> None:
         period = self.chunk_flush_s / 4.0
@@ -445,9 +558,13 @@ class McapLog:
                     return
                 if self._pending and (time.monotonic() - self._pending_first_wall
                                       >= self.chunk_flush_s):
-                    self._flush_now()
+                    try:
+                        self._flush_now()
+                    except OSError:    # kept in self.error: the next write raises it
+                        return
 
     def _check_open(self) -> None:
+        self._raise_failed()
         if self._closed:
             raise ValueError(f"{self.path}: log is closed")
 
@@ -459,10 +576,12 @@ class McapLog:
         with self._lock:
             if self._closed:
                 return
-            self._writer.finish()
-            self._file.flush()
-            if self._fsync:
-                os.fsync(self._file.fileno())
+            try:
+                self._writer.finish()
+                if self._fsync:
+                    os.fsync(self._file.fd)
+            except OSError as exc:
+                self._fail(exc)
             self._file.close()
             self._closed = True
         if self._thread is not None and self._thread is not threading.current_thread():
