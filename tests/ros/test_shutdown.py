@@ -64,7 +64,9 @@ WORKERS_PER_KIND = 2   # starts of one kind overlapping (each in its own namespa
 
 
 def _replay_file(path, topic: str):
-    """An MCAP of 3 s of ``topic`` (DriveState) at 1 kHz for a replayer to play."""
+    """An MCAP of 30 s of ``topic`` (DriveState) at 100 Hz for a replayer to play:
+    long enough that no replay ends before the test's SIGINT, however late a
+    loaded machine lets the test send it (a 3 s file at 1 kHz once did)."""
     from rclpy.serialization import serialize_message
 
     from mrdrive_core.io.mcaplog import McapLog, qos_profile_yaml
@@ -73,7 +75,7 @@ def _replay_file(path, topic: str):
         cid = log.add_topic(topic, "mrdrive_msgs/msg/DriveState",
                             qos_profile_yaml("best_effort", "volatile", "keep_last", 5))
         for i in range(3000):
-            log.write(cid, serialize_message(_state(i)), 1_000_000_000 + i * 1_000_000)
+            log.write(cid, serialize_message(_state(i)), 1_000_000_000 + i * 10_000_000)
     return path
 
 
