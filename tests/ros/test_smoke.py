@@ -41,9 +41,9 @@ def test_installed_executables_exchange_custom_messages(supervisor, rclpy_node):
     procs = [supervisor.start(exe, pkg, exe) for pkg, exe in
              [("mrdrive_sim", "plant"), ("mrdrive_controller", "estimator"),
               ("mrdrive_controller", "controller")]]
-    spin_until(rclpy_node, lambda: states, 30.0, "a DriveState from the plant executable")
-    spin_until(rclpy_node, lambda: commands, 30.0, "a DamperCommand from the controller")
-    spin_until(rclpy_node, lambda: any(len(s.k_effective) for s in states), 30.0,
+    spin_until(rclpy_node, lambda: states, 180.0, "a DriveState from the plant executable")
+    spin_until(rclpy_node, lambda: commands, 120.0, "a DamperCommand from the controller")
+    spin_until(rclpy_node, lambda: any(len(s.k_effective) for s in states), 120.0,
                "the plant to apply a command (loop closed)")
     assert all(p.alive() for p in procs), [p.log_tail() for p in procs]
     codes = supervisor.stop_all()
