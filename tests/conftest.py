@@ -1,7 +1,10 @@
-"""Make the ROS-free cores importable straight from the source tree."""
+"""Make the ROS-free cores importable straight from the source tree; the
+markers of the suite; the rig files the CLI tests share."""
 import os
 import sys
 from pathlib import Path
+
+import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 for sub in ("src/mrdrive_core", "src/mrdrive_common", "src/mrdrive_sim",
@@ -13,3 +16,32 @@ for sub in ("src/mrdrive_core", "src/mrdrive_common", "src/mrdrive_sim",
 # DDS stays on loopback, always (also for tests that never touch ROS).
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.setdefault("MPLBACKEND", "Agg")
+
+ROS_TESTS = ROOT / "tests" / "ros"
+
+
+def pytest_collection_modifyitems(config, items):
+    """Every test under tests/ros is marked ``ros`` (pytest.ini); ``-m "not
+    ros"`` leaves out those that need the built workspace."""
+    for item in items:
+        if ROS_TESTS in Path(str(item.fspath)).parents:
+            item.add_marker(pytest.mark.ros)
+
+
+#: rig files of the CLI tests (tests/core/test_cli_input.py, tests/ros/test_cli_run.py)
+RIG_FILES = {
+    "my_rig.yaml": "extends: nominal\ncontrol: {k_grid: 8}\n",    # a valid file, own name
+    "typo.yaml": "extends: nominal\ncontrol: {k_gird: 8}\n",      # an unknown key
+    "broken.yaml": "name: broken\nelements: [\n  {type: shaft\n",  # not valid YAML
+    "undamped.yaml": "extends: nominal\ndampers: []\n",            # no MR dampers
+    "rig.txt": "extends: nominal\n",                               # not named *.yaml
+}
+
+
+@pytest.fixture(scope="module")
+def rig_files(tmp_path_factory) -> Path:
+    """A folder of this test module holding the files of ``RIG_FILES``."""
+    d = tmp_path_factory.mktemp("rigs")
+    for name, text in RIG_FILES.items():
+        (d / name).write_text(text)
+    return d

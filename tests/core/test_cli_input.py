@@ -1,6 +1,8 @@
 """Bad input to `scripts/mrdrive`: every subcommand refuses it before computing,
 with one line naming the option or the rig field and exit code 2, never a
-traceback (the CLI driven as a subprocess, as a user runs it)."""
+traceback.  The cases run in-process through the CLI's ``main(argv)`` (its
+output and exit code, ``SystemExit`` included); a handful run again as a
+subprocess, as a user runs it, to prove the real entry point."""
 from __future__ import annotations
 
 import inspect
@@ -26,9 +28,30 @@ def cli(*args, cwd=None, env=None, timeout=120):
     return out.returncode, out.stdout, out.stderr
 
 
-def refused(*args, needle: str, cwd=None, env=None):
-    """The command exits 2 with exactly one stderr line holding ``needle``."""
-    rc, out, err = cli(*args, cwd=cwd, env=env)
+@pytest.fixture
+def main_cli(capsys, monkeypatch):
+    """``main(ARGS)`` of the CLI in this process, from the folder ``cwd``:
+    (exit code, stdout, stderr), as `cli` gives them for the subprocess."""
+    from mrdrive_cli.__main__ import main
+
+    def run(*args, cwd=None, env=None):
+        assert env is None, "the in-process CLI runs in this process's environment"
+        if cwd is not None:
+            monkeypatch.chdir(cwd)
+        capsys.readouterr()
+        try:
+            rc = main([str(a) for a in args])
+        except SystemExit as exc:    # argparse's errors and --help
+            rc = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
+        out, err = capsys.readouterr()
+        return rc, out, err
+
+    return run
+
+
+def check_refused(result, args, needle: str) -> str:
+    """The command exited 2 with exactly one stderr line holding ``needle``."""
+    rc, _, err = result
     lines = err.strip().splitlines()
     assert "Traceback" not in err, err
     assert rc == 2, (rc, err)
@@ -37,18 +60,18 @@ def refused(*args, needle: str, cwd=None, env=None):
     return lines[0]
 
 
+def refused(*args, needle: str, cwd=None, env=None):
+    """The subprocess exits 2 with exactly one stderr line holding ``needle``."""
+    return check_refused(cli(*args, cwd=cwd, env=env), args, needle)
+
+
 @pytest.fixture(scope="module")
-def files(tmp_path_factory):
-    d = tmp_path_factory.mktemp("inputs")
-    broken = d / "broken.yaml"
-    broken.write_text("name: broken\nelements: [\n  {type: shaft\n")
-    typo = d / "typo.yaml"
-    typo.write_text("extends: nominal\ncontrol: {k_gird: 8}\n")
+def files(rig_files):
+    """The shared rig files (tests/conftest.py) and the other bad inputs."""
+    d = rig_files
     (d / "empty.mcap").write_bytes(b"")
     (d / "text.mcap").write_text("not a recording\n")
     (d / "afile").write_text("a file, not a folder\n")
-    (d / "rig.txt").write_text("extends: nominal\n")
-    (d / "undamped.yaml").write_text("extends: nominal\ndampers: []\n")
     write_states(d / "states.mcap", 101, declared_s=0.1)
     return d
 
@@ -149,20 +172,42 @@ FILE_CASES = [
 ]
 
 
-@pytest.mark.parametrize("args,needle", RIG_CASES + OPTION_CASES + FILE_CASES,
-                         ids=lambda v: " ".join(v) if isinstance(v, list) else None)
-def test_bad_input_is_one_line_and_exit_2(files, tmp_path, args, needle):
+CASES = RIG_CASES + OPTION_CASES + FILE_CASES
+
+#: run again as subprocesses: an argparse error, a check of the command, a
+#: rig file's error (RigError), an unusable recording and an output folder
+SUBPROCESS_CASES = [CASES[i] for i in (
+    CASES.index((["simulate", "--duration", "-1"], "argument --duration: must be > 0 s, got -1")),
+    CASES.index((["frf", "--fmax", "1000"], "--fmax 1000 Hz must be in [2, 400] Hz")),
+    CASES.index((["eigen", "--rig", "{d}/typo.yaml"], "control.k_gird: unknown key")),
+    CASES.index((["replay", "{d}/text.mcap"], "not an MCAP file")),
+    CASES.index((["run", "--no-build", "--out", "{d}/afile/run"], "--out {d}/afile/run")),
+)]
+
+
+def _case_id(v):
+    return " ".join(v) if isinstance(v, list) else None
+
+
+@pytest.mark.parametrize("args,needle", CASES, ids=_case_id)
+def test_bad_input_is_one_line_and_exit_2(files, tmp_path, main_cli, args, needle):
+    args = [a.format(d=files) for a in args]
+    check_refused(main_cli(*args, cwd=tmp_path), args, needle.format(d=files))
+
+
+@pytest.mark.parametrize("args,needle", SUBPROCESS_CASES, ids=_case_id)
+def test_bad_input_through_the_real_entry_point(files, tmp_path, args, needle):
     args = [a.format(d=files) for a in args]
     refused(*args, needle=needle.format(d=files), cwd=tmp_path)
 
 
 @pytest.mark.parametrize("duration", ["0", "-1", "1e12"])
-def test_run_refuses_bad_durations_before_starting_anything(tmp_path, duration):
+def test_run_refuses_bad_durations_before_starting_anything(tmp_path, main_cli, duration):
     """`run --duration 0` would reach the plant as "unbounded": refused, and
     neither a run folder nor a node is started."""
     out = tmp_path / "runs" / "r"
-    refused("run", "--duration", duration, "--out", out, "--no-build", needle="--duration",
-            cwd=tmp_path)
+    args = ("run", "--duration", duration, "--out", out, "--no-build")
+    check_refused(main_cli(*args, cwd=tmp_path), args, "--duration")
     assert not (tmp_path / "runs").exists()
 
 
@@ -190,11 +235,11 @@ def test_an_undamped_rig_runs_in_mode_off(files):
     assert res.segment_torques.shape == (101, len(rig.segments))
 
 
-def test_help_states_the_ranges():
-    rc, out, _ = cli("simulate", "--help")
+def test_help_states_the_ranges(main_cli):
+    rc, out, _ = main_cli("simulate", "--help")
     assert rc == 0
     assert "in [1, 200]" in out and "> 0" in out and "1 GiB" in out
-    rc, out, _ = cli("frf", "--help")
+    rc, out, _ = main_cli("frf", "--help")
     assert "in [0, 1e+09] N m s/rad" in out
 
 
@@ -206,7 +251,7 @@ def test_simulation_rate_is_the_plants_default():
     assert checks.SIMULATION_RATE_HZ == default
 
 
-def test_recover_a_recording_cut_by_sigkill(tmp_path):
+def test_recover_a_recording_cut_by_sigkill(tmp_path, main_cli):
     """A child writing an MCAP is SIGKILLed; `mrdrive recover` makes the file
     one that rosbags (which refuses the cut file) opens, with every message
     mrdrive's reader finds in the cut file."""
@@ -229,14 +274,14 @@ def test_recover_a_recording_cut_by_sigkill(tmp_path):
     with AnyReader([fixed]) as reader:
         assert sum(1 for _ in reader.messages()) == n
     # a complete file: nothing to do; in place (-o FILE): atomically replaced
-    rc, _, err = cli("recover", fixed, cwd=tmp_path)
+    rc, _, err = main_cli("recover", fixed, cwd=tmp_path)
     assert rc == 0 and "nothing to recover" in err
-    rc, _, err = cli("recover", cut, "-o", cut, cwd=tmp_path)
+    rc, _, err = main_cli("recover", cut, "-o", cut, cwd=tmp_path)
     assert rc == 0 and mcaplog.is_complete(cut) and len(list(mcaplog.read_messages(cut))) == n
     assert not list(tmp_path.glob(".*.tmp"))
 
 
-def test_recover_reports_what_the_run_declared(tmp_path):
+def test_recover_reports_what_the_run_declared(tmp_path, main_cli):
     f = write_states(tmp_path / "cut.mcap", 1001, declared_s=1.0, cut_fraction=0.5)
-    rc, _, err = cli("recover", f, "-o", tmp_path / "ok.mcap", cwd=tmp_path)
+    rc, _, err = main_cli("recover", f, "-o", tmp_path / "ok.mcap", cwd=tmp_path)
     assert rc == 0 and "s of states of the 1 s its run declared" in err

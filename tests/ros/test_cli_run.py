@@ -37,11 +37,11 @@ def _mrdrive(*args, domain_id=None, cwd=None, timeout=120):
 
 
 @pytest.fixture(scope="module")
-def interrupted(tmp_path_factory):
-    """`run --rig <file>` of all four modes (off, passive, semi-active, feedback), Ctrl-C once the first run is done."""
-    d = tmp_path_factory.mktemp("run")
+def interrupted(rig_files):
+    """`run --rig <file>` of all four modes (off, passive, semi-active, feedback), Ctrl-C
+    once the first run is done (the rig file: tests/conftest.py's ``my_rig.yaml``)."""
+    d = rig_files
     rig = d / "my_rig.yaml"
-    rig.write_text("extends: nominal\ncontrol: {k_grid: 8}\n")
     out = d / "out"
     p = subprocess.Popen([sys.executable, "-m", "mrdrive_cli", "run", "--rig", str(rig),
                           "--duration", "0.3", "--no-build", "--out", str(out),
