@@ -26,21 +26,22 @@ def main() -> int:
     args = ap.parse_args()
 
     from mrdrive_core.experiments import closed_loop
+    from mrdrive_core.model.rig import load_rig
 
     out = {}
-    for rig in args.rigs.split(","):
+    for name in args.rigs.split(","):
+        rig = load_rig(name)
         setup = closed_loop.control_setup(rig)
         off, _ = closed_loop.run_mode(rig, "off", setup=setup, output_rate_hz=1000.0)
-        out[rig] = {}
+        out[name] = {}
         for n in (int(x) for x in args.every.split(",")):
             semi, _ = closed_loop.run_mode(rig, "semi-active", setup=setup,
                                            output_rate_hz=1000.0, command_every=n)
-            s = closed_loop.summarise(rig if not isinstance(rig, str) else
-                                      closed_loop._load(rig), {"off": off, "semi-active": semi})
-            out[rig][n] = s["modes"]["semi-active"]["dynamic_percent_of_off"]
+            s = closed_loop.summarise(rig, {"off": off, "semi-active": semi})
+            out[name][n] = s.modes["semi-active"].dynamic_percent_of_off
             if not args.json:
-                print(f"{rig:<9} command every {n:>3} states ({n:g} ms): semi-active dynamic "
-                      f"RMS {out[rig][n]:.2f} % of off", flush=True)
+                print(f"{name:<9} command every {n:>3} states ({n:g} ms): semi-active dynamic "
+                      f"RMS {out[name][n]:.2f} % of off", flush=True)
     if args.json:
         print(json.dumps(out))
     return 0

@@ -144,11 +144,11 @@ def batch_speed(rig: str, mode: str, duration: float, every: int = 1,
 
     rig = load_rig(rig)
     setup = closed_loop.control_setup(rig)
-    closed_loop.run_mode(rig, mode, 0.01, setup=setup)  # JIT warm-up
+    closed_loop.run_mode(rig, mode, duration_s=0.01, setup=setup)  # JIT warm-up
     best = float("inf")
     for _ in range(repeat):
         t0 = time.perf_counter()
-        closed_loop.run_mode(rig, mode, duration, setup=setup, output_rate_hz=1000.0,
+        closed_loop.run_mode(rig, mode, duration_s=duration, setup=setup, output_rate_hz=1000.0,
                              command_every=every)
         best = min(best, time.perf_counter() - t0)
     return duration / best

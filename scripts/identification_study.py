@@ -56,7 +56,7 @@ def study_rig(name: str, duration: float = 2.5) -> dict:
     setup = control_setup(rig)
     line = build_line(rig, "hybrid")
     f1 = first_elastic_hz(line)
-    runs = {m: closed_loop.run_mode(rig, m, duration, setup=setup)[0]
+    runs = {m: closed_loop.run_mode(rig, m, duration_s=duration, setup=setup)[0]
             for m in closed_loop.MODES}
     off = runs["off"]
     out = {"rig": name, "k_passive": setup.passive.k.tolist(), "window": {}}
@@ -84,9 +84,9 @@ def study_rig(name: str, duration: float = 2.5) -> dict:
                      "static_part_of_dynamic_percent": _pct(static - qs, p0["dynamic"])}
     samp = {}
     for rate in (1000.0, 2000.0):
-        s, _, _, _ = closed_loop.compare(rig, duration_s=ms.WINDOW_S, setup=setup,
-                                         output_rate_hz=rate)
-        samp[f"{rate:g}"] = {m: s["modes"][m]["dynamic_percent_of_off"] for m in CONTROLLED}
+        cmp = closed_loop.compare(rig, duration_s=ms.WINDOW_S, setup=setup,
+                                  output_rate_hz=rate)
+        samp[f"{rate:g}"] = {m: cmp.modes[m].dynamic_percent_of_off for m in CONTROLLED}
     out["sampling"] = samp
     return out
 

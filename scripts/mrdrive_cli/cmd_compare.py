@@ -55,30 +55,29 @@ def run(args) -> int:
     modes = tuple(MODES) + (("receding",) if args.receding else ())
     print(f"compare: passive k0 = {setup.passive.k.round(4).tolist()} N m s/rad; "
           f"running {', '.join(modes)} ...", file=sys.stderr)
-    summary, results, ctrls, _ = closed_loop.compare(
+    cmp = closed_loop.compare(
         rig, duration_s=duration, model=args.model, setup=setup, modes=modes,
         limit=not args.no_limit,
         limit_log=lambda msg: print(f"compare: limit: {msg}", file=sys.stderr))
-    summary["plant_model"] = args.model
     if args.plot:
-        figures.compare_figures(figures.out_dir(args.plot), rig, results, ctrls)
+        figures.compare_figures(figures.out_dir(args.plot), rig, cmp.traces, cmp.controllers)
     if args.json:
-        emit_json(summary)
+        emit_json(cmp.to_json())
         return 0
     rows = []
-    for mode, m in summary["modes"].items():
-        paper = m["paper_percent_of_off"]
-        rows.append([mode, "all", m["dynamic_percent_of_off"], m["total_percent_of_off"],
-                     m["resonant_percent_of_off"], "-", "-",
+    for mode, m in cmp.modes.items():
+        paper = m.paper_percent_of_off
+        rows.append([mode, "all", m.dynamic_percent_of_off, m.total_percent_of_off,
+                     m.resonant_percent_of_off, "-", "-",
                      paper if paper is not None else "-"])
-        for name, s in m["segments"].items():
-            rows.append([mode, name, s["dynamic_percent_of_off"], s["total_percent_of_off"],
-                         s["resonant_percent_of_off"], s["peak_dynamic_over_mn"],
-                         s["peak_over_mn"], "-"])
-    w = summary["window_s"]
+        for name, s in m.segments.items():
+            rows.append([mode, name, s.dynamic_percent_of_off, s.total_percent_of_off,
+                         s.resonant_percent_of_off, s.peak_dynamic_over_mn,
+                         s.peak_over_mn, "-"])
+    w = cmp.window_s
     print_table(["mode", "segment", "dynamic RMS % of off", "total RMS %", "resonant RMS %",
                  "dyn. peak/Mn", "peak |T|/Mn", "paper %"], rows,
                 title=f"{rig.name}: the paper's measure, window {w[0]:g}-{w[1]:.3g} s from "
-                      f"switch-on (run {summary['duration_s']:.3g} s; passive k0 = "
+                      f"switch-on (run {cmp.duration_s:.3g} s; passive k0 = "
                       f"{np.round(setup.passive.k, 4).tolist()})")
     return 0

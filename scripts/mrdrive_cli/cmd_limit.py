@@ -54,6 +54,11 @@ def _say(msg: str) -> None:
     print(f"limit: {msg}", file=sys.stderr)
 
 
+def _bundled_rigs() -> list:
+    """The two bundled rigs (the chart's, the figures')."""
+    return [checks.load_rig(name) for name in ("nominal", "reverse")]
+
+
 def run(args) -> int:
     if args.damping_scale is not None and not args.eq10:
         raise checks.UsageError("--damping-scale needs --eq10")
@@ -67,12 +72,7 @@ def run(args) -> int:
     checks.need_dampers(rig, "limit")
     if args.eq10:
         return _eq10(args, rig)
-    from mrdrive_core.experiments import limit
-
-    lag = None if args.lag_ms is None else args.lag_ms * 1e-3
-    out = limit.limit_with_laws(rig, lag_s=lag, workers=args.workers, refresh=args.refresh,
-                                log=_say, peak_weight=args.peak_weight,
-                                max_iter=args.max_iter)
+    out = _limit_with_laws(rig, None if args.lag_ms is None else args.lag_ms * 1e-3, args)
     if args.json:
         emit_json(out)
         return 0
@@ -94,6 +94,36 @@ def run(args) -> int:
     print(f"cache: {lim['cache']} (computed in {lim['elapsed_s']:.0f} s; this call "
           f"{out['call_s']:.1f} s)")
     return 0
+
+
+def _limit_with_laws(rig, lag_s, args) -> dict:
+    """The limit next to off / eq. 10 / eq. 9 on the rig (its lag set to
+    ``lag_s`` if given): one ``closed_loop.compare(limit=True)``; {"rig",
+    "segment_names", "rows": [{mode, dynamic_percent_of_off,
+    total_percent_of_off, peaks_over_mn}] (the limit's row: the optimiser's
+    own evaluation, ``LimitResult``), "limit": LimitResult as a dict (+
+    k_intervals), "call_s"}."""
+    import time
+
+    from mrdrive_core.experiments import closed_loop, limit
+
+    t0 = time.perf_counter()
+    cmp = closed_loop.compare(
+        limit.rig_variant(rig, lag_s), limit=True, limit_log=_say,
+        limit_options=dict(lag_s=lag_s, workers=args.workers, refresh=args.refresh,
+                           peak_weight=args.peak_weight, max_iter=args.max_iter))
+    rows = [{"mode": mode, "dynamic_percent_of_off": m.dynamic_percent_of_off,
+             "total_percent_of_off": m.total_percent_of_off,
+             "peaks_over_mn": {n: v.peak_over_mn for n, v in m.segments.items()}}
+            for mode, m in cmp.modes.items() if mode != "limit"]
+    lim = cmp.limit.result
+    rows.append({"mode": "limit", "dynamic_percent_of_off": lim.dynamic_percent_of_off,
+                 "total_percent_of_off": lim.total_percent_of_off,
+                 "peaks_over_mn": lim.peaks_over_mn})
+    d = lim.as_dict()
+    d["k_intervals"] = len(lim.times)
+    return {"rig": rig.name, "segment_names": list(lim.peaks_over_mn), "rows": rows,
+            "limit": d, "call_s": time.perf_counter() - t0}
 
 
 def _eq10(args, rig) -> int:
@@ -119,7 +149,8 @@ def _chart(args) -> int:
     from mrdrive_core.experiments import design_chart
 
     checks.writable_file(args.chart, "--chart")
-    out = design_chart.design_chart(workers=args.workers, refresh=args.refresh, log=_say,
+    out = design_chart.design_chart(_bundled_rigs(), workers=args.workers,
+                                    refresh=args.refresh, log=_say,
                                     causal=design_chart.feedback_percent)
     design_chart.chart_png(out, args.chart)
     if args.json:
@@ -142,7 +173,7 @@ def _chart(args) -> int:
 def _feedback_grid(args) -> int:
     from mrdrive_core.experiments import design_chart
 
-    rows = design_chart.feedback_grid(workers=args.workers)
+    rows = design_chart.feedback_grid(_bundled_rigs(), workers=args.workers)
     if args.json:
         emit_json({"rows": rows})
         return 0
@@ -158,10 +189,11 @@ def _figures(args) -> int:
     from mrdrive_core.experiments import limit, limit_figures
 
     checks.writable_dir(args.figures, "--figures")
-    res = {name: limit.limit_for(name, workers=args.workers, log=_say).as_dict()
-           for name in ("nominal", "reverse")}
+    rigs = _bundled_rigs()
+    res = {rig.name: limit.limit_for(rig, workers=args.workers, log=_say).as_dict()
+           for rig in rigs}
     _say("gradient check (adjoint vs central differences, 0.4 s nominal run) ...")
-    paths, chk = limit_figures.write_all(args.figures, results=res)
+    paths, chk = limit_figures.write_all(args.figures, rigs[0], results=res)
     if args.json:
         emit_json({"figures": [str(p) for p in paths],
                    "gradient_max_rel_error": chk["max_rel_error"]})

@@ -37,6 +37,13 @@ def _err(msg: str) -> None:
     print(f"predict: {msg}", file=sys.stderr, flush=True)
 
 
+def _bundled() -> list:
+    """The bundled identified rigs (nominal first) of the chart and the tornado."""
+    from mrdrive_core.experiments.prediction import RIGS
+
+    return [checks.load_rig(name) for name in RIGS]
+
+
 def _admissible_best(data: dict) -> dict:
     """Per rig and mode, the lowest reduction of the chart inside the bounds
     (ring <= cap, zeta1 in the bound, run-up retardation <= max)."""
@@ -60,25 +67,28 @@ def run(args) -> int:
     from mrdrive_core.experiments import figures, prediction
     from mrdrive_core.experiments import identification as idf
 
-    for name in args.rigs:
-        checks.need_dampers(checks.load_rig(name, "--rigs"), "predict")
+    rigs = [checks.load_rig(name, "--rigs") for name in args.rigs]
+    for rig in rigs:
+        checks.need_dampers(rig, "predict")
     for opt in ("chart", "tornado"):
         if getattr(args, opt):
             checks.writable_file(getattr(args, opt), f"--{opt}")
     _err(f"rigs {args.rigs}: off / passive / semi-active over the measure's window ...")
-    pred = prediction.predict(args.rigs)
+    pred = prediction.predict(rigs)
     result = {"prediction": pred}
     if args.chart:
         _err(f"chart: {len(prediction.CHART_RINGS) * len(prediction.CHART_ZETA1) * 2} points "
              f"on {args.workers} workers ...")
-        data = prediction.chart(workers=args.workers)
-        figures.reduction_chart(data, args.chart, identified=prediction.identified_point())
+        data = prediction.chart(_bundled(), workers=args.workers)
+        figures.reduction_chart(data, args.chart,
+                                identified=prediction.identified_point(_bundled()[0]))
         Path(str(args.chart) + ".json").write_text(json.dumps(data, indent=1, default=float))
         result["chart"] = {"png": args.chart, "admissible_best": _admissible_best(data)}
     if args.tornado:
         _err(f"tornado on {args.workers} workers ...")
-        f2_id, f2_free = prediction.f2_pair(workers=args.workers)
-        data = prediction.tornado(f2_id, f2_free, workers=args.workers)
+        nominal = _bundled()[0]
+        f2_id, f2_free = prediction.f2_pair(nominal, workers=args.workers)
+        data = prediction.tornado(_bundled(), nominal, f2_id, f2_free, workers=args.workers)
         figures.tornado_chart(data, args.tornado)
         Path(str(args.tornado) + ".json").write_text(json.dumps(data, indent=1, default=float))
         result["tornado"] = data

@@ -15,7 +15,7 @@ or ``--domain N``; so two runs on one machine never see each other's nodes.
 2-core target machine), each on a domain of its own; ``--domain N`` runs
 them one after the other on N.  Before the first graph starts, the caches
 the nodes start from (plant kernels and line, FRF tables, passive optimum:
-``mrdrive_core.experiments.warm``) are filled once.
+``mrdrive_core.experiments.warm``, run as ``python -m mrdrive_cli.warm``) are filled once.
 After Ctrl-C it lists the runs it finished and the `report` command that
 builds the report from them.
 """
@@ -142,10 +142,9 @@ def _batch(rig, modes, duration: float, model: str, limit="cached") -> dict:
     True)."""
     from mrdrive_core.experiments import closed_loop
 
-    summary, _res, _ctrl, _setup = closed_loop.compare(
+    return closed_loop.compare(
         rig, duration_s=duration, model=model, modes=modes, output_rate_hz=1000.0,
-        limit=limit, limit_log=lambda msg: _err(f"mrdrive run: limit: {msg}"))
-    return summary
+        limit=limit, limit_log=lambda msg: _err(f"mrdrive run: limit: {msg}")).to_json()
 
 
 def _interrupt(signum, frame):
@@ -363,7 +362,7 @@ def _warm_caches(rigs, model: str) -> None:
     imports what scripts/setup just installed); a failure only costs speed."""
     refs = [r.ref for r in rigs]
     t0 = time.monotonic()
-    rc = subprocess.run([sys.executable, "-m", "mrdrive_core.experiments.warm", *refs,
+    rc = subprocess.run([sys.executable, "-m", "mrdrive_cli.warm", *refs,
                          "--model", model], stdout=subprocess.DEVNULL,
                         stderr=subprocess.PIPE, text=True)
     if rc.returncode != 0:

@@ -202,20 +202,18 @@ def test_screenings_equal_the_full_exact_pass(reference):
     from mrdrive_core.control import _eq9_kernel as kern
 
     law, cfg = reference.law, reference.estimator
-    At, At32, AtT, shape, axes, start = law.kernel_args
-    B, C, E, block, _ = law.lowrank_args
-    none = (B[:0].copy(), C[:0].copy(), E, block, *law.lowrank_work)
-    w, runs, cost = np.empty(At.shape[0]), np.empty(2 * 5003, np.int64), np.empty(At.shape[1])
-    no_screen = np.full_like(At32, np.nan)
+    full = law.kernel_law
+    none = full._replace(lowrank_basis_t=full.lowrank_basis_t[:0].copy(),
+                         lowrank_coef=full.lowrank_coef[:0].copy())
+    no_screen = none._replace(table_f32=np.full_like(full.table_f32, np.nan))
+    work = law.kernel_work(5003)
+    w, runs = work.weights, work.runs
     decided = n = 0
     for le, lr in _lines_along_startup(cfg, seed=5):
         le, lr = laws._lines(le), laws._lines(lr)
-        args = (shape, axes, start, law.k_min, law.k_max, law.k_fallback, w, runs, cost)
-        ks = [np.zeros(len(shape)) for _ in range(3)]
-        oks = [kern.eq9_from_lines(cfg.freq_hz, cfg.line_width_hz, le, lr, At, a32, AtT,
-                                   *args, k, *lr_args)
-               for k, a32, lr_args in zip(ks, (At32, At32, no_screen),
-                                          ((B, C, E, block, *law.lowrank_work), none, none))]
+        ks = [np.zeros(len(full.shape)) for _ in range(3)]
+        oks = [kern.eq9_from_lines(cfg.freq_hz, cfg.line_width_hz, le, lr, kl, work, k)
+               for k, kl in zip(ks, (full, none, no_screen))]
         assert oks[0] == oks[1] == oks[2], oks
         assert np.array_equal(ks[0], ks[2]) and np.array_equal(ks[1], ks[2]), ks
         n += 1
@@ -227,8 +225,7 @@ def test_screenings_equal_the_full_exact_pass(reference):
         assert np.array_equal(np.flatnonzero(w),      # the runs are the non-zero rows
                               np.concatenate([np.arange(runs[2 * i], runs[2 * i + 1])
                                               for i in range(n_runs)] + [[]]).astype(int))
-        decided += kern._lowrank_screened(w, runs, n_runs, B, C, E, block, AtT, cost, shape,
-                                          *law.lowrank_work) >= 0
+        decided += kern._lowrank_screened(full, work, n_runs) >= 0
     assert decided >= 0.5 * n, (decided, n)
 
 

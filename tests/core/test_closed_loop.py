@@ -105,26 +105,27 @@ def test_controllers_never_leave_range(nominal):
 
 def test_closed_loop_runs_reduce_vibration(nominal):
     rig, setup = nominal
-    summary, results, ctrls, _ = CL.compare(rig, duration_s=0.6, setup=setup)
-    assert summary["rig"] == "nominal"
-    assert set(summary["modes"]) == {"off", "passive", "semi-active"}
+    cmp = CL.compare(rig, duration_s=0.6, setup=setup)
+    results = cmp.traces
+    assert cmp.rig == "nominal"
+    assert set(cmp.modes) == {"off", "passive", "semi-active"}
     for mode in ("passive", "semi-active"):
-        m = summary["modes"][mode]
-        assert set(m["segments"]) == set(rig_seg.name for rig_seg in rig.segments)
-        for s in m["segments"].values():
-            assert np.isfinite(s["total_percent_of_off"]) and s["peak_over_mn"] > 0
-            assert s["peak_over_mn"] >= s["peak_dynamic_over_mn"] * 0.5 > 0
+        m = cmp.modes[mode]
+        assert set(m.segments) == set(rig_seg.name for rig_seg in rig.segments)
+        for s in m.segments.values():
+            assert np.isfinite(s.total_percent_of_off) and s.peak_over_mn > 0
+            assert s.peak_over_mn >= s.peak_dynamic_over_mn * 0.5 > 0
         # damping never pumps energy in: the three together are reduced
-        assert m["dynamic_percent_of_off"] < 100.0
-        assert m["resonant_percent_of_off"] < 100.0
-        assert np.isfinite(m["dynamic_startup_percent_of_off"])
-        assert np.isfinite(m["dynamic_steady_percent_of_off"])
+        assert m.dynamic_percent_of_off < 100.0
+        assert m.resonant_percent_of_off < 100.0
+        assert np.isfinite(m.dynamic_startup_percent_of_off)
+        assert np.isfinite(m.dynamic_steady_percent_of_off)
         k = results[mode].k_command[1:]  # row 0: before the first call
         assert np.all(k >= setup.k_min - 1e-12) and np.all(k <= setup.k_max + 1e-12)
-    assert summary["modes"]["off"]["dynamic_percent_of_off"] == pytest.approx(100.0)
-    assert summary["window_s"] == [0.0, pytest.approx(0.6)]
+    assert cmp.modes["off"].dynamic_percent_of_off == pytest.approx(100.0)
+    assert cmp.to_json()["window_s"] == [0.0, pytest.approx(0.6)]
     assert np.all(results["off"].k_effective == 0.0)
-    log = ctrls["semi-active"].log
+    log = cmp.controllers["semi-active"].log
     assert len(log) >= 590
     # uses only speeds: the same commands from a sample stripped of all
     # plant internals
@@ -216,10 +217,10 @@ def test_ring_authority_two_inertia_closed_form():
     """J1 -k- J2, ring J_r on J2 (the chain's damper node): omega^2 =
     k (J1 + J2)/(J1 J2) and the M-normalised mode has
     Theta(J2)^2 = J1 / (J2 (J1 + J2))."""
-    from mrdrive_core.experiments import gap
+    from mrdrive_core.experiments import ring_authority
     J1, J2, k, Jr = 0.03, 0.05, 2e4, 0.004
     line = _chain_line(np.array([J1, J2]), [k])
-    (m,) = gap.ring_authority(line, [Jr])
+    (m,) = ring_authority.ring_authority(line, [Jr])
     w = np.sqrt(k * (J1 + J2) / (J1 * J2))
     mu = Jr * J1 / (J2 * (J1 + J2))
     assert m["f_hz"] == pytest.approx(w / (2 * np.pi), rel=1e-9)
@@ -232,23 +233,23 @@ def test_ring_authority_two_inertia_closed_form():
 def test_band_shares_of_two_tones():
     """A 40 Hz tone of amplitude 2 and a 120 Hz tone of amplitude 1: energy
     shares 4/5 and 1/5 (the quasi-static low-pass removes neither)."""
-    from mrdrive_core.experiments import gap
+    from mrdrive_core.experiments import ring_authority
     t = np.arange(0, 2.0, 1 / 2000)
     x = 2 * np.sin(2 * np.pi * 40 * t) + np.sin(2 * np.pi * 120 * t)
     # a 1 Hz quasi-static low-pass passes < 1e-3 of either tone
     res = SimpleNamespace(t=t, segment_torques=x[:, None], segment_names=("s",),
                           quasi_static_cutoff_hz=1.0)
-    sh = gap.band_shares(res, [(30, 55), (100, 140), (200, 400)])["s"]
+    sh = ring_authority.band_shares(res, [(30, 55), (100, 140), (200, 400)])["s"]
     np.testing.assert_allclose(sh, [0.8, 0.2, 0.0], atol=2e-3)
 
 
 def test_with_dampers_survives_with_parameters():
     """A damper change is part of the rig's data: a later parameter change
     (which rebuilds the rig from its data) keeps it."""
-    from mrdrive_core.experiments import gap
-    from mrdrive_core.model.rig import with_parameters
+    from mrdrive_core.experiments import ring_authority
+    from mrdrive_core.model.rig import load_rig, with_parameters
 
-    r = gap.with_dampers("nominal", ring_inertia_kgm2=0.02, k_max=50.0)
+    r = ring_authority.with_dampers(load_rig("nominal"), ring_inertia_kgm2=0.02, k_max=50.0)
     r2 = with_parameters(r, {"elements[overload_coupling].damping_nms_rad": 0.03})
     assert [d.ring_inertia_kgm2 for d in r2.dampers] == [0.02, 0.02]
     assert [d.k_max for d in r2.dampers] == [50.0, 50.0]

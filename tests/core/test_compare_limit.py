@@ -15,9 +15,10 @@ def test_compare_reads_a_cached_limit_and_runs_its_schedule(tmp_path, monkeypatc
     monkeypatch.setenv("MRDRIVE_CACHE", str(tmp_path))
     rig = load_rig("nominal")
     setup = control_setup(rig)
-    summary, *_ = closed_loop.compare(rig, duration_s=0.3, modes=("off",), setup=setup,
-                                      limit="cached")
-    assert "limit" not in summary["modes"] and "limit" not in summary
+    cmp = closed_loop.compare(rig, duration_s=0.3, modes=("off",), setup=setup,
+                              limit="cached")
+    assert "limit" not in cmp.modes and cmp.limit is None
+    assert "limit" not in cmp.to_json()
 
     settings = limit.LimitSettings()
     lag = float(rig.dampers[0].lag_s)
@@ -33,12 +34,12 @@ def test_compare_reads_a_cached_limit_and_runs_its_schedule(tmp_path, monkeypatc
     path.parent.mkdir(parents=True)
     path.write_text(json.dumps(res.as_dict()))
 
-    summary, results, *_ = closed_loop.compare(rig, duration_s=0.3,
-                                               modes=("off", "passive"), setup=setup,
-                                               limit="cached", output_rate_hz=1000.0)
-    got = summary["modes"]["limit"]["dynamic_percent_of_off"]
-    want = summary["modes"]["passive"]["dynamic_percent_of_off"]
-    assert summary["limit"]["best_start"] == "passive"
+    cmp = closed_loop.compare(rig, duration_s=0.3, modes=("off", "passive"), setup=setup,
+                              limit="cached", output_rate_hz=1000.0)
+    got = cmp.modes["limit"].dynamic_percent_of_off
+    want = cmp.modes["passive"].dynamic_percent_of_off
+    assert cmp.limit.best_start == "passive"
+    assert cmp.to_json()["limit"]["best_start"] == "passive"
     assert abs(got - want) < 0.5, (got, want)
     assert got < 99.0          # the dampers act: not the uncontrolled run
 
@@ -51,16 +52,16 @@ def test_feedback_grid_case_on_the_rig_as_it_is_equals_compare():
     rig = load_rig("nominal")
     lag = float(rig.dampers[0].lag_s)
     J = float(rig.dampers[0].ring_inertia_kgm2)
-    row = design_chart._feedback_case(("nominal", lag, J))
-    summary, *_ = closed_loop.compare(rig, modes=("off", "feedback"))
-    assert row["feedback_percent"] == summary["modes"]["feedback"]["dynamic_percent_of_off"]
+    row = design_chart._feedback_case((rig, lag, J))
+    cmp = closed_loop.compare(rig, modes=("off", "feedback"))
+    assert row["feedback_percent"] == cmp.modes["feedback"].dynamic_percent_of_off
     assert 0.0 < row["feedback_percent"] < 100.0
 
 
 def test_summarise_refuses_runs_sampled_at_different_rates():
     rig = load_rig("nominal")
-    off, _ = closed_loop.run_mode(rig, "off", 0.1, output_rate_hz=1000.0)
-    fast, _ = closed_loop.run_mode(rig, "off", 0.1, output_rate_hz=2000.0)
+    off, _ = closed_loop.run_mode(rig, "off", duration_s=0.1, output_rate_hz=1000.0)
+    fast, _ = closed_loop.run_mode(rig, "off", duration_s=0.1, output_rate_hz=2000.0)
     import pytest
     with pytest.raises(ValueError, match="sampled at different times"):
         closed_loop.summarise(rig, {"off": off, "other": fast})

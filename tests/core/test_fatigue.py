@@ -271,7 +271,7 @@ def test_recorded_1khz_run_matches_direct_simulation(tmp_path):
     from mrdrive_core.model import rig as rigmod
 
     rig = rigmod.load_rig("nominal")
-    res = plant.simulate(rig, 1.5, None, output_rate_hz=10000)
+    res = plant.simulate(rig, duration_s=1.5, output_rate_hz=10000)
     direct = cf.result_of_traces(rig, {"off": res})["segments"]
     tname = "mrdrive_msgs/msg/DriveState"
     enc = serialize_dynamic(tname, mcaplog.message_definition(tname))[tname]

@@ -153,13 +153,12 @@ def test_rig_gains_and_the_spectral_law_needs_eq9():
 def test_compare_reports_mode_feedback(rig):
     from mrdrive_core.experiments import closed_loop
 
-    s, results, ctrls, _ = closed_loop.compare(rig, duration_s=0.15,
-                                               modes=("off", "feedback"))
-    m = s["modes"]["feedback"]
-    assert 0.0 < m["dynamic_percent_of_off"] < 150.0
-    k = np.asarray(results["feedback"].k_command)[1:]  # row 0: before the first command
+    cmp = closed_loop.compare(rig, duration_s=0.15, modes=("off", "feedback"))
+    m = cmp.modes["feedback"]
+    assert 0.0 < m.dynamic_percent_of_off < 150.0
+    k = np.asarray(cmp.traces["feedback"].k_command)[1:]  # row 0: before the first command
     assert np.all(k >= 0.02 - 1e-12) and np.all(k <= 10.0 + 1e-12)
-    assert len(ctrls["feedback"].log) == 150
+    assert len(cmp.controllers["feedback"].log) == 150
 
 
 def test_supply_phase_is_a_time_shift():

@@ -71,7 +71,7 @@ def test_forward_is_the_plant_of_simulate(rig, short):
     sens, K = short
     T = sens.torques(_per_step(sens, K))
     sched = limit.Schedule(np.arange(len(K)) * 0.005, K)
-    tr = P.simulate(rig, 0.25, controller=sched, control_period_s=0.005)
+    tr = P.simulate(rig, duration_s=0.25, controller=sched, control_period_s=0.005)
     np.testing.assert_allclose(T, tr.segment_torques, rtol=0, atol=1e-9 * np.abs(T).max())
 
 
@@ -166,6 +166,6 @@ def test_startup_prediction_reproduces_the_uncontrolled_run(rig):
     from mrdrive_core.experiments.passive_design import StartupPredictor
 
     pred = StartupPredictor(rig)
-    tr = P.simulate(rig, 1.0)
+    tr = P.simulate(rig, duration_s=1.0)
     D = pred.A @ tr.segment_torques[:pred.n_w]
     assert pred.r_off == pytest.approx(float(np.sqrt(np.mean(D ** 2))), rel=0.03)

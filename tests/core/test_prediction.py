@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from mrdrive_core.experiments import prediction
+from mrdrive_core.model.rig import load_rig
 
 
 def test_verdict_against_the_paper():
@@ -57,9 +58,10 @@ def test_tornado_cases_move_each_unknown_across_its_bound():
 
 
 def test_variant_moves_the_rings_and_keeps_the_rest():
-    base = prediction.variant("nominal")
-    r = prediction.variant("nominal", ring=0.03, k_max=15.0)
+    nominal = load_rig("nominal")
+    base = prediction.variant(nominal)
+    r = prediction.variant(nominal, ring=0.03, k_max=15.0)
     assert [d.ring_inertia_kgm2 for d in r.dampers] == [0.03, 0.03]
     assert [d.k_max for d in r.dampers] == [15.0, 15.0]
     assert [e.name for e in r.elements] == [e.name for e in base.elements]
-    assert prediction.variant("nominal", load_reading="literal").load["reading"] == "literal"
+    assert prediction.variant(nominal, load_reading="literal").load["reading"] == "literal"

@@ -93,7 +93,7 @@ def test_model_observer_tracks_the_plant_on_the_exact_model(rig):
         return y, t
 
     ctrl.law.source = spy
-    P.simulate(rig, 0.03, controller=ctrl, control_period_s=1e-3, plant=plant)
+    P.simulate(rig, duration_s=0.03, controller=ctrl, control_period_s=1e-3, plant=plant)
     n = plant.n
     for y, yt in seen:
         np.testing.assert_allclose(y[:2 * n + 2 * plant.nd + plant.ne],
@@ -133,7 +133,7 @@ def test_known_delay_plans_after_the_commands_in_flight(rig):
     law.est.advance = spy
     kmin = np.array([d.k_min for d in rig.dampers])
     ctrl = Degraded(law, None, law.every, k0=kmin)
-    tr = P.simulate(rig, 0.03, controller=ctrl, control_period_s=1e-3)
+    tr = P.simulate(rig, duration_s=0.03, controller=ctrl, control_period_s=1e-3)
     held = np.asarray(tr.k_command)
     np.testing.assert_allclose(applied[0], kmin)
     assert len(applied) == 30

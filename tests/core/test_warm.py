@@ -46,7 +46,11 @@ def test_a_rig_without_dampers_has_no_controller_to_warm(calls):
 
 
 def test_main_warms_every_rig_named(calls, capsys):
-    assert warm.main(["nominal", "reverse", "--model", "hybrid"]) == 0
+    """``python -m mrdrive_cli.warm`` (what ``mrdrive run`` starts) resolves
+    the names at the edge and warms each rig."""
+    from mrdrive_cli import warm as warm_cli
+
+    assert warm_cli.main(["nominal", "reverse", "--model", "hybrid"]) == 0
     assert [c[1] for c in calls if c[0] == "plant"] == ["nominal", "reverse"]
     err = capsys.readouterr().err.splitlines()
     assert [line.split(" s")[0].rsplit(" ", 1)[0] for line in err] == [

@@ -53,8 +53,11 @@ def test_estimator_and_controller_on_recorded_states(ros_env, supervisor, rclpy_
     from mrdrive_core.experiments import closed_loop
     from mrdrive_msgs.msg import DamperCommand, DriveState
 
-    setup = control_setup("nominal")
-    trace, ctrl = closed_loop.run_mode("nominal", "semi-active", DURATION, setup=setup,
+    from mrdrive_core.model.rig import load_rig
+
+    rig = load_rig("nominal")
+    setup = control_setup(rig)
+    trace, ctrl = closed_loop.run_mode(rig, "semi-active", duration_s=DURATION, setup=setup,
                                        output_rate_hz=1000.0)
     k_batch = np.array([k for _, k, _ in ctrl.log])
 

@@ -100,10 +100,13 @@ def test_closed_loop_matches_batch_compare(recorded):
 
     logs = {m: read_run(r.mcap) for m, r in recorded.items()}
     ros_pct = _rms_percent(logs["semi-active"].segment_torques, logs["off"].segment_torques)
-    setup = control_setup("nominal")
+    from mrdrive_core.model.rig import load_rig
+
+    rig = load_rig("nominal")
+    setup = control_setup(rig)
     batch, ctrls = {}, {}
     for mode in ("off", "semi-active"):
-        batch[mode], ctrls[mode] = closed_loop.run_mode("nominal", mode, DURATION,
+        batch[mode], ctrls[mode] = closed_loop.run_mode(rig, mode, duration_s=DURATION,
                                                         setup=setup, output_rate_hz=1000.0)
     batch_pct = _rms_percent(batch["semi-active"].segment_torques,
                              batch["off"].segment_torques)
@@ -143,7 +146,10 @@ def test_feedback_closed_loop_matches_batch(recorded_feedback):
     from mrdrive_core.io.runlog import read_run
 
     log = read_run(recorded_feedback.mcap)
-    batch, ctrl = closed_loop.run_mode(recorded_feedback.rig, "feedback", DURATION,
+    from mrdrive_core.model.rig import load_rig
+
+    batch, ctrl = closed_loop.run_mode(load_rig(recorded_feedback.rig), "feedback",
+                                       duration_s=DURATION,
                                        output_rate_hz=1000.0)
     assert set(log.command_modes) == {"feedback"}
     assert log.data.shape == batch.data.shape
@@ -173,8 +179,11 @@ def test_decimated_or_combined_lockstep_matches_batch(tmp_path, every, combined)
         run = run_graph("nominal", "semi-active", duration, tmp_path, domain_id=claim.domain_id,
                         command_every=every, combined=combined)
     log = read_run(run.mcap)
-    batch, ctrl = closed_loop.run_mode("nominal", "semi-active", duration,
-                                       setup=control_setup("nominal"), output_rate_hz=1000.0,
+    from mrdrive_core.model.rig import load_rig
+
+    rig = load_rig("nominal")
+    batch, ctrl = closed_loop.run_mode(rig, "semi-active", duration_s=duration,
+                                       setup=control_setup(rig), output_rate_hz=1000.0,
                                        command_every=every)
     n = int(round(duration / 1e-3)) + 1
     assert len(log.t) == n and len(log.command_k) == (n - 1) // every + 1

@@ -27,7 +27,7 @@ to the instantaneous loads subtracted, ``static_response``) over the same
 window.
 
 Older whole-record helpers: ``quasi_static`` (the same low-pass over a whole
-trace, used by figures and ``experiments.gap``), ``segment_stats``.
+trace, used by figures and ``experiments.ring_authority``), ``segment_stats``.
 
 Units: torques N m, frequencies Hz, times s, speeds rad/s.
 """

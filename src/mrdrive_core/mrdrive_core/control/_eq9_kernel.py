@@ -15,9 +15,91 @@ round-off (tests/core/test_cache.py, tests/core/test_control_fast.py).
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
+
+
+class Eq9Law(NamedTuple):
+    """The read-only arrays of eq. 9 on the k grid, one argument of the
+    kernels (built once per law: ``laws.SemiActiveLaw.kernel_law``).
+
+    n_f frequencies, n_p grid points, n_d dampers, r low-rank terms.  The
+    cost of grid point p for the spread lines w (2 n_f,) is
+    c_p = sum_r w[r] A[r, p] with A the law's table (``SemiActiveLaw.At``);
+    A = B C + R is its low-rank split (B: the r leading left singular
+    vectors, C = S V^T), R the remainder.
+
+    ===============  ======  ===================================================
+    field            symbol  what
+    ===============  ======  ===================================================
+    table            A       (2 n_f, n_p) [FRF_e df | FRF_r df]^T [Hz]: rows
+                             the frequencies of T_e, then of M_r; columns the
+                             grid points
+    table_f32        A32     ``table`` rounded to float32 (all NaN: no
+                             float32 screening)
+    table_by_point   A^T     (n_p, 2 n_f) its transpose, contiguous per point
+    shape                    (n_d,) int64 grid shape
+    axes                     the k axes concatenated [N m s/rad]
+    axis_start               (n_d + 1,) int64 offset of each axis in ``axes``
+    k_min, k_max             (n_d,) device range [N m s/rad]
+    k_fallback               (n_d,) command when the cost is unusable
+    lowrank_basis_t  B^T     (r, 2 n_f) (r = 0: no low-rank bound)
+    lowrank_coef     C       (r, n_p)
+    residual_bound   E       (n_blocks, n_p), E[b, p] >= ||R[rows of block b,
+                             p]||_2
+    block                    rows per block of ``residual_bound``
+    ===============  ======  ===================================================
+    """
+
+    table: np.ndarray
+    table_f32: np.ndarray
+    table_by_point: np.ndarray
+    shape: np.ndarray
+    axes: np.ndarray
+    axis_start: np.ndarray
+    k_min: np.ndarray
+    k_max: np.ndarray
+    k_fallback: np.ndarray
+    lowrank_basis_t: np.ndarray
+    lowrank_coef: np.ndarray
+    residual_bound: np.ndarray
+    block: int
+
+
+class Eq9Work(NamedTuple):
+    """The work arrays of one caller of ``eq9_from_lines`` (never shared
+    between threads; ``laws.SemiActiveLaw.kernel_work``).
+
+    weights : (2 n_f,) the lines spread on the grid, w [N m/Hz];
+    runs : (>= 2 n_lines,) int64 (start, end) pairs of the rows they write;
+    cost : (n_p,) costs of the grid points evaluated [N m];
+    lowrank : (r + n_blocks + n_p,) and lowrank_index (LOWRANK_MAX_CANDIDATES
+    + 2 n_d,) int64: the low-rank screening's.
+    """
+
+    weights: np.ndarray
+    runs: np.ndarray
+    cost: np.ndarray
+    lowrank: np.ndarray
+    lowrank_index: np.ndarray
+
+
+class EstimatorArrays(NamedTuple):
+    """The estimator's part of ``semi_active_step`` (``controllers.Eq9Step``).
+
+    constants : (14,) indexed by the C_* constants below; freq : (n_f,) the
+    FRF grid [Hz]; width : the lines' spread [Hz]; lines_e (2, 2) and
+    lines_r (MAX_LINES_R, 2): work arrays of the excitation lines
+    (frequency [Hz], amplitude [N m]).
+    """
+
+    constants: np.ndarray
+    freq: np.ndarray
+    width: float
+    lines_e: np.ndarray
+    lines_r: np.ndarray
 
 
 @njit(cache=True)
@@ -162,9 +244,9 @@ def _dot_runs(w, row, runs, n_runs):
 
 
 @njit(cache=True)
-def _exact_cost(w, runs, n_runs, AtT, p):
+def _exact_cost(w, runs, n_runs, table_by_point, p):
     """The exact cost of grid point p (``_dot_runs``)."""
-    return _dot_runs(w, AtT[p], runs, n_runs)
+    return _dot_runs(w, table_by_point[p], runs, n_runs)
 
 
 @njit(cache=True)
@@ -180,10 +262,11 @@ def _weights_usable(w, runs, n_runs):
 
 
 @njit(cache=True)
-def _refine(cost, imin, shape, axes, axis_start, k_min, k_max, k_fallback, k):
+def _refine(law, cost, imin, k):
     """k from the grid minimum imin: one parabola per axis through
     cost[imin], cost[imin -+ stride] (only those entries are read), axis
     value geometric between positive neighbours, clipped."""
+    shape = law.shape
     nd = shape.shape[0]
     stride = 1
     for a in range(nd - 1, -1, -1):
@@ -197,7 +280,7 @@ def _refine(cost, imin, shape, axes, axis_start, k_min, k_max, k_fallback, k):
             den = cm - 2 * c0 + cp
             if den > 0 and math.isfinite(den):
                 u = i + min(max(0.5 * (cm - cp) / den, -0.5), 0.5)
-        ax = axes[axis_start[a]:axis_start[a + 1]]
+        ax = law.axes[law.axis_start[a]:law.axis_start[a + 1]]
         if n == 1:
             v = ax[0]
         else:
@@ -206,8 +289,8 @@ def _refine(cost, imin, shape, axes, axis_start, k_min, k_max, k_fallback, k):
             lo, hi = ax[i0], ax[i0 + 1]
             v = lo * (hi / lo) ** fr if (lo > 0 and hi > 0) else lo + (hi - lo) * fr
         if not math.isfinite(v):
-            v = k_fallback[a]
-        k[a] = min(max(v, k_min[a]), k_max[a])
+            v = law.k_fallback[a]
+        k[a] = min(max(v, law.k_min[a]), law.k_max[a])
         stride *= n
 
 
@@ -226,9 +309,11 @@ def _accumulate(w, runs, n_runs, T, cost):
 
 
 @njit(cache=True)
-def _full(w, runs, n_runs, AtT, cost):
+def _full(law, work, n_runs):
     """The exact cost at every grid point; returns the first minimum's index,
     or -1 when the cost is not usable (non-finite, or constant)."""
+    w, runs, cost = work.weights, work.runs, work.cost
+    AtT = law.table_by_point
     npnt = AtT.shape[0]
     for p in range(npnt):
         cost[p] = _exact_cost(w, runs, n_runs, AtT, p)
@@ -248,17 +333,18 @@ def _full(w, runs, n_runs, AtT, cost):
 
 
 @njit(cache=True)
-def _screened(w, runs, n_runs, At32, AtT, cost, shape):
+def _screened(law, work, n_runs):
     """The first minimum of the exact cost found through a float32 pass:
     exact costs (``_exact_cost``) of the points within SCREEN_RTOL of the
     screened minimum and of the minimum's axis neighbours are written into
-    ``cost`` (the other entries are meaningless).  Returns the index, or -2
-    when the screening cannot decide (negative or non-finite weights, a
-    cost near overflow or flat): then the full pass must run."""
-    npnt = At32.shape[1]
+    ``work.cost`` (the other entries are meaningless).  Returns the index,
+    or -2 when the screening cannot decide (negative or non-finite weights,
+    a cost near overflow or flat): then the full pass must run."""
+    w, runs, cost = work.weights, work.runs, work.cost
+    npnt = law.table_f32.shape[1]
     if not _weights_usable(w, runs, n_runs):
         return -2
-    _accumulate(w, runs, n_runs, At32, cost)
+    _accumulate(w, runs, n_runs, law.table_f32, cost)
     smin = cost[0]
     smax = cost[0]
     for p in range(npnt):
@@ -274,11 +360,11 @@ def _screened(w, runs, n_runs, At32, AtT, cost, shape):
     best = 0.0
     for p in range(npnt):           # ascending: ties go to the first, as argmin
         if cost[p] <= cap:
-            c = _exact_cost(w, runs, n_runs, AtT, p)
+            c = _exact_cost(w, runs, n_runs, law.table_by_point, p)
             if imin < 0 or c < best:
                 best = c
                 imin = p
-    _exact_neighbours(w, runs, n_runs, AtT, cost, shape, imin, best)  # refinement's
+    _exact_neighbours(law, work, n_runs, imin, best)  # the refinement's
     return imin
 
 
@@ -287,16 +373,20 @@ LOWRANK_MAX_CANDIDATES = 32
 
 
 @njit(cache=True)
-def _exact_neighbours(w, runs, n_runs, AtT, cost, shape, imin, best):
-    """Exact costs of the refinement's axis neighbours of imin into cost."""
+def _exact_neighbours(law, work, n_runs, imin, best):
+    """Exact costs of the refinement's axis neighbours of imin into work.cost."""
+    w, runs, cost = work.weights, work.runs, work.cost
+    shape = law.shape
     nd = shape.shape[0]
     stride = 1
     for a in range(nd - 1, -1, -1):
         n = shape[a]
         i = (imin // stride) % n
         if 0 < i < n - 1:
-            cost[imin - stride] = _exact_cost(w, runs, n_runs, AtT, imin - stride)
-            cost[imin + stride] = _exact_cost(w, runs, n_runs, AtT, imin + stride)
+            cost[imin - stride] = _exact_cost(w, runs, n_runs, law.table_by_point,
+                                              imin - stride)
+            cost[imin + stride] = _exact_cost(w, runs, n_runs, law.table_by_point,
+                                              imin + stride)
         stride *= n
     cost[imin] = best
 
@@ -348,33 +438,34 @@ def _lowrank_values(z, wb, C, E, a, bnd):
 
 
 @njit(cache=True)
-def _lowrank_screened(w, runs, n_runs, Bt, C, E, block, AtT, cost, shape, work, iwork):
+def _lowrank_screened(law, work, n_runs):
     """The first minimum of the exact cost found through a low-rank bound.
 
-    At = B C + R (Bt = B^T (r, 2 n_f), C (r, n_p): the leading singular
-    triplets),
-    E[b, p] >= ||R[rows of block b, p]||_2.  For every grid point the cost
-    w^T At[:, p] lies within bnd_p = sum_b ||w_b||_2 E[b, p] of the
-    low-rank value a_p = (w^T B) C[:, p] (Cauchy-Schwarz per block of
-    ``block`` rows), so the exact minimum is among the points whose lower
-    bound a_p - bnd_p is below min_q (a_q + bnd_q); only those are evaluated
-    exactly, in the order and with the products of the full pass.  Returns
-    the index (exact costs of it and of its axis neighbours in ``cost``), or
-    -2 when the bound cannot decide (no factors, negative or non-finite
-    weights, overflow, more than LOWRANK_MAX_CANDIDATES candidates): then
-    the float32 screening runs.  work (r + n_blocks + n_p,), iwork
-    (LOWRANK_MAX_CANDIDATES + 2 n_d,) int64: work arrays."""
+    A = B C + R (``Eq9Law``: B^T = ``lowrank_basis_t``, C =
+    ``lowrank_coef``, the leading singular triplets), E =
+    ``residual_bound``, E[b, p] >= ||R[rows of block b, p]||_2.  For every
+    grid point the cost w^T A[:, p] lies within bnd_p = sum_b ||w_b||_2
+    E[b, p] of the low-rank value a_p = (w^T B) C[:, p] (Cauchy-Schwarz per
+    block of ``block`` rows), so the exact minimum is among the points whose
+    lower bound a_p - bnd_p is below min_q (a_q + bnd_q); only those are
+    evaluated exactly, in the order and with the products of the full pass.
+    Returns the index (exact costs of it and of its axis neighbours in
+    ``work.cost``), or -2 when the bound cannot decide (no factors, negative
+    or non-finite weights, overflow, more than LOWRANK_MAX_CANDIDATES
+    candidates): then the float32 screening runs."""
+    w, runs, cost, iwork = work.weights, work.runs, work.cost, work.lowrank_index
+    Bt, C, E = law.lowrank_basis_t, law.lowrank_coef, law.residual_bound
     r = Bt.shape[0]
     npnt = C.shape[1]
     nb = E.shape[0]
     if r == 0:
         return -2
-    z = work[:r]
-    wb = work[r:r + nb]
-    bnd = work[r + nb:r + nb + npnt]
+    z = work.lowrank[:r]
+    wb = work.lowrank[r:r + nb]
+    bnd = work.lowrank[r + nb:r + nb + npnt]
     if not _weights_usable(w, runs, n_runs):
         return -2
-    _project(w, runs, n_runs, Bt, block, z, wb)
+    _project(w, runs, n_runs, Bt, law.block, z, wb)
     _lowrank_values(z, wb, C, E, cost, bnd)
     up = math.inf
     mag = 0.0
@@ -398,30 +489,27 @@ def _lowrank_screened(w, runs, n_runs, Bt, C, E, block, AtT, cost, shape, work, 
     imin = -1
     best = 0.0
     for i in range(n_cand):
-        c = _exact_cost(w, runs, n_runs, AtT, iwork[i])
+        c = _exact_cost(w, runs, n_runs, law.table_by_point, iwork[i])
         if imin < 0 or c < best:
             best = c
             imin = iwork[i]
-    _exact_neighbours(w, runs, n_runs, AtT, cost, shape, imin, best)
+    _exact_neighbours(law, work, n_runs, imin, best)
     return imin
 
 
 @njit(cache=True)
-def eq9_from_lines(freq, width, lines_e, lines_r, At, At32, AtT, shape, axes,
-                   axis_start, k_min, k_max, k_fallback, w, runs, cost, k,
-                   Bt, C, E, block, work, iwork):
+def eq9_from_lines(freq, width, lines_e, lines_r, law, work, k):
     """k [N m s/rad] into ``k``; returns False when the fallback was used.
 
-    At (2 n_f, n_p) the law's table, At32 the same rounded to float32, AtT
-    its transpose (n_p, 2 n_f); w (2 n_f,), runs (2 n_lines,) int64 (the
-    runs of rows the lines write), cost (n_p,): work arrays; axes:
-    the k axes concatenated, axis_start (n_d + 1,) their offsets; shape
-    (n_d,) the grid shape; Bt, C, E, block: the low-rank bound of
-    ``_lowrank_screened`` (Bt with 0 rows: none), work and iwork its work
-    arrays.  The low-rank bound, or else the float32 pass,
-    only selects which grid points are evaluated exactly: the result is
-    that of the full exact pass."""
+    freq (n_f,) the grid [Hz], width the lines' spread [Hz], lines_e,
+    lines_r (n, 2) the lines (frequency [Hz], amplitude [N m]) of T_e and
+    M_r; law : ``Eq9Law``; work : ``Eq9Work`` (runs: 2 entries per line).
+    The low-rank bound, or else the float32 pass, only selects which grid
+    points are evaluated exactly: the result is that of the full exact
+    pass."""
     nf = freq.shape[0]
+    w = work.weights
+    runs = work.runs
     for i in range(w.shape[0]):
         w[i] = 0.0
     if runs.shape[0] < 2 * (lines_e.shape[0] + lines_r.shape[0]):
@@ -430,16 +518,16 @@ def eq9_from_lines(freq, width, lines_e, lines_r, At, At32, AtT, shape, axes,
     n_runs = spread_into(w, 0, freq, lines_e, width, 4.0, step, runs, 0)
     n_runs = spread_into(w, nf, freq, lines_r, width, 4.0, step, runs, n_runs)
     n_runs = merge_runs(runs, n_runs)
-    imin = _lowrank_screened(w, runs, n_runs, Bt, C, E, block, AtT, cost, shape, work, iwork)
+    imin = _lowrank_screened(law, work, n_runs)
     if imin == -2:
-        imin = _screened(w, runs, n_runs, At32, AtT, cost, shape)
+        imin = _screened(law, work, n_runs)
     if imin == -2:
-        imin = _full(w, runs, n_runs, AtT, cost)
+        imin = _full(law, work, n_runs)
     if imin < 0:
-        for d in range(shape.shape[0]):
-            k[d] = k_fallback[d]
+        for d in range(law.shape.shape[0]):
+            k[d] = law.k_fallback[d]
         return False
-    _refine(cost, imin, shape, axes, axis_start, k_min, k_max, k_fallback, k)
+    _refine(law, work.cost, imin, k)
     return True
 
 
@@ -520,24 +608,24 @@ def filter_speeds(c, state, t, speeds, mi, ti):
 
 
 @njit(cache=True)
-def semi_active_step(c, state, t, speeds, mi, ti, solve, lines_e, lines_r,
-                     freq, width, At, At32, AtT, shape, axes, axis_start, k_min, k_max,
-                     k_fallback, w, runs, cost, Bt, C, E, block, work, iwork, clip_lo,
-                     clip_hi, k):
+def semi_active_step(est, state, t, speeds, mi, ti, solve, law, work, clip_lo, clip_hi, k):
     """One estimator step and, when ``solve``, eq. 9 for its lines into k
     (``controllers.command_k``: non-finite -> fallback, then clipped to
-    [clip_lo, clip_hi]); returns the slip [-]."""
+    [clip_lo, clip_hi] [N m s/rad]); returns the slip [-].  est :
+    ``EstimatorArrays``; state = [t [s], motor, tool speed [rad/s]]
+    (updated); t [s], speeds [rad/s] the measurement, mi, ti the rows of
+    motor and tool in it (``filter_speeds``); law, work : ``Eq9Law``,
+    ``Eq9Work``."""
+    c = est.constants
     filter_speeds(c, state, t, speeds, mi, ti)
-    s, n_r = excitation_lines_into(c, state[1], state[2], lines_e, lines_r)
+    s, n_r = excitation_lines_into(c, state[1], state[2], est.lines_e, est.lines_r)
     if solve:
-        eq9_from_lines(freq, width, lines_e, lines_r[:n_r], At, At32, AtT, shape, axes,
-                       axis_start, k_min, k_max, k_fallback, w, runs, cost, k, Bt, C, E,
-                       block, work, iwork)
+        eq9_from_lines(est.freq, est.width, est.lines_e, est.lines_r[:n_r], law, work, k)
         ok = True
         for d in range(k.shape[0]):
             if not math.isfinite(k[d]):
                 ok = False
         for d in range(k.shape[0]):
-            v = k[d] if ok else k_fallback[d]
+            v = k[d] if ok else law.k_fallback[d]
             k[d] = min(max(v, clip_lo[d]), clip_hi[d])
     return s

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..io.channels import Sample, stamp_ns, stamp_time
+from ..model.rig import require_rig
 from . import estimator as _est
 from . import feedback as _fb
 from . import frf as _frf
@@ -53,17 +54,10 @@ class ControlSetup:
     damper_names: tuple[str, ...] = ()
 
 
-def _load(rig):
-    if isinstance(rig, str):
-        from ..model.rig import load_rig
-        return load_rig(rig)
-    return rig
-
-
 def estimator_config(rig) -> _est.EstimatorConfig:
     """The estimator's configuration of a rig: its nameplate and load law
     on the FRF band (no FRF tables needed)."""
-    rig = _load(rig)
+    rig = require_rig(rig, "estimator_config")
     return _est.config_from_rig(rig, _frf.rig_frequency_grid(rig))
 
 
@@ -75,7 +69,7 @@ def control_setup(rig, line=None, cache: bool = True) -> ControlSetup:
 
     Raises ValueError for a rig without MR dampers (nothing to control).
     """
-    rig = _load(rig)
+    rig = require_rig(rig, "control_setup")
     if not rig.dampers:
         raise ValueError(f"rig {rig.name} has no MR dampers: nothing to control "
                          "(an undamped line runs in mode off only)")
@@ -97,7 +91,7 @@ def _build_setup(rig, line=None) -> ControlSetup:
     kmax = np.array([d.k_max for d in rig.dampers], dtype=float)
     passive = _laws.passive_optimum(model, table, kmin, kmax)
     law = _laws.semi_active_law(table, kmin, kmax, k_fallback=passive.k)
-    law.lowrank_args   # its SVD (0.5 s) computed once, kept with the set-up in the cache
+    law.kernel_law   # its SVD (0.5 s) computed once, kept with the set-up in the cache
     cfg = _est.config_from_rig(rig, model.freq_hz)
     return ControlSetup(model=model, table=table, passive=passive, law=law,
                         estimator=cfg, k_min=kmin, k_max=kmax,
@@ -257,17 +251,16 @@ class Eq9Step:
         self.rows = (int(cfg.motor_index), int(cfg.tool_index))
         law = setup.law
         freq = np.ascontiguousarray(cfg.freq_hz, dtype=float)
-        At, At32, AtT, shape, axes, start = law.kernel_args
-        B, C, E, block, _ = law.lowrank_args
-        if At.shape[0] != 2 * freq.shape[0]:   # one grid by construction (control_setup)
-            raise ValueError(f"the eq. 9 table has {At.shape[0]} rows, the estimator's grid "
+        n_rows = law.kernel_args[0].shape[0]
+        if n_rows != 2 * freq.shape[0]:   # one grid by construction (control_setup)
+            raise ValueError(f"the eq. 9 table has {n_rows} rows, the estimator's grid "
                              f"{freq.shape[0]} frequencies: not one control set-up")
-        self.k = np.empty(shape.shape[0])
-        self._args = (np.empty((2, 2)), np.empty((_kern.MAX_LINES_R, 2)), freq,
-                      float(cfg.line_width_hz), At, At32, AtT, shape, axes, start,
-                      law.k_min, law.k_max, law.k_fallback, np.empty(At.shape[0]),
-                      np.empty(2 * (2 + _kern.MAX_LINES_R), dtype=np.int64), np.empty(At.shape[1]),
-                      B, C, E, block, *law.lowrank_work,
+        self.k = np.empty(len(law.axes))
+        est = _kern.EstimatorArrays(constants=self.c, freq=freq,
+                                    width=float(cfg.line_width_hz),
+                                    lines_e=np.empty((2, 2)),
+                                    lines_r=np.empty((_kern.MAX_LINES_R, 2)))
+        self._args = (est, law.kernel_law, law.kernel_work(2 + _kern.MAX_LINES_R),
                       np.asarray(setup.k_min, float), np.asarray(setup.k_max, float), self.k)
         self._kernel = _kern.semi_active_step
 
@@ -280,8 +273,9 @@ class Eq9Step:
                 v = np.asarray(v, dtype=float).reshape(-1)
             except (TypeError, ValueError):
                 v = np.empty(0)
-        return self._kernel(self.c, self.state, float(t), v, self.rows[0], self.rows[1],
-                            bool(solve), *self._args)
+        est, law, work, lo, hi, k = self._args
+        return self._kernel(est, self.state, float(t), v, self.rows[0], self.rows[1],
+                            bool(solve), law, work, lo, hi, k)
 
 
 def make_controller(rig, mode: str, line=None, setup: ControlSetup | None = None,
@@ -290,7 +284,7 @@ def make_controller(rig, mode: str, line=None, setup: ControlSetup | None = None
 
     Parameters
     ----------
-    rig : Rig or bundled name / path.
+    rig : Rig.
     mode : "off" | "passive" | "semi-active" | "feedback".
     line : LinearLine used for the controller's FRFs (default: the rig's
         hybrid line) or the feedback observer's (default: its modal line).
@@ -305,7 +299,6 @@ def make_controller(rig, mode: str, line=None, setup: ControlSetup | None = None
     if mode == "off":
         return Controller(None, "off")
     if mode == "feedback":
-        rig = _load(rig)
         design = design or _fb.rig_design(rig, line=line)
         if design.gains.law == "spectral":
             setup = setup or control_setup(rig, line=line)

@@ -23,7 +23,8 @@ import numpy as np
 from . import frf as _frf
 
 
-#: rank and row block of eq. 9's low-rank screening bound (``lowrank_args``);
+#: rank and row block of eq. 9's low-rank screening bound (``lowrank_args``,
+#: ``kernel_law``);
 #: on the rigs' 1600 x 256 tables 16 / 16 leave ~3 candidates per solve
 LOWRANK_RANK = 16
 LOWRANK_BLOCK = 16
@@ -94,12 +95,31 @@ class SemiActiveLaw:
         return (np.ascontiguousarray(B.T), C, np.ascontiguousarray(E), block,
                 r + nb + At.shape[1])
 
-    @property
-    def lowrank_work(self) -> tuple[np.ndarray, np.ndarray]:
-        """Fresh (float, int64) work arrays of the low-rank screening."""
-        from ._eq9_kernel import LOWRANK_MAX_CANDIDATES
-        return (np.empty(self.lowrank_args[4]),
-                np.empty(LOWRANK_MAX_CANDIDATES + 2 * len(self.axes), dtype=np.int64))
+    @cached_property
+    def kernel_law(self):
+        """``_eq9_kernel.Eq9Law``: the read-only arrays of the compiled path
+        (``kernel_args`` and ``lowrank_args`` under their names)."""
+        from ._eq9_kernel import Eq9Law
+
+        table, table_f32, table_by_point, shape, axes, start = self.kernel_args
+        basis_t, coef, bound, block, _ = self.lowrank_args
+        return Eq9Law(table=table, table_f32=table_f32, table_by_point=table_by_point,
+                      shape=shape, axes=axes, axis_start=start, k_min=self.k_min,
+                      k_max=self.k_max, k_fallback=self.k_fallback,
+                      lowrank_basis_t=basis_t, lowrank_coef=coef, residual_bound=bound,
+                      block=int(block))
+
+    def kernel_work(self, n_lines: int):
+        """Fresh ``_eq9_kernel.Eq9Work`` arrays for solves of up to
+        ``n_lines`` lines (one set per caller: safe from several threads)."""
+        from ._eq9_kernel import LOWRANK_MAX_CANDIDATES, Eq9Work
+
+        n_rows, n_pts = self.kernel_args[0].shape
+        return Eq9Work(weights=np.empty(n_rows),
+                       runs=np.empty(2 * int(n_lines), dtype=np.int64),
+                       cost=np.empty(n_pts), lowrank=np.empty(self.lowrank_args[4]),
+                       lowrank_index=np.empty(LOWRANK_MAX_CANDIDATES + 2 * len(self.axes),
+                                              dtype=np.int64))
 
 
 def semi_active_law(table: _frf.FrfTable, k_min, k_max,
@@ -188,16 +208,11 @@ def solve_eq9_lines(law: SemiActiveLaw, freq_hz: np.ndarray, width_hz: float,
     freq = np.asarray(freq_hz, dtype=float)
     if law.At.shape[0] != 2 * freq.shape[0]:
         return law.k_fallback.copy()   # as solve_eq9 for mismatched spectra
-    At, At32, AtT, shape, axes, start = law.kernel_args
-    B, C, E, block, _ = law.lowrank_args
-    n_rows, n_pts = At.shape   # work arrays per call: safe from several threads
-    k = np.empty(shape.shape[0])
+    k = np.empty(len(law.axes))
     le, lr = _lines(lines_e), _lines(lines_r)
-    eq9_from_lines(freq, float(width_hz), le, lr, At, At32, AtT,
-                   shape, axes, start, law.k_min, law.k_max, law.k_fallback,
-                   np.empty(n_rows), np.empty(2 * (len(le) + len(lr)), dtype=np.int64),
-                   np.empty(n_pts), k,
-                   B, C, E, block, *law.lowrank_work)
+    # work arrays per call: safe from several threads
+    eq9_from_lines(freq, float(width_hz), le, lr, law.kernel_law,
+                   law.kernel_work(len(le) + len(lr)), k)
     return k
 
 

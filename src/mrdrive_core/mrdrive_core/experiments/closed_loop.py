@@ -11,13 +11,25 @@ switch-on, as % of the uncontrolled run) next to the paper's values, with
 the total and the resonant RMS over the same window alongside, per segment
 and for the three together.
 
+The results are typed: ``summarise`` returns a ``Comparison`` of
+``ModeSummary`` (each with its ``SegmentSummary`` per segment), ``compare``
+the same with the runs, controllers and set-up attached.  Their
+``to_json()`` is the one definition of the JSON that ``mrdrive compare
+--json`` prints (docs/results.md).
+
 Rig ``control`` keys read here and in ``control.frf`` / ``control.estimator``:
 ``f_max_hz`` (FRF band, default 400), ``df_hz`` (0.5), ``k_grid`` (log points
 per damper axis, 16), ``a_fs`` (5.8), ``a_slip`` (0.25), ``breakdown_ratio``
 (4.65), ``line_width_hz`` (2.0), ``speed_filter_s`` (0.01), ``duration_s``
 (compare's run length, default the measure's window, 1.0).
+
+Every function takes a loaded ``model.rig.Rig`` (names and paths are
+resolved by the caller: the CLI, a node parameter, a test fixture).
 """
 from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import Any, Mapping
 
 import numpy as np
 
@@ -25,7 +37,6 @@ from ..analysis.measures import STARTUP_S, WINDOW_S, paper_parts, paper_summary
 from ..analysis.measures import static_response  # noqa: F401  (re-exported)
 from ..control.controllers import MODES, ControlSetup, control_setup, make_controller  # noqa: F401
 from ..model.lines import build_line
-from ..model.rig import load_rig
 from ..model.sections import CONTROL
 from ..plant import plant as _plant
 
@@ -38,34 +49,217 @@ PAPER_PERCENT = {
     "reverse": {"semi-active": 42.9, "passive": 41.7},
 }
 
+#: what the measure is (the ``measure`` entry of ``Comparison.to_json``)
+MEASURE = ("the paper's measure: RMS of the dynamic elastic torques "
+           "(T minus its zero-phase low-pass at f1/4, computed on the "
+           "window only) of the three named segments together over the "
+           "window [0, t_end] from switch-on, % of the uncontrolled run; "
+           "total = nothing subtracted; resonant = minus the static "
+           "response to the instantaneous loads; all over the same window")
 
-def _load(rig):
-    return load_rig(rig) if isinstance(rig, str) else rig
+#: the ``note`` of ``LimitFacts.to_json``
+LIMIT_NOTE = ("offline optimum of the open-loop k(t) with full "
+              "knowledge of the plant: no causal law with these "
+              "actuators can beat it")
 
 
-def run_mode(rig, mode: str, duration_s: float = WINDOW_S, model: str = "hybrid",
+# ---------------------------------------------------------------------------
+# Typed results (the JSON schema: their to_json, docs/results.md)
+# ---------------------------------------------------------------------------
+@dataclass(frozen=True)
+class SegmentSummary:
+    """The paper's measure of one segment of one run against the "off" run.
+
+    dynamic / total / resonant_percent_of_off : RMS of T - T_qs / T /
+        T - T_static as % of the uncontrolled run's [%] (resonant: None
+        without a line).
+    peak_over_mn, peak_dynamic_over_mn : max |T| / Mn, max |T - T_qs| / Mn [-].
+    rms_dynamic_over_mn : RMS(T - T_qs) / Mn [-].
+    """
+
+    dynamic_percent_of_off: float | None
+    total_percent_of_off: float | None
+    resonant_percent_of_off: float | None
+    peak_over_mn: float
+    peak_dynamic_over_mn: float
+    rms_dynamic_over_mn: float
+
+    def to_json(self) -> dict:
+        return {"dynamic_percent_of_off": self.dynamic_percent_of_off,
+                "total_percent_of_off": self.total_percent_of_off,
+                "resonant_percent_of_off": self.resonant_percent_of_off,
+                "peak_over_mn": self.peak_over_mn,
+                "peak_dynamic_over_mn": self.peak_dynamic_over_mn,
+                "rms_dynamic_over_mn": self.rms_dynamic_over_mn}
+
+
+@dataclass(frozen=True)
+class ModeSummary:
+    """The paper's measure of one mode's run (``analysis.measures.
+    paper_summary``: the three segments pooled) and its segments.
+
+    dynamic_percent_of_off : the headline [%]; total_ / resonant_percent_of_off
+    [%]; dynamic_startup_ / dynamic_steady_percent_of_off : the dynamic RMS
+    of t < STARTUP_S and of the rest of the window [%]; samples_dropped,
+    samples_filled : recorded samples lost / filled in the window;
+    segments : {name: SegmentSummary}; paper_percent_of_off : the paper's
+    value [%] (100 for "off", None where it gives none); k_mean : (n_d,)
+    mean k_eff over the run [N m s/rad] (empty without dampers).
+    """
+
+    dynamic_percent_of_off: float | None
+    total_percent_of_off: float | None
+    resonant_percent_of_off: float | None
+    dynamic_startup_percent_of_off: float | None
+    dynamic_steady_percent_of_off: float | None
+    samples_dropped: int
+    samples_filled: int
+    segments: Mapping[str, SegmentSummary]
+    paper_percent_of_off: float | None = None
+    k_mean: tuple = ()
+
+    @classmethod
+    def of(cls, summary: dict, paper_percent_of_off: float | None = None,
+           k_mean=()) -> "ModeSummary":
+        """From a ``paper_summary`` dict."""
+        segs = {n: SegmentSummary(**s) for n, s in summary["segments"].items()}
+        rest = {k: v for k, v in summary.items() if k != "segments"}
+        return cls(**rest, segments=segs, paper_percent_of_off=paper_percent_of_off,
+                   k_mean=tuple(float(v) for v in k_mean))
+
+    def to_json(self) -> dict:
+        return {"dynamic_percent_of_off": self.dynamic_percent_of_off,
+                "total_percent_of_off": self.total_percent_of_off,
+                "resonant_percent_of_off": self.resonant_percent_of_off,
+                "dynamic_startup_percent_of_off": self.dynamic_startup_percent_of_off,
+                "dynamic_steady_percent_of_off": self.dynamic_steady_percent_of_off,
+                "samples_dropped": self.samples_dropped,
+                "samples_filled": self.samples_filled,
+                "segments": {n: s.to_json() for n, s in self.segments.items()},
+                "paper_percent_of_off": self.paper_percent_of_off,
+                "k_mean": list(self.k_mean)}
+
+
+@dataclass(frozen=True)
+class LimitFacts:
+    """The optimisation facts of the offline limit in a comparison
+    (``experiments.limit.LimitResult``): lag_s, interval_s [s]; intervals
+    of the schedule; iterations of the best start; best_start;
+    objective_percent : the optimiser's value [%]; starts : {start:
+    objective [%]}; result : the LimitResult itself (not in the JSON)."""
+
+    lag_s: float
+    interval_s: float
+    intervals: int
+    iterations: int
+    best_start: str
+    objective_percent: float
+    starts: Mapping[str, float | None]
+    result: Any = field(default=None, repr=False, compare=False)
+
+    @classmethod
+    def of(cls, best) -> "LimitFacts":
+        """From a ``LimitResult``."""
+        return cls(lag_s=best.lag_s, interval_s=best.interval_s, intervals=len(best.times),
+                   iterations=best.iterations, best_start=best.best_start,
+                   objective_percent=best.objective,
+                   starts={k: v.get("objective") for k, v in best.starts.items()},
+                   result=best)
+
+    def to_json(self) -> dict:
+        return {"lag_s": self.lag_s, "interval_s": self.interval_s,
+                "intervals": self.intervals, "iterations": self.iterations,
+                "best_start": self.best_start, "objective_percent": self.objective_percent,
+                "starts": dict(self.starts), "note": LIMIT_NOTE}
+
+
+@dataclass(frozen=True)
+class Comparison:
+    """The paper's measure of the runs of one rig, mode by mode.
+
+    rig, layout : the rig's name and layout; rated_torque_nm : Mn [N m];
+    duration_s : run length [s]; window_s : (0, t_end) the measure's
+    window [s]; quasi_static_cutoff_hz : the low-pass of T_qs [Hz];
+    startup_s : end of the start-up part [s]; paper_percent_of_off : {mode:
+    %} the paper's values for the layout; modes : {mode: ModeSummary};
+    k_passive, k_min, k_max : (n_d,) eq. 10's k and the device range
+    [N m s/rad] (None without a set-up); limit : LimitFacts (None: no limit
+    run); plant_model : "hybrid" | "fem" (None: not stated).
+    Not in the JSON: traces {mode: Trace}, controllers {mode: controller},
+    setup : the ControlSetup used (``compare`` fills them).
+    """
+
+    rig: str
+    layout: str
+    rated_torque_nm: float
+    duration_s: float
+    window_s: tuple
+    quasi_static_cutoff_hz: float
+    startup_s: float
+    paper_percent_of_off: Mapping[str, float]
+    modes: Mapping[str, ModeSummary]
+    k_passive: tuple | None = None
+    k_min: tuple | None = None
+    k_max: tuple | None = None
+    limit: LimitFacts | None = None
+    plant_model: str | None = None
+    traces: Mapping[str, Any] = field(default_factory=dict, repr=False, compare=False)
+    controllers: Mapping[str, Any] = field(default_factory=dict, repr=False, compare=False)
+    setup: ControlSetup | None = field(default=None, repr=False, compare=False)
+
+    def to_json(self) -> dict:
+        """The JSON object of ``mrdrive compare --json`` (docs/results.md)."""
+        out = {"rig": self.rig, "layout": self.layout,
+               "rated_torque_nm": self.rated_torque_nm, "duration_s": self.duration_s,
+               "window_s": list(self.window_s),
+               "quasi_static_cutoff_hz": self.quasi_static_cutoff_hz,
+               "measure": MEASURE, "startup_s": self.startup_s,
+               "paper_percent_of_off": dict(self.paper_percent_of_off),
+               "modes": {m: s.to_json() for m, s in self.modes.items()}}
+        for key in ("k_passive", "k_min", "k_max"):
+            if getattr(self, key) is not None:
+                out[key] = list(getattr(self, key))
+        if self.limit is not None:
+            out["limit"] = self.limit.to_json()
+        if self.plant_model is not None:
+            out["plant_model"] = self.plant_model
+        return out
+
+    def uncontrolled_peaks(self) -> dict:
+        """{segment: (dynamic, total) peak over Mn} of the "off" run (over
+        the measure's window)."""
+        return {n: (s.peak_dynamic_over_mn, s.peak_over_mn)
+                for n, s in self.modes["off"].segments.items()}
+
+
+# ---------------------------------------------------------------------------
+# Runs
+# ---------------------------------------------------------------------------
+def run_mode(rig, mode: str, *, duration_s: float = WINDOW_S, model: str = "hybrid",
              setup: ControlSetup | None = None, command_every: int = 1, **sim_kw):
-    """One closed-loop start-up run; returns (Trace, controller).
+    """One closed-loop start-up run of a Rig; returns (Trace, controller).
 
     ``command_every`` N: one new command per N control periods, the
     estimator fed every period (the graph's plant ``command_every``).
     Mode ``"receding"`` (batch only, docs/control.md section 9.8): the
-    receding-horizon law of ``experiments.receding`` (tens of seconds per run)."""
-    rig = _load(rig)
+    receding-horizon law of ``experiments.receding`` (tens of seconds per run).
+    ``sim_kw``: further ``plant.simulate`` / ``Plant`` keywords (checked
+    before anything runs, ``plant.check_options``)."""
+    _plant.check_options(sim_kw, _plant.SIMULATE_OPTIONS, "run_mode")
     if mode == "receding":      # the plant's model in the loop: experiments stage
         from .receding import make_controller as receding_controller
         ctrl = receding_controller(rig)
     else:
         ctrl = make_controller(rig, mode, setup=setup, command_every=command_every)
     res = _plant.simulate(rig, duration_s=duration_s,
-                         controller=None if mode == "off" else ctrl,
-                         model=model, **sim_kw)
+                          controller=None if mode == "off" else ctrl,
+                          model=model, **sim_kw)
     return res, ctrl
 
 
-def summarise(rig, results: dict, setup: ControlSetup | None = None,
-              t_end: float = WINDOW_S) -> dict:
-    """JSON-ready comparison of runs ``{mode: Trace}`` (needs "off").
+def summarise(rig, results: dict, setup: ControlSetup | None = None, *,
+              t_end: float = WINDOW_S, plant_model: str | None = None) -> Comparison:
+    """The Comparison of runs ``{mode: Trace}`` (needs "off") of a Rig.
 
     The paper's measure over the window [0, t_end] (``analysis.measures``;
     the window is cut before filtering, so longer runs give the same
@@ -87,50 +281,35 @@ def summarise(rig, results: dict, setup: ControlSetup | None = None,
     off = results["off"]
     p0 = _parts(off)
     paper = PAPER_PERCENT.get(getattr(rig, "layout", rig.name), {})
-    out = {"rig": rig.name, "layout": getattr(rig, "layout", ""),
-           "rated_torque_nm": mn,
-           "duration_s": float(off.t[-1] - off.t[0]),
-           "window_s": [0.0, p0["t_end"]],
-           "quasi_static_cutoff_hz": float(off.quasi_static_cutoff_hz),
-           "measure": "the paper's measure: RMS of the dynamic elastic torques "
-                      "(T minus its zero-phase low-pass at f1/4, computed on the "
-                      "window only) of the three named segments together over the "
-                      "window [0, t_end] from switch-on, % of the uncontrolled run; "
-                      "total = nothing subtracted; resonant = minus the static "
-                      "response to the instantaneous loads; all over the same window",
-           "startup_s": STARTUP_S,
-           "paper_percent_of_off": paper, "modes": {}}
-    if setup is not None:
-        out["k_passive"] = setup.passive.k.tolist()
-        out["k_min"] = setup.k_min.tolist()
-        out["k_max"] = setup.k_max.tolist()
     names = list(off.segment_names)
+    modes = {}
     for mode, res in results.items():
         parts = _parts(res)
         n = min(len(parts["t"]), len(p0["t"]))
         if not np.allclose(parts["t"][:n], p0["t"][:n], rtol=0.0, atol=1e-6):
             raise ValueError(f"run {mode!r} and the uncontrolled run are sampled at "
                              "different times (same output rate needed)")
-        m = paper_summary(parts, p0, names, mn)
         ke = np.asarray(res.k_effective)
-        m["paper_percent_of_off"] = paper.get(mode, 100.0 if mode == "off" else None)
-        m["k_mean"] = ke.mean(axis=0).tolist() if ke.size else []
-        out["modes"][mode] = m
-    return out
+        modes[mode] = ModeSummary.of(
+            paper_summary(parts, p0, names, mn),
+            paper.get(mode, 100.0 if mode == "off" else None),
+            ke.mean(axis=0).tolist() if ke.size else [])
+    ks = {} if setup is None else {"k_passive": tuple(setup.passive.k.tolist()),
+                                   "k_min": tuple(setup.k_min.tolist()),
+                                   "k_max": tuple(setup.k_max.tolist())}
+    return Comparison(rig=rig.name, layout=getattr(rig, "layout", ""), rated_torque_nm=mn,
+                      duration_s=float(off.t[-1] - off.t[0]), window_s=(0.0, p0["t_end"]),
+                      quasi_static_cutoff_hz=float(off.quasi_static_cutoff_hz),
+                      startup_s=STARTUP_S, paper_percent_of_off=paper, modes=modes,
+                      plant_model=plant_model, **ks)
 
 
-def uncontrolled_peaks(summary: dict) -> dict:
-    """{segment: (dynamic, total) peak over Mn} of the "off" run of a
-    ``summarise`` dict (over the measure's window)."""
-    segs = summary["modes"]["off"]["segments"]
-    return {n: (s["peak_dynamic_over_mn"], s["peak_over_mn"]) for n, s in segs.items()}
-
-
-def compare(rig, duration_s: float | None = None, model: str = "hybrid",
+def compare(rig, *, duration_s: float | None = None, model: str = "hybrid",
             modes=PAPER_MODES, setup: ControlSetup | None = None,
-            window_s: float = WINDOW_S, limit: bool = False, limit_log=None,
-            **sim_kw):
-    """Run ``modes`` (must include "off") for one rig.
+            window_s: float = WINDOW_S, limit: bool | str = False, limit_log=None,
+            limit_options: dict | None = None, **sim_kw) -> Comparison:
+    """Run ``modes`` (must include "off") for one Rig; returns the Comparison
+    (its ``traces``, ``controllers`` and ``setup`` filled).
 
     ``duration_s`` defaults to the rig's ``control.duration_s`` (default the
     measure's window, 1.0 s); the summary's window is [0, min(duration,
@@ -138,34 +317,34 @@ def compare(rig, duration_s: float | None = None, model: str = "hybrid",
     ``limit``: add the offline limit (``experiments.limit.limit_for``: the
     best open-loop k(t) at the rig's lag, from the disk cache or computed,
     minutes on a cold cache) as mode "limit", its schedule run through the
-    same plant; its optimisation facts go to ``summary["limit"]``.
+    same plant; its optimisation facts are ``Comparison.limit``.
     ``limit="cached"``: only if it is in the cache (nothing computed).
-    Returns (summary dict, {mode: Trace}, {mode: controller}, setup).
+    ``limit_options``: keywords of ``limit_for`` / ``cached_limit`` (e.g.
+    ``workers``, ``refresh``, ``peak_weight``, ``max_iter``).
+    ``sim_kw``: ``plant.simulate`` / ``Plant`` keywords of every run
+    (checked before anything runs).
     """
-    rig = _load(rig)
+    _plant.check_options(sim_kw, _plant.SIMULATE_OPTIONS, "compare")
     if duration_s is None:
         duration_s = float(CONTROL.get(rig.control, "duration_s"))
     setup = setup or control_setup(rig)
     results, ctrls = {}, {}
     for mode in modes:
-        results[mode], ctrls[mode] = run_mode(rig, mode, duration_s, model,
+        results[mode], ctrls[mode] = run_mode(rig, mode, duration_s=duration_s, model=model,
                                               setup=setup, **sim_kw)
     best = None
     if limit:
         from . import limit as _limit
-        best = (_limit.cached_limit(rig) if limit == "cached"
-                else _limit.limit_for(rig, log=limit_log))
+        lo = dict(limit_options or {})
+        if limit == "cached":
+            lo.pop("workers", None)
+            lo.pop("refresh", None)
+            best = _limit.cached_limit(rig, **lo)
+        else:
+            best = _limit.limit_for(rig, log=limit_log, **lo)
     if best is not None:
         results["limit"] = _limit.limit_trace(rig, best, duration_s, model=model, **sim_kw)
         ctrls["limit"] = None
-    summary = summarise(rig, results, setup, t_end=window_s)
-    if best is not None:
-        summary["limit"] = {"lag_s": best.lag_s, "interval_s": best.interval_s,
-                            "intervals": len(best.times), "iterations": best.iterations,
-                            "best_start": best.best_start,
-                            "objective_percent": best.objective,
-                            "starts": {k: v.get("objective") for k, v in best.starts.items()},
-                            "note": "offline optimum of the open-loop k(t) with full "
-                                    "knowledge of the plant: no causal law with these "
-                                    "actuators can beat it"}
-    return summary, results, ctrls, setup
+    summary = summarise(rig, results, setup, t_end=window_s, plant_model=model)
+    return replace(summary, limit=None if best is None else LimitFacts.of(best),
+                   traces=results, controllers=ctrls, setup=setup)

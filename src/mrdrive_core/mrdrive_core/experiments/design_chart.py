@@ -17,9 +17,9 @@ from __future__ import annotations
 
 from typing import Callable, Optional
 
-from ..model.rig import load_rig
+from .closed_loop import Comparison, compare
 from .identification import RING_CAP_KGM2
-from .limit import LimitSettings, laws_summary, limits_for, rig_variant
+from .limit import LimitSettings, limits_for, rig_variant
 
 #: actuator lags of the chart [s]
 LAGS_S = (0.5e-3, 1e-3, 2e-3, 5e-3, 10e-3)
@@ -32,10 +32,10 @@ CHART_STARTS = ("best-constant",)
 TARGET_POINTS = 10.0
 
 
-def best_law(summary: dict) -> tuple[str, float]:
-    """(mode, dynamic %) of the better of eq. 9 / eq. 10 in a compare summary."""
-    m = summary["modes"]
-    return min(((k, m[k]["dynamic_percent_of_off"]) for k in ("passive", "semi-active")),
+def best_law(comparison: Comparison) -> tuple[str, float]:
+    """(mode, dynamic %) of the better of eq. 9 / eq. 10 in a Comparison."""
+    m = comparison.modes
+    return min(((k, m[k].dynamic_percent_of_off) for k in ("passive", "semi-active")),
                key=lambda kv: kv[1])
 
 
@@ -43,42 +43,38 @@ def feedback_percent(rig) -> float:
     """The feedback law's dynamic % of off on a rig (variant): ``compare``
     of off and feedback (the law designed for that rig's lag and rings,
     its gains from the rig's control keys). The chart's ``causal`` column."""
-    from .closed_loop import compare
-
-    return compare(rig, modes=("off", "feedback"))[0]["modes"]["feedback"][
-        "dynamic_percent_of_off"]
+    return compare(rig, modes=("off", "feedback")).modes["feedback"].dynamic_percent_of_off
 
 
 def _feedback_case(case) -> dict:
-    name, lag, J = case
-    return {"rig": name, "lag_s": lag, "ring_inertia_kgm2": J,
-            "feedback_percent": feedback_percent(rig_variant(load_rig(name), lag, J))}
+    rig, lag, J = case
+    return {"rig": rig.name, "lag_s": lag, "ring_inertia_kgm2": J,
+            "feedback_percent": feedback_percent(rig_variant(rig, lag, J))}
 
 
-def feedback_grid(rigs=("nominal", "reverse"), lags_s=LAGS_S,
-                  inertias_kgm2=INERTIAS_KGM2, workers: int = 2) -> list[dict]:
-    """The feedback law over the chart's grid (no limit computed): rows
-    {rig, lag_s, ring_inertia_kgm2, feedback_percent}, through
-    ``sweep.map_parallel``."""
+def feedback_grid(rigs, lags_s=LAGS_S, inertias_kgm2=INERTIAS_KGM2,
+                  workers: int = 2) -> list[dict]:
+    """The feedback law over the chart's grid of the Rigs ``rigs`` (no limit
+    computed): rows {rig, lag_s, ring_inertia_kgm2, feedback_percent},
+    through ``sweep.map_parallel`` (the Rigs travel to the workers pickled)."""
     from .sweep import map_parallel
 
     cases = [(r, lag, J) for r in rigs for J in inertias_kgm2 for lag in lags_s]
     return map_parallel(_feedback_case, cases, workers)
 
 
-def design_chart(rigs=("nominal", "reverse"), lags_s=LAGS_S, inertias_kgm2=INERTIAS_KGM2,
+def design_chart(rigs, lags_s=LAGS_S, inertias_kgm2=INERTIAS_KGM2,
                  causal: Optional[Callable] = None, workers: int = 2,
                  refresh: bool = False, log=None, max_iter: int = 300,
                  starts=CHART_STARTS) -> dict:
-    """The chart's rows [{rig, ring_inertia_kgm2, lag_s, limit_percent,
+    """The chart of the Rigs ``rigs``: rows [{rig, ring_inertia_kgm2, lag_s, limit_percent,
     laws_percent, laws_mode, reference_percent, gap_points (below the rig's
     laws), gap_same_rings_points (below the laws with the same rings),
     causal_percent, peaks_over_mn}] and the verdict lines (all limits
     cached, ``limits_for``)."""
     say = log or (lambda msg: None)
     cases, keys = [], []
-    for name in rigs:
-        rig = load_rig(name)
+    for rig in rigs:
         for J in inertias_kgm2:
             for lag in lags_s:
                 cases.append((rig, LimitSettings(lag_s=lag, ring_inertia_kgm2=J,
@@ -90,10 +86,10 @@ def design_chart(rigs=("nominal", "reverse"), lags_s=LAGS_S, inertias_kgm2=INERT
     for (rig, J, lag), lim in zip(keys, lims):
         if (rig.name, None) not in laws:
             say(f"{rig.name}: the paper's laws on the rig as it is ...")
-            laws[(rig.name, None)] = best_law(laws_summary(rig))
+            laws[(rig.name, None)] = best_law(compare(rig))
         if (rig.name, J) not in laws:
             say(f"{rig.name}: the paper's laws with rings of {J:g} kg m^2 ...")
-            laws[(rig.name, J)] = best_law(laws_summary(rig_variant(rig, None, J)))
+            laws[(rig.name, J)] = best_law(compare(rig_variant(rig, None, J)))
         ref = laws[(rig.name, None)][1]
         cp = causal(rig_variant(rig, lag, J)) if causal is not None else None
         rows.append({"rig": rig.name, "ring_inertia_kgm2": J, "lag_s": lag,

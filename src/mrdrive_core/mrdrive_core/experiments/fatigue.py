@@ -56,8 +56,8 @@ def simulate_runs(rig, modes, duration_s, output_rate_hz, model, log=None) -> li
         if log:
             log(f"simulating {rig.name} / {mode}: {duration_s:g} s at "
                 f"{output_rate_hz:g} Hz ({model})")
-        res = plant.simulate(rig, duration_s, controller, output_rate_hz=output_rate_hz,
-                             model=model)
+        res = plant.simulate(rig, duration_s=duration_s, controller=controller,
+                             output_rate_hz=output_rate_hz, model=model)
         runs.append(Run(mode, res, f"simulate({rig.name}, {mode})"))
     return runs
 

@@ -27,7 +27,7 @@ from ..analysis.measures import WINDOW_S
 from ..control import feedback as _fb
 from ..control.controllers import Controller, control_setup
 from ..model.hybrid import modal_line
-from ..model.rig import load_rig, with_parameters
+from ..model.rig import with_parameters
 from ..plant import plant as _plant
 from .closed_loop import summarise
 
@@ -35,21 +35,19 @@ from .closed_loop import summarise
 TUNING_PHASES = ((np.pi / 3.0, np.pi / 2.0), (4.0 * np.pi / 3.0, 3.0 * np.pi / 2.0))
 
 
-def _load(rig):
-    return load_rig(rig) if isinstance(rig, str) else rig
-
-
 def tuning_rig(rig, supply_phase_rad: float, load_phase_rad: float):
     """``rig`` switched on at supply phase ``supply_phase_rad`` with the
     tool's steps at ``load_phase_rad`` (motor/load keys of docs/models.md)."""
-    return with_parameters(_load(rig), {"motor.supply_phase_rad": supply_phase_rad,
+    return with_parameters(rig, {"motor.supply_phase_rad": supply_phase_rad,
                                         "load.phase_rad": load_phase_rad})
 
 
-def _percent(rig, off, res) -> tuple[float, dict]:
-    m = summarise(rig, {"off": off, "x": res})["modes"]["x"]
-    return (float(m["dynamic_percent_of_off"]),
-            {n: float(s["peak_dynamic_over_mn"]) for n, s in m["segments"].items()})
+def percent_and_peaks(rig, off, res) -> tuple[float, dict]:
+    """(dynamic % of ``off``, {segment: dynamic peak / Mn}) of the run ``res``
+    of a Rig (the paper's measure, ``closed_loop.summarise``)."""
+    m = summarise(rig, {"off": off, "x": res}).modes["x"]
+    return (float(m.dynamic_percent_of_off),
+            {n: float(s.peak_dynamic_over_mn) for n, s in m.segments.items()})
 
 
 @dataclass
@@ -60,7 +58,6 @@ class Runner:
     duration_s: float = WINDOW_S
 
     def __post_init__(self):
-        self.rig = _load(self.rig)
         self.off = _plant.simulate(self.rig, duration_s=self.duration_s)
         self._line = None
         self._setup = None
@@ -81,7 +78,7 @@ class Runner:
     def run(self, controller):
         """(dynamic % of off, {segment: dynamic peak / Mn}, Trace)."""
         res = _plant.simulate(self.rig, duration_s=self.duration_s, controller=controller)
-        pct, peaks = _percent(self.rig, self.off, res)
+        pct, peaks = percent_and_peaks(self.rig, self.off, res)
         return pct, peaks, res
 
     def feedback(self, gains=None, line=None):
@@ -131,7 +128,6 @@ def tuning_table(rig, grid: dict | None = None, delay_s: float = 0.005,
     point with the lowest mean % among those that stay below passive with
     the extra delay on every tuning run ("chosen").
     """
-    rig = _load(rig)
     base = _fb.gains_from_rig(rig)
     grid = grid or TUNING_GRIDS.get(base.law, {})
     runners = [Runner(tuning_rig(rig, a, b), duration_s) for a, b in phases]

@@ -49,7 +49,7 @@ import numpy as np
 from ..analysis import measures as ms
 from ..model import calibrate, hybrid
 from ..model.lines import build_line, first_elastic_hz
-from ..model.rig import Rig, get_path, load_rig, with_parameters
+from ..model.rig import Rig, get_path, with_parameters
 from ..plant import plant as _plant
 
 #: the identification never simulates a controlled run (see module doc)
@@ -107,10 +107,6 @@ PEAK_RANGE_MN = (15.0, 20.0)
 MODE2_SHARE_MIN = 0.5
 #: f2 scan (the range the knob reaches with f1, f3 and J held: 62-150 Hz)
 F2_SCAN_HZ = tuple(np.arange(62.0, 80.5, 1.0)) + tuple(np.arange(85.0, 151.0, 5.0))
-
-
-def _rig(rig) -> Rig:
-    return load_rig(rig) if isinstance(rig, str) else rig
 
 
 # ---------------------------------------------------------------------------
@@ -454,11 +450,12 @@ MR_B_WALL_T = 1.4
 STEEL_RHO = 7850.0
 
 
-def mr_drum(torque_nm: float, radius_m: float = 0.075, gap_m: float = 1.0e-3,
+def mr_drum(torque_nm: float, *, radius_m: float = 0.075, gap_m: float = 1.0e-3,
             tau_y_pa: float = MR_TAU_Y_PA, eta0_pas: float = MR_ETA0_PAS,
             b_gap_t: float = MR_B_GAP_T, b_wall_t: float = MR_B_WALL_T,
             web_m: float = 0.006, seal_m: float = 0.015, rho: float = STEEL_RHO) -> MrDrum:
-    """Size the drum for a yield torque [N m] at the gap radius R [m].
+    """Size the drum for a yield torque [N m] at the gap radius R [m]
+    (everything but the torque keyword-only).
 
     L = T / (2 pi R^2 tau_y); wall t = B_gap (L/2) / B_wall (the flux of one
     pole, B_gap 2 pi R L/2, returns axially through 2 pi R t); drum length
@@ -482,7 +479,8 @@ def lightest_drum(torque_nm: float, tau_y_pa: float = MR_TAU_Y_PA,
                   radii_m=np.arange(0.040, 0.1201, 0.0025), **kw) -> MrDrum:
     """The drum of least ring inertia that gives ``torque_nm`` [N m] over the
     gap radii ``radii_m`` [m] (2.5 mm steps)."""
-    return min((mr_drum(torque_nm, float(R), tau_y_pa=tau_y_pa, **kw) for R in radii_m),
+    return min((mr_drum(torque_nm, radius_m=float(R), tau_y_pa=tau_y_pa, **kw)
+                for R in radii_m),
                key=lambda d: d.ring_inertia_kgm2)
 
 
@@ -633,7 +631,7 @@ def _damping_bound(S: dict, key: str, mode: int, rest: float) -> tuple:
     return (max(lo, 0.0), hi)
 
 
-def identify(base="nominal", workers: int = 2, f2_result: dict | None = None) -> dict:
+def identify(base: Rig, workers: int = 2, f2_result: dict | None = None) -> dict:
     """Identify every unknown of the rig from uncontrolled runs only.
 
     base : the rig whose line is refitted (the nominal rig: the paper's peak
@@ -647,7 +645,6 @@ def identify(base="nominal", workers: int = 2, f2_result: dict | None = None) ->
     "drum": the design drum (MrDrum fields), "geometry_fit": max relative
     error of f1, f3, J}.
     """
-    base = _rig(base)
     f2r = f2_result if f2_result is not None else identify_f2(base, workers=workers)
     f2 = float(f2r["f2_hz"])
     fit = with_f2(base, f2)
@@ -732,7 +729,6 @@ def rig_bounds(rig) -> list[tuple[str, float, tuple]]:
     off the rig itself: f2 [Hz], zeta1..3 [-], tau [s], each ring [kg m^2],
     and the refitted geometry within its calibration bounds.  The check
     behind ``Unknown.inside_bound`` for a rig file (tests, ``identify``)."""
-    rig = _rig(rig)
     line = hybrid.modal_line(rig)
     f2 = float(line.omega[2] / (2 * math.pi))
     zeta = modal_damping(line)
@@ -748,7 +744,6 @@ def rig_bounds(rig) -> list[tuple[str, float, tuple]]:
 
 def rig_values(rig, paths) -> dict:
     """{path: value} of a rig for the given rig paths."""
-    rig = _rig(rig)
     return {p: float(get_path(rig.data, p)) for p in paths}
 
 

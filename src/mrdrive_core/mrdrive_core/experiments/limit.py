@@ -40,7 +40,7 @@ import numpy as np
 
 from ..analysis.measures import WINDOW_S, butter_lowpass_filtfilt, paper_parts, paper_summary
 from ..model.lines import build_line, first_elastic_hz
-from ..model.rig import load_rig, with_parameters
+from ..model.rig import with_parameters
 from ..plant import plant as _plant
 from ..plant.adjoint import Sensitivity
 from .sweep import map_parallel
@@ -80,8 +80,7 @@ class LimitSettings:
 
 
 def rig_variant(rig, lag_s: float | None = None, ring_inertia_kgm2: float | None = None):
-    """The rig with every damper's lag [s] and / or ring inertia [kg m^2] set."""
-    rig = load_rig(rig) if isinstance(rig, str) else rig
+    """The Rig with every damper's lag [s] and / or ring inertia [kg m^2] set."""
     vals = {}
     for i in range(len(rig.dampers)):
         if lag_s is not None:
@@ -120,8 +119,7 @@ class LimitProblem:
     """
 
     def __init__(self, rig, settings: LimitSettings = LimitSettings()):
-        base = load_rig(rig) if isinstance(rig, str) else rig
-        self.rig = rig_variant(base, settings.lag_s, settings.ring_inertia_kgm2)
+        self.rig = rig_variant(rig, settings.lag_s, settings.ring_inertia_kgm2)
         self.settings = settings
         self.plant = _plant.Plant(self.rig)
         bank = self.plant.bank
@@ -295,8 +293,8 @@ def starting_points(problem: LimitProblem, names=STARTS, setup=None) -> dict:
         elif name == "k_max":
             out[name] = ones * problem.k_max
         elif name == "semi-active":
-            tr, _ = run_mode(problem.rig, "semi-active", problem.settings.duration_s,
-                             setup=setup)
+            tr, _ = run_mode(problem.rig, "semi-active",
+                             duration_s=problem.settings.duration_s, setup=setup)
             kc = np.asarray(tr.k_command, dtype=float)
             idx = np.minimum((np.asarray(tr.t) / problem.tau + 1e-6).astype(int),
                              problem.n_int - 1)
@@ -411,7 +409,6 @@ def limit_trace(rig, result: "LimitResult", duration_s: float | None = None, **s
     rig variant it was computed for (for ``compare``'s results dict: its
     summary, figures and fatigue take it like any mode's run); ``sim_kw``
     as the other runs it is compared with (e.g. ``output_rate_hz``)."""
-    rig = load_rig(rig) if isinstance(rig, str) else rig
     s = result.settings
     var = rig_variant(rig, s.get("lag_s"), s.get("ring_inertia_kgm2"))
     return run_schedule(var, result.times, result.k,
@@ -422,8 +419,8 @@ def run_schedule(rig, times, K, duration_s: float = WINDOW_S, **sim_kw):
     """``plant.simulate`` with the open-loop schedule (control period = the
     interval); returns the Trace."""
     sched = Schedule(times, K)
-    return _plant.simulate(rig, duration_s, controller=sched, control_period_s=sched.tau,
-                           **sim_kw)
+    return _plant.simulate(rig, duration_s=duration_s, controller=sched,
+                           control_period_s=sched.tau, **sim_kw)
 
 
 def evaluate_schedule(rig, times, K, duration_s: float = WINDOW_S,
@@ -431,9 +428,8 @@ def evaluate_schedule(rig, times, K, duration_s: float = WINDOW_S,
     """The paper's summary (``paper_summary``) of an open-loop schedule run
     through ``plant.simulate`` (control period = the interval), against the
     uncontrolled run: the same path as ``compare``'s modes."""
-    rig = load_rig(rig) if isinstance(rig, str) else rig
     tr = run_schedule(rig, times, K, duration_s)
-    off = _plant.simulate(rig, duration_s)
+    off = _plant.simulate(rig, duration_s=duration_s)
     line = build_line(rig, "hybrid")
     return paper_summary(paper_parts(tr, window_s, line), paper_parts(off, window_s, line),
                          list(tr.segment_names), float(rig.rated_torque_nm))
@@ -448,8 +444,7 @@ def compute_limits(cases, workers: int = 2, log=None) -> list:
     t0 = time.perf_counter()
     say = log or (lambda msg: None)
     tasks, probs = [], []
-    for rig, settings in cases:
-        base = load_rig(rig) if isinstance(rig, str) else rig
+    for base, settings in cases:
         prob = _problem(base, settings)
         probs.append((base, prob))
         say(f"limit {base.name}: {prob.n_int} intervals of {prob.tau * 1e3:g} ms x "
@@ -542,7 +537,7 @@ def _read_cached(path: Path | None):
 def limits_for(cases, workers: int = 2, refresh: bool = False, log=None) -> list:
     """Cached ``compute_limits``: cases [(rig, LimitSettings)] found under
     ``cache_dir()`` are read back, the others computed (together) and stored."""
-    cases = [(load_rig(r) if isinstance(r, str) else r, s) for r, s in cases]
+    cases = list(cases)
     paths = [_cache_path(r, s) for r, s in cases]
     out = [None if refresh else _read_cached(p) for p in paths]
     todo = [i for i, r in enumerate(out) if r is None]
@@ -587,44 +582,12 @@ def cached_limit(rig, lag_s: float | None = None, duration_s: float = WINDOW_S,
                  ring_inertia_kgm2: float | None = None, **settings_kw):
     """The limit ``limit_for`` would return if it is in the disk cache, else
     None (nothing is computed)."""
-    rig = load_rig(rig) if isinstance(rig, str) else rig
     settings = LimitSettings(lag_s=lag_s, duration_s=duration_s,
                              ring_inertia_kgm2=ring_inertia_kgm2, **settings_kw)
     return _read_cached(_cache_path(rig, settings))
 
 
-def laws_summary(rig) -> dict:
-    """``closed_loop.compare`` of off / passive (eq. 10) / semi-active (eq. 9)
-    on the rig (the summary dict)."""
-    from .closed_loop import compare
-
-    return compare(rig)[0]
-
-
-def limit_with_laws(rig, lag_s: float | None = None, workers: int = 2,
-                    refresh: bool = False, log=None, **settings_kw) -> dict:
-    """The limit next to off / eq. 10 / eq. 9 on the same rig (its lag set to
-    ``lag_s`` if given): {"rig", "segment_names", "rows": [{mode,
-    dynamic_percent_of_off, total_percent_of_off, peaks_over_mn}], "limit":
-    LimitResult as a dict (+ k_intervals), "call_s"}."""
-    t0 = time.perf_counter()
-    rig = load_rig(rig) if isinstance(rig, str) else rig
-    lim = limit_for(rig, lag_s=lag_s, workers=workers, refresh=refresh, log=log,
-                    **settings_kw)
-    summ = laws_summary(rig_variant(rig, lag_s))
-    rows = [{"mode": mode, "dynamic_percent_of_off": m["dynamic_percent_of_off"],
-             "total_percent_of_off": m["total_percent_of_off"],
-             "peaks_over_mn": {n: v["peak_over_mn"] for n, v in m["segments"].items()}}
-            for mode, m in summ["modes"].items()]
-    rows.append({"mode": "limit", "dynamic_percent_of_off": lim.dynamic_percent_of_off,
-                 "total_percent_of_off": lim.total_percent_of_off,
-                 "peaks_over_mn": lim.peaks_over_mn})
-    d = lim.as_dict()
-    d["k_intervals"] = len(lim.times)
-    return {"rig": rig.name, "segment_names": list(lim.peaks_over_mn), "rows": rows,
-            "limit": d, "call_s": time.perf_counter() - t0}
-
-
 __all__ = ["LimitSettings", "LimitProblem", "LimitResult", "Schedule", "best_constant",
-           "compute_limit", "compute_limits", "limits_for", "limit_trace", "run_schedule", "limit_with_laws", "laws_summary", "evaluate_schedule", "filter_operator", "limit_for",
+           "compute_limit", "compute_limits", "limits_for", "limit_trace", "run_schedule",
+           "evaluate_schedule", "filter_operator", "limit_for", "cached_limit",
            "optimise", "rig_variant", "starting_points", "cache_dir"]

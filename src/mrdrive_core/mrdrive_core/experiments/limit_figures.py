@@ -108,11 +108,14 @@ def schedule_png(results: dict, path) -> None:
     plt.close(fig)
 
 
-def write_all(out_dir, rigs=("nominal", "reverse"), results=None) -> list:
-    """gradient_check.png (nominal), limit_convergence.png, limit_schedule.png."""
+def write_all(out_dir, rig, results=None) -> list:
+    """limit_gradient_check.png (``gradient_check`` of the Rig ``rig``, the
+    bundled nominal in ``mrdrive limit --figures``) and, with ``results``
+    ({rig name: LimitResult dict}), limit_convergence.png and
+    limit_schedule.png.  Returns (paths, the gradient check)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    chk = gradient_check(rigs[0])
+    chk = gradient_check(rig)
     paths = [out / "limit_gradient_check.png"]
     gradient_check_png(chk, paths[0])
     if results:

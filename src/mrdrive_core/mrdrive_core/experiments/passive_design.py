@@ -31,7 +31,6 @@ from scipy import optimize
 from ..analysis.measures import WINDOW_S
 from ..control import frf as _frf
 from ..model.lines import build_line, first_elastic_hz
-from ..model.rig import load_rig
 from ..plant import plant as _plant
 from .limit import LimitProblem, LimitSettings, best_constant, filter_operator
 
@@ -45,7 +44,7 @@ class StartupPredictor:
 
     Parameters
     ----------
-    rig : Rig or name.
+    rig : Rig.
     excitation : (fs [Hz], T_e (N,) [N m], M_r (N,) [N m]) over the window
         from switch-on; None: the uncontrolled run's.
     window_s : the measure's window [s]; pad_s : padded length [s].
@@ -53,10 +52,10 @@ class StartupPredictor:
 
     def __init__(self, rig, excitation=None, window_s: float = WINDOW_S,
                  pad_s: float = PAD_S):
-        self.rig = load_rig(rig) if isinstance(rig, str) else rig
+        self.rig = rig
         line = build_line(self.rig, "hybrid")
         if excitation is None:
-            tr = _plant.simulate(self.rig, window_s)
+            tr = _plant.simulate(self.rig, duration_s=window_s)
             fs = 1.0 / float(tr.t[1] - tr.t[0])
             excitation = (fs, np.asarray(tr.motor_torque), np.asarray(tr.retarding_torque))
         fs, te, mr = excitation
@@ -131,7 +130,6 @@ def coupling_damping_variant(rig, scale: float):
     (a lightly damped line for scale < 1)."""
     from ..model.rig import with_parameters
 
-    rig = load_rig(rig) if isinstance(rig, str) else rig
     vals = {f"elements[{e.name}].damping_nms_rad": float(e.damping_nms_rad) * scale
             for e in rig.elements if getattr(e, "damping_nms_rad", None) is not None}
     return with_parameters(rig, vals)
@@ -145,7 +143,6 @@ def examine_eq10(rig, problem: LimitProblem | None = None, setup=None) -> dict:
     criterion_value}], "best_constant": ...}."""
     from ..control.controllers import control_setup
 
-    rig = load_rig(rig) if isinstance(rig, str) else rig
     problem = problem or LimitProblem(rig, LimitSettings())
     setup = setup or control_setup(rig)
     pred = StartupPredictor(rig)

@@ -24,12 +24,13 @@ import numpy as np
 from ..analysis import measures as ms
 from ..control.controllers import control_setup
 from ..model import hybrid
-from ..model.rig import load_rig, with_parameters
+from ..model.rig import with_parameters
 from . import closed_loop
 from . import identification as idf
-from .sweep import map_parallel
+from .sweep import ConstantK, map_parallel
 
 PAPER = closed_loop.PAPER_PERCENT
+#: the bundled identified rigs (nominal first: its line is the f2 refit's)
 RIGS = ("nominal", "reverse")
 CONTROLLED = ("passive", "semi-active")
 #: the paper's goal for the uncontrolled dynamic peaks of the most affected
@@ -39,20 +40,6 @@ PEAK_GOAL_MN = (14.0, 21.0)
 GOAL_POINTS = 5.0
 #: run length of the run-up checks [s] (the run-up needs a steady end)
 RUNUP_RUN_S = 1.5
-
-
-def _rig(rig):
-    return load_rig(rig) if isinstance(rig, str) else rig
-
-
-class ConstantK:
-    """Picklable constant-k controller [N m s/rad]."""
-
-    def __init__(self, k):
-        self.k = np.array(k, dtype=float)
-
-    def __call__(self, sample):
-        return self.k.copy()
 
 
 def damper_demand(res) -> dict:
@@ -71,14 +58,14 @@ def damper_demand(res) -> dict:
 def evaluate(rig, t_end: float = ms.WINDOW_S, setup=None) -> dict:
     """``closed_loop.compare`` over [0, t_end] (the paper's measure) plus
     the damper demand of each controlled run and the passive optimum's
-    tie-break flag.  Returns the compare summary with "demand" per mode."""
-    rig = _rig(rig)
+    tie-break flag.  Returns the compare JSON (``Comparison.to_json``) with
+    "demand" per controlled mode."""
     setup = setup or control_setup(rig)
-    summary, results, _ctrl, _ = closed_loop.compare(rig, duration_s=t_end, setup=setup,
-                                                     window_s=t_end)
+    cmp = closed_loop.compare(rig, duration_s=t_end, setup=setup, window_s=t_end)
+    summary = cmp.to_json()
     summary["passive_tie_break"] = bool(setup.passive.tie_break)
     for m in CONTROLLED:
-        summary["modes"][m]["demand"] = damper_demand(results[m])
+        summary["modes"][m]["demand"] = damper_demand(cmp.traces[m])
     return summary
 
 
@@ -89,7 +76,6 @@ def passive_retardation(rig, setup=None) -> dict:
     (rings free).  A bound check on the ring inertia (the paper's "slight
     run-up retardation"), not identification data."""
     from ..plant import plant as _plant
-    rig = _rig(rig)
     setup = setup or control_setup(rig)
 
     def t_up(ctrl):
@@ -101,13 +87,13 @@ def passive_retardation(rig, setup=None) -> dict:
             "k_passive": setup.passive.k.tolist()}
 
 
-def predict(rigs=RIGS) -> dict:
-    """The prediction on the rigs (default: the bundled, identified ones):
-    per rig the compare summary (``evaluate``), the passive-optimum
-    retardation, and a verdict per reduction against the paper."""
+def predict(rigs) -> dict:
+    """The prediction on the Rigs ``rigs`` (the CLI's default: the bundled,
+    identified ones): per rig the compare summary (``evaluate``), the
+    passive-optimum retardation, and a verdict per reduction against the
+    paper."""
     out = {}
-    for name in rigs:
-        rig = _rig(name)
+    for rig in rigs:
         setup = control_setup(rig)
         ev = evaluate(rig, setup=setup)
         ev["retardation"] = passive_retardation(rig, setup)
@@ -126,16 +112,19 @@ def _verdict(m: dict) -> dict:
 # ---------------------------------------------------------------------------
 # variants of the identified rig: the chart and the tornado
 # ---------------------------------------------------------------------------
-def variant(name: str, f2_hz: float | None = None, zeta: dict | None = None,
+def variant(rig, *, f2_base=None, f2_hz: float | None = None, zeta: dict | None = None,
             tau: float | None = None, ring: float | None = None,
             k_max: float | None = None, load_reading: str | None = None):
-    """The bundled rig ``name`` with one or more unknowns moved: f2 [Hz]
-    (refitted, f1, f3, J held), {mode: zeta} (the mode's coupling dashpot),
+    """The Rig ``rig`` with one or more unknowns moved: f2 [Hz] (the line of
+    ``f2_base`` refitted, f1, f3, J held: the bundled nominal rig, whose
+    line both layouts share), {mode: zeta} (the mode's coupling dashpot),
     the Voigt tau [s], the ring inertia [kg m^2], k_max [N m s/rad], eq.
     12's reading ("mean" | "literal")."""
-    r = load_rig(name)
+    r = rig
     if f2_hz is not None:
-        geo = idf.with_f2(load_rig("nominal"), f2_hz).path_values()
+        if f2_base is None:
+            raise ValueError("variant: f2_hz needs f2_base, the rig whose line is refitted")
+        geo = idf.with_f2(f2_base, f2_hz).path_values()
         r = with_parameters(r, geo)
     if tau is not None:
         r = idf.with_line_damping(r, tau=tau)
@@ -169,8 +158,9 @@ def chart_k_max(ring: float) -> float:
 
 
 def _chart_point(args):
-    name, ring, z1, t_end = args
-    r = variant(name, ring=ring, k_max=chart_k_max(ring), zeta={1: z1})
+    rig, ring, z1, t_end = args
+    name = rig.name
+    r = variant(rig, ring=ring, k_max=chart_k_max(ring), zeta={1: z1})
     setup = control_setup(r)
     ev = evaluate(r, t_end, setup)
     ret = passive_retardation(r, setup)
@@ -182,13 +172,14 @@ def _chart_point(args):
                               for m in CONTROLLED}}
 
 
-def chart(rings=CHART_RINGS, zeta1=CHART_ZETA1, t_end: float = ms.WINDOW_S,
+def chart(rigs, rings=CHART_RINGS, zeta1=CHART_ZETA1, t_end: float = ms.WINDOW_S,
           workers: int = 2) -> dict:
-    """The four dynamic reductions over (ring inertia, mode-1 damping), the
-    other unknowns at their identified values; with the passive run-up
-    retardation and the damper torque asked at every point.  Returns
-    {"rows": [...], "rings", "zeta1", "paper"}."""
-    tasks = [(n, float(J), float(z), t_end) for n in RIGS for J in rings for z in zeta1]
+    """The four dynamic reductions of the Rigs ``rigs`` (the bundled nominal
+    and reverse) over (ring inertia, mode-1 damping), the other unknowns at
+    their identified values; with the passive run-up retardation and the
+    damper torque asked at every point (the Rigs travel to the workers
+    pickled).  Returns {"rows": [...], "rings", "zeta1", "paper"}."""
+    tasks = [(r, float(J), float(z), t_end) for r in rigs for J in rings for z in zeta1]
     return {"rows": map_parallel(_chart_point, tasks, workers), "rings": list(rings),
             "zeta1": list(zeta1), "paper": PAPER, "t_end": t_end,
             "ring_cap_kgm2": idf.RING_CAP_KGM2, "zeta_bounds": list(idf.ZETA_BOUNDS),
@@ -215,55 +206,55 @@ def tornado_cases(f2_identified: float, f2_peaks_only: float) -> list:
 
 
 def _tornado_point(args):
-    name, kw = args
+    rig, f2_base, kw = args
     kw = dict(kw)
     t_end = kw.pop("t_end", ms.WINDOW_S)
-    r = variant(name, **kw)
-    ev = evaluate(r, t_end)
-    return {"rig": name, "reduction": _reductions(ev),
-            "peaks_dynamic_over_mn": {s: v[0] for s, v in
-                                      closed_loop.uncontrolled_peaks(ev).items()}}
+    ev = evaluate(variant(rig, f2_base=f2_base, **kw), t_end)
+    segs = ev["modes"]["off"]["segments"]
+    return {"rig": rig.name, "reduction": _reductions(ev),
+            "peaks_dynamic_over_mn": {s: v["peak_dynamic_over_mn"] for s, v in segs.items()}}
 
 
-def tornado(f2_identified: float, f2_peaks_only: float, workers: int = 2) -> dict:
+def tornado(rigs, f2_base, f2_identified: float, f2_peaks_only: float,
+            workers: int = 2) -> dict:
     """Each unknown moved to the ends of its bound (the others at their
-    identified values): the change [points] of each of the four reductions.
-    Returns {"base": {rig: {mode: %}}, "cases": [{"label", "low", "high"}]},
-    "low"/"high" {rig: {mode: change in points}}."""
+    identified values) on the Rigs ``rigs`` (f2 refitted on the line of
+    ``f2_base``, the bundled nominal): the change [points] of each of the
+    four reductions.  Returns {"base": {rig: {mode: %}}, "cases": [{"label",
+    "low", "high"}]}, "low"/"high" {rig: {mode: change in points}}."""
     cases = tornado_cases(f2_identified, f2_peaks_only)
+    names = [r.name for r in rigs]
     kws = [{}] + [kw for _, lo, hi in cases for kw in (lo, hi)]
     uniq = []
     for kw in kws:
         if kw not in uniq:
             uniq.append(kw)
-    tasks = [(n, kw) for kw in uniq for n in RIGS]
+    tasks = [(r, f2_base, kw) for kw in uniq for r in rigs]
     rows = map_parallel(_tornado_point, tasks, workers)
-    by = {(repr(kw), row["rig"]): row for (_, kw), row in zip(tasks, rows)}
-    base = {n: by[(repr({}), n)]["reduction"] for n in RIGS}
+    by = {(repr(kw), row["rig"]): row for (_, _, kw), row in zip(tasks, rows)}
+    base = {n: by[(repr({}), n)]["reduction"] for n in names}
     out = []
     for label, lo, hi in cases:
         ends = {}
         for end, kw in (("low", lo), ("high", hi)):
             ends[end] = {n: {m: by[(repr(kw), n)]["reduction"][m] - base[n][m]
-                             for m in CONTROLLED} for n in RIGS}
+                             for m in CONTROLLED} for n in names}
         out.append({"label": label, **ends})
     return {"base": base, "paper": PAPER, "cases": out}
 
 
-def identified_point(name: str = "nominal") -> tuple[float, float]:
-    """(ring inertia [kg m^2], zeta1 [-]) of a bundled rig: where the
-    identified rig sits on the chart."""
-    r = load_rig(name)
+def identified_point(r) -> tuple[float, float]:
+    """(ring inertia [kg m^2], zeta1 [-]) of a Rig (the bundled nominal):
+    where the identified rig sits on the chart."""
     return r.dampers[0].ring_inertia_kgm2, float(idf.modal_damping(hybrid.modal_line(r))[0])
 
 
-def f2_pair(name: str = "nominal", workers: int = 2) -> tuple[float, float]:
+def f2_pair(r, workers: int = 2) -> tuple[float, float]:
     """(f2 of the rig, the peaks-only f2) [Hz]: the rig's second natural
     frequency and the f2 that fits the peak datum alone (the FFT constraint
     dropped), from ``identification.identify_f2`` on a grid around it
     (uncontrolled runs)."""
     from ..model import calibrate
-    r = load_rig(name)
     f2 = float(calibrate.natural_frequencies_hz(r, 2)[1])
     grid = np.arange(math.floor(f2) - 1.0, math.floor(f2) + 6.5, 1.0)
     res = idf.identify_f2(r, grid_hz=grid, workers=workers)

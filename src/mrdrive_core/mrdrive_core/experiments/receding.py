@@ -62,9 +62,8 @@ import numpy as np
 
 from ..analysis.measures import WINDOW_S
 from ..model.lines import first_elastic_hz
-from ..model.rig import load_rig
 from ..plant import plant as _plant
-from ..plant.adjoint import Sensitivity, _step_for
+from ..plant.adjoint import Sensitivity, integration_step
 from .limit import filter_operator, rig_variant
 
 #: motor parameter indices (``plant.motor.MotorParams.as_array``)
@@ -139,14 +138,14 @@ class LocalMeasure:
     predicted rows after it (those beyond the window's end are ignored).
     """
 
-    def __init__(self, fs: float, fc: float, r_off: float, window_s: float):
-        self.fs, self.fc, self.r_off = float(fs), float(fc), float(r_off)
-        self.n_window = int(round(window_s * fs)) + 1
+    def __init__(self, rate_hz: float, fc: float, r_off: float, window_s: float):
+        self.rate_hz, self.fc, self.r_off = float(rate_hz), float(fc), float(r_off)
+        self.n_window = int(round(window_s * rate_hz)) + 1
         self._A = {}
 
     def A(self, n: int) -> np.ndarray:
         if n not in self._A:
-            self._A[n] = filter_operator(n, self.fs, self.fc)
+            self._A[n] = filter_operator(n, self.rate_hz, self.fc)
         return self._A[n]
 
     def value_grad(self, T_past, T_future, row_past0: int):
@@ -176,7 +175,7 @@ class RecedingLaw:
 
     def __init__(self, rig, settings: RecedingSettings, state_source, r_off: float,
                  fc: float | None = None, line=None):
-        self.rig = load_rig(rig) if isinstance(rig, str) else rig
+        self.rig = rig
         self.s = settings
         pl = _plant.Plant(self.rig)
         tau = settings.interval_s or float(np.max(pl.bank.lag_s))
@@ -279,10 +278,9 @@ def run_oracle(rig, settings: RecedingSettings = RecedingSettings(),
                duration_s: float = WINDOW_S):
     """One start-up under the receding-horizon law on the true state.
     Returns (Trace, law)."""
-    rig = load_rig(rig) if isinstance(rig, str) else rig
     plant = _plant.Plant(rig)
     law = RecedingLaw(rig, settings, OracleState(plant), off_rms(rig, settings))
-    tr = _plant.simulate(rig, duration_s, controller=law,
+    tr = _plant.simulate(rig, duration_s=duration_s, controller=law,
                          control_period_s=law.model.tau, plant=plant)
     return tr, law
 
@@ -320,11 +318,10 @@ class CausalState:
         self.observer = observer
         from ..control import feedback as _fb
 
-        rig = load_rig(rig) if isinstance(rig, str) else rig
         self.d = _fb.rig_design(rig, gains, period_s=period_s, line=line)
         self.plant = _plant.Plant(rig, line=line)   # the model's constants
         # the step simulate takes at this period with 2 kHz rows
-        self.plant.dt = _step_for(self.plant, 1.0 / 2000.0, period_s)
+        self.plant.dt = integration_step(self.plant, 1.0 / 2000.0, period_s)
         P = self.plant.params
         self.n, self.nd, self.ne = self.plant.n, self.plant.nd, self.plant.ne
         self.bt = np.asarray(P.bt, float)
@@ -459,11 +456,10 @@ def run_causal(rig, settings: RecedingSettings = RecedingSettings(),
     observer built on ``model_rig``, default the rig itself, and on its
     hybrid ``line`` if given, e.g. a perturbed one).  Returns
     (Trace, CausalLaw)."""
-    rig = load_rig(rig) if isinstance(rig, str) else rig
     mrig = rig if model_rig is None else model_rig
     ctrl = CausalLaw(mrig, settings, off_rms(mrig, settings), period_s, gains, observer,
                      line)
-    tr = _plant.simulate(rig, duration_s, controller=ctrl, control_period_s=period_s)
+    tr = _plant.simulate(rig, duration_s=duration_s, controller=ctrl, control_period_s=period_s)
     return tr, ctrl
 
 
@@ -501,11 +497,10 @@ class MixedState:
 def run_mixed(rig, parts, settings: RecedingSettings = RecedingSettings(),
               duration_s: float = WINDOW_S, period_s: float = 1e-3):
     """``run_causal`` with the true state except ``parts`` (``MixedState``)."""
-    rig = load_rig(rig) if isinstance(rig, str) else rig
     plant = _plant.Plant(rig)
     ctrl = CausalLaw(rig, settings, off_rms(rig, settings), period_s)
     ctrl.law.source = MixedState(plant, ctrl.est, parts)
-    tr = _plant.simulate(rig, duration_s, controller=ctrl, control_period_s=period_s,
+    tr = _plant.simulate(rig, duration_s=duration_s, controller=ctrl, control_period_s=period_s,
                          plant=plant)
     return tr, ctrl
 
@@ -520,7 +515,6 @@ def make_controller(rig, settings: RecedingSettings = DEFAULT_SETTINGS,
     """The controller of mode ``"receding"`` for ``plant.simulate`` at the
     control period ``period_s`` (the estimate every period, a new horizon
     every actuator lag): ``CausalLaw`` on the rig's own model (or ``line``)."""
-    rig = load_rig(rig) if isinstance(rig, str) else rig
     return CausalLaw(rig, settings, off_rms(rig, settings), period_s, observer=observer,
                      line=line)
 
@@ -555,16 +549,15 @@ def study(rig, horizons=(10, 20, 40), sources=SOURCES, max_iter: int = 5,
     dynamic_percent_of_off, peaks (dynamic / Mn per segment), wall_s,
     decision_ms (mean wall time per decision), evaluations (mean objective
     and gradient evaluations per decision)}]}."""
-    from . import feedback_study as fs
+    from . import feedback_study
 
-    base = load_rig(rig) if isinstance(rig, str) else rig
     say = log or (lambda msg: None)
-    runs = ([("scored", base)] if not tuning else
-            [(f"supply {a:.3g}, tool {b:.3g} rad", fs.tuning_rig(base, a, b))
-             for a, b in fs.TUNING_PHASES])
-    out = {"rig": base.name, "runs": []}
+    runs = ([("scored", rig)] if not tuning else
+            [(f"supply {a:.3g}, tool {b:.3g} rad", feedback_study.tuning_rig(rig, a, b))
+             for a, b in feedback_study.TUNING_PHASES])
+    out = {"rig": rig.name, "runs": []}
     for name, r in runs:
-        runner = fs.Runner(r, duration_s)
+        runner = feedback_study.Runner(r, duration_s)
         for source in sources:
             for H in horizons:
                 s = RecedingSettings(horizon=int(H), max_iter=int(max_iter),
@@ -573,13 +566,13 @@ def study(rig, horizons=(10, 20, 40), sources=SOURCES, max_iter: int = 5,
                 tr, law = run(r, source, s, duration_s)
                 wall = time.perf_counter() - t0
                 law = getattr(law, "law", law)
-                pct, peaks = fs._percent(r, runner.off, tr)
+                pct, peaks = feedback_study.percent_and_peaks(r, runner.off, tr)
                 row = {"run": name, "source": source, "horizon": int(H),
                        "max_iter": int(max_iter), "dynamic_percent_of_off": pct,
                        "peaks": peaks, "wall_s": wall,
                        "decision_ms": 1e3 * float(np.mean(law.stats["wall_s"])),
                        "evaluations": float(np.mean(law.stats["nfev"]))}
-                say(f"{base.name} {name} {source} H={H}: {pct:.2f} % ({wall:.0f} s)")
+                say(f"{rig.name} {name} {source} H={H}: {pct:.2f} % ({wall:.0f} s)")
                 out["runs"].append(row)
     return out
 
@@ -592,7 +585,7 @@ def robustness(rig, observer: str = "model", settings: RecedingSettings = DEFAUL
     intervals of the lag), else it plans as if there were none."""
     from dataclasses import replace
 
-    from . import feedback_study as fs
+    from . import feedback_study
 
     def controller(r, line, delay_s):
         s = settings
@@ -601,4 +594,4 @@ def robustness(rig, observer: str = "model", settings: RecedingSettings = DEFAUL
             s = replace(settings, delay_intervals=int(round(delay_s / tau)))
         return make_controller(r, s, observer=observer, line=line)
 
-    return fs.robustness(rig, duration_s=duration_s, controller=controller)
+    return feedback_study.robustness(rig, duration_s=duration_s, controller=controller)

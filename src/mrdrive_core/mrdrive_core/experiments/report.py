@@ -195,7 +195,7 @@ def build_report(mcaps, out_dir, batch: dict | None = None, runs_info=None) -> R
         if "off" not in by_mode:
             md += [f"Rig `{name}`: no uncontrolled run recorded, no reduction computed.", ""]
             continue
-        summaries[name] = summarise(rig, by_mode)
+        summaries[name] = summarise(rig, by_mode).to_json()
         md += _rms_section(name, summaries[name], (batch or {}).get(name))
         fig_no = 9 if getattr(rig, "layout", "") == "reverse" else 5
         p = figures.report_torques(fig_dir, name, float(rig.rated_torque_nm), by_mode, fig_no)

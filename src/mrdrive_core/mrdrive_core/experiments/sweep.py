@@ -60,8 +60,8 @@ class SweepResult:
         }
 
 
-class _Constant:
-    """Picklable constant-k controller (None = off)."""
+class ConstantK:
+    """Picklable constant-k controller [N m s/rad] (None = off)."""
 
     def __init__(self, k):
         self.k = None if k is None else np.array(k, dtype=float)
@@ -74,11 +74,8 @@ def run_point(rig, k, duration_s: float, model: str = "hybrid",
               sim_kw: dict | None = None) -> dict:
     """One start-up with constant k (None: off); returns per-segment RMS,
     peak (both / Mn) and the RMS of all segments together / Mn."""
-    from ..model.rig import load_rig
     from ..plant import plant
-    if isinstance(rig, str):
-        rig = load_rig(rig)
-    ctrl = None if k is None else _Constant(k)
+    ctrl = None if k is None else ConstantK(k)
     res = plant.simulate(rig, duration_s=duration_s, controller=ctrl,
                          model=model, **(sim_kw or {}))
     T = res.segment_torques
@@ -90,8 +87,10 @@ def run_point(rig, k, duration_s: float, model: str = "hybrid",
             "segment_names": list(res.segment_names)}
 
 
-def _run_star(args):
-    return run_point(*args)
+def _run_point_task(task):
+    """``run_point`` of one task tuple (rig, k, duration_s, model, sim_kw):
+    the picklable function the process pool and Dask map."""
+    return run_point(*task)
 
 
 def default_grid(rig, n: int = 7) -> tuple[np.ndarray, np.ndarray]:
@@ -115,7 +114,7 @@ def map_parallel(fn, tasks, workers: int | None = None) -> list:
 
 
 def _map_local(tasks, workers):
-    return map_parallel(_run_star, tasks, workers)
+    return map_parallel(_run_point_task, tasks, workers)
 
 
 def _map_dask(tasks, address: str):
@@ -128,24 +127,23 @@ def _map_dask(tasks, address: str):
             "workers; the workers also need mrdrive_core "
             "importable)") from exc
     with Client(address) as client:
-        futs = client.map(_run_star, tasks, pure=False)
+        futs = client.map(_run_point_task, tasks, pure=False)
         return client.gather(futs)
 
 
 def sweep(rig, k1, k2, duration_s: float = 1.0, model: str = "hybrid",
           workers: int | None = None, scheduler: str | None = None,
           sim_kw: dict | None = None) -> SweepResult:
-    """RMS response over the (k1, k2) grid plus one uncontrolled run.
+    """RMS response of a Rig over the (k1, k2) grid plus one uncontrolled run
+    (the Rig travels to the workers pickled).
 
     ``workers``: local processes (default: os.cpu_count()); ``scheduler``:
     a Dask scheduler address (then ``workers`` is ignored).
     """
-    from ..model.rig import load_rig
-    rig_obj = load_rig(rig) if isinstance(rig, str) else rig
     k1 = np.asarray(k1, dtype=float)
     k2 = np.asarray(k2, dtype=float)
-    tasks = [(rig_obj, None, duration_s, model, sim_kw)]
-    tasks += [(rig_obj, (a, b), duration_s, model, sim_kw) for a in k1 for b in k2]
+    tasks = [(rig, None, duration_s, model, sim_kw)]
+    tasks += [(rig, (a, b), duration_s, model, sim_kw) for a in k1 for b in k2]
     out = _map_dask(tasks, scheduler) if scheduler else _map_local(tasks, workers)
     off, pts = out[0], out[1:]
     ns = len(off["rms"])

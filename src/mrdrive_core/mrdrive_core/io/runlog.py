@@ -9,7 +9,7 @@ message carries every channel with ``in_message``; ``k_command`` is
 reconstructed from the recorded DamperCommands.  Truncated files (a killed
 recorder) are read up to their last full chunk.
 
-``rig_of(log)`` is the one loader of the rig a recording was made with.
+``rig_of(log)`` is the rig a recording was made with (``model.rig.recorded_rig``).
 """
 from __future__ import annotations
 
@@ -156,34 +156,12 @@ def read_run(path, state_topic: str | None = None) -> RunLog:
 
 
 def rig_of(log):
-    """The Rig a recording was made with: the bundled rig of its name (when
-    the recorded rig text is the bundled file's, or none was recorded), else
-    the merged rig mapping or the rig file text stored in its metadata (so a
-    modified copy of a bundled rig that kept its name is not mistaken for it)."""
-    import tempfile
-    from pathlib import Path
-
-    import yaml
-
+    """The Rig a recording was made with (``model.rig.recorded_rig`` of its
+    metadata): the bundled rig of its name (when the recorded rig text is
+    the bundled file's, or none was recorded), else the merged rig mapping
+    or the rig file text stored in its metadata (so a modified copy of a
+    bundled rig that kept its name is not mistaken for it)."""
     from ..model import rig as rigmod
 
     meta = log.metadata if hasattr(log, "metadata") else dict(log)
-    name = meta.get("rig_name", "")
-    if name in rigmod.rig_names():
-        bundled = rigmod.load_rig(name)
-        if not meta.get("rig_yaml") or meta["rig_yaml"] == bundled.text:
-            return bundled
-    if meta.get("rig_merged_yaml"):
-        return rigmod.rig_from_dict(yaml.safe_load(meta["rig_merged_yaml"]),
-                                    source=meta.get("rig_file", getattr(log, "path", "")),
-                                    text=meta.get("rig_yaml"))
-    if meta.get("rig_file") and Path(meta["rig_file"]).is_file():
-        return rigmod.load_rig(meta["rig_file"])
-    text = meta.get("rig_yaml")
-    if not text:
-        raise ValueError(f"{getattr(log, 'path', 'recording')}: no rig in the recording's "
-                         "metadata")
-    with tempfile.TemporaryDirectory() as d:
-        f = Path(d) / f"{name or 'recorded_rig'}.yaml"
-        f.write_text(text.split("\n---\n")[0])
-        return rigmod.load_rig(f)
+    return rigmod.recorded_rig(meta, str(getattr(log, "path", "recording")))

@@ -414,6 +414,44 @@ def load_rig(name_or_path: str | Path) -> Rig:
     return rig_from_dict(data, source=source, text=full_text)
 
 
+def recorded_rig(meta: Mapping[str, Any], source: str = "recording") -> Rig:
+    """The Rig of a recording's metadata (``io.runlog.rig_of``): the bundled
+    rig of ``rig_name`` when the recorded ``rig_yaml`` is the bundled file's
+    text (or none was recorded), else the merged mapping
+    ``rig_merged_yaml``, else the ``rig_file`` if it exists, else the
+    recorded text ``rig_yaml``.  ``source`` names the recording in errors."""
+    import tempfile
+
+    name = meta.get("rig_name", "")
+    if name in rig_names():
+        bundled = load_rig(name)
+        if not meta.get("rig_yaml") or meta["rig_yaml"] == bundled.text:
+            return bundled
+    if meta.get("rig_merged_yaml"):
+        return rig_from_dict(yaml.safe_load(meta["rig_merged_yaml"]),
+                             source=meta.get("rig_file", source),
+                             text=meta.get("rig_yaml"))
+    if meta.get("rig_file") and Path(meta["rig_file"]).is_file():
+        return load_rig(meta["rig_file"])
+    text = meta.get("rig_yaml")
+    if not text:
+        raise ValueError(f"{source}: no rig in the recording's metadata")
+    with tempfile.TemporaryDirectory() as d:
+        f = Path(d) / f"{name or 'recorded_rig'}.yaml"
+        f.write_text(text.split("\n---\n")[0])
+        return load_rig(f)
+
+
+def require_rig(rig, where: str):
+    """``rig`` itself; TypeError for a name or a path.  The core takes loaded
+    Rigs: names and paths are resolved once, at the edge (``load_rig`` in
+    the CLI, a node parameter or a test fixture)."""
+    if isinstance(rig, (str, bytes)) or hasattr(rig, "__fspath__"):
+        raise TypeError(f"{where} takes a loaded Rig, not {rig!r} (resolve names and "
+                        "paths at the edge: model.rig.load_rig)")
+    return rig
+
+
 def rig_from_dict(data: Mapping[str, Any], source: str = "<dict>",
                   text: str | None = None) -> Rig:
     """Validate a rig description given as a (YAML-like) mapping.

@@ -322,7 +322,7 @@ def build(motor_rhs, retarding_torque, motor_power) -> AdjointKernels:
     return _CACHE[key]
 
 
-def _step_for(plant, output_period_s: float, control_period_s: float) -> float:
+def integration_step(plant, output_period_s: float, control_period_s: float) -> float:
     """The integration step ``plant.simulate`` uses for these periods [s]."""
     base = math.gcd(int(round(output_period_s * 1e9)),
                     int(round(control_period_s * 1e9))) * 1e-9
@@ -353,7 +353,7 @@ class Sensitivity:
             raise ValueError("the adjoint needs the numba kernel")
         self.plant = plant
         out_period = 1.0 / float(output_rate_hz)
-        self.dt = _step_for(plant, out_period, control_period_s)
+        self.dt = integration_step(plant, out_period, control_period_s)
         plant.dt = self.dt
         self.rec_every = int(round(out_period / self.dt))
         self.n_rows = int(round(duration_s * output_rate_hz)) + 1

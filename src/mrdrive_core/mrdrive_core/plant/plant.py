@@ -37,6 +37,7 @@ Units: SI throughout (rad, rad/s, N m, N m s/rad, kg m^2, s, A, J).
 """
 from __future__ import annotations
 
+import inspect
 import math
 from dataclasses import dataclass
 from typing import Callable, Optional
@@ -46,6 +47,7 @@ import numpy as np
 from ..io.channels import Sample, Schema, Trace
 from ..model.linear import LinearLine
 from ..model.lines import build_line, first_elastic_hz, lump_mass
+from ..model.rig import require_rig
 from . import _kernels
 from .dampers import DamperBank
 
@@ -216,7 +218,8 @@ class Plant:
 
     Parameters
     ----------
-    rig : ``model.rig.Rig`` or a name/path for ``model.rig.load_rig``.
+    rig : ``model.rig.Rig`` (None: ``line``, ``dampers``, ``motor`` and
+        ``load`` given).  Everything else is keyword-only (``PLANT_OPTIONS``).
     model : "hybrid" (hybrid model in modal coordinates, eq. 8) or "fem" (eq. 5).
     n_modes, n_elements : size of the hybrid (modal) / FEM line.
     dt : integration step [s]; None: chosen from the largest eigenvalue of
@@ -240,16 +243,14 @@ class Plant:
     ``params`` (the kernels' bundle).
     """
 
-    def __init__(self, rig=None, model: str = "hybrid", n_modes=None,
+    def __init__(self, rig, *, model: str = "hybrid", n_modes=None,
                  n_elements: int = 74, dt: Optional[float] = None,
                  kernel: str = "numba", line: Optional[LinearLine] = None,
                  motor: Optional[MotorModel] = None,
                  load: Optional[LoadModel] = None, supply: bool = True,
                  load_on: bool = True, dampers: Optional[DamperBank] = None,
                  dt_max: float = DT_MAX_DEFAULT, fem_mass: str = "consistent"):
-        if isinstance(rig, (str, bytes)) or hasattr(rig, "__fspath__"):
-            from ..model.rig import load_rig
-            rig = load_rig(rig)
+        require_rig(rig, "Plant")
         if kernel not in ("numba", "numpy"):
             raise ValueError("kernel must be 'numba' or 'numpy'")
         if fem_mass not in ("consistent", "lumped"):
@@ -604,7 +605,7 @@ class Plant:
 # ---------------------------------------------------------------------------
 # Batch run
 # ---------------------------------------------------------------------------
-def simulate(rig, duration_s: float = 2.0, controller=None,
+def simulate(rig, *, duration_s: float = 2.0, controller=None,
              control_period_s: float = 1e-3, output_rate_hz: float = 2000.0,
              model: str = "hybrid", n_modes=None, n_elements: int = 74,
              dt: Optional[float] = None, kernel: str = "numba",
@@ -614,7 +615,7 @@ def simulate(rig, duration_s: float = 2.0, controller=None,
 
     Parameters
     ----------
-    rig : Rig or name/path.
+    rig : Rig (None: ``plant`` given, or the ``Plant`` keywords that replace it).
     duration_s : simulated time [s].
     controller : None ("off": k = 0 exactly, rings decoupled, as the paper's
         uncontrolled rig) or ``callable(Sample) -> k_command``
@@ -629,12 +630,17 @@ def simulate(rig, duration_s: float = 2.0, controller=None,
         torque [Hz], stored in the trace's settings; None: a quarter of the
         first elastic natural frequency.
     plant : an already built (fresh) Plant to use instead of building one.
+    plant_kw : further ``Plant`` keywords (``PLANT_OPTIONS``; checked by
+        ``check_options``: an unknown one raises TypeError naming it; with
+        ``plant`` given none is allowed, as they would be ignored).
 
     Returns
     -------
     Trace with ``settings`` (model, step, rates, mode, quasi-static cut-off)
     and ``energy`` (the plant's bookkeeping at the end).
     """
+    check_options(plant_kw, set() if plant is not None else PLANT_ONLY_OPTIONS,
+                  "simulate" if plant is None else "simulate with a built plant")
     out_period = 1.0 / float(output_rate_hz)
     if plant is None:
         plant = Plant(rig, model=model, n_modes=n_modes, n_elements=n_elements,
@@ -687,3 +693,32 @@ def simulate(rig, duration_s: float = 2.0, controller=None,
                 "mode": "off" if controller is None else "controlled",
                 "quasi_static_cutoff_hz": float(fc)}
     return rec.trace(settings, plant.energy())
+
+
+# ---------------------------------------------------------------------------
+# The keyword options, checked in one place
+# ---------------------------------------------------------------------------
+def _keyword_only(fn) -> frozenset:
+    return frozenset(p.name for p in inspect.signature(fn).parameters.values()
+                     if p.kind is inspect.Parameter.KEYWORD_ONLY)
+
+
+#: the keyword options of ``Plant``
+PLANT_OPTIONS = _keyword_only(Plant.__init__)
+#: ``Plant`` options that ``simulate`` forwards through ``**plant_kw`` (the
+#: others it takes itself)
+PLANT_ONLY_OPTIONS = PLANT_OPTIONS - _keyword_only(simulate)
+#: every keyword ``simulate`` accepts (its own and the forwarded ones)
+SIMULATE_OPTIONS = _keyword_only(simulate) | PLANT_OPTIONS
+
+
+def check_options(options, allowed, where: str) -> None:
+    """The one check of the keyword options forwarded to ``simulate`` /
+    ``Plant`` (through ``closed_loop.run_mode`` and ``compare``): an option
+    not in ``allowed`` raises TypeError naming it and the valid ones, at the
+    entry, before anything is built or run (python-control's
+    ``NonlinearIOSystem`` style)."""
+    unknown = sorted(set(options) - set(allowed))
+    if unknown:
+        raise TypeError(f"{where}: unknown keyword option(s) {', '.join(map(repr, unknown))}; "
+                        f"valid: {', '.join(sorted(allowed)) or 'none'}")

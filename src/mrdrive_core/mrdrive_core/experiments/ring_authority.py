@@ -1,5 +1,5 @@
-"""Measurements behind docs/control.md §7 (why our reduction differs from
-the paper's); no ROS.
+"""The authority of the ring dampers: the measurements behind
+docs/control.md §7 (why our reduction differs from the paper's); no ROS.
 
 * ``ring_authority``: per mode, the modal mass ratio mu of the ring
   dampers and Den Hartog's bound on the damping an untuned viscous ring
@@ -13,9 +13,9 @@ Units: J in kg m^2, k in N m s/rad, frequencies in Hz, torques in N m.
 
 Example (the §7.3 sweep, about 10 s per rig)::
 
-    from mrdrive_core.experiments import gap
-    rig = gap.with_dampers("reverse", k_max=1e4)
-    gap.constant_k_sweep(rig, [2.0, 2.83, 4.0, 5.66])
+    from mrdrive_core.experiments import ring_authority
+    rig = ring_authority.with_dampers(reverse, k_max=1e4)   # reverse: the loaded Rig
+    ring_authority.constant_k_sweep(rig, [2.0, 2.83, 4.0, 5.66])
 """
 from __future__ import annotations
 
@@ -24,14 +24,8 @@ import numpy as np
 
 from ..analysis.measures import STARTUP_S, quasi_static, rms, static_response
 from ..model.lines import build_line
-from ..model.rig import load_rig, with_parameters
+from ..model.rig import with_parameters
 from ..plant import plant
-
-
-def _rig(rig):
-    if isinstance(rig, str):
-        return load_rig(rig)
-    return rig
 
 
 def with_dampers(rig, **fields):
@@ -40,7 +34,6 @@ def with_dampers(rig, **fields):
 
     The change goes through ``rig.with_parameters``, so it is in the copy's
     data too and survives a later ``with_parameters``."""
-    rig = _rig(rig)
     return with_parameters(rig, {f"dampers[{i}].{key}": value
                                  for i in range(len(rig.dampers))
                                  for key, value in fields.items()})
@@ -102,7 +95,6 @@ def constant_k_sweep(rig, k_values, duration_s: float = 1.5, model: str = "hybri
     Returns a list of dicts {k, all, dynamic, resonant, startup, steady}
     (% of the uncontrolled k = 0 run, see ``percent_measures``).
     """
-    rig = _rig(rig)
     line = build_line(rig, model)
     ref = plant.simulate(rig, duration_s=duration_s, model=model)
     nd = len(rig.dampers)
