@@ -51,8 +51,8 @@ NODES = ("plant", "estimator", "controller", "recorder")
 
 
 def _executor() -> str:
-    """The executor the graph's node processes use (mrdrive_common.runner)."""
-    from mrdrive_common.runner import DEFAULT_EXECUTOR, EXECUTOR_ENV
+    """The executor the graph's node processes use (mrdrive_common.executors)."""
+    from mrdrive_common.executors import DEFAULT_EXECUTOR, EXECUTOR_ENV
 
     return os.environ.get(EXECUTOR_ENV, DEFAULT_EXECUTOR)
 

@@ -230,7 +230,7 @@ def test_start_up_error_reaches_rosout(ros_env, rclpy_node):
     """Item 6: a bad start-up value is logged through the node's logger: the
     ERROR line is on /rosout (and stderr), the exit code is 2.
 
-    The failing node stays up at most runner.ERROR_LINGER_S for a /rosout
+    The failing node stays up at most node_main.ERROR_LINGER_S for a /rosout
     subscriber to be discovered; on a machine so loaded that discovery takes
     longer the line does not arrive, so up to three starts are tried (each
     must exit 2 with the line on stderr)."""

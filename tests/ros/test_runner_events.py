@@ -1,7 +1,7 @@
-"""The runner's guards around rclpy's EventsExecutor (mrdrive_common.runner):
-no default QoS event handlers (their listener callbacks raced with
-destruction: SIGSEGV in destroy_node), and the drain that takes messages
-whose event was lost."""
+"""The node runner's guards around rclpy's EventsExecutor: no default QoS
+event handlers (mrdrive_common.executors; their listener callbacks raced
+with destruction: SIGSEGV in destroy_node), and the drain that takes
+messages whose event was lost (mrdrive_common.drain)."""
 from __future__ import annotations
 
 import subprocess
@@ -13,9 +13,9 @@ WAITABLES = """
 import rclpy
 from rclpy.context import Context
 from std_msgs.msg import String
-from mrdrive_common import runner
+from mrdrive_common import executors
 if {events}:
-    runner.without_default_qos_event_handlers()
+    executors.without_default_qos_event_handlers()
 ctx = Context(); rclpy.init(context=ctx, domain_id={domain})
 node = rclpy.create_node("waitables", context=ctx)
 node.create_publisher(String, "x", 10)
@@ -45,7 +45,7 @@ def test_the_drain_takes_a_message_no_event_dispatched(graph):
     import rclpy
     from std_msgs.msg import String
 
-    from mrdrive_common.runner import LostEventDrain
+    from mrdrive_common.drain import LostEventDrain
 
     node = rclpy.create_node("drained", context=graph.ctx)
     got = []
@@ -70,7 +70,7 @@ def test_the_qos_watch_warns_once_of_a_peer_that_cannot_match(graph, rclpy_node)
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from std_msgs.msg import Int32, String
 
-    from mrdrive_common.runner import QosWatch
+    from mrdrive_common.qos_watch import QosWatch
 
     node = rclpy.create_node("watched", context=graph.ctx)
     node.create_subscription(String, "qos_test", lambda m: None,

@@ -20,7 +20,7 @@ import traceback
 from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 
 from mrdrive_common.params import Param
-from mrdrive_common.runner import ConfigError, log_config_error
+from mrdrive_common.config_errors import ConfigError, log_config_error
 
 AUTOSTART = Param("autostart", True, "configure and activate at start-up (what `ros2 run` "
                   "users expect); false: wait in 'unconfigured' for a lifecycle manager "

@@ -18,7 +18,7 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
                                 SetParametersResult)
 from rclpy.exceptions import InvalidParameterValueException
 
-from mrdrive_common.runner import ConfigError
+from mrdrive_common.config_errors import ConfigError
 
 
 @dataclass(frozen=True)

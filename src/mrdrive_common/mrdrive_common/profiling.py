@@ -1,7 +1,7 @@
 """Opt-in profiling of a node process, and per-callback cost (ROS shell code).
 
 ``MRDRIVE_PROFILE_DIR=<dir>`` in a node's environment makes
-:func:`mrdrive_common.runner.run_node` run the whole process under cProfile
+:func:`mrdrive_common.node_main.run_node` run the whole process under cProfile
 (by default on the thread's CPU clock, ``MRDRIVE_PROFILE_CLOCK=wall`` for wall
 time) and time every garbage-collector pause (wall); at exit it writes
 ``<dir>/<executable>.prof`` (pstats) and ``<dir>/<executable>.gc.json``

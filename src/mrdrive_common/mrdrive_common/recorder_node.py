@@ -24,7 +24,8 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from mrdrive_common import __version__, contract
 from mrdrive_common.managed import AUTOSTART, ManagedNode
-from mrdrive_common.runner import ConfigError, reports_config_errors, run_node
+from mrdrive_common.config_errors import ConfigError, reports_config_errors
+from mrdrive_common.node_main import run_node
 from mrdrive_common.params import Param, declare_all, load_rig_param
 
 PARAMS = [

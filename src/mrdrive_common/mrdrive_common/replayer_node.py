@@ -14,7 +14,8 @@ import time
 from rclpy.node import Node
 
 from mrdrive_common import contract
-from mrdrive_common.runner import ConfigError, reports_config_errors, run_node
+from mrdrive_common.config_errors import ConfigError, reports_config_errors
+from mrdrive_common.node_main import run_node
 from mrdrive_common.params import Param, declare_all
 
 PARAMS = [

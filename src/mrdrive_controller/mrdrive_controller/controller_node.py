@@ -23,7 +23,8 @@ from mrdrive_common import contract
 from mrdrive_common.diagnostics import log_statistics, message_health
 from mrdrive_common.messages import command_message, lines_from_message
 from mrdrive_common.params import Param, as_choice, declare_all, load_rig_param
-from mrdrive_common.runner import reports_config_errors, run_node
+from mrdrive_common.config_errors import reports_config_errors
+from mrdrive_common.node_main import run_node
 from mrdrive_core.control.controllers import MODES, command_k, control_setup
 from mrdrive_msgs.msg import DamperCommand, DriveState, ExcitationSpectrum
 

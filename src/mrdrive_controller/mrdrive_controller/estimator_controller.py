@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import sys
 
-from mrdrive_common.runner import run_node
+from mrdrive_common.node_main import run_node
 from mrdrive_controller.controller_node import ControllerNode
 from mrdrive_controller.estimator_node import EstimatorNode
 

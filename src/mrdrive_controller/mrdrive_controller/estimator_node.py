@@ -18,7 +18,8 @@ from mrdrive_common import contract
 from mrdrive_common.diagnostics import log_statistics, message_health
 from mrdrive_common.messages import spectrum_message, time_s
 from mrdrive_common.params import Param, declare_all, load_rig_param
-from mrdrive_common.runner import reports_config_errors, run_node
+from mrdrive_common.config_errors import reports_config_errors
+from mrdrive_common.node_main import run_node
 from mrdrive_core.control import estimator as est
 from mrdrive_core.control.controllers import estimator_config
 from mrdrive_msgs.msg import DriveState, ExcitationSpectrum

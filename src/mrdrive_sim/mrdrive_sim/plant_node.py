@@ -30,7 +30,8 @@ from mrdrive_common.joint_states import joint_state_mirror  # noqa: F401 (public
 from mrdrive_common.managed import AUTOSTART, SUCCESS, ManagedNode
 from mrdrive_common.messages import state_message, time_ns
 from mrdrive_common.params import Param, declare_all, load_rig_param, refuse_sim_time
-from mrdrive_common.runner import ConfigError, reports_config_errors, run_node
+from mrdrive_common.config_errors import ConfigError, reports_config_errors
+from mrdrive_common.node_main import run_node
 from mrdrive_msgs.msg import DamperCommand, DriveState
 from rclpy.clock import Clock as RclClock, ClockType
 from rosgraph_msgs.msg import Clock
