@@ -80,8 +80,8 @@ def main(argv=None) -> int:
     ap.add_argument("--hogs", type=int, default=0, help="busy processes meanwhile")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
-    from mrdrive_cli.domains import claim_domain
-    from mrdrive_cli.supervisor import loopback_env
+    from mrdrive_launch.domains import claim_domain
+    from mrdrive_launch.supervisor import loopback_env
 
     claim = claim_domain(200, 230)
     os.environ["ROS_DOMAIN_ID"] = str(claim.domain_id)

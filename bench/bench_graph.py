@@ -63,7 +63,7 @@ def load1() -> float:
 
 def floor(domain: int, loops: int, executor: str = "single") -> dict:
     """The relay floor: loop latency p50/p99 [s], loops per s, CPU per loop."""
-    from mrdrive_cli.supervisor import loopback_env
+    from mrdrive_launch.supervisor import loopback_env
 
     env = loopback_env(domain)
     cmd = [sys.executable, str(HERE / "relay_floor.py")]
@@ -108,7 +108,7 @@ def statistics(log_dir: Path) -> dict:
 
 def graph_run(spec: str, duration: float, out: Path, domain: int, rig: str, mode: str,
               plant_params: dict) -> dict:
-    from mrdrive_cli.graph import run_graph
+    from mrdrive_launch.graph import run_graph
 
     tm, period_ms, every, *opt = spec.split(":")
     period, every = float(period_ms) * 1e-3, int(every)

@@ -82,7 +82,7 @@ def time_to_ready(node, name: str, env: dict, log_dir: Path,
     topic being seen here, to its first answer, and the CPU seconds the node
     used until then (less sensitive to a loaded machine than wall time)."""
     import rclpy
-    from mrdrive_cli.supervisor import Supervisor
+    from mrdrive_launch.supervisor import Supervisor
     from mrdrive_common import contract
     from mrdrive_msgs.msg import DamperCommand, DriveState, ExcitationSpectrum
 
@@ -126,8 +126,8 @@ def main(argv=None) -> int:
     ap.add_argument("--repeat", type=int, default=2, help="warm starts per node")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
-    from mrdrive_cli.domains import claim_domain
-    from mrdrive_cli.supervisor import loopback_env
+    from mrdrive_launch.domains import claim_domain
+    from mrdrive_launch.supervisor import loopback_env
 
     claim = claim_domain(200, 230)
     os.environ["ROS_DOMAIN_ID"] = str(claim.domain_id)

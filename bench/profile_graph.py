@@ -130,7 +130,7 @@ def main() -> int:
     ap.add_argument("--top", type=int, default=0)
     args = ap.parse_args()
 
-    from mrdrive_cli.graph import run_graph
+    from mrdrive_launch.graph import run_graph
 
     out = Path(tempfile.mkdtemp(prefix="mrdrive-profile-"))
     prof_dir = out / "prof"

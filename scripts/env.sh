@@ -24,7 +24,9 @@ if [ -f "$_mrdrive_root/ros2_ws/install/local_setup.bash" ]; then
   [ "$_mrdrive_nounset" = on ] && set -u
   unset _mrdrive_nounset
 fi
-# The command-line package (scripts/mrdrive_cli) is not a ROS package.
+# The command-line package (scripts/mrdrive_cli) is not a ROS package (scripts/mrdrive
+# and the CLI's own tests run it from here; the launch library is the installed
+# mrdrive_launch).
 case ":${PYTHONPATH:-}:" in
   *":$_mrdrive_root/scripts:"*) ;;
   *) export PYTHONPATH="$_mrdrive_root/scripts${PYTHONPATH:+:$PYTHONPATH}" ;;

@@ -36,7 +36,7 @@ def run(args) -> int:
     from mrdrive_core.io import mcaplog
     from mrdrive_core.io.coverage import NotARecording, coverage
 
-    from mrdrive_cli.supervisor import executable_path, loopback_env
+    from mrdrive_launch.supervisor import executable_path, loopback_env
 
     path = checks.recording(args.mcap)
     try:

@@ -3,38 +3,36 @@
 Checks its input first (rig, duration, output folder, ROS domain: bad input
 is one line and exit code 2 before anything starts), builds if needed, then
 for each rig (nominal, reverse, or a rig file) and mode (off, passive,
-semi-active) starts the installed executables with the project's supervisor
-(no launch files), records the run to its own MCAP under
+semi-active) starts the installed executables with the launch library
+(``mrdrive_launch.matrix``, no launch files), records the run to its own MCAP under
 ``runs/<timestamp>/``, and finally writes ``report.md`` there, with the
 batch core's numbers for the same configuration next to the recorded ones.
 
 Every invocation runs its nodes on a ROS domain of its own: a free one
-claimed from MRDRIVE_RUN_DOMAINS (default 50-99, ``domains.claim_domain``)
+claimed from MRDRIVE_RUN_DOMAINS (default 50-99,
+``mrdrive_launch.domains.claim_domain``)
 or ``--domain N``; so two runs on one machine never see each other's nodes.
 ``--jobs`` graphs run at the same time (default 2, one per core of the
 2-core target machine), each on a domain of its own; ``--domain N`` runs
 them one after the other on N.  Before the first graph starts, the caches
 the nodes start from (plant kernels and line, FRF tables, passive optimum:
 ``mrdrive_core.experiments.warm``) are filled once.
-After Ctrl-C it lists the runs it finished and the `report` command that
+After Ctrl-C (SIGTERM, SIGHUP) it lists the runs it finished and the `report` command that
 builds the report from them.
 """
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
-import signal
 import subprocess
 import sys
-import threading
 import time
-from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 from dataclasses import dataclass
 from datetime import datetime
 from pathlib import Path
 
 from mrdrive_cli import checks
-from mrdrive_cli.domains import MAX_DOMAIN_ID
 from mrdrive_cli.output import emit_json, print_table
 
 HELP = ("the main job: emulate the rig end to end (nominal/reverse x off/passive/"
@@ -45,6 +43,10 @@ MODES = ("off", "passive", "semi-active", "feedback")
 #: every mode a run can have (feedback: docs/control.md section 9)
 ALL_MODES = MODES
 ROOT = Path(__file__).resolve().parents[2]
+#: highest ROS domain id, as in the help text; parsing checks against
+#: mrdrive_launch.domains.MAX_DOMAIN_ID itself (imported then: the help needs
+#: no installed package), tests/core/test_cli.py that the two agree
+MAX_DOMAIN_ID = 232
 #: the graph's control period = the plant's state rate (1 kHz) [s]
 CONTROL_PERIOD_S = 1e-3
 
@@ -67,7 +69,7 @@ def add_arguments(p) -> None:
     p.add_argument("--model", choices=("hybrid", "fem"), default="hybrid",
                    help="plant structural model (default hybrid)")
     p.add_argument("--out", default=None, help="output folder (default runs/<timestamp>)")
-    p.add_argument("--domain", type=checks.integer(0, MAX_DOMAIN_ID), default=None,
+    p.add_argument("--domain", type=_domain_id, default=None,
                    help=f"ROS domain id of the run's nodes, 0 to {MAX_DOMAIN_ID} (default: a "
                         "free one claimed from MRDRIVE_RUN_DOMAINS, 50-99); refused when "
                         "another mrdrive process on this machine holds it")
@@ -85,45 +87,6 @@ def add_arguments(p) -> None:
 
 def _err(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
-
-
-class Progress:
-    """Status lines on stderr: per run its index i/n, its own and the
-    overall percentage (runs may overlap)."""
-
-    def __init__(self, n: int):
-        self.n, self.i = n, 0
-        self.frac: dict[str, float] = {}
-        self.index: dict[str, int] = {}
-        self.lock = threading.Lock()
-
-    def start(self, name: str) -> int:
-        with self.lock:
-            self.i += 1
-            self.index[name], self.frac[name] = self.i, 0.0
-        _err(f"[{self.index[name]}/{self.n}] {name}: starting the graph")
-        return self.index[name]
-
-    def tag(self, name: str) -> str:
-        return f"[{self.index.get(name, self.i)}/{self.n}]"
-
-    def of(self, name: str, stop: threading.Event):
-        """The ``progress`` callback of run ``name``: prints each 10 %;
-        raises KeyboardInterrupt once ``stop`` is set (run_graph then stops
-        its nodes)."""
-        last = [-1]
-
-        def cb(frac: float) -> None:
-            if stop.is_set():
-                raise KeyboardInterrupt
-            pct = int(100 * frac)
-            if pct // 10 != last[0] // 10:
-                last[0] = pct
-                with self.lock:
-                    self.frac[name] = frac
-                    overall = 100 * sum(self.frac.values()) / self.n
-                _err(f"{self.tag(name)} {name}: {pct:3d} %   (overall {overall:5.1f} %)")
-        return cb
 
 
 @dataclass(frozen=True)
@@ -148,10 +111,6 @@ def _batch(rig, modes, duration: float, model: str, limit="cached") -> dict:
     return summary
 
 
-def _interrupt(signum, frame):
-    raise KeyboardInterrupt
-
-
 def check(args) -> tuple[list[RigRef], Path]:
     """Every input of the run, before anything starts (UsageError: one line)."""
     refs = RIGS if args.rig == "all" else (args.rig,)
@@ -174,7 +133,7 @@ def check(args) -> tuple[list[RigRef], Path]:
 
 def claim(args):
     """The run's ROS domain: ``--domain N`` or a free one of MRDRIVE_RUN_DOMAINS."""
-    from mrdrive_cli.domains import claim_domain, run_range
+    from mrdrive_launch.domains import claim_domain, run_range
 
     if args.domain is not None:
         try:
@@ -218,115 +177,86 @@ def interrupted_message(done, total: int, current: str | None, out: Path) -> str
 
 
 def run(args) -> int:
-    from mrdrive_cli.graph import RunFailed, run_graph
+    """Check the input, claim the domains, run the matrix, report, print."""
+    from mrdrive_launch import matrix
 
-    # Ctrl-C and SIGTERM stop the graph cleanly, even where the shell started
-    # this process with SIGINT ignored (a background job)
-    signal.signal(signal.SIGINT, _interrupt)
-    signal.signal(signal.SIGTERM, _interrupt)
-
-    rigs, out = check(args)
-    domain = claim(args)
-    if not args.no_build and not os.environ.get("MRDRIVE_SETUP_DONE"):
-        # (scripts/mrdrive sets MRDRIVE_SETUP_DONE when it has just run it)
-        rc = subprocess.run([str(ROOT / "scripts" / "setup")]).returncode
+    # Ctrl-C, SIGTERM and SIGHUP stop the graphs cleanly, also while the
+    # report is built
+    with matrix.stop_on_signals(), contextlib.ExitStack() as claims:
+        rigs, out = check(args)
+        domain = claims.enter_context(claim(args))
+        rc = _setup(args)
         if rc != 0:
-            domain.close()
-            _err(f"mrdrive run: scripts/setup failed (exit code {rc}); its output is above")
             return rc
-    modes = args.mode
-    out.mkdir(parents=True, exist_ok=True)
-    prog = Progress(len(rigs) * len(modes))
-    matrix = [(r, mode) for r in rigs for mode in modes]
-    order = {f"{r.name}_{m}": i for i, (r, m) in enumerate(matrix)}
-    done, failed = [], []      # (rig name, GraphRun), (name, reason)
-    running: set[str] = set()
-    stop = threading.Event()
-    domains = [domain] + (_extra_domains(args.jobs - 1, len(matrix))
-                          if args.domain is None else [])
-    more = (f" (and {', '.join(str(d.domain_id) for d in domains[1:])}: "
-            f"{len(domains)} graphs at a time)" if len(domains) > 1 else "")
-    _err(f"mrdrive run: {len(rigs) * len(modes)} run(s) of {args.duration:g} s "
-         f"({args.time_mode}, {args.model}) on ROS domain {domain.domain_id}{more} -> {out}")
-    t0 = time.monotonic()
-    _warm_caches(rigs, args.model)
-    free = list(domains)
-
-    def one(r, mode, dom):
-        name = f"{r.name}_{mode}"
-        prog.start(name)
-        return run_graph(r.ref, mode, args.duration, out, time_mode=args.time_mode,
-                         model=args.model, domain_id=dom.domain_id, name=name,
-                         rig_name=r.name, progress=prog.of(name, stop),
-                         control_period_s=CONTROL_PERIOD_S)
-    pool = ThreadPoolExecutor(max_workers=len(domains))
-    try:
-        pending, todo = {}, list(matrix)
+        jobs = [matrix.Job(f"{r.name}_{mode}", r.ref, r.name, mode)
+                for r in rigs for mode in args.mode]
+        out.mkdir(parents=True, exist_ok=True)
+        domains = [domain] + [claims.enter_context(d) for d in (
+            _extra_domains(args.jobs - 1, len(jobs)) if args.domain is None else [])]
+        more = (f" (and {', '.join(str(d.domain_id) for d in domains[1:])}: "
+                f"{len(domains)} graphs at a time)" if len(domains) > 1 else "")
+        _err(f"mrdrive run: {len(jobs)} run(s) of {args.duration:g} s "
+             f"({args.time_mode}, {args.model}) on ROS domain {domain.domain_id}{more} -> {out}")
+        t0 = time.monotonic()
+        _warm_caches(rigs, args.model)
         try:
-            while todo or pending:
-                while todo and free:
-                    r, mode = todo.pop(0)
-                    dom = free.pop(0)
-                    running.add(f"{r.name}_{mode}")
-                    pending[pool.submit(one, r, mode, dom)] = (r, mode, dom)
-                finished, _ = wait(list(pending), timeout=0.2, return_when=FIRST_COMPLETED)
-                for fut in finished:
-                    r, mode, dom = pending.pop(fut)
-                    free.append(dom)
-                    name = f"{r.name}_{mode}"
-                    try:
-                        g = fut.result()
-                    except RunFailed as exc:
-                        running.discard(name)
-                        _err(f"{prog.tag(name)} {name}: FAILED: {exc}")
-                        failed.append((name, str(exc).splitlines()[0]))
-                        continue
-                    done.append((r.name, g))     # first: a Ctrl-C from here on keeps it
-                    running.discard(name)
-                    _err(f"{prog.tag(name)} {name}: done in {g.wall_s:.1f} s -> {g.mcap.name}")
-        except BaseException:                 # Ctrl-C (or a bug): stop every graph
-            stop.set()                        # the running graphs stop their nodes
-            for fut in list(pending):
-                try:
-                    fut.result()
-                except BaseException:
-                    pass
-            raise
-        finally:
-            pool.shutdown(wait=True)
-            for d in domains[1:]:
-                d.close()
-        done.sort(key=lambda rg: order[f"{rg[0]}_{rg[1].mode}"])
-        domain.close()
+            res = matrix.run_matrix(jobs, out, [d.domain_id for d in domains],
+                                    duration_s=args.duration, time_mode=args.time_mode,
+                                    model=args.model, control_period_s=CONTROL_PERIOD_S)
+        except matrix.Interrupted as exc:
+            _err(interrupted_message([(job.name, g) for job, g in exc.done], len(jobs),
+                                     ", ".join(exc.running) or None, out))
+            return 130
+        claims.close()     # the domains are free once the graphs are stopped
+        done = [(job.rig_name, g) for job, g in res.done]
         result = {"out": str(out), "domain_id": domain.domain_id,
                   "runs": [{"rig": rn, "mode": g.mode, "mcap": str(g.mcap),
                             "wall_s": g.wall_s} for rn, g in done],
-                  "failed": [{"run": n, "reason": why} for n, why in failed]}
-        report = None
-        if done and not args.no_report:
-            report = _report(rigs, done, out, args, result)
-    except KeyboardInterrupt:        # while running, or while building the report
-        current = ", ".join(sorted(running, key=order.get)) or None
-        done.sort(key=lambda rg: order[f"{rg[0]}_{rg[1].mode}"])
-        _err(interrupted_message([(f"{rn}_{g.mode}", g) for rn, g in done], prog.n,
-                                 current, out))
-        return 130
-    finally:
-        domain.close()
+                  "failed": [{"run": n, "reason": why} for n, why in res.failed]}
+        try:
+            report = _report(rigs, done, out, args, result) if done and not args.no_report \
+                else None
+        except KeyboardInterrupt:
+            _err(interrupted_message([(job.name, g) for job, g in res.done], len(jobs),
+                                     None, out))
+            return 130
+    _print(args, result, done, res.failed, time.monotonic() - t0, report)
+    return 1 if res.failed else 0
+
+
+def _setup(args) -> int:
+    """scripts/setup unless --no-build or just run by scripts/mrdrive (which
+    then sets MRDRIVE_SETUP_DONE); its exit code."""
+    if args.no_build or os.environ.get("MRDRIVE_SETUP_DONE"):
+        return 0
+    rc = subprocess.run([str(ROOT / "scripts" / "setup")]).returncode
+    if rc != 0:
+        _err(f"mrdrive run: scripts/setup failed (exit code {rc}); its output is above")
+    return rc
+
+
+def _print(args, result: dict, done, failed, wall_s: float, report) -> None:
+    """The end of a run on stdout: one JSON object, or the table and the
+    failed runs."""
     if args.json:
         emit_json(result)
-    else:
-        rows = result.get("summary") or [[rn, g.mode, "-", "-", "-", "-", "-",
-                                          f"{g.wall_s:.1f}"] for rn, g in done]
-        print_table(["rig", "mode", "dynamic RMS % of off", "batch core", "total RMS %",
-                     "resonant RMS %", "paper %", "wall [s]"], rows,
-                    title=f"mrdrive run: {len(done)} run(s) in "
-                          f"{time.monotonic() - t0:.0f} s; the paper's measure (RMS of the "
-                          "dynamic torques of the three segments, window 0-1 s); report: "
-                          f"{report or '-'}")
-        for n, why in failed:
-            print(f"FAILED {n}: {why}")
-    return 1 if failed else 0
+        return
+    rows = result.get("summary") or [[rn, g.mode, "-", "-", "-", "-", "-",
+                                      f"{g.wall_s:.1f}"] for rn, g in done]
+    print_table(["rig", "mode", "dynamic RMS % of off", "batch core", "total RMS %",
+                 "resonant RMS %", "paper %", "wall [s]"], rows,
+                title=f"mrdrive run: {len(done)} run(s) in {wall_s:.0f} s; the paper's "
+                      "measure (RMS of the dynamic torques of the three segments, window "
+                      f"0-1 s); report: {report or '-'}")
+    for n, why in failed:
+        print(f"FAILED {n}: {why}")
+
+
+def _domain_id(text: str) -> int:
+    """--domain: an id 0 to the highest Fast DDS accepts."""
+    from mrdrive_launch.domains import MAX_DOMAIN_ID as highest
+
+    return checks.integer(0, highest)(text)
 
 
 def _modes(text: str) -> tuple:
@@ -343,7 +273,7 @@ def _modes(text: str) -> tuple:
 
 def _extra_domains(n: int, runs: int) -> list:
     """Up to ``n`` more free domains of MRDRIVE_RUN_DOMAINS (fewer if taken)."""
-    from mrdrive_cli.domains import claim_domain, run_range
+    from mrdrive_launch.domains import claim_domain, run_range
 
     out = []
     try:

@@ -22,8 +22,9 @@ ROOT = Path(__file__).resolve().parents[2]
 SRC = ROOT / "src"
 CORE = SRC / "mrdrive_core" / "mrdrive_core"
 ROS_PACKAGES = ("rclpy", "rosidl_runtime_py", "mrdrive_msgs", "mrdrive_common",
-                "mrdrive_sim", "mrdrive_controller", "rcl_interfaces", "builtin_interfaces",
-                "sensor_msgs", "std_msgs", "rosgraph_msgs", "ament_index_python")
+                "mrdrive_sim", "mrdrive_controller", "mrdrive_launch", "rcl_interfaces",
+                "builtin_interfaces", "sensor_msgs", "std_msgs", "rosgraph_msgs",
+                "ament_index_python")
 #: stage -> the stages it may import
 ALLOWED = {
     "model": {"model"},

@@ -167,7 +167,7 @@ def test_run_refuses_bad_durations_before_starting_anything(tmp_path, duration):
 
 
 def test_run_refuses_a_domain_another_mrdrive_process_holds(tmp_path):
-    from mrdrive_cli.domains import claim_domain, test_range
+    from mrdrive_launch.domains import claim_domain, test_range
 
     with claim_domain(*test_range()) as held:
         refused("run", "--domain", held.domain_id, "--no-build", "--out", tmp_path / "r",

@@ -1,4 +1,4 @@
-"""ROS domain claims (scripts/mrdrive_cli/domains.py): exclusive, and a
+"""ROS domain claims (mrdrive_launch.domains): exclusive, and a
 domain just released rests before it is claimed again, so that a node still
 listed on it (killed, or being destroyed) cannot meet the next claimer's."""
 from __future__ import annotations
@@ -8,7 +8,7 @@ import time
 
 import pytest
 
-from mrdrive_cli import domains
+from mrdrive_launch import domains
 
 
 @pytest.fixture

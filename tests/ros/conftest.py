@@ -21,7 +21,7 @@ def _require_workspace():
 def claim_test_domain():
     """Claim a ROS domain id no other mrdrive process on this machine uses
     (range MRDRIVE_TEST_DOMAINS, default 100-199); close() frees it."""
-    from mrdrive_cli.domains import claim_domain, test_range
+    from mrdrive_launch.domains import claim_domain, test_range
 
     lo, hi = test_range()
     return claim_domain(lo, hi, start=lo + (os.getpid() * 13 + next(_counter)) % (hi - lo + 1))
@@ -38,14 +38,14 @@ def domain_id() -> int:
 @pytest.fixture
 def ros_env(domain_id):
     _require_workspace()
-    from mrdrive_cli.supervisor import loopback_env
+    from mrdrive_launch.supervisor import loopback_env
 
     return loopback_env(domain_id)
 
 
 @pytest.fixture
 def supervisor(ros_env, tmp_path):
-    from mrdrive_cli.supervisor import Supervisor
+    from mrdrive_launch.supervisor import Supervisor
 
     sup = Supervisor(env=ros_env, log_dir=tmp_path / "logs")
     yield sup
@@ -155,7 +155,7 @@ def graph(domain_id):
 
 def wait_for(predicate, timeout: float, what: str, poll: float = 0.02):
     """Poll predicate() until truthy; fail at the deadline (no bare sleeps)."""
-    from mrdrive_cli.supervisor import wait_until
+    from mrdrive_launch.supervisor import wait_until
 
     return wait_until(predicate, timeout, poll=poll, what=what)
 
@@ -166,7 +166,7 @@ def warm_starter():
     shared by the tests that start many nodes; its children get their
     ROS_DOMAIN_ID per start."""
     _require_workspace()
-    from mrdrive_cli.supervisor import loopback_env
+    from mrdrive_launch.supervisor import loopback_env
 
     from tests.ros.warm_start import WarmStarter
 

@@ -20,7 +20,7 @@ ROOT = Path(__file__).resolve().parents[2]
 def _env(domain_id: int | None = None) -> dict:
     """The environment of a CLI child: `run` claims its domain from the test
     range; other subcommands run on ``domain_id``."""
-    from mrdrive_cli.domains import test_range
+    from mrdrive_launch.domains import test_range
 
     lo, hi = test_range()
     env = dict(os.environ, MRDRIVE_RUN_DOMAINS=f"{lo}-{hi}")
@@ -73,7 +73,7 @@ def interrupted(tmp_path_factory):
 
 
 def test_run_takes_a_rig_path_and_a_domain_of_its_own(interrupted):
-    from mrdrive_cli.domains import test_range
+    from mrdrive_launch.domains import test_range
     from mrdrive_core.io.runlog import read_run, rig_of
 
     _, lines, d, out = interrupted

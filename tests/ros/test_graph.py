@@ -26,7 +26,7 @@ def _rms_percent(seg, seg_off):
 @pytest.fixture(scope="module")
 def recorded(tmp_path_factory):
     """Off and semi-active lockstep runs of the installed graph (one domain each)."""
-    from mrdrive_cli.graph import run_graph
+    from mrdrive_launch.graph import run_graph
 
     from tests.ros.conftest import claim_test_domain
 
@@ -126,7 +126,7 @@ def test_closed_loop_matches_batch_compare(recorded):
 def recorded_feedback(request, tmp_path_factory):
     """A lockstep run of the installed graph in mode feedback (its own domain);
     nominal runs law "tuned", reverse law "spectral" (eq. 9 inside)."""
-    from mrdrive_cli.graph import run_graph
+    from mrdrive_launch.graph import run_graph
 
     from tests.ros.conftest import claim_test_domain
 
@@ -161,7 +161,7 @@ def test_decimated_or_combined_lockstep_matches_batch(tmp_path, every, combined)
     = 5), or estimator and controller in one process: the lockstep graph
     still equals the batch core run with the same decimation, bit for bit,
     and the plant waited for every N-th state only."""
-    from mrdrive_cli.graph import run_graph
+    from mrdrive_launch.graph import run_graph
     from mrdrive_core.control.controllers import control_setup
     from mrdrive_core.experiments import closed_loop
     from mrdrive_core.io.runlog import read_run
@@ -332,7 +332,7 @@ def test_invalid_start_up_configuration_exits_nonzero(ros_env, pkg, exe, bad, ne
     import re
     import subprocess
 
-    from mrdrive_cli.supervisor import executable_path
+    from mrdrive_launch.supervisor import executable_path
 
     out = subprocess.run([str(executable_path(pkg, exe)), "--ros-args", "-p", bad],
                          env=ros_env, capture_output=True, text=True, timeout=120)
@@ -455,7 +455,7 @@ def test_params_files(ros_env, tmp_path):
 
     from ament_index_python.packages import get_package_share_directory
 
-    from mrdrive_cli.supervisor import executable_path
+    from mrdrive_launch.supervisor import executable_path
 
     good = Path(get_package_share_directory("mrdrive_controller")) / "config" / "controller.yaml"
     assert good.is_file()

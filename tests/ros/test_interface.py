@@ -239,7 +239,7 @@ def test_start_up_error_reaches_rosout(ros_env, rclpy_node):
     from rcl_interfaces.msg import Log
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-    from mrdrive_cli.supervisor import executable_path
+    from mrdrive_launch.supervisor import executable_path
     from tests.ros.conftest import spin_until
 
     logs = []

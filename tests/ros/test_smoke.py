@@ -18,7 +18,7 @@ def test_executable_resolves_like_ros2_run(ros_env, package, executable):
     """`ros2 run` looks up <prefix>/lib/<pkg>/<exe> through ament_index_python."""
     from ament_index_python.packages import get_package_prefix, get_resource
 
-    from mrdrive_cli.supervisor import executable_path
+    from mrdrive_launch.supervisor import executable_path
 
     prefix = get_package_prefix(package)
     assert prefix.endswith(os.path.join("ros2_ws", "install", package))

@@ -1,7 +1,7 @@
 """A small process supervisor: start installed node executables, watch, stop.
 
-Used by `mrdrive run` and by the launch-free integration tests instead of a
-launch file.  Executables are resolved exactly as ``ros2 run`` resolves them:
+Used by `mrdrive run` (through :mod:`mrdrive_launch.graph`), the benchmarks
+and the launch-free integration tests instead of a launch file.  Executables are resolved exactly as ``ros2 run`` resolves them:
 ``<ament prefix of pkg>/lib/<pkg>/<exe>``.
 """
 from __future__ import annotations
@@ -24,9 +24,12 @@ def executable_path(package: str, executable: str) -> Path:
     return path
 
 
-#: the graph's Fast DDS discovery timing (see the file)
-DISCOVERY_PROFILE = (Path(__file__).resolve().parents[2] / "src" / "mrdrive_common" / "config"
-                     / "fastdds_discovery.xml")
+def discovery_profile() -> Path:
+    """The graph's Fast DDS discovery timing (see the file), as installed
+    with ``mrdrive_common``."""
+    from ament_index_python.packages import get_package_share_directory
+
+    return Path(get_package_share_directory("mrdrive_common")) / "config" / "fastdds_discovery.xml"
 
 
 def loopback_env(domain_id: int | None = None, base: dict | None = None) -> dict:
@@ -35,7 +38,8 @@ def loopback_env(domain_id: int | None = None, base: dict | None = None) -> dict
     is set)."""
     env = dict(os.environ if base is None else base)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    env.setdefault("FASTDDS_DEFAULT_PROFILES_FILE", str(DISCOVERY_PROFILE))
+    if "FASTDDS_DEFAULT_PROFILES_FILE" not in env:
+        env["FASTDDS_DEFAULT_PROFILES_FILE"] = str(discovery_profile())
     if domain_id is not None:
         env["ROS_DOMAIN_ID"] = str(domain_id)
     env.setdefault("PYTHONUNBUFFERED", "1")

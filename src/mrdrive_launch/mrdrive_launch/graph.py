@@ -3,8 +3,8 @@
 The installed executables are started by the project's supervisor (the way
 ``ros2 run`` starts them), the plant last; the run ends when the plant
 reaches its duration and exits; then the others are stopped with SIGINT
-(the recorder closes its MCAP cleanly).  Used by ``mrdrive run`` and by the
-integration tests.
+(the recorder closes its MCAP cleanly).  Used by ``mrdrive run`` (through
+:mod:`mrdrive_launch.matrix`), the benchmarks and the integration tests.
 """
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from mrdrive_cli.supervisor import Supervisor, loopback_env
+from mrdrive_launch.supervisor import Supervisor, loopback_env
 
 
 class RunFailed(RuntimeError):
