@@ -41,7 +41,8 @@ def main(argv: list[str] | None = None) -> int:
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     os.environ.setdefault("MPLBACKEND", "Agg")
     args = build_parser().parse_args(argv)
-    prog = f"mrdrive {args.command}"
+    # a job of the subcommand (mrdrive_cli.jobs) is named in its messages
+    prog = " ".join(["mrdrive", args.command] + ([args.job] if getattr(args, "job", None) else []))
     try:
         return int(args._run(args) or 0)
     except UsageError as exc:

@@ -1,23 +1,25 @@
 """`mrdrive limit`: the offline limit of semi-active control (the best
 open-loop k(t) with full plant knowledge), next to off / eq. 10 / eq. 9;
-the design chart over actuator lag x ring inertia; eq. 10 examined."""
+its jobs: the design chart over actuator lag x ring inertia (`chart`), the
+feedback law over that grid (`feedback-grid`), eq. 10 examined (`eq10`),
+the limit's figures (`figures`)."""
 from __future__ import annotations
 
 import sys
 
-from mrdrive_cli import checks
+from mrdrive_cli import checks, jobs
 from mrdrive_cli.output import emit_json, print_table
 
 HELP = ("the limit of semi-active control: the best open-loop k(t) (intervals "
         "of the actuator lag, adjoint gradient, L-BFGS-B) on the paper's measure, "
-        "with off / passive / semi-active alongside; --chart: the design chart; "
-        "--eq10: eq. 10 examined")
+        "with off / passive / semi-active alongside; jobs: chart (the design chart), "
+        "feedback-grid, eq10 (eq. 10 examined), figures")
 
 LAG_MS = checks.number(0.1, 100.0, unit="ms")
 
 
 def add_arguments(p) -> None:
-    p.add_argument("--rig", default="nominal", help="nominal | reverse | YAML path")
+    jobs.rig_option(p)
     p.add_argument("--lag-ms", type=LAG_MS, default=None,
                    help=f"actuator lag of every damper, {LAG_MS.text} (default: the rig's); "
                         "the schedule's intervals are as long as the lag")
@@ -26,28 +28,57 @@ def add_arguments(p) -> None:
                         "(default 0: the dynamic RMS alone)")
     p.add_argument("--max-iter", type=checks.integer(1, 5000), default=300,
                    help="L-BFGS-B iterations per start (default 300)")
-    p.add_argument("--workers", type=checks.integer(1, 2), default=2,
+    _workers(p)
+    _refresh(p)
+    jobs.json_option(p)
+    jobs.add_jobs(p, {
+        "chart": ("the design chart: the limit over actuator lag 0.5-10 ms x ring inertia, "
+                  "both rigs (table + PNG; half an hour the first time)", _chart_args, _chart),
+        "feedback-grid": ("the feedback law (mode feedback) over the design chart's grid "
+                          "(lag x ring inertia, both rigs) without the limits: minutes",
+                          _feedback_grid_args, _feedback_grid),
+        "eq10": ("eq. 10 examined: its k vs the time-domain best constant and other "
+                 "passive criteria", _eq10_args, _eq10_job),
+        "figures": ("the gradient check, the convergence and the schedule figures of both "
+                    "rigs' limits (computed or cached)", _figures_args, _figures),
+    })
+
+
+def _workers(p, job: bool = False) -> None:
+    p.add_argument("--workers", type=checks.integer(1, 2), default=jobs.default(2, job),
                    help="worker processes, 1 or 2 (default 2)")
-    p.add_argument("--refresh", action="store_true",
+
+
+def _refresh(p, job: bool = False) -> None:
+    p.add_argument("--refresh", action="store_true", default=jobs.default(False, job),
                    help="recompute even if the result is in the cache")
-    p.add_argument("--chart", metavar="PNG",
-                   help="the design chart (lag 0.5-10 ms x ring inertia, both rigs): "
-                        "table + this PNG")
-    p.add_argument("--feedback-grid", action="store_true",
-                   help="the feedback law (mode feedback) over the design chart's grid "
-                        "(lag x ring inertia, both rigs) without the limits: minutes, not "
-                        "the chart's half hour")
-    p.add_argument("--eq10", action="store_true",
-                   help="eq. 10 examined: its k vs the time-domain best constant and "
-                        "other passive criteria")
+
+
+def _chart_args(p) -> None:
+    p.add_argument("chart", metavar="PNG", help="the chart's PNG file")
+    _workers(p, job=True)
+    _refresh(p, job=True)
+    jobs.json_option(p, job=True)
+
+
+def _feedback_grid_args(p) -> None:
+    _workers(p, job=True)
+    jobs.json_option(p, job=True)
+
+
+def _eq10_args(p) -> None:
+    jobs.rig_option(p, job=True)
     p.add_argument("--damping-scale", type=checks.number(0.0, 10.0, lo_open=True),
                    default=None,
-                   help="with --eq10: every coupling's dashpot times this factor "
-                        "(e.g. 0.1, a lightly damped line)")
-    p.add_argument("--figures", metavar="DIR",
-                   help="write the gradient check, the convergence and the schedule "
-                        "figures of both rigs' limits (computed or cached) into DIR")
-    p.add_argument("--json", action="store_true", help="one JSON object on stdout")
+                   help="every coupling's dashpot times this factor (e.g. 0.1, a lightly "
+                        "damped line)")
+    jobs.json_option(p, job=True)
+
+
+def _figures_args(p) -> None:
+    p.add_argument("figures", metavar="DIR", help="the folder the figures are written to")
+    _workers(p, job=True)
+    jobs.json_option(p, job=True)
 
 
 def _say(msg: str) -> None:
@@ -55,18 +86,8 @@ def _say(msg: str) -> None:
 
 
 def run(args) -> int:
-    if args.damping_scale is not None and not args.eq10:
-        raise checks.UsageError("--damping-scale needs --eq10")
-    if args.chart:
-        return _chart(args)
-    if args.feedback_grid:
-        return _feedback_grid(args)
-    if args.figures:
-        return _figures(args)
     rig = checks.load_rig(args.rig)
     checks.need_dampers(rig, "limit")
-    if args.eq10:
-        return _eq10(args, rig)
     from mrdrive_core.experiments import limit
 
     lag = None if args.lag_ms is None else args.lag_ms * 1e-3
@@ -96,6 +117,12 @@ def run(args) -> int:
     return 0
 
 
+def _eq10_job(args) -> int:
+    rig = checks.load_rig(args.rig)
+    checks.need_dampers(rig, "limit eq10")
+    return _eq10(args, rig)
+
+
 def _eq10(args, rig) -> int:
     from mrdrive_core.experiments import passive_design
 
@@ -118,7 +145,7 @@ def _eq10(args, rig) -> int:
 def _chart(args) -> int:
     from mrdrive_core.experiments import design_chart
 
-    checks.writable_file(args.chart, "--chart")
+    checks.writable_file(args.chart, "PNG")
     out = design_chart.design_chart(workers=args.workers, refresh=args.refresh, log=_say,
                                     causal=design_chart.feedback_percent)
     design_chart.chart_png(out, args.chart)
@@ -157,7 +184,7 @@ def _feedback_grid(args) -> int:
 def _figures(args) -> int:
     from mrdrive_core.experiments import limit, limit_figures
 
-    checks.writable_dir(args.figures, "--figures")
+    checks.writable_dir(args.figures, "DIR")
     res = {name: limit.limit_for(name, workers=args.workers, log=_say).as_dict()
            for name in ("nominal", "reverse")}
     _say("gradient check (adjoint vs central differences, 0.4 s nominal run) ...")

@@ -1,10 +1,11 @@
 """`mrdrive receding`: the receding-horizon (model-predictive) semi-active law,
-on the true state (oracle) and on causal estimates, per horizon."""
+on the true state (oracle) and on causal estimates, per horizon; its job
+`robustness`: the robustness cases of the causal law."""
 from __future__ import annotations
 
 import sys
 
-from mrdrive_cli import checks
+from mrdrive_cli import checks, jobs
 from mrdrive_cli.output import emit_json, print_table
 
 HELP = ("the receding-horizon law (docs/control.md section 9.8): every actuator lag "
@@ -14,37 +15,59 @@ HELP = ("the receding-horizon law (docs/control.md section 9.8): every actuator 
 
 
 def add_arguments(p) -> None:
-    p.add_argument("--rig", default="nominal", help="nominal | reverse | YAML path")
-    p.add_argument("--horizon", type=checks.integer_list(1, 1000), default=(10, 20, 40),
+    _law_options(p)
+    p.add_argument("--tuning", action="store_true",
+                   help="on the tuning runs (other supply / tool-step phases) instead")
+    jobs.add_jobs(p, {"robustness": (
+        "the robustness cases of `mrdrive robustness` for the causal law (--source "
+        "kalman|model, the first --horizon)", _robustness_args, _robustness_job)})
+
+
+def _law_options(p, job: bool = False) -> None:
+    """The options of the law and its runs (the subcommand's and its job's)."""
+    jobs.rig_option(p, job)
+    p.add_argument("--horizon", type=checks.integer_list(1, 1000),
+                   default=jobs.default((10, 20, 40), job),
                    help="horizons H [intervals of one lag], comma-separated (10,20,40)")
-    p.add_argument("--source", default="oracle,kalman,model",
+    p.add_argument("--source", default=jobs.default("oracle,kalman,model", job),
                    help="state sources, comma-separated: oracle (the true state), kalman "
                         "(the feedback law's modal observer + motor model), model (the "
                         "plant's model propagated, Kalman-corrected)")
-    p.add_argument("--max-iter", type=checks.integer(1, 1000), default=5,
+    p.add_argument("--max-iter", type=checks.integer(1, 1000), default=jobs.default(5, job),
                    help="L-BFGS-B iterations per decision (5)")
-    p.add_argument("--tuning", action="store_true",
-                   help="on the tuning runs (other supply / tool-step phases) instead")
-    p.add_argument("--robustness", action="store_true",
-                   help="instead: the robustness cases of `mrdrive robustness` for the "
-                        "causal law (--source kalman|model, first --horizon)")
+    jobs.json_option(p, job)
+
+
+def _robustness_args(p) -> None:
+    _law_options(p, job=True)
     p.add_argument("--known-delay", action="store_true",
-                   help="with --robustness: the law is told each case's extra delay and "
-                        "plans after the commands in flight")
-    p.add_argument("--json", action="store_true", help="one JSON object on stdout")
+                   help="the law is told each case's extra delay and plans after the "
+                        "commands in flight")
 
 
-def run(args) -> int:
-    from mrdrive_core.experiments import receding
-
+def _rig_and_sources(args, receding):
+    """The rig (with dampers) and the state sources of ``args``; UsageError
+    for an unknown source."""
     rig = checks.load_rig(args.rig)
     checks.need_dampers(rig, "receding")
     sources = tuple(s.strip() for s in args.source.split(",") if s.strip())
     bad = [s for s in sources if s not in receding.SOURCES]
     if bad:
         raise checks.UsageError(f"--source: unknown source(s) {bad}; of {receding.SOURCES}")
-    if args.robustness:
-        return _robustness(rig, args, sources[0], receding)
+    return rig, sources
+
+
+def _robustness_job(args) -> int:
+    from mrdrive_core.experiments import receding
+
+    rig, sources = _rig_and_sources(args, receding)
+    return _robustness(rig, args, sources[0], receding)
+
+
+def run(args) -> int:
+    from mrdrive_core.experiments import receding
+
+    rig, sources = _rig_and_sources(args, receding)
     out = receding.study(rig, args.horizon, sources, args.max_iter, args.tuning,
                          log=lambda m: print(f"receding: {m}", file=sys.stderr))
     if args.json:
@@ -62,7 +85,7 @@ def run(args) -> int:
 
 def _robustness(rig, args, source, receding) -> int:
     if source == "oracle":
-        raise checks.UsageError("--robustness needs a causal --source (kalman or model)")
+        raise checks.UsageError("needs a causal --source (kalman or model)")
     s = receding.RecedingSettings(horizon=args.horizon[0], max_iter=args.max_iter,
                                   past_s=receding.DEFAULT_SETTINGS.past_s)
     out = receding.robustness(rig, source, s, known_delay=args.known_delay)

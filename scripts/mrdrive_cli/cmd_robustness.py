@@ -1,10 +1,12 @@
 """`mrdrive robustness`: the feedback law against the true plant with its
-model off, its speeds read like an encoder and an extra delay, vs passive."""
+model off, its speeds read like an encoder and an extra delay, vs passive;
+its jobs: the tuning runs of its gains (`tuning`), the candidate laws
+(`candidates`)."""
 from __future__ import annotations
 
 import sys
 
-from mrdrive_cli import checks
+from mrdrive_cli import checks, jobs
 from mrdrive_cli.output import emit_json, print_table
 
 HELP = ("the feedback law (docs/control.md section 9) with its model's stiffnesses "
@@ -14,29 +16,43 @@ HELP = ("the feedback law (docs/control.md section 9) with its model's stiffness
 
 
 def add_arguments(p) -> None:
-    p.add_argument("--rig", default="nominal", help="nominal | reverse | YAML path")
+    jobs.rig_option(p)
     p.add_argument("--counts", type=checks.integer(16, 1 << 24), default=2048,
                    help="encoder counts per revolution (default 2048: a 2048-line "
                         "encoder read without quadrature; 8192 with x4 decoding)")
-    p.add_argument("--tuning", action="store_true",
-                   help="instead: the gains of the rig's feedback law over its grid on the "
-                        "tuning runs (other supply and tool-step phases), without and with "
-                        "5 ms extra delay, vs passive, and the grid point the rule chooses")
-    p.add_argument("--candidates", action="store_true",
-                   help="instead: the candidate feedback laws on the scored run (dynamic %% "
-                        "and dynamic peaks / Mn)")
-    p.add_argument("--json", action="store_true", help="one JSON object on stdout")
+    jobs.json_option(p)
+    jobs.add_jobs(p, {
+        "tuning": ("the gains of the rig's feedback law over its grid on the tuning runs "
+                   "(other supply and tool-step phases), without and with 5 ms extra delay, "
+                   "vs passive, and the grid point the rule chooses", _job_args, _tuning_job),
+        "candidates": ("the candidate feedback laws on the scored run (dynamic % and "
+                       "dynamic peaks / Mn)", _job_args, _candidates_job),
+    })
+
+
+def _job_args(p) -> None:
+    jobs.rig_option(p, job=True)
+    jobs.json_option(p, job=True)
+
+
+def _feedback_rig(args):
+    rig = checks.load_rig(args.rig)
+    checks.need_dampers(rig, "robustness (the feedback law)")
+    return rig
+
+
+def _tuning_job(args) -> int:
+    return _tuning(_feedback_rig(args), args)
+
+
+def _candidates_job(args) -> int:
+    return _candidates(_feedback_rig(args), args)
 
 
 def run(args) -> int:
     from mrdrive_core.experiments import feedback_study
 
-    rig = checks.load_rig(args.rig)
-    checks.need_dampers(rig, "robustness (the feedback law)")
-    if args.tuning:
-        return _tuning(rig, args)
-    if args.candidates:
-        return _candidates(rig, args)
+    rig = _feedback_rig(args)
     print(f"robustness: {rig.name}: passive and {len(feedback_study.ROBUSTNESS_CASES)} "
           "feedback runs of 1 s ...", file=sys.stderr)
     out = feedback_study.robustness(rig, counts_per_rev=args.counts)
@@ -64,7 +80,7 @@ def run(args) -> int:
 def _tuning(rig, args) -> int:
     from mrdrive_core.experiments import feedback_study
 
-    print(f"robustness --tuning: {rig.name}: grid on the tuning runs ...", file=sys.stderr)
+    print(f"robustness tuning: {rig.name}: grid on the tuning runs ...", file=sys.stderr)
     out = feedback_study.tuning_table(rig)
     if args.json:
         emit_json(out)
@@ -85,7 +101,7 @@ def _tuning(rig, args) -> int:
 def _candidates(rig, args) -> int:
     from mrdrive_core.experiments import feedback_study
 
-    print(f"robustness --candidates: {rig.name} ...", file=sys.stderr)
+    print(f"robustness candidates: {rig.name} ...", file=sys.stderr)
     out = feedback_study.candidates(rig)
     if args.json:
         emit_json({n: {"dynamic_percent_of_off": p, "peaks": pk} for n, (p, pk) in out.items()})

@@ -35,3 +35,46 @@ def test_top_level_help_from_another_directory(tmp_path):
     assert out.returncode == 0, out.stderr
     for name in EXPECTED:
         assert name in out.stdout
+
+
+def test_run_help_states_the_domain_range_of_the_launch_library():
+    from mrdrive_cli import cmd_run
+    from mrdrive_launch.domains import MAX_DOMAIN_ID
+
+    assert cmd_run.MAX_DOMAIN_ID == MAX_DOMAIN_ID
+
+
+JOBS = {"limit": ("chart", "feedback-grid", "eq10", "figures"),
+        "robustness": ("tuning", "candidates"), "receding": ("robustness",)}
+
+
+@pytest.mark.parametrize("name,job", [(n, j) for n, js in sorted(JOBS.items()) for j in js])
+def test_job_help(name, job, capsys):
+    with pytest.raises(SystemExit) as exc:
+        build_parser().parse_args([name, job, "--help"])
+    assert exc.value.code == 0
+    assert f"mrdrive {name} {job}" in capsys.readouterr().out
+
+
+def test_a_subcommand_alone_runs_its_default_job():
+    from mrdrive_cli import cmd_limit
+
+    args = build_parser().parse_args(["limit", "--rig", "reverse"])
+    assert args.job is None and args._run is cmd_limit.run and args.rig == "reverse"
+
+
+@pytest.mark.parametrize("argv", [["limit", "--rig", "reverse", "--json", "eq10"],
+                                  ["limit", "eq10", "--rig", "reverse", "--json"],
+                                  ["limit", "--json", "eq10", "--rig", "reverse"]])
+def test_options_shared_with_a_job_count_before_and_after_its_name(argv):
+    from mrdrive_cli import cmd_limit
+
+    args = build_parser().parse_args(argv)
+    assert args.job == "eq10" and args._run is cmd_limit._eq10_job
+    assert args.rig == "reverse" and args.json is True and args.damping_scale is None
+
+
+def test_a_job_keeps_the_defaults_of_its_subcommand():
+    args = build_parser().parse_args(["receding", "robustness", "--source", "model"])
+    assert args.horizon == (10, 20, 40) and args.max_iter == 5 and args.rig == "nominal"
+    assert args.source == "model" and args.known_delay is False

@@ -26,6 +26,10 @@ def cli(*args, cwd=None, env=None, timeout=120):
     return out.returncode, out.stdout, out.stderr
 
 
+#: the jobs of subcommands (mrdrive_cli.jobs): named in their messages
+JOBS = {"chart", "feedback-grid", "eq10", "figures", "tuning", "candidates", "robustness"}
+
+
 def refused(*args, needle: str, cwd=None, env=None):
     """The command exits 2 with exactly one stderr line holding ``needle``."""
     rc, out, err = cli(*args, cwd=cwd, env=env)
@@ -33,7 +37,8 @@ def refused(*args, needle: str, cwd=None, env=None):
     assert "Traceback" not in err, err
     assert rc == 2, (rc, err)
     assert len(lines) == 1, err
-    assert lines[0].startswith(f"mrdrive {args[0]}: ") and needle in lines[0], lines[0]
+    prog = f"mrdrive {args[0]}" + (f" {args[1]}" if len(args) > 1 and args[1] in JOBS else "")
+    assert lines[0].startswith(f"{prog}: ") and needle in lines[0], lines[0]
     return lines[0]
 
 
@@ -113,10 +118,10 @@ OPTION_CASES = [
     (["receding", "--horizon", "10,0"], "argument --horizon: must be a whole number"),
     (["receding", "--horizon", "10,,20"], "argument --horizon: '' is not a whole number"),
     (["receding", "--source", "oracel"], "--source: unknown source(s) ['oracel']"),
-    (["receding", "--robustness"], "--robustness needs a causal --source"),
+    (["receding", "robustness"], "needs a causal --source"),
     (["limit", "--lag-ms", "0"], "argument --lag-ms"),
     (["limit", "--workers", "3"], "argument --workers"),
-    (["limit", "--damping-scale", "0.1"], "--damping-scale needs --eq10"),
+    (["limit", "eq10", "--damping-scale", "0"], "argument --damping-scale"),
     (["replay", "x.mcap", "--rate", "0"], "argument --rate"),
     (["replay", "x.mcap", "--wait-for", "-1"], "argument --wait-for"),
 ]
@@ -144,8 +149,8 @@ FILE_CASES = [
     (["identify", "--plot", "{d}/afile/x"], "is not a folder"),
     (["predict", "--chart", "{d}/afile/c.png"], "--chart"),
     (["predict", "--tornado", "{d}"], "is a folder, not a file"),
-    (["limit", "--chart", "{d}"], "is a folder, not a file"),
-    (["limit", "--figures", "{d}/afile/x"], "is not a folder"),
+    (["limit", "chart", "{d}"], "is a folder, not a file"),
+    (["limit", "figures", "{d}/afile/x"], "is not a folder"),
 ]
 
 
