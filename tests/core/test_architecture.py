@@ -145,3 +145,40 @@ def test_core_imports_with_rclpy_unavailable():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr
+
+
+def _cli_imports(path: Path):
+    """(enclosing function or "<module>", line) of each import of mrdrive_cli in ``path``."""
+    tree = ast.parse(path.read_text(), filename=str(path))
+    found = []
+
+    def visit(node, where):
+        for child in ast.iter_child_nodes(node):
+            inner = child.name if isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef)) \
+                else where
+            names = []
+            if isinstance(child, ast.Import):
+                names = [a.name for a in child.names]
+            elif isinstance(child, ast.ImportFrom) and child.level == 0:
+                names = [child.module or ""]
+            if any(n == "mrdrive_cli" or n.startswith("mrdrive_cli.") for n in names):
+                found.append((where, child.lineno))
+            visit(child, inner)
+
+    visit(tree, "<module>")
+    return found
+
+
+def test_bench_and_tests_use_the_cli_only_to_test_it():
+    """The launch library is a package (issue 25): bench/ never imports the
+    CLI, and a test imports it only to test a command (in test_cli*.py, or
+    in a test function named for the CLI or a command)."""
+    bad = []
+    for path in sorted((ROOT / "bench").rglob("*.py")):
+        bad += [f"{path.relative_to(ROOT)}:{line}" for _, line in _cli_imports(path)]
+    for path in sorted((ROOT / "tests").rglob("*.py")):
+        if path.name.startswith("test_cli"):
+            continue
+        bad += [f"{path.relative_to(ROOT)}:{line} ({where})" for where, line in _cli_imports(path)
+                if not ("cli" in where or "command" in where)]
+    assert not bad, bad
