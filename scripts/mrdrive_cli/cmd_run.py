@@ -133,9 +133,15 @@ def check(args) -> tuple[list[RigRef], Path]:
 
 def claim(args):
     """The run's ROS domain: ``--domain N`` or a free one of MRDRIVE_RUN_DOMAINS."""
-    from mrdrive_launch.domains import claim_domain, run_range
+    from mrdrive_launch.domains import claim_domain, node_processes, run_range
 
     if args.domain is not None:
+        left = node_processes().get(args.domain)
+        if left:
+            raise checks.UsageError(
+                f"--domain {args.domain}: {len(left)} mrdrive node process(es) still on it "
+                f"(pid {', '.join(map(str, sorted(left)))}), left by an earlier run or "
+                "started by hand; stop them (kill PID) or choose another domain")
         try:
             return claim_domain(args.domain, args.domain)
         except RuntimeError:
@@ -200,7 +206,7 @@ def run(args) -> int:
         t0 = time.monotonic()
         _warm_caches(rigs, args.model)
         try:
-            res = matrix.run_matrix(jobs, out, [d.domain_id for d in domains],
+            res = matrix.run_matrix(jobs, out, domains,
                                     duration_s=args.duration, time_mode=args.time_mode,
                                     model=args.model, control_period_s=CONTROL_PERIOD_S)
         except matrix.Interrupted as exc:

@@ -14,6 +14,7 @@ from mrdrive_launch import domains
 @pytest.fixture
 def lock_dir(tmp_path, monkeypatch):
     monkeypatch.setattr(domains, "_lock_dir", lambda: tmp_path)
+    monkeypatch.setattr(domains, "node_processes", lambda: {})   # none of this machine's
     return tmp_path
 
 
@@ -58,3 +59,51 @@ def test_the_rest_covers_the_dds_lease():
            / "fastdds_discovery.xml").read_text()
     lease = float(re.search(r"<leaseDuration><sec>(\d+)</sec>", xml).group(1))
     assert domains.REST_S > lease
+
+
+def test_a_domain_with_mrdrive_nodes_on_it_is_not_claimed(lock_dir, monkeypatch):
+    monkeypatch.setattr(domains, "node_processes", lambda: {10: [4321]})
+    with domains.claim_domain(10, 11, start=10) as a:
+        assert a.domain_id == 11
+    with pytest.raises(RuntimeError, match=r"no free ROS domain id in \[10, 10\]"):
+        domains.claim_domain(10, 10)
+
+
+def test_node_processes_finds_an_installed_executable_by_its_domain(tmp_path):
+    """A process running <prefix>/lib/mrdrive_<pkg>/<exe> with ROS_DOMAIN_ID=N
+    is listed under N until it ends."""
+    import subprocess
+    import sys
+
+    exe = tmp_path / "lib" / "mrdrive_fake" / "node"
+    exe.parent.mkdir(parents=True)
+    exe.write_text("import sys, time\nsys.stdout.write('up\\n'); sys.stdout.flush()\n"
+                   "time.sleep(600)\n")
+    p = subprocess.Popen([sys.executable, str(exe)], stdout=subprocess.PIPE, text=True,
+                         env=dict(os.environ, ROS_DOMAIN_ID="231"))
+    try:
+        assert p.stdout.readline() == "up\n"
+        assert p.pid in domains.node_processes().get(231, [])
+    finally:
+        p.kill()
+        p.wait()
+    assert p.pid not in domains.node_processes().get(231, [])
+
+
+def test_a_process_that_inherited_the_lock_holds_the_claim_until_it_ends(lock_dir):
+    """The nodes of a run inherit its domain's lock (mrdrive_launch.supervisor):
+    the domain stays claimed after the claimer let go, until they end."""
+    import subprocess
+    import sys
+
+    claim = domains.claim_domain(10, 10)
+    child = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(600)"],
+                             pass_fds=(claim.fileno(),))
+    try:
+        claim.close()
+        with pytest.raises(RuntimeError, match="no free ROS domain id"):
+            domains.claim_domain(10, 10, rest_s=0.0)
+    finally:
+        child.kill()
+        child.wait()
+    domains.claim_domain(10, 10, rest_s=0.0).close()

@@ -4,12 +4,14 @@
 order is what makes a stop clean (exit 0, nothing published or logged on a
 dead context):
 
-1. rclpy is initialised *without* its signal handlers; SIGINT and SIGTERM
-   are handled here (also when the process inherited SIGINT ignored, as a
+1. rclpy is initialised *without* its signal handlers; SIGINT, SIGTERM and
+   SIGHUP are handled here (also when the process inherited SIGINT ignored, as a
    background job of a non-interactive shell does).  rclpy's own handler
    shuts the context down asynchronously, so a timer running at that moment
    published on an invalid context ("RCLError: Failed to publish") and the
-   log lines of the shutdown could not reach /rosout.
+   log lines of the shutdown could not reach /rosout.  A node started by
+   the supervisor of ``mrdrive_launch`` also stops so when that supervisor
+   dies (:mod:`mrdrive_common.parent_watch`).
 2. A signal while the node is being built aborts the build at once; a
    signal while spinning only sets a flag, checked between callbacks (a
    callback always runs to its end).
@@ -32,6 +34,7 @@ from mrdrive_common.config_errors import ConfigError, log_config_error
 from mrdrive_common.drain import LostEventDrain
 from mrdrive_common.executors import is_events, make_executor
 from mrdrive_common.gc_freeze import settle_garbage_collector
+from mrdrive_common.parent_watch import watch_parent
 from mrdrive_common.qos_watch import QosWatch
 from mrdrive_common.scheduling import apply_scheduling
 
@@ -44,19 +47,19 @@ ERROR_LINGER_S = 1.5
 
 
 class StopRequest:
-    """SIGINT / SIGTERM handling of one node process.
+    """SIGINT / SIGTERM / SIGHUP handling of one node process.
 
     While the node is being built a signal raises KeyboardInterrupt (the
     build is abandoned); once spinning it only sets ``requested``.  A
     second signal while a stop is pending raises KeyboardInterrupt (a stuck
     callback can still be interrupted)."""
 
-    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+    SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
     def __init__(self) -> None:
         self.requested = False
         self.spinning = False
-        self.signal_name = None   # the first signal received (SIGINT, SIGTERM)
+        self.signal_name = None   # the first signal received (SIGINT, SIGTERM, SIGHUP)
         self._previous = {}
 
     def install(self) -> None:
@@ -79,7 +82,7 @@ class StopRequest:
 
 
 def run_node(factory: Callable[[], Node], args=None, *more: Callable[[], Node]) -> int:
-    """Init rclpy, build the node, spin until SIGINT/SIGTERM, shut down cleanly.
+    """Init rclpy, build the node, spin until a stop signal, shut down cleanly.
 
     ``more``: further node factories, built after the first and spun in the
     same executor, in one process (e.g. estimator and controller together).
@@ -91,6 +94,7 @@ def run_node(factory: Callable[[], Node], args=None, *more: Callable[[], Node]) 
     """
     stop = StopRequest()
     stop.install()
+    watch_parent()   # only when started by mrdrive_launch's supervisor
     try:
         try:
             rclpy.init(args=args, signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)

@@ -2,14 +2,22 @@
 
 A domain is claimed by an exclusive, non-blocking ``flock`` on
 ``<tmp>/mrdrive-domain-<id>.lock`` and released when the claim is closed (or
-the process ends, whatever way).  Test runs, `mrdrive run` and parallel
+the process ends, whatever way) and every process that inherited the lock
+has ended.  Test runs, `mrdrive run` and parallel
 developers on one machine therefore never share a domain by accident.
+
+The nodes a claimer starts inherit the lock (``DomainClaim.fileno``,
+``mrdrive_launch.supervisor``), so a domain stays claimed until its last
+node has ended, even when the claimer was killed.  A domain on which mrdrive
+node processes still run without a claim (left by a run before this rule,
+or started by hand) is not claimed either (:func:`node_processes`).
 DDS traffic stays on loopback regardless (ROS_AUTOMATIC_DISCOVERY_RANGE).
 """
 from __future__ import annotations
 
 import fcntl
 import os
+import re
 import tempfile
 import time
 from dataclasses import dataclass
@@ -25,6 +33,11 @@ class DomainClaim:
 
     domain_id: int
     _fd: int
+
+    def fileno(self) -> int:
+        """The lock's file descriptor: a process that inherits it holds the
+        claim until it ends."""
+        return self._fd
 
     def close(self) -> None:
         if self._fd >= 0:
@@ -79,7 +92,8 @@ def claim_domain(lo: int = 100, hi: int = 199, start: int | None = None,
     no rested one is free (then the longest-rested of them): a node that was
     killed, or is being destroyed, may still be listed on it.
 
-    Raises RuntimeError when every id of the range is taken.
+    A domain with mrdrive node processes on it (:func:`node_processes`) is
+    taken.  Raises RuntimeError when every id of the range is taken.
     """
     if not 0 <= lo <= hi <= MAX_DOMAIN_ID:
         raise ValueError(f"domain range [{lo}, {hi}] outside [0, {MAX_DOMAIN_ID}]")
@@ -92,6 +106,7 @@ def claim_domain(lo: int = 100, hi: int = 199, start: int | None = None,
     # rested domains first, in search order; then the others, longest-rested first
     order = ([dom for dom in order if rest[dom] >= rest_s]
              + sorted((dom for dom in order if rest[dom] < rest_s), key=lambda x: -rest[x]))
+    busy = None
     for dom in order:
         fd = os.open(d / f"mrdrive-domain-{dom}.lock", os.O_CREAT | os.O_RDWR, 0o666)
         try:
@@ -99,9 +114,40 @@ def claim_domain(lo: int = 100, hi: int = 199, start: int | None = None,
         except OSError:
             os.close(fd)
             continue
+        busy = node_processes() if busy is None else busy
+        if dom in busy:
+            os.close(fd)
+            continue
         _stamp(fd)
         return DomainClaim(dom, fd)
     raise RuntimeError(f"no free ROS domain id in [{lo}, {hi}]")
+
+
+#: an installed mrdrive executable, as ``ros2 run`` resolves it:
+#: <prefix>/lib/<mrdrive package>/<executable>
+_NODE_EXECUTABLE = re.compile(rb"/lib/mrdrive_[a-z_]+/[a-z_]+$")
+
+
+def node_processes() -> dict[int, list[int]]:
+    """The mrdrive node processes on this machine, by ROS domain id:
+    {domain: [pid, ...]} (the process's ROS_DOMAIN_ID; unset: 0).  Only
+    processes whose /proc entries this user may read are seen."""
+    found: dict[int, list[int]] = {}
+    for entry in os.scandir("/proc"):
+        if not entry.name.isdigit():
+            continue
+        try:
+            argv = Path(entry.path, "cmdline").read_bytes().split(b"\0")[:3]
+            if not any(_NODE_EXECUTABLE.search(a) for a in argv):
+                continue
+            env = Path(entry.path, "environ").read_bytes().split(b"\0")
+        except OSError:          # ended meanwhile, or not ours
+            continue
+        value = next((e[len(b"ROS_DOMAIN_ID="):] for e in env
+                      if e.startswith(b"ROS_DOMAIN_ID=")), b"0")
+        if value.strip().isdigit():
+            found.setdefault(int(value), []).append(int(entry.name))
+    return found
 
 
 #: default range of `mrdrive run` (MRDRIVE_RUN_DOMAINS): below the test ranges

@@ -36,7 +36,8 @@ def run_graph(rig: str, mode: str, duration_s: float, out_dir: Path, *,
               name: str | None = None, timeout_s: float | None = None,
               control_period_s: float = 1e-3, progress=None,
               rig_name: str | None = None, command_every: int = 1,
-              plant_params: dict | None = None, combined: bool = False) -> GraphRun:
+              plant_params: dict | None = None, combined: bool = False,
+              lock_fd: int | None = None) -> GraphRun:
     """One recorded run of the graph; returns where its MCAP and logs are.
 
     ``rig`` is what the nodes' ``rig`` parameter gets (a bundled name or a
@@ -47,6 +48,10 @@ def run_graph(rig: str, mode: str, duration_s: float, out_dir: Path, *,
     plant's ``command_every`` and the estimator's ``decimation``);
     ``plant_params``: further plant parameters {name: value}; ``combined``:
     estimator and controller in one process (``estimator_controller``).
+
+    ``lock_fd``: the lock of the domain's claim
+    (:meth:`mrdrive_launch.domains.DomainClaim.fileno`), inherited by every
+    node, so that the domain stays claimed until the last node has ended.
 
     ``progress(fraction)`` is called while the plant runs, with the fraction
     of the simulated duration done (read from the plant's progress lines).
@@ -61,7 +66,7 @@ def run_graph(rig: str, mode: str, duration_s: float, out_dir: Path, *,
               "model": model, "control_period_s": control_period_s,
               "command_every": command_every}
     timeout_s = timeout_s or 120.0 + 40.0 * duration_s
-    sup = Supervisor(env=env, log_dir=log_dir)
+    sup = Supervisor(env=env, log_dir=log_dir, hold_fds=() if lock_fd is None else (lock_fd,))
     t0 = time.monotonic()
     try:
         procs = [

@@ -119,11 +119,12 @@ class Progress:
         return cb
 
 
-def run_matrix(jobs, out_dir: Path, domain_ids, *, duration_s: float, time_mode: str,
+def run_matrix(jobs, out_dir: Path, domains, *, duration_s: float, time_mode: str,
                model: str, control_period_s: float, say=_stderr) -> MatrixRun:
-    """Run every job of ``jobs`` (:class:`Job`), at most ``len(domain_ids)``
-    at a time, each graph on a domain of ``domain_ids`` (claimed by the
-    caller) that no other graph of the matrix uses meanwhile.
+    """Run every job of ``jobs`` (:class:`Job`), at most ``len(domains)`` at
+    a time, each graph on a domain of ``domains`` (the caller's
+    :class:`~mrdrive_launch.domains.DomainClaim`) that no other graph of the
+    matrix uses meanwhile; its nodes hold the domain's lock while they live.
 
     ``duration_s`` simulated time per run [s], ``control_period_s`` the
     plant's state period [s]; ``time_mode`` and ``model`` as the plant's
@@ -137,14 +138,14 @@ def run_matrix(jobs, out_dir: Path, domain_ids, *, duration_s: float, time_mode:
     stop = threading.Event()
     done, failed = [], []        # (Job, GraphRun), (name, reason)
     running: set[Job] = set()
-    free = list(domain_ids)
+    free = list(domains)
 
-    def one(job: Job, domain_id: int) -> GraphRun:
+    def one(job: Job, dom) -> GraphRun:
         prog.start(job.name)
         return run_graph(job.rig, job.mode, duration_s, out_dir, time_mode=time_mode,
-                         model=model, domain_id=domain_id, name=job.name,
+                         model=model, domain_id=dom.domain_id, name=job.name,
                          rig_name=job.rig_name, progress=prog.of(job.name, stop),
-                         control_period_s=control_period_s)
+                         control_period_s=control_period_s, lock_fd=dom.fileno())
 
     def ordered(pairs) -> tuple:
         return tuple(sorted(pairs, key=lambda p: order[p[0]]))

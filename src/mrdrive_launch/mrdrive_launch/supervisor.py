@@ -1,7 +1,15 @@
 """A small process supervisor: start installed node executables, watch, stop.
 
 Used by `mrdrive run` (through :mod:`mrdrive_launch.graph`), the benchmarks
-and the launch-free integration tests instead of a launch file.  Executables are resolved exactly as ``ros2 run`` resolves them:
+and the launch-free integration tests instead of a launch file.
+
+No child outlives its supervisor for long: each gets the supervisor's pid
+in MRDRIVE_PARENT_PID and stops itself, cleanly, once its parent is gone
+(:mod:`mrdrive_common.parent_watch`: also after a SIGKILL of the
+supervisor).  ``hold_fds`` are inherited by every child: given a domain's
+lock (:meth:`mrdrive_launch.domains.DomainClaim.fileno`), the domain stays
+claimed until the last child has ended, whatever happens to the
+supervisor.  Executables are resolved exactly as ``ros2 run`` resolves them:
 ``<ament prefix of pkg>/lib/<pkg>/<exe>``.
 """
 from __future__ import annotations
@@ -12,6 +20,8 @@ import subprocess
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+
+from mrdrive_common.parent_watch import PARENT_ENV
 
 
 def executable_path(package: str, executable: str) -> Path:
@@ -65,10 +75,13 @@ class Managed:
 
 @dataclass
 class Supervisor:
-    """Start processes in their own process groups; stop all of them on exit."""
+    """Start processes in their own process groups; stop all of them on exit.
+
+    ``hold_fds``: file descriptors every child inherits (a domain's lock)."""
 
     env: dict
     log_dir: Path | None = None
+    hold_fds: tuple[int, ...] = ()
     procs: list[Managed] = field(default_factory=list)
 
     def start(self, name: str, package: str, executable: str, args: list[str] | None = None,
@@ -85,8 +98,10 @@ class Supervisor:
             self.log_dir.mkdir(parents=True, exist_ok=True)
             log_path = self.log_dir / f"{name}.log"
             out = open(log_path, "wb")
-        proc = subprocess.Popen(cmd, env=self.env, stdout=out, stderr=subprocess.STDOUT,
-                                stdin=subprocess.DEVNULL, start_new_session=True)
+        env = dict(self.env, **{PARENT_ENV: str(os.getpid())})
+        proc = subprocess.Popen(cmd, env=env, stdout=out, stderr=subprocess.STDOUT,
+                                stdin=subprocess.DEVNULL, start_new_session=True,
+                                pass_fds=tuple(self.hold_fds))
         if out is not subprocess.DEVNULL:
             out.close()
         m = Managed(name, proc, log_path)
