@@ -8,7 +8,7 @@ import pkgutil
 import sys
 
 import mrdrive_cli
-from mrdrive_cli.checks import EXIT_USAGE, Parser, UsageError
+from mrdrive_cli.checks import EXIT_USAGE, Parser, UsageError, cache_setting
 
 
 def _subcommands() -> dict[str, object]:
@@ -44,6 +44,7 @@ def main(argv: list[str] | None = None) -> int:
     # a job of the subcommand (mrdrive_cli.jobs) is named in its messages
     prog = " ".join(["mrdrive", args.command] + ([args.job] if getattr(args, "job", None) else []))
     try:
+        cache_setting()
         return int(args._run(args) or 0)
     except UsageError as exc:
         print(f"{prog}: {exc}", file=sys.stderr)

@@ -193,16 +193,41 @@ def _probe_dir(d: Path, option: str, target: Path) -> None:
                          f"({exc.strerror or exc})") from None
 
 
+def _check_names(target: Path, option: str) -> None:
+    """Every component of ``target`` fits the file system's limit on a name
+    (NAME_MAX, 255 bytes on Linux file systems)."""
+    try:
+        limit = os.pathconf("/", "PC_NAME_MAX")
+    except (OSError, ValueError):
+        limit = 255
+    for part in target.parts:
+        n = len(os.fsencode(part))
+        if n > limit:
+            raise UsageError(f"{option} {_shorten(target)}: a path component of {n} bytes "
+                             f"({_shorten(Path(part))}) is longer than the {limit} a file "
+                             "name may have")
+
+
+def _shorten(p: Path, keep: int = 60) -> str:
+    """``p`` as text, its middle elided beyond ``keep`` characters."""
+    s = str(p)
+    return s if len(s) <= keep else f"{s[:keep // 2]}...{s[-keep // 2:]}"
+
+
 def writable_dir(path, option: str) -> Path:
     """An output folder that exists and is writable, or whose nearest existing
     parent is (it is then created when the command writes); UsageError
     otherwise.  Creates nothing."""
     target = Path(path).expanduser()
+    _check_names(target, option)
     d = target.absolute()
-    while not d.exists():
-        if d.is_symlink() or d.parent == d:
-            raise UsageError(f"{option} {target}: no existing parent folder")
-        d = d.parent
+    try:
+        while not d.exists():
+            if d.is_symlink() or d.parent == d:
+                raise UsageError(f"{option} {target}: no existing parent folder")
+            d = d.parent
+    except OSError as exc:      # e.g. a path too long as a whole (PATH_MAX)
+        raise UsageError(f"{option} {_shorten(target)}: {exc.strerror or exc}") from None
     _probe_dir(d, option, target)
     return target
 
@@ -210,12 +235,31 @@ def writable_dir(path, option: str) -> Path:
 def writable_file(path, option: str) -> Path:
     """An output file that may be (over)written: not a folder, in a writable folder."""
     target = Path(path).expanduser()
-    if target.is_dir():
-        raise UsageError(f"{option} {target}: is a folder, not a file")
-    if target.exists() and not os.access(target, os.W_OK):
-        raise UsageError(f"{option} {target}: the file is not writable")
+    _check_names(target, option)
+    try:
+        if target.is_dir():
+            raise UsageError(f"{option} {target}: is a folder, not a file")
+        if target.exists() and not os.access(target, os.W_OK):
+            raise UsageError(f"{option} {target}: the file is not writable")
+    except OSError as exc:
+        raise UsageError(f"{option} {_shorten(target)}: {exc.strerror or exc}") from None
     writable_dir(target.absolute().parent, option)
     return target
+
+
+def cache_setting() -> None:
+    """MRDRIVE_CACHE, when set and not "off", names a folder this user can
+    write in, or one that can be created (UsageError otherwise): a file or a
+    read-only place would only make every start-up recompile."""
+    from mrdrive_core.io import diskcache
+
+    root = diskcache.cache_root()
+    if root is None or diskcache.ENV not in os.environ:
+        return
+    problem = diskcache.unusable(root)
+    if problem:
+        raise UsageError(f"{diskcache.ENV}={os.environ[diskcache.ENV]}: {problem}; name a "
+                         f"writable folder, or {diskcache.ENV}=off to compute without it")
 
 
 # ---------------------------------------------------------------------------

@@ -22,6 +22,12 @@ def check(args) -> tuple[list[Path], Path]:
     from mrdrive_core.io.coverage import DRIVE_STATE
 
     files = [checks.recording(f) for f in args.mcap]
+    seen: dict[Path, Path] = {}
+    for f in files:
+        first = seen.setdefault(f.resolve(), f)
+        if first is not f:
+            same = "" if str(first) == str(f) else f" (as {first})"
+            raise checks.UsageError(f"{f}: given twice{same}; each recording counts once")
     for f in files:
         if not any(ty == DRIVE_STATE for ty, _ in mcaplog.read_schemas(f).values()):
             raise checks.UsageError(f"{f}: no {DRIVE_STATE} topic in the recording")
@@ -31,8 +37,15 @@ def check(args) -> tuple[list[Path], Path]:
 
 
 def run(args) -> int:
-    from mrdrive_core.experiments.report import build_report
+    from mrdrive_core.experiments.report import DuplicateRun, build_report
+    from mrdrive_core.io.runlog import NoRig
 
     files, out = check(args)
-    print(build_report(files, out).path)
+    try:
+        rep = build_report(files, out)
+    except DuplicateRun as exc:      # found once the recordings are read
+        raise checks.UsageError(f"{exc}; give one recording per rig and mode") from None
+    except NoRig as exc:
+        raise checks.UsageError(str(exc)) from None
+    print(rep.path)
     return 0

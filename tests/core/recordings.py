@@ -13,15 +13,16 @@ DRIVE_STATE = "mrdrive_msgs/msg/DriveState"
 
 def write_states(path, n_states: int, period_s: float = 1e-3, *, declared_s: float | None,
                  resend_every: int = 0, cut_fraction: float | None = None,
-                 drop: range | tuple = ()) -> Path:
+                 drop: range | tuple = (), meta: dict | None = None) -> Path:
     """Write ``n_states`` DriveStates at t = i * period_s (``resend_every``: each
     such state published twice, as the lockstep plant resends); metadata
     duration_s = ``declared_s``.  ``cut_fraction``: keep only that fraction
     of the file's bytes afterwards, as a crash leaves it (no footer).  ``drop``:
-    indices of states not written (lost on the way to the recorder)."""
+    indices of states not written (lost on the way to the recorder).  ``meta``:
+    further metadata (e.g. ``rig_name``)."""
     path = Path(path)
     enc = serialize_dynamic(DRIVE_STATE, mcaplog.message_definition(DRIVE_STATE))[DRIVE_STATE]
-    meta = {"mode": "off", "control_period_s": repr(period_s)}
+    meta = {"mode": "off", "control_period_s": repr(period_s), **(meta or {})}
     if declared_s is not None:
         meta["duration_s"] = repr(declared_s)
     t0 = 1_700_000_000_000_000_000

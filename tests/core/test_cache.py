@@ -151,6 +151,31 @@ def test_kernel_cache_key_only_for_core_physics(cache_dir):
     assert other is not None and other != k
 
 
+@pytest.mark.parametrize("where", ["a file", "below a file"])
+def test_a_cache_on_a_file_is_unusable_and_kernels_compile_in_memory(tmp_path, monkeypatch,
+                                                                      where):
+    """MRDRIVE_CACHE naming a file, or a place below one: no numba disk cache
+    (which would fail at its first write), the other entries skipped."""
+    from mrdrive_core.plant import cache as kernel_cache
+    from mrdrive_core.plant import load, motor
+
+    f = tmp_path / "afile"
+    f.write_text("not a folder\n")
+    root = f if where == "a file" else f / "cache"
+    monkeypatch.setenv(diskcache.ENV, str(root))
+    assert "is a file, not a folder" in diskcache.unusable(root)
+    assert kernel_cache.disk_key(motor.motor_rhs, load.retarding_torque,
+                                 motor.motor_power) is None
+    assert diskcache.save("demo", "k", 1) is False and diskcache.load("demo", "k") is None
+    assert f.read_text() == "not a folder\n"
+
+
+def test_a_writable_or_creatable_cache_is_usable(tmp_path):
+    assert diskcache.unusable(tmp_path) is None
+    assert diskcache.unusable(tmp_path / "new" / "deeper") is None
+    assert not (tmp_path / "new").exists()
+
+
 def test_plant_line_and_cholesky_cached_bit_identical(cache_dir, rig):
     from scipy.linalg import cholesky
 

@@ -156,6 +156,10 @@ FILE_CASES = [
     (["replay", "{d}/states.mcap", "--topics", "/clock"], "--topics: ['/clock'] not in"),
     (["report", "{d}/empty.mcap"], "empty file"),
     (["report", "{d}/text.mcap"], "not an MCAP file"),
+    (["report", "{d}"], "{d}: is a folder, not a recording"),
+    (["replay", "{d}"], "is a folder, not a recording"),
+    (["compare", "--rig", "{d}"], "rig: is a folder, not a rig file"),
+    (["report", "{d}/states.mcap", "{d}/states.mcap"], "{d}/states.mcap: given twice"),
     (["recover", "{d}/text.mcap"], "not an MCAP file"),
     (["fatigue", "--mcap", "{d}/empty.mcap"], "--mcap"),
     # unwritable outputs, before any computation
@@ -169,6 +173,10 @@ FILE_CASES = [
     (["report", "{d}/states.mcap", "--out", "{d}/afile/rep"], "--out"),
     (["recover", "{d}/states.mcap", "-o", "{d}/afile/x.mcap"], "-o"),
     (["run", "--no-build", "--out", "{d}/afile/run"], "--out {d}/afile/run"),
+    (["run", "--no-build", "--out", "{d}/" + "x" * 300],
+     "a path component of 300 bytes (xxx"),
+    (["simulate", "--plot", "{d}/" + "y" * 300 + "/figs"], "a path component of 300 bytes"),
+    (["eigen", "--plot", "{d}/" + "z" * 256 + ".png"], "a path component of 260 bytes"),
     (["identify", "--plot", "{d}/afile/x"], "is not a folder"),
     (["predict", "--chart", "{d}/afile/c.png"], "--chart"),
     (["predict", "--tornado", "{d}"], "is a folder, not a file"),
@@ -187,6 +195,10 @@ SUBPROCESS_CASES = [CASES[i] for i in (
     CASES.index((["eigen", "--rig", "{d}/typo.yaml"], "control.k_gird: unknown key")),
     CASES.index((["replay", "{d}/text.mcap"], "not an MCAP file")),
     CASES.index((["run", "--no-build", "--out", "{d}/afile/run"], "--out {d}/afile/run")),
+    CASES.index((["report", "{d}/states.mcap", "{d}/states.mcap"],
+                 "{d}/states.mcap: given twice")),
+    CASES.index((["run", "--no-build", "--out", "{d}/" + "x" * 300],
+                 "a path component of 300 bytes (xxx")),
 )]
 
 
@@ -214,6 +226,61 @@ def test_run_refuses_bad_durations_before_starting_anything(tmp_path, main_cli, 
     args = ("run", "--duration", duration, "--out", out, "--no-build")
     check_refused(main_cli(*args, cwd=tmp_path), args, "--duration")
     assert not (tmp_path / "runs").exists()
+
+
+def test_report_refuses_two_recordings_of_one_rig_and_mode(files, tmp_path, main_cli):
+    """Two different files of the same rig and mode: found once they are read,
+    still one line and exit 2; so is a recording that names no rig."""
+    a, b = (write_states(tmp_path / f"{n}.mcap", 101, declared_s=0.1,
+                         meta={"rig_name": "nominal"}) for n in "ab")
+    args = ("report", a, b, "--out", tmp_path / "rep")
+    check_refused(main_cli(*args, cwd=tmp_path), args, "two recordings of rig nominal, mode off")
+    args = ("report", files / "states.mcap", "--out", tmp_path / "rep")
+    check_refused(main_cli(*args, cwd=tmp_path), args, "no rig in the recording's metadata")
+
+
+def _read_only_folder(tmp_path) -> Path:
+    """A folder in which this user cannot create a file (root may write in any
+    folder of a writable file system: then /proc, where nobody can)."""
+    if os.geteuid() == 0:
+        return Path("/proc")
+    d = tmp_path / "ro"
+    d.mkdir()
+    d.chmod(0o555)
+    return d
+
+
+@pytest.mark.parametrize("where", ["file", "file/below", "read-only", "read-only/below"])
+def test_an_unusable_cache_setting_is_one_line(files, tmp_path, main_cli, monkeypatch, where):
+    """MRDRIVE_CACHE naming a file (or a place below one) or a read-only
+    folder: every subcommand refuses it in one line, before computing."""
+    base = {"file": files / "afile", "read-only": _read_only_folder(tmp_path)}
+    head, _, below = where.partition("/")
+    value = base[head] / below if below else base[head]
+    monkeypatch.setenv("MRDRIVE_CACHE", str(value))
+    args = ("eigen",)
+    line = check_refused(main_cli(*args, cwd=tmp_path), args, f"MRDRIVE_CACHE={value}: ")
+    assert ("is a file, not a folder" if head == "file" else "cannot write in") in line, line
+
+
+def test_an_unusable_cache_setting_through_the_real_entry_point(files, tmp_path):
+    env = dict(os.environ, MRDRIVE_CACHE=str(files / "afile"))
+    line = refused("simulate", "--duration", "0.01", needle="MRDRIVE_CACHE=", cwd=tmp_path,
+                   env=env)
+    assert "is a file, not a folder" in line and "MRDRIVE_CACHE=off" in line
+
+
+@pytest.mark.parametrize("value,needle", [
+    ("60-59", "MRDRIVE_RUN_DOMAINS=60-59: the first id must not exceed the last"),
+    ("200-300", "MRDRIVE_RUN_DOMAINS=200-300: outside [0, 232]"),
+    ("sixty", "MRDRIVE_RUN_DOMAINS must be 'lo-hi', not 'sixty'"),
+])
+def test_a_bad_run_domain_range_is_one_line(files, tmp_path, main_cli, monkeypatch, value,
+                                            needle):
+    monkeypatch.setenv("MRDRIVE_RUN_DOMAINS", value)
+    args = ("run", "--rig", "nominal", "--no-build", "--out", tmp_path / "r")
+    check_refused(main_cli(*args, cwd=tmp_path), args, needle)
+    assert not (tmp_path / "r").exists()
 
 
 def test_run_refuses_a_domain_another_mrdrive_process_holds(tmp_path):

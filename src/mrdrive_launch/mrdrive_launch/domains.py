@@ -163,6 +163,8 @@ def domain_range(variable: str, default: str) -> tuple[int, int]:
         lo, hi = (int(v) for v in text.split("-"))
     except ValueError:
         raise ValueError(f"{variable} must be 'lo-hi', not {text!r}") from None
+    if lo > hi:
+        raise ValueError(f"{variable}={text}: the first id must not exceed the last")
     if not 0 <= lo <= hi <= MAX_DOMAIN_ID:
         raise ValueError(f"{variable}={text}: outside [0, {MAX_DOMAIN_ID}]")
     return lo, hi

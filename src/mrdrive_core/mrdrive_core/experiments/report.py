@@ -105,6 +105,10 @@ def _rms_section(rig_name, summary, batch) -> list[str]:
     return lines + _md_table(headers, rows) + lines_lim
 
 
+class DuplicateRun(ValueError):
+    """Two recordings of one rig and mode given to one report."""
+
+
 @dataclass(frozen=True)
 class Report:
     """Where the report was written and the RMS summaries it shows
@@ -117,7 +121,8 @@ class Report:
 def build_report(mcaps, out_dir, batch: dict | None = None, runs_info=None) -> Report:
     """Write ``report.md`` and its figures into ``out_dir``.
 
-    mcaps : recordings (any number of rigs and modes; one run per rig+mode).
+    mcaps : recordings (any number of rigs and modes; one run per rig+mode;
+        DuplicateRun otherwise).
     batch : optional {rig: compare summary} of the batch core for the same
         configuration, shown side by side.
     runs_info : optional rows (run, wall time [s]) of the main job.
@@ -132,7 +137,7 @@ def build_report(mcaps, out_dir, batch: dict | None = None, runs_info=None) -> R
         rigs.setdefault(rig.name, rig)
         mode = log.mode
         if mode in sims.get(rig.name, {}):
-            raise ValueError(f"two recordings of rig {rig.name}, mode {mode}")
+            raise DuplicateRun(f"two recordings of rig {rig.name}, mode {mode}")
         sims.setdefault(rig.name, {})[mode] = run_trace(log, rig)
     _log(f"{len(logs)} recordings: " + ", ".join(f"{r}/{m}" for r in sims for m in sims[r]))
     incomplete = [w for w in (coverage_of_run(log).warning() for log in logs) if w]

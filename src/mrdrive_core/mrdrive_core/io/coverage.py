@@ -137,6 +137,8 @@ def check_mcap(path) -> None:
     """Raise NotARecording unless ``path`` is a non-empty file starting with
     the MCAP magic."""
     p = Path(path)
+    if p.is_dir():
+        raise NotARecording(f"{p}: is a folder, not a recording")
     if not p.is_file():
         raise NotARecording(f"{p}: no such file")
     size = p.stat().st_size

@@ -32,6 +32,25 @@ def cache_root() -> Path | None:
     return Path(v).expanduser() if v else Path.home() / ".cache" / "mrdrive"
 
 
+def unusable(root: Path) -> str | None:
+    """Why the cache folder ``root`` cannot be used, or None: it (or the
+    nearest existing folder above it) is a file, or not writable by this
+    user.  Creates nothing."""
+    d = Path(root).absolute()
+    try:
+        while not d.exists():
+            if d.parent == d:
+                return "no existing folder above it"
+            d = d.parent
+        if not d.is_dir():
+            return f"{d} is a file, not a folder"
+        with tempfile.TemporaryFile(dir=d):
+            pass
+    except OSError as exc:
+        return f"cannot write in {d} ({exc.strerror or exc})"
+    return None
+
+
 @lru_cache(maxsize=None)
 def code_version(stages: tuple[str, ...] = ()) -> str:
     """sha256 over the source of the modules of ``mrdrive_core`` (of the

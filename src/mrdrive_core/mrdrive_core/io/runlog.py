@@ -155,6 +155,10 @@ def read_run(path, state_topic: str | None = None) -> RunLog:
                   settings={"source": str(path)})
 
 
+class NoRig(ValueError):
+    """A recording whose metadata names no rig (not written by mrdrive's recorder)."""
+
+
 def rig_of(log):
     """The Rig a recording was made with: the bundled rig of its name (when
     the recorded rig text is the bundled file's, or none was recorded), else
@@ -181,8 +185,8 @@ def rig_of(log):
         return rigmod.load_rig(meta["rig_file"])
     text = meta.get("rig_yaml")
     if not text:
-        raise ValueError(f"{getattr(log, 'path', 'recording')}: no rig in the recording's "
-                         "metadata")
+        raise NoRig(f"{getattr(log, 'path', 'recording')}: no rig in the recording's "
+                    "metadata")
     with tempfile.TemporaryDirectory() as d:
         f = Path(d) / f"{name or 'recorded_rig'}.yaml"
         f.write_text(text.split("\n---\n")[0])

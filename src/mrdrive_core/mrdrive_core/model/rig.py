@@ -342,6 +342,8 @@ def _read(name_or_path: str | Path) -> tuple[str, str, str]:
         res = resources.files(RIG_PACKAGE) / f"{s}.yaml"
         return s, str(res), res.read_text(encoding="utf-8")
     p = Path(s)
+    if p.is_dir():
+        raise RigError([("rig", "is a folder, not a rig file")], s)
     if not p.is_file():
         raise RigError([("rig", f"no bundled rig {s!r} (have {rig_names()}) "
                          "and no such file")], s)

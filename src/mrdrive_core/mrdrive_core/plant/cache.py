@@ -33,8 +33,9 @@ def disk_key(*fns) -> str | None:
         if not mod.startswith("mrdrive_core.") or "<locals>" in qual:
             return None
         names.append(f"{mod}.{qual}")
-    if diskcache.cache_root() is None:
-        return None
+    root = diskcache.cache_root()
+    if root is None or diskcache.unusable(root):
+        return None      # off, or a file / read-only place: compiled in memory
     return diskcache.key_of(("plant", "io"), "plant-kernels", *names)
 
 
