@@ -342,6 +342,8 @@ def _read(name_or_path: str | Path) -> tuple[str, str, str]:
         res = resources.files(RIG_PACKAGE) / f"{s}.yaml"
         return s, str(res), res.read_text(encoding="utf-8")
     p = Path(s)
+    if p.is_dir():
+        raise RigError([("rig", "is a folder, not a rig file")], s)
     if not p.is_file():
         raise RigError([("rig", f"no bundled rig {s!r} (have {rig_names()}) "
                          "and no such file")], s)
@@ -414,6 +416,10 @@ def load_rig(name_or_path: str | Path) -> Rig:
     return rig_from_dict(data, source=source, text=full_text)
 
 
+class NoRig(ValueError):
+    """A recording whose metadata names no rig (not written by mrdrive's recorder)."""
+
+
 def recorded_rig(meta: Mapping[str, Any], source: str = "recording") -> Rig:
     """The Rig of a recording's metadata (``io.runlog.rig_of``): the bundled
     rig of ``rig_name`` when the recorded ``rig_yaml`` is the bundled file's
@@ -435,7 +441,7 @@ def recorded_rig(meta: Mapping[str, Any], source: str = "recording") -> Rig:
         return load_rig(meta["rig_file"])
     text = meta.get("rig_yaml")
     if not text:
-        raise ValueError(f"{source}: no rig in the recording's metadata")
+        raise NoRig(f"{source}: no rig in the recording's metadata")
     with tempfile.TemporaryDirectory() as d:
         f = Path(d) / f"{name or 'recorded_rig'}.yaml"
         f.write_text(text.split("\n---\n")[0])
