@@ -45,7 +45,7 @@ def test_a_rig_without_dampers_has_no_controller_to_warm(calls):
     assert calls == [("plant", "nominal", "hybrid")]
 
 
-def test_main_warms_every_rig_named(calls, capsys):
+def test_cli_warm_warms_every_rig_named(calls, capsys):
     """``python -m mrdrive_cli.warm`` (what ``mrdrive run`` starts) resolves
     the names at the edge and warms each rig."""
     from mrdrive_cli import warm as warm_cli
