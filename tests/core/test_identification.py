@@ -54,7 +54,7 @@ def test_mr_drum_closed_forms():
 
 @pytest.mark.parametrize("name", ["nominal", "reverse"])
 def test_every_identified_value_of_the_rig_files_is_inside_its_bound(name):
-    rows = idf.rig_bounds(name)
+    rows = idf.rig_bounds(load_rig(name))
     assert {n for n, _, _ in rows} >= {"f2", "zeta1", "zeta2", "zeta3", "tau"}
     for label, v, (lo, hi) in rows:
         assert lo <= v <= hi * (1 + 1e-9), (label, v, lo, hi)
