@@ -40,7 +40,9 @@ def main(argv: list[str] | None = None) -> int:
     code 2 (``checks``), Ctrl-C one line and 130."""
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     os.environ.setdefault("MPLBACKEND", "Agg")
+    argv = sys.argv[1:] if argv is None else list(argv)
     args = build_parser().parse_args(argv)
+    args.argv = argv          # recorded by the reports (mrdrive_cli.provenance)
     # a job of the subcommand (mrdrive_cli.jobs) is named in its messages
     prog = " ".join(["mrdrive", args.command] + ([args.job] if getattr(args, "job", None) else []))
     try:

@@ -40,19 +40,31 @@ class UsageError(Exception):
 
 
 class Parser(argparse.ArgumentParser):
-    """argparse with one-line errors: ``mrdrive <cmd>: <message> (see --help)``."""
+    """argparse with one-line errors: ``mrdrive <cmd>: <message> (see --help)``,
+    and the range of every option checked by :func:`number`, :func:`integer`
+    or :func:`integer_list` stated in its ``--help`` (their ``text``)."""
+
+    def add_argument(self, *args, **kwargs):
+        text = getattr(kwargs.get("type"), "text", None)
+        if text and kwargs.get("help") not in (None, argparse.SUPPRESS) \
+                and text not in kwargs["help"]:
+            kwargs["help"] = f"{kwargs['help']}; {text.replace('%', '%%')}"
+        return super().add_argument(*args, **kwargs)
 
     def error(self, message: str):
         self.exit(EXIT_USAGE, f"{self.prog}: {message} (see {self.prog} --help)\n")
 
 
 def _bounds_text(lo, hi, lo_open, hi_open) -> str:
+    def g(v) -> str:          # whole-number bounds in full (16777216, not 1.67772e+07)
+        return str(v) if isinstance(v, int) else f"{v:g}"
+
     if lo is not None and hi is not None:
-        return f"in {'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
+        return f"in {'(' if lo_open else '['}{g(lo)}, {g(hi)}{')' if hi_open else ']'}"
     if lo is not None:
-        return f"{'>' if lo_open else '>='} {lo:g}"
+        return f"{'>' if lo_open else '>='} {g(lo)}"
     if hi is not None:
-        return f"{'<' if hi_open else '<='} {hi:g}"
+        return f"{'<' if hi_open else '<='} {g(hi)}"
     return "finite"
 
 

@@ -37,12 +37,13 @@ def check(args) -> tuple[list[Path], Path]:
 
 
 def run(args) -> int:
+    from mrdrive_cli.provenance import of_command
     from mrdrive_core.experiments.report import DuplicateRun, build_report
     from mrdrive_core.io.runlog import NoRig
 
     files, out = check(args)
     try:
-        rep = build_report(files, out)
+        rep = build_report(files, out, provenance=of_command(args))
     except DuplicateRun as exc:      # found once the recordings are read
         raise checks.UsageError(f"{exc}; give one recording per rig and mode") from None
     except NoRig as exc:

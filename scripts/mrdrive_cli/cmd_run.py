@@ -33,7 +33,7 @@ from datetime import datetime
 from pathlib import Path
 
 from mrdrive_cli import checks
-from mrdrive_cli.output import emit_json, print_table
+from mrdrive_cli.output import MISSING, emit_json, print_table
 
 HELP = ("the main job: emulate the rig end to end (nominal/reverse x off/passive/"
         "semi-active/feedback), record every run to MCAP and write the report")
@@ -247,15 +247,26 @@ def _print(args, result: dict, done, failed, wall_s: float, report) -> None:
     if args.json:
         emit_json(result)
         return
-    rows = result.get("summary") or [[rn, g.mode, "-", "-", "-", "-", "-",
+    rows = result.get("summary") or [[rn, g.mode, None, None, None, None, None,
                                       f"{g.wall_s:.1f}"] for rn, g in done]
     print_table(["rig", "mode", "dynamic RMS % of off", "batch core", "total RMS %",
                  "resonant RMS %", "paper %", "wall [s]"], rows,
                 title=f"mrdrive run: {len(done)} run(s) in {wall_s:.0f} s; the paper's "
-                      "measure (RMS of the dynamic torques of the three segments, window "
-                      f"0-1 s); report: {report or '-'}")
+                      "measure (RMS of the dynamic torques of the three segments"
+                      f"{_window_text(result.get('window_s'))}); report: {report or MISSING}")
     for n, why in failed:
         print(f"FAILED {n}: {why}")
+
+
+def _window_text(windows: dict | None) -> str:
+    """", window 0-1 s" (the report's measure window of every rig; per rig
+    when they differ), "" without a report."""
+    if not windows:
+        return ""
+    texts = {name: f"{w[0]:g}-{w[1]:.3g} s" for name, w in windows.items()}
+    if len(set(texts.values())) == 1:
+        return f", window {next(iter(texts.values()))}"
+    return ", window " + ", ".join(f"{t} ({name})" for name, t in texts.items())
 
 
 def _domain_id(text: str) -> int:
@@ -319,11 +330,14 @@ def _report(rigs, done, out: Path, args, result: dict) -> Path:
             _err(f"mrdrive run: batch core compare for {r.name} (same configuration)")
             batch[r.name] = _batch(r.rig, rig_modes, args.duration, args.model,
                                    True if args.limit else "cached")
+    from mrdrive_cli.provenance import of_command
     from mrdrive_core.experiments.report import build_report
 
     rep = build_report([g.mcap for _, g in done], out, batch=batch,
-                       runs_info=[[f"{rn}/{g.mode}", f"{g.wall_s:.1f}"] for rn, g in done])
+                       runs_info=[[f"{rn}/{g.mode}", f"{g.wall_s:.1f}"] for rn, g in done],
+                       provenance=of_command(args))
     result["report"] = str(rep.path)
+    result["window_s"] = {name: s["window_s"] for name, s in rep.summaries.items()}
     result["summary"] = _summary_rows(rep.summaries, done, batch)
     return rep.path
 
@@ -347,5 +361,5 @@ def _summary_rows(summaries: dict, done, batch) -> list[list]:
         if lim is not None:
             rows.append([rig_name, "limit (batch only)", None, lim["dynamic_percent_of_off"],
                          lim["total_percent_of_off"], lim.get("resonant_percent_of_off"),
-                         None, "-"])
+                         None, None])
     return rows

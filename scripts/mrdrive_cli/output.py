@@ -33,10 +33,16 @@ def emit_json(obj: Any, stream=None) -> None:
     stream.write(json.dumps(_jsonable(obj), indent=2, allow_nan=False) + "\n")
 
 
+#: a cell without a value (None, NaN): as the README's tables show it
+MISSING = "–"
+
+
 def _fmt(v: Any) -> str:
+    if v is None:
+        return MISSING
     if isinstance(v, float):
         if not math.isfinite(v):
-            return "-"
+            return MISSING
         return f"{v:.4g}" if abs(v) >= 1e-3 or v == 0 else f"{v:.3e}"
     return str(v)
 

@@ -78,3 +78,72 @@ def test_a_job_keeps_the_defaults_of_its_subcommand():
     args = build_parser().parse_args(["receding", "robustness", "--source", "model"])
     assert args.horizon == (10, 20, 40) and args.max_iter == 5 and args.rig == "nominal"
     assert args.source == "model" and args.known_delay is False
+
+
+def _parsers(parser, path=()):
+    """(path of subcommand names, parser) of ``parser`` and every sub-parser below it."""
+    import argparse
+
+    yield path, parser
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for name, sub in action.choices.items():
+                yield from _parsers(sub, path + (name,))
+
+
+def test_every_checked_option_states_its_range_in_help():
+    """An option whose value is checked against a range (checks.number,
+    integer, integer_list: their ``text``) says that range in --help, in
+    every subcommand and job."""
+    missing = []
+    for path, parser in _parsers(build_parser()):
+        for action in parser._actions:
+            text = getattr(action.type, "text", None)
+            if text and text.replace("%", "%%") not in (action.help or ""):
+                missing.append((" ".join(path), action.option_strings, text))
+    assert not missing, missing
+
+
+@pytest.mark.parametrize("argv,needle", [
+    (["limit"], "a whole number in [1, 5000]"),
+    (["limit"], "in [0, 10]"),
+    (["limit", "eq10"], "in (0, 10]"),
+    (["robustness"], "a whole number in [16, 16777216]"),
+    (["receding"], "a whole number in [1, 1000]"),
+])
+def test_help_names_the_ranges_issue_24_found_missing(argv, needle, capsys):
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(argv + ["--help"])
+    out = " ".join(capsys.readouterr().out.split())
+    assert " ".join(needle.split()) in out
+
+
+def test_run_help_states_the_range_of_jobs(capsys):
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["run", "--help"])
+    out = " ".join(capsys.readouterr().out.split())
+    assert "(default 2; 1 with --domain); a whole number in [1, 8]" in out
+
+
+def test_a_table_cell_without_a_value_is_a_dash():
+    import io
+
+    from mrdrive_cli.output import MISSING, print_table
+
+    buf = io.StringIO()
+    print_table(["a", "b", "c"], [[None, float("nan"), 1.5]], stream=buf)
+    last = buf.getvalue().splitlines()[-1].split()
+    assert last == [MISSING, MISSING, "1.5"] and MISSING == "\u2013"
+
+
+@pytest.mark.parametrize("windows,text", [
+    ({"nominal": [0.0, 1.0], "reverse": [0.0, 1.0]}, ", window 0-1 s"),
+    ({"nominal": [0.0, 0.5]}, ", window 0-0.5 s"),
+    ({"nominal": [0.0, 1.0], "reverse": [0.0, 0.5]},
+     ", window 0-1 s (nominal), 0-0.5 s (reverse)"),
+    (None, ""),
+])
+def test_run_table_names_the_window_the_report_used(windows, text):
+    from mrdrive_cli import cmd_run
+
+    assert cmd_run._window_text(windows) == text

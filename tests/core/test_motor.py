@@ -291,6 +291,20 @@ def test_cli_json(capsys):
     assert res["load"]["reading"] == "mean"
 
 
+def test_cli_table_exits_0_when_figures_miss_the_paper(capsys):
+    """A report that ran exits 0 (issue 24); which figures miss is in it
+    (docs/motor.md: two of the default fit's do)."""
+    import argparse
+
+    from mrdrive_cli import cmd_motor
+
+    parser = argparse.ArgumentParser()
+    cmd_motor.add_arguments(parser)
+    rc = cmd_motor.run(parser.parse_args(["--dt", "5e-5"]))
+    out = capsys.readouterr().out
+    assert rc == 0 and "result" in out.splitlines()[1]
+
+
 def test_defaults_are_the_frozen_fit():
     """fit_params from its deterministic start reproduces the defaults."""
     mp, info = motor.fit_params(dt=5e-5)

@@ -105,6 +105,17 @@ def test_ctrl_c_lists_the_finished_runs_and_the_report_command(interrupted, tmp_
     rc, _, err = _mrdrive(*cmd[1:-2], "--out", tmp_path, cwd=d, timeout=600)
     assert rc == 0, err
     assert (tmp_path / "report.md").is_file() and "WARNING" not in err
+    # where the report came from (issue 24): command line, commit, domain, versions
+    text = (tmp_path / "report.md").read_text()
+    dom = next(re.search(r"on ROS domain (\d+)", line).group(1) for line in lines
+               if "on ROS domain" in line)
+    assert "## Provenance" in text
+    assert "| command line | `scripts/mrdrive report out/my_rig_off.mcap --out " in text
+    assert f"| ROS domain (from the recordings) | {dom} |" in text
+    assert re.search(r"\| git commit \| [0-9a-f]{40} \((clean|dirty: tracked files changed)\)",
+                     text), text
+    assert re.search(r"\| rig `my_rig` file sha256 \| [0-9a-f]{64} \|", text)
+    assert re.search(r"\| numpy \| \d", text) and re.search(r"\| rclpy \| \d", text)
 
 
 def test_cut_recording_is_replayed_and_reported_with_a_warning(interrupted, tmp_path,

@@ -63,7 +63,7 @@ def run_graph(rig: str, mode: str, duration_s: float, out_dir: Path, *,
     env = loopback_env(domain_id)
     sim = ["-p", "use_sim_time:=true"]
     config = {"rig_name": rig_name or rig, "mode": mode, "time_mode": time_mode, "duration_s": duration_s,
-              "model": model, "control_period_s": control_period_s,
+              "model": model, "control_period_s": control_period_s, "ros_domain_id": domain_id,
               "command_every": command_every}
     timeout_s = timeout_s or 120.0 + 40.0 * duration_s
     sup = Supervisor(env=env, log_dir=log_dir, hold_fds=() if lock_fd is None else (lock_fd,))

@@ -9,6 +9,7 @@ same configuration; a batch column shows that side by side when given.
 """
 from __future__ import annotations
 
+import hashlib
 import math
 import sys
 from dataclasses import dataclass
@@ -19,6 +20,7 @@ import numpy as np
 
 from ..analysis.eigen import analyse as eigen_analyse
 from ..analysis.eigen import first_elastic_hz
+from ..analysis.measures import WINDOW_S
 from ..control.controllers import control_setup
 from ..io.channels import Trace
 from ..io.coverage import coverage_of_run
@@ -66,11 +68,14 @@ def _rms_section(rig_name, summary, batch) -> list[str]:
              "(docs/identification.md); beside it the total RMS and the resonant RMS (the "
              "line's static response to the instantaneous loads removed) over the same "
              "window, and the peaks of |T − T_qs| and |T| over Mn of the recorded (1 kHz) "
-             "samples." + (" `batch` is `mrdrive compare` (ROS-free core) for the same "
-                            "configuration." if batch else ""), ""]
+             "samples." + (" `batch` is the ROS-free core's compare (`mrdrive compare`'s "
+                            "runs) for the same configuration, recorded like the graph at "
+                            "1 kHz: its peaks are maxima of those samples, so they can be "
+                            "below the peaks `mrdrive compare` prints from its 2 kHz samples."
+                            if batch else ""), ""]
     headers = ["mode", "segment", "dynamic RMS % of off", "total RMS %", "resonant RMS %",
                "dyn. peak/Mn", "peak |T|/Mn", "paper %"] + (
-                   ["batch dynamic %", "batch dyn. peak/Mn"] if batch else [])
+                   ["batch dynamic %", "batch dyn. peak/Mn (1 kHz)"] if batch else [])
     rows = []
     for mode, m in summary["modes"].items():
         b = batch["modes"].get(mode) if batch else None
@@ -109,6 +114,64 @@ class DuplicateRun(ValueError):
     """Two recordings of one rig and mode given to one report."""
 
 
+def _spans(by_mode: dict) -> dict:
+    """{mode: recorded span [s]} of {mode: Trace}."""
+    return {mode: float(r.t[-1] - r.t[0]) if len(r.t) else 0.0 for mode, r in by_mode.items()}
+
+
+def _window_end(by_mode: dict) -> float:
+    """The end of the window every recording of a rig is scored on [s]: the
+    measure's (``WINDOW_S``), or where the shortest recording ends."""
+    return min(WINDOW_S, min(_spans(by_mode).values()))
+
+
+def _durations_warning(name: str, by_mode: dict) -> str | None:
+    """A warning when the recordings of rig ``name`` ({mode: Trace}) last
+    differently (by more than one state period); all of them are then scored
+    on the window that the shortest holds (:func:`_window_end`)."""
+    spans = _spans(by_mode)
+    periods = [float(np.median(np.diff(r.t))) for r in by_mode.values() if len(r.t) > 1]
+    tol = 1.5 * max(periods, default=0.0) + 1e-9
+    if max(spans.values()) - min(spans.values()) <= tol:
+        return None
+    shortest = min(spans, key=spans.get)
+    return (f"rig {name}: its recordings last differently ("
+            + ", ".join(f"{m} {s:.3g} s" for m, s in spans.items())
+            + f"); all of them are scored on the window 0–{_window_end(by_mode):.3g} s"
+            + (f", where {shortest} ends" if spans[shortest] < WINDOW_S else ""))
+
+
+def _sha256(text: str) -> str:
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+
+def _version(dist: str) -> str:
+    """The installed version of distribution ``dist`` (read from its metadata,
+    nothing imported), or "-"."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version(dist)
+    except PackageNotFoundError:
+        return "-"
+
+
+def provenance_rows(logs, rigs: dict, given: dict | None) -> list[list]:
+    """(what, value) rows of the report's provenance: ``given`` first (the
+    caller's command line, git commit, ...), then the ROS domain(s) the
+    recordings were made on, each rig file's sha256, the numpy and rclpy
+    versions of this process's environment."""
+    rows = [[k, v] for k, v in (given or {}).items()]
+    domains = sorted({str(log.metadata.get("ros_domain_id", "-")) for log in logs})
+    rows.append(["ROS domain (from the recordings)", ", ".join(domains)])
+    for name, rig in rigs.items():
+        text = getattr(rig, "text", "") or ""
+        rows.append([f"rig `{name}` file sha256", _sha256(text) if text else "-"])
+    rows.append(["numpy", np.__version__])
+    rows.append(["rclpy", _version("rclpy")])
+    return rows
+
+
 @dataclass(frozen=True)
 class Report:
     """Where the report was written and the RMS summaries it shows
@@ -118,7 +181,8 @@ class Report:
     summaries: dict
 
 
-def build_report(mcaps, out_dir, batch: dict | None = None, runs_info=None) -> Report:
+def build_report(mcaps, out_dir, batch: dict | None = None, runs_info=None,
+                 provenance: dict | None = None) -> Report:
     """Write ``report.md`` and its figures into ``out_dir``.
 
     mcaps : recordings (any number of rigs and modes; one run per rig+mode;
@@ -126,6 +190,9 @@ def build_report(mcaps, out_dir, batch: dict | None = None, runs_info=None) -> R
     batch : optional {rig: compare summary} of the batch core for the same
         configuration, shown side by side.
     runs_info : optional rows (run, wall time [s]) of the main job.
+    provenance : optional {what: value} the caller knows (command line, git
+        commit), recorded first in the report's provenance table
+        (:func:`provenance_rows`).
     """
     out_dir = Path(out_dir)
     fig_dir = out_dir / "figures"
@@ -143,6 +210,9 @@ def build_report(mcaps, out_dir, batch: dict | None = None, runs_info=None) -> R
     incomplete = [w for w in (coverage_of_run(log).warning() for log in logs) if w]
     for w in incomplete:
         _log(f"WARNING: {w}")
+    uneven = [w for w in (_durations_warning(n, by) for n, by in sims.items()) if w]
+    for w in uneven:
+        _log(f"WARNING: {w}")
     md = ["# mrdrive report", "",
           f"Generated {datetime.now(timezone.utc).strftime('%Y-%m-%d %H:%M UTC')} from "
           f"{len(logs)} MCAP recording(s). Units SI; torques normalised by the rated "
@@ -151,6 +221,11 @@ def build_report(mcaps, out_dir, batch: dict | None = None, runs_info=None) -> R
     if incomplete:
         md += ["> **Warning: incomplete recordings.** Their numbers below cover only the "
                "part they hold:", ">"] + [f"> - {w}" for w in incomplete] + [""]
+    if uneven:
+        md += ["> **Warning: recordings of different durations.**", ">"] + [
+            f"> - {w}" for w in uneven] + [""]
+    md += ["## Provenance", ""]
+    md += _md_table(["what", "value"], provenance_rows(logs, rigs, provenance))
     md += ["## Runs", ""]
     rows = []
     for log in logs:
@@ -200,7 +275,7 @@ def build_report(mcaps, out_dir, batch: dict | None = None, runs_info=None) -> R
         if "off" not in by_mode:
             md += [f"Rig `{name}`: no uncontrolled run recorded, no reduction computed.", ""]
             continue
-        summaries[name] = summarise(rig, by_mode)
+        summaries[name] = summarise(rig, by_mode, t_end=_window_end(by_mode))
         md += _rms_section(name, summaries[name], (batch or {}).get(name))
         fig_no = 9 if getattr(rig, "layout", "") == "reverse" else 5
         p = figures.report_torques(fig_dir, name, float(rig.rated_torque_nm), by_mode, fig_no)
