@@ -128,7 +128,21 @@ def check(args) -> tuple[list[RigRef], Path]:
         rigs.append(RigRef(rig.name, ref, rig))
     out = Path(args.out) if args.out else ROOT / "runs" / datetime.now().strftime("%Y%m%d-%H%M%S")
     checks.writable_dir(out, "--out")
+    _fresh_out(out)
     return rigs, out
+
+
+def _fresh_out(out: Path) -> None:
+    """A run folder that already holds recordings would mix two runs in one
+    report (and a leftover recorder could append to them): refused."""
+    try:
+        held = sorted(p.name for p in out.rglob("*.mcap")) if out.is_dir() else []
+    except OSError as exc:
+        raise checks.UsageError(f"--out {out}: {exc.strerror or exc}") from None
+    if held:
+        more = f" and {len(held) - 1} more" if len(held) > 1 else ""
+        raise checks.UsageError(f"--out {out}: already holds a run ({held[0]}{more}); "
+                                "give a new folder or remove that one")
 
 
 def claim(args):

@@ -173,6 +173,7 @@ FILE_CASES = [
     (["report", "{d}/states.mcap", "--out", "{d}/afile/rep"], "--out"),
     (["recover", "{d}/states.mcap", "-o", "{d}/afile/x.mcap"], "-o"),
     (["run", "--no-build", "--out", "{d}/afile/run"], "--out {d}/afile/run"),
+    (["run", "--no-build", "--out", "{d}"], "already holds a run"),
     (["run", "--no-build", "--out", "{d}/" + "x" * 300],
      "a path component of 300 bytes (xxx"),
     (["simulate", "--plot", "{d}/" + "y" * 300 + "/figs"], "a path component of 300 bytes"),
