@@ -16,6 +16,8 @@ PLANT_KEYS = ("plant time [s]", "states published", "skipped states", "skipped f
               "skipped states total", "loop latency p50 [s]", "loop latency p99 [s]",
               "fail-safe trips total", "rejected commands (invalid) total",
               "rejected commands (stale) total", "real-time factor [1]")
+#: the estimator's and the controller's status names (diagnostic_updater's "node: task")
+ESTIMATOR, CONTROLLER = "estimator: excitation spectra", "controller: damper commands"
 COST_KEYS = ("messages", "messages total", "callback mean [s]", "callback p99 [s]",
              "process cpu per message [s]")
 
@@ -54,7 +56,7 @@ def test_plant_estimator_controller_report_on_diagnostics(graph):
                 if _values(s).get("active") == "True" and float(_values(s)["plant time [s]"]) > 0]
 
     wait_for(lambda: len(running_reports()) >= 3, 90, "three plant reports while running")
-    wait_for(lambda: len(seen.get("/estimator", [])) >= 2 and len(seen.get("/controller", [])) >= 2,
+    wait_for(lambda: len(seen.get(ESTIMATOR, [])) >= 2 and len(seen.get(CONTROLLER, [])) >= 2,
              30, "the estimator's and the controller's reports")
     last = running_reports()[-1]
     assert last.hardware_id == "nominal"
@@ -65,7 +67,10 @@ def test_plant_estimator_controller_report_on_diagnostics(graph):
     assert 0.0 <= float(v["skipped fraction [1]"]) <= 1.0
     assert int(v["skipped states total"]) <= plant.counts["overruns"]
     p50, p99 = float(v["loop latency p50 [s]"]), float(v["loop latency p99 [s]"])
-    assert 0.0 < p50 <= p99 < 60.0
+    if int(v["answered states"]):   # on a loaded machine a period may have no fresh answer
+        assert 0.0 < p50 <= p99 < 60.0
+    else:
+        assert math.isnan(p50) and math.isnan(p99)
     assert int(v["fail-safe trips total"]) >= 0
     assert int(v["rejected commands (invalid) total"]) == 0
     assert int(v["rejected commands (stale) total"]) >= 0
@@ -73,7 +78,7 @@ def test_plant_estimator_controller_report_on_diagnostics(graph):
     assert math.isfinite(rtf) and rtf > 0.0  # realtime: paced to the wall clock
     times = [float(_values(s)["plant time [s]"]) for s in running_reports()]
     assert times == sorted(times)
-    for name in ("/estimator", "/controller"):
+    for name in (ESTIMATOR, CONTROLLER):
         c = _values(seen[name][-1])
         assert set(COST_KEYS) <= set(c), (name, sorted(c))
         assert int(c["messages total"]) > 0

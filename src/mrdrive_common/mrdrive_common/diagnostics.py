@@ -2,12 +2,18 @@
 
 Every mrdrive node of the loop publishes one ``diagnostic_msgs/DiagnosticArray``
 per reporting period (wall time, default 1 s) on the standard absolute topic
-``/diagnostics``: one ``DiagnosticStatus`` named after the node, its
-``hardware_id`` the rig name, its ``values`` the figures of that period
-(keys with their unit in brackets).  What the figures are is the node's
-business (``values()`` callback); :class:`MessageCost` is the shared part of
-the estimator's and the controller's: the wall time and the process CPU
-time per handled message.  The keys are listed in docs/topic-contract.md.
+``/diagnostics``: one ``DiagnosticStatus``, its ``hardware_id`` the rig name,
+its ``values`` the figures of that period (keys with their unit in
+brackets).  A status given a task is named in diagnostic_updater's form
+``<node name>: <task>`` (``estimator: excitation spectra``); the array's
+``header.stamp`` is always wall (system) time, whatever ``use_sim_time``
+says, so that every node's reports are on one clock.  What the figures are
+is the node's business (``values()`` callback); :class:`MessageCost` is the
+shared part of the estimator's and the controller's: the wall time and the
+process CPU time per handled message; :class:`AnswerHealth` their level
+(docs/nodes.md, "Health"), from what they can observe themselves: their
+inputs and the age of their answers.  The keys are listed in
+docs/topic-contract.md.
 """
 from __future__ import annotations
 
@@ -18,7 +24,9 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
 
 from mrdrive_common.contract import DIAGNOSTICS, DIAGNOSTICS_QOS
+from mrdrive_common.params import Param
 from mrdrive_common.profiling import CostMeter
+
 OK, WARN, ERROR = (DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR)
 
 
@@ -30,13 +38,20 @@ def _text(v) -> str:
 
 class HealthReporter:
     """Publishes ``values()`` -> (level, message, {key: value}) on /diagnostics
-    every ``period_s`` of wall (steady) time, also under ``use_sim_time``."""
+    every ``period_s`` of wall (steady) time, also under ``use_sim_time``.
+
+    ``task``: the status is named ``<node name>: <task>`` (diagnostic_updater's
+    form); without one, the node's fully qualified name (``/plant``).  The
+    array is stamped with wall (system) time."""
 
     def __init__(self, node, values: Callable[[], tuple[int, str, dict]],
-                 hardware_id: str = "", period_s: float = 1.0) -> None:
+                 hardware_id: str = "", period_s: float = 1.0, task: str | None = None) -> None:
         self.node = node
         self.values = values
         self.hardware_id = hardware_id
+        self.name = (f"{node.get_name()}: {task}" if task
+                     else node.get_fully_qualified_name())
+        self._wall = Clock(clock_type=ClockType.SYSTEM_TIME)
         self.pub = node.create_publisher(DiagnosticArray, DIAGNOSTICS, DIAGNOSTICS_QOS)
         self.timer = node.create_timer(period_s, self.report,
                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -44,11 +59,11 @@ class HealthReporter:
 
     def report(self) -> None:
         level, message, vals = self.values()
-        st = DiagnosticStatus(level=level, name=self.node.get_fully_qualified_name(),
+        st = DiagnosticStatus(level=level, name=self.name,
                               message=message, hardware_id=self.hardware_id,
                               values=[KeyValue(key=k, value=_text(v)) for k, v in vals.items()])
         arr = DiagnosticArray(status=[st])
-        arr.header.stamp = self.node.get_clock().now().to_msg()
+        arr.header.stamp = self._wall.now().to_msg()   # one clock for every node
         self.pub.publish(arr)
         self.published += 1
 
@@ -107,13 +122,111 @@ class MessageCost:
         return measured
 
 
-def message_health(node, hardware_id: str = "") -> MessageCost:
-    """A MessageCost whose figures ``node`` reports on /diagnostics every
-    second (level OK; the estimator's and the controller's health)."""
-    cost = MessageCost()
-    cost.reporter = HealthReporter(node, lambda: (OK, "running", cost.period_values()),
-                                   hardware_id=hardware_id)
-    return cost
+#: a period whose late answers exceed this fraction of its answers is WARN [1]
+LATE_WARN_FRACTION = 0.01
+#: ... and above this fraction ERROR: most answers are too old for the plant [1]
+LATE_ERROR_FRACTION = 0.5
+
+#: the estimator's and the controller's age limit of an answer (PARAMS of both)
+MAX_ANSWER_AGE = Param(
+    "max_answer_age_s", 0.005, "an answer (spectrum, command) is counted late on /diagnostics "
+    "when the state it answers is older than this when it is sent: the node's ROS time (the "
+    "plant's /clock under use_sim_time) minus the state's stamp; set it to the plant's "
+    "max_command_age_periods * control_period_s (default 5 * 1 ms), whose commands it rejects "
+    "as stale [s]", lo=0.0, hi=60.0)
+
+
+def answer_level(*, input_topic: str, messages: int, answers: int, late: int,
+                 age_measured: bool, max_age_s: float,
+                 problems: dict[str, int] | None = None) -> tuple[int, str]:
+    """Level and message of one period of a node that answers states
+    (docs/nodes.md, "Health"): WARN without input or without an answer,
+    ERROR when more than LATE_ERROR_FRACTION of the answers were late, WARN
+    above LATE_WARN_FRACTION or when one of ``problems`` (description ->
+    count in the period) is non-zero, else OK."""
+    if messages == 0:
+        return WARN, f"no {input_topic} in the last period"
+    if answers == 0:
+        return WARN, f"no answer in the last period ({messages} message(s) in)"
+    late_text = (f"{late} of {answers} answers older than {max_age_s:g} s when sent "
+                 "(the plant rejects them as stale)")
+    if age_measured and late > LATE_ERROR_FRACTION * answers:
+        return ERROR, "most answers late: " + late_text
+    found = [f"{n} {what}" for what, n in (problems or {}).items() if n]
+    if age_measured and late > LATE_WARN_FRACTION * answers:
+        found.insert(0, late_text)
+    if found:
+        return WARN, "; ".join(found)
+    return OK, f"running: {answers} answers" + ("" if age_measured else
+                                                 " (age not measured: use_sim_time is false)")
+
+
+class AnswerHealth(MessageCost):
+    """The estimator's and the controller's health on /diagnostics: what each
+    can observe itself.  Every input message is counted (``wrap``); every
+    answer is reported with ``answered(state_stamp)``, which measures its age
+    (the node's ROS time minus the answered state's stamp) under
+    ``use_sim_time``: the node's ROS time is then the plant's time of the
+    newest /clock it has received, so the age is a lower bound of the age
+    the plant sees on arrival, and an answer late here is rejected as stale
+    there.  Without sim time the stamps (plant time) and the node's clock
+    (wall time) are not comparable: ages are not measured.
+
+    ``problems()``: node-specific counters (description -> total) whose
+    increase over a period makes it WARN."""
+
+    def __init__(self, node, *, task: str, input_topic: str, max_age_s: Callable[[], float],
+                 hardware_id: str = "", problems: Callable[[], dict] | None = None) -> None:
+        super().__init__()
+        self.node = node
+        self.input_topic = input_topic
+        self.max_age_s = max_age_s
+        self.problems = problems or (lambda: {})
+        self._ages: list[float] = []     # answer ages of this period [s] (sim time only)
+        self._answers = 0
+        self.answers_total = 0
+        self.late_total = 0
+        self._problems_before: dict[str, int] = {}
+        self._measured = self._sim_time()   # read again at each report
+        self.reporter = HealthReporter(node, self.health, hardware_id=hardware_id, task=task)
+
+    def _sim_time(self) -> bool:
+        return bool(self.node.get_parameter("use_sim_time").value)
+
+    def answered(self, state_stamp) -> None:
+        """One answer sent for the state stamped ``state_stamp`` (a Time msg)."""
+        self._answers += 1
+        self.answers_total += 1
+        if self._measured:
+            now_ns = self.node.get_clock().now().nanoseconds
+            age = (now_ns - (state_stamp.sec * 1_000_000_000 + state_stamp.nanosec)) * 1e-9
+            self._ages.append(max(0.0, age))
+
+    def health(self) -> tuple[int, str, dict]:
+        """(level, message, values) of the period since the last report."""
+        vals = self.period_values()
+        ages, self._ages = self._ages, []
+        answers, self._answers = self._answers, 0
+        max_age = float(self.max_age_s())
+        measured, self._measured = self._measured, self._sim_time()
+        late = sum(1 for a in ages if a > max_age)
+        self.late_total += late
+        totals = dict(self.problems())
+        in_period = {k: v - self._problems_before.get(k, 0) for k, v in totals.items()}
+        self._problems_before = totals
+        ordered = sorted(ages)
+        vals.update({
+            "answers": answers, "answers total": self.answers_total,
+            "late answers": late, "late answers total": self.late_total,
+            "late fraction [1]": late / answers if answers else 0.0,
+            "answer age p99 [s]": ordered[int(0.99 * (len(ordered) - 1))] if ordered else 0.0,
+            "answer age max [s]": ordered[-1] if ordered else 0.0,
+            "answer age measured": measured, "max answer age [s]": max_age})
+        vals.update({f"{k} total": v for k, v in totals.items()})
+        level, message = answer_level(input_topic=self.input_topic, messages=vals["messages"],
+                                      answers=answers, late=late, age_measured=measured,
+                                      max_age_s=max_age, problems=in_period)
+        return level, message, vals
 
 
 def log_statistics(node, what: str, stats: dict) -> None:

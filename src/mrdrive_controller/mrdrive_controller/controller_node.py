@@ -20,7 +20,7 @@ import numpy as np
 from rclpy.node import Node
 
 from mrdrive_common import contract
-from mrdrive_common.diagnostics import log_statistics, message_health
+from mrdrive_common.diagnostics import MAX_ANSWER_AGE, AnswerHealth, log_statistics
 from mrdrive_common.messages import command_message, lines_from_message
 from mrdrive_common.params import Param, as_choice, declare_all, load_rig_param
 from mrdrive_common.runner import reports_config_errors, run_node
@@ -35,6 +35,7 @@ PARAMS = [
     Param("mode", "semi-active", "control mode: off (k = 0), passive (eq. 10) or "
           "semi-active (eq. 9) or feedback (state feedback of drive_state's speeds); may be "
           "changed while running", choices=MODES),
+    MAX_ANSWER_AGE,
 ]
 
 
@@ -55,7 +56,12 @@ class ControllerNode(Node):
         self.k_last = self.setup.passive.k.copy()
         self.counts = {"malformed": 0}
         self.add_post_set_parameters_callback(self._on_params)
-        self.cost = message_health(self, hardware_id=rig.name)  # /diagnostics
+        # /diagnostics (docs/nodes.md, "Health"); the input is drive_state in mode feedback
+        self.cost = AnswerHealth(
+            self, task="damper commands", max_age_s=lambda: p["max_answer_age_s"],
+            input_topic=f"{contract.EXCITATION_SPECTRUM} (or {contract.DRIVE_STATE})",
+            hardware_id=rig.name,
+            problems=lambda: {"malformed spectra": self.counts["malformed"]})
         self.pub = self.create_publisher(DamperCommand, contract.DAMPER_COMMAND,
                                          contract.COMMAND_QOS)
         self.create_subscription(ExcitationSpectrum, contract.EXCITATION_SPECTRUM,
@@ -98,6 +104,7 @@ class ControllerNode(Node):
         self.pub.publish(command_message(self.get_clock().now().to_msg(), msg.header.stamp,
                                          self.names, k, DamperCommand.MODE_FEEDBACK,
                                          frame_id=self.rig_name))
+        self.cost.answered(msg.header.stamp)
 
     def compute_k(self, msg: ExcitationSpectrum, mode: str) -> np.ndarray:
         """k [N*m*s/rad] for ``mode`` (zeros for off); always finite, within range."""
@@ -121,6 +128,7 @@ class ControllerNode(Node):
         self.k_last = k
         self.pub.publish(command_message(self.get_clock().now().to_msg(), msg.header.stamp,
                                          self.names, k, mode, frame_id=self.rig_name))
+        self.cost.answered(msg.header.stamp)
 
     def close(self) -> None:
         """On every stop (run_node): the per-message cost of the run."""

@@ -15,7 +15,7 @@ import time
 from rclpy.node import Node
 
 from mrdrive_common import contract
-from mrdrive_common.diagnostics import log_statistics, message_health
+from mrdrive_common.diagnostics import MAX_ANSWER_AGE, AnswerHealth, log_statistics
 from mrdrive_common.messages import spectrum_message, time_s
 from mrdrive_common.params import Param, declare_all, load_rig_param
 from mrdrive_common.runner import reports_config_errors, run_node
@@ -28,6 +28,7 @@ PARAMS = [
           "[rad/s], supply [Hz], pole pairs) and the tool's load law (z, k)", read_only=True),
     Param("decimation", 1, "publish one spectrum every N states (the filter sees all) [1]",
           lo=1, hi=1000, read_only=True),
+    MAX_ANSWER_AGE,
 ]
 
 #: a jump back in state time is logged at most once per this wall time [s];
@@ -56,7 +57,12 @@ class EstimatorNode(Node):
         self._jumps_unlogged = 0
         self._jump_logged_at = None   # wall time [s] of the last line about a jump
         self._frame_warned = False
-        self.cost = message_health(self, hardware_id=rig.name)  # /diagnostics
+        # /diagnostics (docs/nodes.md, "Health")
+        self.cost = AnswerHealth(self, task="excitation spectra", input_topic=contract.DRIVE_STATE,
+                                 max_age_s=lambda: p["max_answer_age_s"], hardware_id=rig.name,
+                                 problems=lambda: {
+                                     "repeated or older states": self.stale,
+                                     "jumps back in state time": self.resets})
         self.pub = self.create_publisher(ExcitationSpectrum, contract.EXCITATION_SPECTRUM,
                                          contract.SPECTRUM_QOS)
         self.create_subscription(DriveState, contract.DRIVE_STATE, self.cost.wrap(self.on_state),
@@ -82,6 +88,7 @@ class EstimatorNode(Node):
                                           "dropped (counted)")
             if stamp == self._last_stamp and self._last_out is not None:
                 self.pub.publish(self._last_out)  # lockstep resend: the answer was lost
+                self.cost.answered(msg.header.stamp)
             return
         self._last_stamp = stamp
         if msg.header.frame_id and msg.header.frame_id != self.rig_name and \
@@ -100,6 +107,7 @@ class EstimatorNode(Node):
             self._last_out = spectrum_message(msg.header, spec, self.cfg.supply_hz,
                                               self.state.speeds, frame_id=self.rig_name)
             self.pub.publish(self._last_out)
+            self.cost.answered(msg.header.stamp)
 
     def _on_jump_back(self) -> None:
         """Log a jump back in state time: the first one at once, then at most
