@@ -20,11 +20,14 @@ ROOT = Path(__file__).resolve().parents[2]
 
 
 def cli(*args, cwd=None, env=None, timeout=120):
-    """Run `python -m mrdrive_cli ARGS`; (exit code, stdout, stderr)."""
+    """Run `python -m mrdrive_cli ARGS`; (exit code, stdout, stderr); ``timeout``
+    on a quiet machine, scaled (tests/timing.py)."""
+    from tests.timing import deadline
+
     e = dict(os.environ if env is None else env)
     e["PYTHONPATH"] = os.pathsep.join([str(ROOT / "scripts"), e.get("PYTHONPATH", "")])
     out = subprocess.run([sys.executable, "-m", "mrdrive_cli", *map(str, args)], cwd=cwd,
-                         env=e, capture_output=True, text=True, timeout=timeout)
+                         env=e, capture_output=True, text=True, timeout=deadline(timeout))
     return out.returncode, out.stdout, out.stderr
 
 

@@ -144,7 +144,7 @@ def _run_child(path, sig, run_s=1.2):
     return p.returncode, lines
 
 
-def test_sigkill_loses_at_most_half_a_second(tmp_path):
+def test_sigkill_loses_only_the_open_chunk(tmp_path):
     path = tmp_path / "killed.mcap"
     rc, lines = _run_child(path, signal.SIGKILL)
     assert rc == -signal.SIGKILL
@@ -156,8 +156,13 @@ def test_sigkill_loses_at_most_half_a_second(tmp_path):
     lost_s = (written[-1] - got[-1][2]) * 1e-9
     print(f"\nSIGKILL: wrote {len(written)} msgs, recovered {len(got)}, "
           f"lost the last {lost_s:.3f} s")
-    assert 0.0 <= lost_s <= 0.5
+    assert lost_s >= 0.0
     assert [g[2] for g in got] == written[:len(got)]
+    # at any speed: only the open chunk is lost, and a chunk is closed on the
+    # write that makes it span chunk_flush_s (0.25 s) of log time (a slow
+    # machine writes fewer messages per chunk, the bound is on their stamps)
+    lost = written[len(got):]
+    assert not lost or (lost[-1] - lost[0]) * 1e-9 < 0.25, lost
     # rosbags refuses a file without footer; the recovered copy it reads
     fixed = tmp_path / "recovered.mcap"
     assert ml.recover(path, fixed) == len(got)

@@ -73,9 +73,13 @@ def rclpy_node(domain_id):
 
 
 def spin_until(node, predicate, timeout: float, what: str):
-    """Spin the node's executor until predicate() is truthy, or fail at the deadline."""
+    """Spin the node's executor until predicate() is truthy, or fail at the
+    deadline: ``timeout`` on a quiet machine, scaled (tests/timing.py)."""
     import time
 
+    from tests.timing import deadline as scaled
+
+    timeout = scaled(timeout)
     deadline = time.monotonic() + timeout
     while not predicate():
         if time.monotonic() > deadline:
@@ -154,10 +158,13 @@ def graph(domain_id):
 
 
 def wait_for(predicate, timeout: float, what: str, poll: float = 0.02):
-    """Poll predicate() until truthy; fail at the deadline (no bare sleeps)."""
+    """Poll predicate() until truthy; fail at the deadline (no bare sleeps):
+    ``timeout`` on a quiet machine, scaled to this one (tests/timing.py)."""
     from mrdrive_cli.supervisor import wait_until
 
-    return wait_until(predicate, timeout, poll=poll, what=what)
+    from tests.timing import deadline
+
+    return wait_until(predicate, deadline(timeout), poll=poll, what=what)
 
 
 @pytest.fixture(scope="session")

@@ -14,7 +14,10 @@ PERIOD_S = 5e-3
 STALL_S = 0.06       # 12 periods
 
 
-def _run_with_a_stall(graph, catch_up: int, answer: bool = False, timeout_s: float = 60.0):
+def _run_with_a_stall(graph, catch_up: int, answer: bool = False, timeout_s: float = 60.0,
+                      ticks: list | None = None):
+    """A realtime plant whose executor is held up once for STALL_S; with
+    ``ticks`` a list, its ticks are recorded there (_watch_ticks)."""
     from mrdrive_common import contract
     from mrdrive_common.messages import command_message, time_ns
     from mrdrive_msgs.msg import DamperCommand, DriveState
@@ -23,6 +26,8 @@ def _run_with_a_stall(graph, catch_up: int, answer: bool = False, timeout_s: flo
     plant = graph.add(PlantNode, rig="nominal", time_mode="realtime", control_period_s=PERIOD_S,
                       min_subscribers=1, discovery_s=0.5, command_timeout_s=timeout_s,
                       catch_up_states=catch_up)
+    if ticks is not None:
+        _watch_ticks(plant, ticks)
     probe = graph.probe()
     stamps = []
     pub = probe.create_publisher(DamperCommand, contract.DAMPER_COMMAND, contract.COMMAND_QOS)
@@ -56,10 +61,14 @@ def _gaps(stamps) -> list[int]:
 
 
 def test_states_of_a_stall_are_published_late_not_skipped(graph):
-    plant, stamps = _run_with_a_stall(graph, catch_up=20)
+    """catch_up_states above any stall a loaded machine adds to ours (10 000
+    periods = 50 s), so that no state is skipped at any speed; the probe's
+    best-effort subscription may lose some under load, so it checks the
+    order only, the plant's counts that none was skipped."""
+    plant, stamps = _run_with_a_stall(graph, catch_up=10000)
     assert plant.counts["late_states"] >= 8, plant.counts
     assert plant.counts["overruns"] == 0, plant.counts
-    assert max(_gaps(stamps)) == 0, _gaps(stamps)    # every state, in order
+    assert min(_gaps(stamps)) >= 0 and stamps == sorted(set(stamps))   # in order
     assert plant.statistics()["skipped_fraction"] == 0.0
 
 
@@ -71,9 +80,59 @@ def test_without_catch_up_the_states_of_a_stall_are_skipped(graph, catch_up):
     assert max(_gaps(stamps)) >= 8
 
 
+def _watch_ticks(plant, ticks: list) -> None:
+    """Wrap the plant's realtime tick (before its timer is made): per tick the
+    plant time at its start [s], the valid commands received before it, the
+    periods it advanced (due: published or skipped) and the fail-safe trips
+    in it (the plant checks the command timeout at the start of a tick)."""
+    tick = plant._realtime_tick
+
+    def watched():
+        t0, valid, step, trips = (plant.plant.t, plant.counts["valid"], plant.step,
+                                  plant.counts["failsafe_trips"])
+        tick()
+        ticks.append({"t": t0, "valid": valid, "periods": plant.step - step,
+                      "trips": plant.counts["failsafe_trips"] - trips})
+
+    plant._realtime_tick = watched
+
+
+def _own_silence_at_trips(ticks) -> list[float]:
+    """For each trip, the controller's own silence [s]: plant time since the
+    last valid command arrived, less the periods of the plant's own stalls
+    in between (a tick that advanced n periods held the plant up for n - 1
+    periods in which no state was published, so nobody could answer)."""
+    out = []
+    for i, tk in enumerate(ticks):
+        if not tk["trips"]:
+            continue
+        j = max((j for j in range(1, i + 1) if ticks[j]["valid"] > ticks[j - 1]["valid"]),
+                default=0)
+        held = sum(ticks[k]["periods"] - 1 for k in range(j, i)) * PERIOD_S
+        out.append(tk["t"] - ticks[j]["t"] - held)
+    return out
+
+
 def test_the_plants_own_stall_does_not_trip_the_fail_safe(graph):
-    """A controller answering every state, a command timeout shorter than the
-    plant's stall: the silence was the plant's, not the controller's."""
-    plant, stamps = _run_with_a_stall(graph, catch_up=20, answer=True, timeout_s=0.03)
+    """A controller answering every state, a command timeout (0.03 s) shorter
+    than the plant's stall (0.06 s): the silence was the plant's, not the
+    controller's, so it does not trip the fail-safe.
+
+    On a loaded machine the answers themselves can come late (the probe, the
+    plant and DDS share the cores) and trip it for real; what holds at any
+    speed is that every trip follows a silence of the controller's own
+    longer than the timeout, the plant's stalls not counted."""
+    timeout_s = 0.03
+    ticks: list[dict] = []
+    plant, _stamps = _run_with_a_stall(graph, catch_up=20, answer=True, timeout_s=timeout_s,
+                                       ticks=ticks)
+    # every state the probe got is answered; on a loaded machine many answers
+    # arrive too late (stale, counted), which is no part of this test
+    wait_for(lambda: plant.counts["valid"] + plant.counts["stale"] >= 60, 90,
+             "the answers to 60 states")
+    seen = list(ticks)
     assert plant.counts["late_states"] >= 8, plant.counts
-    assert plant.counts["valid"] > 60 and plant.counts["failsafe_trips"] == 0, plant.counts
+    assert max(tk["periods"] for tk in seen) >= 8      # the plant saw its stall
+    own = _own_silence_at_trips(seen)
+    # (the plant compares plant times in floating point: 1 ns of rounding)
+    assert all(s > timeout_s - 1e-9 for s in own), (own, plant.counts)

@@ -49,7 +49,9 @@ def interrupted(rig_files):
                          cwd=d, env=_env(), stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, text=True, start_new_session=True)
     lines = []
-    deadline = time.monotonic() + 240
+    from tests.timing import deadline as scaled
+
+    deadline = time.monotonic() + scaled(240)
     try:
         for line in p.stderr:
             lines.append(line.rstrip("\n"))
@@ -57,13 +59,13 @@ def interrupted(rig_files):
                 break
             assert time.monotonic() < deadline, lines
         else:   # the run ended without finishing its first graph
-            p.wait(timeout=60)
+            p.wait(timeout=scaled(60))
             logs = sorted((out / "logs").glob("*/*.log")) if (out / "logs").is_dir() else []
             pytest.fail("mrdrive run ended (exit code %s) before my_rig_off was done:\n%s\n%s"
                         % (p.returncode, "\n".join(lines),
                            "\n".join(f"== {f}\n{f.read_text()[-2000:]}" for f in logs)))
         p.send_signal(signal.SIGINT)          # what Ctrl-C sends to the process
-        _, rest = p.communicate(timeout=60)
+        _, rest = p.communicate(timeout=scaled(60))
         lines += rest.splitlines()
     finally:
         if p.poll() is None:

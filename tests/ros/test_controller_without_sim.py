@@ -18,6 +18,7 @@ import time
 import numpy as np
 
 from tests.ros.conftest import spin_until
+from tests.timing import deadline as scaled
 
 DURATION = 0.15  # s of the recorded start-up fed to the controller side
 
@@ -75,7 +76,7 @@ def test_estimator_and_controller_on_recorded_states(ros_env, supervisor, rclpy_
     for i in range(len(k_batch)):
         msg = state_message(trace.sample(i), frame_id="nominal")
         key = time_ns(msg.header.stamp)
-        deadline = time.monotonic() + 20.0
+        deadline = time.monotonic() + scaled(20.0)
         while key not in answers:
             assert time.monotonic() < deadline, f"no command answered state {i}"
             pub.publish(msg)  # best effort: published again only if unanswered

@@ -77,14 +77,14 @@ def test_estimator_rate_limits_jumps_back(graph, monkeypatch):
     pub = probe.create_publisher(DriveState, contract.DRIVE_STATE, contract.STATE_QOS)
     graph.start()
     wait_for(lambda: pub.get_subscription_count() >= 1, 30, "the estimator")
-    t_end = time.monotonic() + 1.0
-    i = 0
-    while time.monotonic() < t_end:   # two plants at ~500 Hz each, 10 s apart in time
-        i += 1
+    for i in range(1, 501):   # two plants at up to ~500 Hz each, 10 s apart in time
         pub.publish(_state(i))
         pub.publish(_state(i + 10_000))
-        time.sleep(0.002)
+        time.sleep(0.002)    # paces the best-effort stream (a count, not a duration)
     wait_for(lambda: est.resets >= 100, 10, "the estimator to reset at the jumps")
     wait_for(lambda: len(lines) >= 2, 10, "the summary line")
-    assert len(lines) <= 1 + 1.0 / 0.25 + 1, [m.msg for m in lines]
+    # at any speed: at most one line per JUMP_LOG_PERIOD_S (the estimator's
+    # log stamps are wall time; 10 ms for the two clocks it reads)
+    t = [m.stamp.sec + 1e-9 * m.stamp.nanosec for m in lines]
+    assert all(b - a >= 0.25 - 0.01 for a, b in zip(t, t[1:])), (t, [m.msg for m in lines])
     assert "more times" in lines[1].msg and "publisher(s) of drive_state" in lines[1].msg

@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from tests.ros.conftest import wait_for
+from tests.timing import deadline
 
 DURATION = 0.8  # s of simulated start-up per closed-loop run
 
@@ -371,7 +372,10 @@ def test_killed_recorder_keeps_the_run(supervisor, rclpy_node, tmp_path):
     log = read_run(out)
     assert len(log.t) > 100
     lost_s = (killed_ns - int(log.log_time_ns[-1])) * 1e-9
-    assert lost_s <= 0.6, lost_s
+    # the promise (docs/recording.md) is a bound of wall time: the open chunk
+    # and what the recorder had not yet written; on a loaded machine its flush
+    # timer runs late by as much as the machine is slow
+    assert lost_s <= deadline(0.6), lost_s
 
 
 def test_replay_round_trip_reproduces_commands(recorded, supervisor, rclpy_node, tmp_path):

@@ -230,17 +230,21 @@ def test_start_up_error_reaches_rosout(ros_env, rclpy_node):
     """Item 6: a bad start-up value is logged through the node's logger: the
     ERROR line is on /rosout (and stderr), the exit code is 2.
 
-    The failing node stays up at most runner.ERROR_LINGER_S for a /rosout
-    subscriber to be discovered; on a machine so loaded that discovery takes
-    longer the line does not arrive, so up to three starts are tried (each
-    must exit 2 with the line on stderr)."""
+    The failing node stays up at most runner.ERROR_LINGER_S (a bound by
+    design: a failed node must not hang) for a /rosout subscriber to be
+    discovered; on a machine so loaded that discovery takes longer the line
+    does not arrive. So starts are tried until one delivers it, at least
+    three and for as long as a scaled deadline allows: each start must exit
+    2 with the line on stderr, and one of them must bring it to /rosout."""
     import subprocess
+    import time
 
     from rcl_interfaces.msg import Log
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
     from mrdrive_cli.supervisor import executable_path
     from tests.ros.conftest import spin_until
+    from tests.timing import deadline
 
     logs = []
     rclpy_node.create_subscription(Log, "/rosout", logs.append, QoSProfile(
@@ -250,12 +254,15 @@ def test_start_up_error_reaches_rosout(ros_env, rclpy_node):
     def errors():
         return [m for m in logs if m.name == "estimator" and m.level == Log.ERROR]
 
-    for _attempt in range(3):
+    give_up = time.monotonic() + deadline(60.0)
+    attempts = 0
+    while attempts < 3 or time.monotonic() < give_up:
+        attempts += 1
         proc = subprocess.Popen([str(executable_path("mrdrive_controller", "estimator")),
                                  "--ros-args", "-p", "decimation:=0"], env=ros_env,
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         spin_until(rclpy_node, lambda: proc.poll() is not None, 60, "the estimator to exit")
-        _out, err = proc.communicate(timeout=10)
+        _out, err = proc.communicate(timeout=deadline(10))
         assert proc.returncode == 2
         assert re.search(r"^\[ERROR\] \[\d+\.\d+\] \[estimator\]: invalid configuration: "
                          r"parameter 'decimation'", err, re.M), err
@@ -264,5 +271,5 @@ def test_start_up_error_reaches_rosout(ros_env, rclpy_node):
             break
         except TimeoutError:
             continue
-    assert errors(), "the start-up error never reached /rosout"
+    assert errors(), f"the start-up error never reached /rosout in {attempts} starts"
     assert errors()[0].msg.startswith("invalid configuration: parameter 'decimation'")

@@ -27,6 +27,7 @@ import time
 import pytest
 
 from tests.ros.conftest import InProcessGraph, claim_test_domain, wait_for
+from tests.timing import deadline
 
 N_STOPS = 10
 #: strings of an unclean shutdown (rclpy: publishing on a dead context,
@@ -259,7 +260,7 @@ def test_every_node_stops_cleanly_under_load(warm_starter, tmp_path):
         for t in threads:
             t.start()
         for t in threads:
-            t.join(600)
+            t.join(deadline(600))
         assert not errors, "\n".join(errors)
         assert len(results) == N_STOPS * len(kinds)
         bad = [(label, i, code, [s for s in FORBIDDEN if s in out])

@@ -176,6 +176,10 @@ class WarmProc:
             pass
 
     def wait(self, timeout: float) -> int:
+        """The exit code; TimeoutError after ``timeout`` (quiet machine), scaled."""
+        from tests.timing import deadline as scaled
+
+        timeout = scaled(timeout)
         deadline = time.monotonic() + timeout
         with self.starter.cond:
             while self.alive():
@@ -206,7 +210,9 @@ class WarmStarter:
         self._ready = False
         self._reader = threading.Thread(target=self._read, daemon=True)
         self._reader.start()
-        deadline = time.monotonic() + timeout
+        from tests.timing import deadline as scaled
+
+        deadline = time.monotonic() + scaled(timeout)
         with self.cond:
             while not self._ready:
                 if self.proc.poll() is not None or time.monotonic() > deadline:
