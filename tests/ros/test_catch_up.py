@@ -12,6 +12,7 @@ from tests.ros.conftest import wait_for
 
 PERIOD_S = 5e-3
 STALL_S = 0.06       # 12 periods
+CATCH_UP = 20        # the default catch_up_states
 
 
 def _run_with_a_stall(graph, catch_up: int, answer: bool = False, timeout_s: float = 60.0,
@@ -61,15 +62,23 @@ def _gaps(stamps) -> list[int]:
 
 
 def test_states_of_a_stall_are_published_late_not_skipped(graph):
-    """catch_up_states above any stall a loaded machine adds to ours (10 000
-    periods = 50 s), so that no state is skipped at any speed; the probe's
-    best-effort subscription may lose some under load, so it checks the
-    order only, the plant's counts that none was skipped."""
-    plant, stamps = _run_with_a_stall(graph, catch_up=10000)
+    """The stall's states are published late, up to catch_up_states (20) of
+    them in the tick after it, and only beyond that skipped.  On a quiet
+    machine nothing is skipped; on a loaded one the load adds stalls of its
+    own, so what is asserted per tick holds at any speed: a tick that found
+    n periods due published min(n, 20) states (n - 1 of them late) and
+    skipped the rest.  The probe's best-effort subscription may lose states
+    under load, so it checks their order only."""
+    ticks: list[dict] = []
+    plant, stamps = _run_with_a_stall(graph, catch_up=CATCH_UP, ticks=ticks)
+    seen = list(ticks)
+    stall = max(seen, key=lambda tk: tk["periods"])
+    assert stall["periods"] >= 8 and stall["late"] == min(stall["periods"], CATCH_UP) - 1
+    for tk in (tk for tk in seen if tk["periods"]):   # (a tick finding none due does nothing)
+        published = min(tk["periods"], CATCH_UP)
+        assert (tk["late"], tk["skipped"]) == (published - 1, tk["periods"] - published), tk
     assert plant.counts["late_states"] >= 8, plant.counts
-    assert plant.counts["overruns"] == 0, plant.counts
     assert min(_gaps(stamps)) >= 0 and stamps == sorted(set(stamps))   # in order
-    assert plant.statistics()["skipped_fraction"] == 0.0
 
 
 @pytest.mark.parametrize("catch_up", [1])
@@ -84,15 +93,19 @@ def _watch_ticks(plant, ticks: list) -> None:
     """Wrap the plant's realtime tick (before its timer is made): per tick the
     plant time at its start [s], the valid commands received before it, the
     periods it advanced (due: published or skipped) and the fail-safe trips
-    in it (the plant checks the command timeout at the start of a tick)."""
+    in it (the plant checks the command timeout at the start of a tick), the
+    states it published late and those it skipped."""
     tick = plant._realtime_tick
 
     def watched():
-        t0, valid, step, trips = (plant.plant.t, plant.counts["valid"], plant.step,
-                                  plant.counts["failsafe_trips"])
+        c = plant.counts
+        t0, valid, step, trips, late, skipped = (plant.plant.t, c["valid"], plant.step,
+                                                 c["failsafe_trips"], c["late_states"],
+                                                 c["overruns"])
         tick()
         ticks.append({"t": t0, "valid": valid, "periods": plant.step - step,
-                      "trips": plant.counts["failsafe_trips"] - trips})
+                      "trips": c["failsafe_trips"] - trips, "late": c["late_states"] - late,
+                      "skipped": c["overruns"] - skipped})
 
     plant._realtime_tick = watched
 
@@ -124,7 +137,7 @@ def test_the_plants_own_stall_does_not_trip_the_fail_safe(graph):
     longer than the timeout, the plant's stalls not counted."""
     timeout_s = 0.03
     ticks: list[dict] = []
-    plant, _stamps = _run_with_a_stall(graph, catch_up=20, answer=True, timeout_s=timeout_s,
+    plant, _stamps = _run_with_a_stall(graph, catch_up=CATCH_UP, answer=True, timeout_s=timeout_s,
                                        ticks=ticks)
     # every state the probe got is answered; on a loaded machine many answers
     # arrive too late (stale, counted), which is no part of this test
