@@ -98,11 +98,13 @@ def test_plant_prints_statistics_when_stopped_by_a_signal(warm, domain_id, tmp_p
                                 "-p", "discovery_s:=0.3", "-p", "start_timeout_s:=0.0"],
                       log, env={"ROS_DOMAIN_ID": str(domain_id)})
     wait_for(lambda: "motor on" in log.read_text(), 90, "the motor start")
-    time.sleep(0.3)
+    time.sleep(0.3)   # let it run a moment; nothing below depends on how far it got
     proc.signal(sig)
     assert proc.wait(20) == 0
     st = _statistics(log.read_text(), signal.Signals(sig).name)
-    assert st["published"] > 0 and st["t_s"] > 0.0 and st["time_mode"] == "realtime"
+    # the t = 0 state is published with "motor on"; a loaded machine may not
+    # have stepped before the signal, so t_s >= 0 (not > 0)
+    assert st["published"] > 0 and st["t_s"] >= 0.0 and st["time_mode"] == "realtime"
     assert st["latency_n"] == 0  # nobody answered
 
 

@@ -207,8 +207,10 @@ def test_in_process_graph_and_mode_switch(graph):
                                   contract.SPECTRUM_QOS)):
         probe.create_subscription(msg_type, topic,
                                   lambda m, t=topic: frames.add((t, m.header.frame_id)), qos)
+    # lockstep_timeout_s at its maximum: no answer is too slow for it at any
+    # speed, so "no lockstep timeout" below means every state was answered
     plant = graph.add(PlantNode, rig="nominal", duration_s=0.6, exit_when_done=False,
-                      min_subscribers=1)
+                      min_subscribers=1, lockstep_timeout_s=600.0)
     graph.start()
     wait_for(lambda: plant.plant.t > 0.3, 60, "the plant to pass t = 0.3 s")
     ctrl.set_parameters([Parameter("mode", value="passive")])
