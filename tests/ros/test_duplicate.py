@@ -55,8 +55,15 @@ def test_second_plant_on_the_domain_is_refused(warm, rclpy_node, domain_id, tmp_
 
 def test_estimator_rate_limits_jumps_back(graph, monkeypatch):
     """States of two timelines interleaved (two plants): the estimator resets at
-    each jump back but logs the first one and then one line per period."""
+    each jump back but logs the first one and then one line per period.
+
+    The estimator's clock is replaced by one that advances 0.1 s per reading
+    (one reading per jump), so that the lines follow from the number of
+    jumps alone, at any speed: the first jump is logged, then one summary
+    every third jump (0.3 s >= the period 0.25 s)."""
+    import itertools
     import time
+    import types
 
     from rcl_interfaces.msg import Log
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -67,6 +74,9 @@ def test_estimator_rate_limits_jumps_back(graph, monkeypatch):
     from tests.ros.test_shutdown import _state
 
     monkeypatch.setattr(estimator_node, "JUMP_LOG_PERIOD_S", 0.25)
+    readings = itertools.count(1)
+    monkeypatch.setattr(estimator_node, "time",
+                        types.SimpleNamespace(monotonic=lambda: 0.1 * next(readings)))
     est = graph.add(estimator_node.EstimatorNode, rig="nominal")
     probe = graph.probe()
     lines = []
@@ -77,14 +87,23 @@ def test_estimator_rate_limits_jumps_back(graph, monkeypatch):
     pub = probe.create_publisher(DriveState, contract.DRIVE_STATE, contract.STATE_QOS)
     graph.start()
     wait_for(lambda: pub.get_subscription_count() >= 1, 30, "the estimator")
-    for i in range(1, 501):   # two plants at up to ~500 Hz each, 10 s apart in time
+    from tests.timing import deadline
+
+    def send_pair(i):
         pub.publish(_state(i))
         pub.publish(_state(i + 10_000))
-        time.sleep(0.002)    # paces the best-effort stream (a count, not a duration)
-    wait_for(lambda: est.resets >= 100, 10, "the estimator to reset at the jumps")
-    wait_for(lambda: len(lines) >= 2, 10, "the summary line")
-    # at any speed: at most one line per JUMP_LOG_PERIOD_S (the estimator's
-    # log stamps are wall time; 10 ms for the two clocks it reads)
-    t = [m.stamp.sec + 1e-9 * m.stamp.nanosec for m in lines]
-    assert all(b - a >= 0.25 - 0.01 for a, b in zip(t, t[1:])), (t, [m.msg for m in lines])
-    assert "more times" in lines[1].msg and "publisher(s) of drive_state" in lines[1].msg
+
+    for i in range(1, 121):   # two plants, 10 s apart in time: one jump back per pair
+        send_pair(i)
+        give_up = time.monotonic() + deadline(30)
+        resend_at = time.monotonic() + 0.5
+        while est.resets < i - 1:   # paced by the estimator; a lost state is sent again
+            assert time.monotonic() < give_up, f"the estimator did not reset at pair {i}"
+            if time.monotonic() > resend_at:
+                send_pair(i)
+                resend_at = time.monotonic() + 0.5
+            time.sleep(0.005)   # (polling)
+    assert est.resets >= 119
+    wait_for(lambda: len(lines) == 1 + (est.resets - 1) // 3, 10,
+             "one line for the first jump and one per third jump after it")
+    assert "3 more times" in lines[1].msg and "publisher(s) of drive_state" in lines[1].msg
