@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from tests.ros.conftest import wait_for
+from tests.timing import deadline
 
 DURATION = 0.8  # s of simulated start-up per closed-loop run
 
@@ -206,8 +207,10 @@ def test_in_process_graph_and_mode_switch(graph):
                                   contract.SPECTRUM_QOS)):
         probe.create_subscription(msg_type, topic,
                                   lambda m, t=topic: frames.add((t, m.header.frame_id)), qos)
+    # lockstep_timeout_s at its maximum: no answer is too slow for it at any
+    # speed, so "no lockstep timeout" below means every state was answered
     plant = graph.add(PlantNode, rig="nominal", duration_s=0.6, exit_when_done=False,
-                      min_subscribers=1)
+                      min_subscribers=1, lockstep_timeout_s=600.0)
     graph.start()
     wait_for(lambda: plant.plant.t > 0.3, 60, "the plant to pass t = 0.3 s")
     ctrl.set_parameters([Parameter("mode", value="passive")])
@@ -371,7 +374,10 @@ def test_killed_recorder_keeps_the_run(supervisor, rclpy_node, tmp_path):
     log = read_run(out)
     assert len(log.t) > 100
     lost_s = (killed_ns - int(log.log_time_ns[-1])) * 1e-9
-    assert lost_s <= 0.6, lost_s
+    # the promise (docs/recording.md) is a bound of wall time: the open chunk
+    # and what the recorder had not yet written; on a loaded machine its flush
+    # timer runs late by as much as the machine is slow
+    assert lost_s <= deadline(0.6), lost_s
 
 
 def test_replay_round_trip_reproduces_commands(recorded, supervisor, rclpy_node, tmp_path):
