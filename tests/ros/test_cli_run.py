@@ -49,7 +49,9 @@ def interrupted(rig_files):
                          cwd=d, env=_env(), stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, text=True, start_new_session=True)
     lines = []
-    deadline = time.monotonic() + 240
+    from tests.timing import deadline as scaled
+
+    deadline = time.monotonic() + scaled(240)
     try:
         for line in p.stderr:
             lines.append(line.rstrip("\n"))
@@ -57,13 +59,13 @@ def interrupted(rig_files):
                 break
             assert time.monotonic() < deadline, lines
         else:   # the run ended without finishing its first graph
-            p.wait(timeout=60)
+            p.wait(timeout=scaled(60))
             logs = sorted((out / "logs").glob("*/*.log")) if (out / "logs").is_dir() else []
             pytest.fail("mrdrive run ended (exit code %s) before my_rig_off was done:\n%s\n%s"
                         % (p.returncode, "\n".join(lines),
                            "\n".join(f"== {f}\n{f.read_text()[-2000:]}" for f in logs)))
         p.send_signal(signal.SIGINT)          # what Ctrl-C sends to the process
-        _, rest = p.communicate(timeout=60)
+        _, rest = p.communicate(timeout=scaled(60))
         lines += rest.splitlines()
     finally:
         if p.poll() is None:
@@ -105,6 +107,17 @@ def test_ctrl_c_lists_the_finished_runs_and_the_report_command(interrupted, tmp_
     rc, _, err = _mrdrive(*cmd[1:-2], "--out", tmp_path, cwd=d, timeout=600)
     assert rc == 0, err
     assert (tmp_path / "report.md").is_file() and "WARNING" not in err
+    # where the report came from (issue 24): command line, commit, domain, versions
+    text = (tmp_path / "report.md").read_text()
+    dom = next(re.search(r"on ROS domain (\d+)", line).group(1) for line in lines
+               if "on ROS domain" in line)
+    assert "## Provenance" in text
+    assert "| command line | `scripts/mrdrive report out/my_rig_off.mcap --out " in text
+    assert f"| ROS domain (from the recordings) | {dom} |" in text
+    assert re.search(r"\| git commit \| [0-9a-f]{40} \((clean|dirty: tracked files changed)\)",
+                     text), text
+    assert re.search(r"\| rig `my_rig` file sha256 \| [0-9a-f]{64} \|", text)
+    assert re.search(r"\| numpy \| \d", text) and re.search(r"\| rclpy \| \d", text)
 
 
 def test_cut_recording_is_replayed_and_reported_with_a_warning(interrupted, tmp_path,
