@@ -101,8 +101,7 @@ def run(args) -> int:
     res = plant.simulate(rig, duration_s=args.duration, controller=controller, plant=built,
                          control_period_s=args.control_period,
                          output_rate_hz=args.output_rate, model=args.model,
-                         n_modes=args.n_modes, n_elements=args.n_elements, dt=args.dt,
-                         fem_mass=args.fem_mass)
+                         n_modes=args.n_modes, n_elements=args.n_elements, dt=args.dt)
     wall = time.perf_counter() - t0
     stats = segment_stats(res, mn)
     tool = res.sensor_names.index("tool") if "tool" in res.sensor_names else -1
