@@ -6,22 +6,26 @@ Run (from the worktree, PYTHONPATH as in the docs):
 
     python scripts/motor_study.py [--quick] [--json]
 
+Modules: ``motor_figures`` is ``experiments.identification.motor`` (the
+figures, targets and fit), ``motor_steady`` is ``plant.motor_steady`` (the
+equivalent circuit).
+
 Sections (all SI; torques over Mn = 21.5 N m):
 
 1. ``steady``: least squares of the three steady figures alone (start 3.9,
    breakdown 4.65, 1680 rpm under Mn) over all eight circuit parameters of
    the double cage, from ``n_starts`` random starts in wide bounds, no
    time simulation: the smallest reachable relative errors; and Kloss's
-   bound (``motor.kloss_start_bound``) for the paper's pair.
-2. ``assumptions``: the default fit (``motor.fit_params``: R_s, L_ls = L_lr,
+   bound (``motor_steady.kloss_start_bound``) for the paper's pair.
+2. ``assumptions``: the default fit (``motor_figures.fit_params``: R_s, L_ls = L_lr,
    R_r free) repeated with L_m at 0.12 and 0.3 H, with the leakage split
    L_ls/(L_ls + L_lr) at 0.3 and 0.7 instead of 0.5, and with a genuine
    double cage of fixed shape (R_r1 = 4 R_r2, L_lr2 = 4 L_lr1, L_lr1 + L_lr2
    = L_ls) instead of the single-cage equivalent: the figures and the
    fitted values.
 3. ``readings``: for the default motor, the time-domain alternatives of the
-   figures (``motor.figures`` keys ``td_*`` and the envelope at t = 0).
-4. ``reading_fits`` (``--reading-fits``, a few minutes): ``motor.fit_params``
+   figures (``motor_figures.figures`` keys ``td_*`` and the envelope at t = 0).
+4. ``reading_fits`` (``--reading-fits``, a few minutes): ``motor_figures.fit_params``
    with time-domain readings in place of the steady starting / breakdown
    torque (and of the 60 Hz amplitude), all six circuit parameters R_s,
    L_ls, R_r1, L_lr1, R_r2, L_lr2 free, equal weights: the largest
@@ -43,10 +47,11 @@ for sub in ("src/mrdrive_core", "scripts"):
 import numpy as np  # noqa: E402
 from scipy.optimize import least_squares  # noqa: E402
 
-from mrdrive_core.plant import motor  # noqa: E402
+from mrdrive_core.experiments.identification import motor as motor_figures  # noqa: E402
+from mrdrive_core.plant import motor, motor_steady  # noqa: E402
 
 MN = 21.5
-FIVE = tuple(motor.TARGETS)
+FIVE = tuple(motor_figures.TARGETS)
 
 
 def steady_feasibility(n_starts: int = 40, seed: int = 0) -> dict:
@@ -58,11 +63,11 @@ def steady_feasibility(n_starts: int = 40, seed: int = 0) -> dict:
     def res(lx):
         mp = replace(motor.MotorParams(), **dict(zip(names, np.exp(lx))))
         try:
-            sn = motor.slip_at_torque(mp, MN)
+            sn = motor_steady.slip_at_torque(mp, MN)
         except ValueError:
             return np.full(3, 100.0)
-        return np.array([motor.steady_state_torque(mp, 1.0) / MN / 3.9 - 1.0,
-                         motor.breakdown_torque(mp) / MN / 4.65 - 1.0, sn / s_n - 1.0])
+        return np.array([motor_steady.steady_state_torque(mp, 1.0) / MN / 3.9 - 1.0,
+                         motor_steady.breakdown_torque(mp) / MN / 4.65 - 1.0, sn / s_n - 1.0])
 
     rng = np.random.default_rng(seed)
     best = None
@@ -74,28 +79,29 @@ def steady_feasibility(n_starts: int = 40, seed: int = 0) -> dict:
     return {"relative_errors_start_breakdown_slip": [float(v) for v in best.fun],
             "max_abs_relative_error": float(np.max(np.abs(best.fun))),
             "params": dict(zip(names, (float(v) for v in np.exp(best.x)))),
-            "kloss_min_start_ratio_for_paper_pair": motor.kloss_start_bound(s_n, 4.65) * 4.65,
+            "kloss_min_start_ratio_for_paper_pair":
+                motor_steady.kloss_start_bound(s_n, 4.65) * 4.65,
             "n_starts": n_starts}
 
 
 def _fit(build, x0, lo, hi, dt):
-    w = np.array([motor.FIT_WEIGHTS.get(k, 1.0) for k in FIVE])
+    w = np.array([motor_figures.FIT_WEIGHTS.get(k, 1.0) for k in FIVE])
 
     def res(lx):
         try:
-            f = motor.figures(build(np.exp(lx)), dt=dt)
+            f = motor_figures.figures(build(np.exp(lx)), dt=dt)
         except ValueError:
             return np.full(len(FIVE), 1e3)
         return w * np.array([(f[k] - t) / (tol * abs(t) if kind == "rel" else tol)
-                             for k, (t, tol, kind) in motor.TARGETS.items()])
+                             for k, (t, tol, kind) in motor_figures.TARGETS.items()])
 
     s = least_squares(res, np.log(x0), bounds=(np.log(lo), np.log(hi)), diff_step=1e-2,
                       jac="3-point", xtol=1e-10, ftol=1e-12, gtol=1e-12)
     mp = build(np.exp(s.x))
-    f = motor.figures(mp, dt=dt)
+    f = motor_figures.figures(mp, dt=dt)
     return {"params": {k: float(v) for k, v in mp.to_dict().items()},
             "figures": {k: float(f[k]) for k in FIVE},
-            "relative_errors": {k: float(f[k] / motor.TARGETS[k][0] - 1.0) for k in FIVE}}
+            "relative_errors": {k: float(f[k] / motor_figures.TARGETS[k][0] - 1.0) for k in FIVE}}
 
 
 def assumptions(dt: float) -> dict:
@@ -135,7 +141,7 @@ def readings(dt: float) -> dict:
     from mrdrive_core.plant import load
 
     mp, lp = motor.MotorParams(), load.LoadParams()
-    f = motor.figures(mp, dt=dt)
+    f = motor_figures.figures(mp, dt=dt)
     keys = ("starting_torque_ratio", "td_initial_centre_ratio", "td_mean_2_6_ratio",
             "breakdown_torque_ratio", "td_max_quasistatic_ratio", "transient_60hz_ratio",
             "td_initial_amplitude_ratio", "transient_envelope0_ratio", "runup_time_s",
@@ -144,11 +150,11 @@ def readings(dt: float) -> dict:
     wf, ws = f["final_speed_rpm"] * math.pi / 30.0, mp.omega_sync
     for band in (0.10, 0.05, 0.02):
         out[f"quasi_static_runup_{round(100 * band)}pct_s"] = quad(
-            lambda w: 0.215 / (motor.steady_state_torque(mp, 1.0 - w / ws)
+            lambda w: 0.215 / (motor_steady.steady_state_torque(mp, 1.0 - w / ws)
                                - load.mean_torque(lp, w)), 0.0, (1.0 - band) * wf,
             limit=200)[0]
     for h in (1e-4, 2e-5, 5e-6):
-        g = motor.figures(mp, dt=h)
+        g = motor_figures.figures(mp, dt=h)
         for k in FIVE:
             out[f"{k} @ dt {h:g}"] = float(g[k])
     return out
@@ -171,12 +177,12 @@ def reading_fits(dt: float) -> dict:
     free = ("R_s", "L_ls", "R_r1", "L_lr1", "R_r2", "L_lr2")
     out = {}
     for name, (start_key, max_key, amp_key) in READING_SETS.items():
-        tg = {"rated_speed_rpm": motor.TARGETS["rated_speed_rpm"],
+        tg = {"rated_speed_rpm": motor_figures.TARGETS["rated_speed_rpm"],
               start_key: (3.9, 0.02, "rel"), max_key: (4.65, 0.02, "rel"),
-              amp_key: (5.8, 0.02, "rel"), "runup_time_s": motor.TARGETS["runup_time_s"]}
+              amp_key: (5.8, 0.02, "rel"), "runup_time_s": motor_figures.TARGETS["runup_time_s"]}
         best = None
         for st in ((0.8, 4e-3, 6.0, 1e-3, 1.0, 8e-3), (0.8, 5e-3, 8.0, 5e-3, 2.5, 6e-3)):
-            mp, info = motor.fit_params(targets=tg, free=free, start=st, weights={}, dt=dt)
+            mp, info = motor_figures.fit_params(targets=tg, free=free, start=st, weights={}, dt=dt)
             err = {k: float(info["figures"][k] / t - 1.0) for k, (t, _, _) in tg.items()}
             worst = max(abs(v) for v in err.values())
             if best is None or worst < best["max_abs_relative_error"]:

@@ -2,7 +2,7 @@
 
 Each unknown with its bound and where the bound comes from, the paper datum
 it is fitted to, the identified value and the residual; uncontrolled runs
-only (``mrdrive_core.experiments.identification``).  ``--write`` puts the
+only (``mrdrive_core.experiments.identification.unknowns``).  ``--write`` puts the
 identified values into the rig file (the bundled ``nominal.yaml`` of the
 source tree, which ``reverse.yaml`` extends).
 """
@@ -43,7 +43,7 @@ def _rig_file(name: str) -> Path:
 
 def run(args) -> int:
     from mrdrive_core.experiments import figures
-    from mrdrive_core.experiments import identification as idf
+    from mrdrive_core.experiments.identification import unknowns as idf
 
     rig = checks.load_rig(args.rig)
     missing = [e for e in ("shaft_between_dampers", "overload_coupling", "coupling_1",

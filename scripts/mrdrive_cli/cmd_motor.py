@@ -64,8 +64,9 @@ def _overrides(items) -> dict:
 
 def run(args) -> int:
     from mrdrive_core.experiments import figures
-    from mrdrive_core.model.calibrate import PAPER_TOTAL_INERTIA_KGM2
-    from mrdrive_core.plant import load, motor
+    from mrdrive_core.experiments.identification import motor as motor_figures
+    from mrdrive_core.model.natural_frequencies import PAPER_TOTAL_INERTIA_KGM2
+    from mrdrive_core.plant import load, motor, motor_steady
 
     rig = checks.load_rig(args.rig or "nominal")
     if args.plot:
@@ -86,12 +87,13 @@ def run(args) -> int:
         fit_info = None
         if args.fit:
             print("mrdrive motor: fitting R_s, L_ls = L_lr, R_r ...", file=sys.stderr)
-            mp, fit_info = motor.fit_params(base=mp, inertia=inertia, load=lp, dt=args.dt,
-                                            runup_band=args.band)
-        figs = motor.figures(mp, inertia=inertia, load=lp, dt=args.dt, runup_band=args.band)
+            mp, fit_info = motor_figures.fit_params(base=mp, inertia=inertia, load=lp,
+                                                    dt=args.dt, runup_band=args.band)
+        figs = motor_figures.figures(mp, inertia=inertia, load=lp, dt=args.dt,
+                                     runup_band=args.band)
     except ValueError as exc:
         raise checks.UsageError(str(exc)) from None
-    rows = motor.compare(figs)
+    rows = motor_figures.compare(figs)
     res = dict(figs)
     res.update({
         "params": mp.to_dict(), "inertia_kgm2": inertia, "load": lp.__dict__.copy(),
@@ -127,7 +129,7 @@ def run(args) -> int:
           f"slip {figs['breakdown_slip']:.3f}, rated slip {figs['rated_slip']:.4f}")
     print(f"  Kloss bound: no cage rotor with this breakdown torque and rated slip starts "
           f"below {figs['kloss_start_bound_ratio']:.3f} M_n (paper's pair: "
-          f"{motor.kloss_start_bound(1 - 1680 / 1800, 4.65) * 4.65:.3f} M_n > 3.9 M_n)")
+          f"{motor_steady.kloss_start_bound(1 - 1680 / 1800, 4.65) * 4.65:.3f} M_n > 3.9 M_n)")
     print(f"  time-domain readings: envelope centre / half-width at the first trough "
           f"{figs['td_initial_centre_ratio']:.3f} / {figs['td_initial_amplitude_ratio']:.3f} "
           f"M_n, mean over periods 2-6 {figs['td_mean_2_6_ratio']:.3f} M_n, largest "

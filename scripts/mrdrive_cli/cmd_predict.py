@@ -58,7 +58,7 @@ def _admissible_best(data: dict) -> dict:
 
 def run(args) -> int:
     from mrdrive_core.experiments import figures, prediction
-    from mrdrive_core.experiments import identification as idf
+    from mrdrive_core.experiments.identification import unknowns as idf
 
     for name in args.rigs:
         checks.need_dampers(checks.load_rig(name, "--rigs"), "predict")

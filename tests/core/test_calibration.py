@@ -6,7 +6,9 @@ from contextlib import redirect_stdout
 import numpy as np
 import pytest
 
-from mrdrive_core.model import calibrate, hybrid, rig
+from mrdrive_core.experiments.identification import calibrate
+from mrdrive_core.model import hybrid, rig
+from mrdrive_core.model.natural_frequencies import natural_frequencies_hz
 
 
 @pytest.fixture(scope="module")
@@ -18,7 +20,7 @@ def nominal():
 def test_paper_targets_met_by_the_rig_files():
     for name in ("nominal", "reverse"):
         r = rig.load_rig(name)
-        f = calibrate.natural_frequencies_hz(r, 3)
+        f = natural_frequencies_hz(r, 3)
         assert abs(f[0] / 42.6 - 1) < 0.005
         assert abs(f[2] / 296.4 - 1) < 0.005
         assert 42.6 < f[1] < 296.4
@@ -94,7 +96,7 @@ def test_reverse_has_the_same_frequencies():
 def test_fit_recovers_known_parameters(nominal):
     """Model updating on synthetic 'measurements' from a known rig."""
     true, _ = nominal
-    f = calibrate.natural_frequencies_hz(true, 3)
+    f = natural_frequencies_hz(true, 3)
     targets = {1: f[0], 3: f[2]}
     params = calibrate.PAPER_PARAMETERS
     start = rig.with_parameters(true, {

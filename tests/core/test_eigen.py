@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from mrdrive_core.analysis import eigen
-from mrdrive_core.model import calibrate, rig
+from mrdrive_core.model import rig
+from mrdrive_core.model.natural_frequencies import PAPER_TARGETS_HZ, PAPER_TOTAL_INERTIA_KGM2
 
 
 def chain(inertias, stiffnesses, dampers=()):
@@ -65,10 +66,10 @@ def test_the_calibration_checks_it_reports():
     f1 = out["hybrid_hz"][0]
     t = out["targets"]
     assert set(t) == {"f1_hz", "total_inertia_kgm2"}   # f3: the chain has one mode
-    assert t["f1_hz"]["target"] == calibrate.PAPER_TARGETS_HZ[1]
-    assert t["f1_hz"]["relative_error"] == pytest.approx(f1 / calibrate.PAPER_TARGETS_HZ[1] - 1)
+    assert t["f1_hz"]["target"] == PAPER_TARGETS_HZ[1]
+    assert t["f1_hz"]["relative_error"] == pytest.approx(f1 / PAPER_TARGETS_HZ[1] - 1)
     assert out["total_inertia_kgm2"] == pytest.approx(J1 + J2, rel=1e-12)
-    ti = calibrate.PAPER_TOTAL_INERTIA_KGM2
+    ti = PAPER_TOTAL_INERTIA_KGM2
     assert t["total_inertia_kgm2"]["relative_error"] == pytest.approx((J1 + J2) / ti - 1)
     assert out["ring_inertia_kgm2"] == 0.0 and out["ring_to_line_inertia"] == 0.0
     assert out["length_m"] == pytest.approx(0.1) and out["fem_elements"] == 10

@@ -1,4 +1,4 @@
-"""Identification of the rig's unknowns (experiments.identification):
+"""Identification of the rig's unknowns (experiments.identification.unknowns):
 synthetic uncontrolled runs with known values are recovered, the damping
 map against the complex eigenvalues, closed forms, the bounds, and that it
 never reads a controlled run."""
@@ -9,8 +9,9 @@ import pytest
 
 from mrdrive_core.control import controllers
 from mrdrive_core.experiments import closed_loop
-from mrdrive_core.experiments import identification as idf
-from mrdrive_core.model import calibrate, hybrid
+from mrdrive_core.experiments.identification import unknowns as idf
+from mrdrive_core.model import hybrid
+from mrdrive_core.model.natural_frequencies import natural_frequencies_hz
 from mrdrive_core.model.rig import load_rig, with_parameters
 from mrdrive_core.plant import plant
 
@@ -22,7 +23,7 @@ def rig():
 
 def test_with_f2_keeps_f1_f3_and_inertia(rig):
     r = idf.with_f2(rig, 80.0).rig
-    np.testing.assert_allclose(calibrate.natural_frequencies_hz(r, 3), [42.6, 80.0, 296.4],
+    np.testing.assert_allclose(natural_frequencies_hz(r, 3), [42.6, 80.0, 296.4],
                                rtol=1e-6)
     assert r.total_inertia_kgm2 == pytest.approx(0.215, rel=1e-6)
 
@@ -35,7 +36,7 @@ def test_damping_is_linear_in_the_unknowns_and_the_prior_has_its_loss_factor(rig
     z_lin = sum(S[k] * cur[k] for k in S)
     np.testing.assert_allclose(z_lin, idf.modal_damping(hybrid.modal_line(rig)), rtol=0.02)
     r = idf.with_prior_damping(rig, eta=0.01)
-    f = calibrate.natural_frequencies_hz(r, 3)
+    f = natural_frequencies_hz(r, 3)
     for name, m in idf.COUPLING_MODES.values():
         assert idf.coupling_loss_factor(r, name, f[m - 1]) == pytest.approx(0.01, rel=1e-9)
 
@@ -104,8 +105,8 @@ def test_synthetic_uncontrolled_run_recovers_f2_and_damping(rig):
                                    windows_s=(0.1, 0.2, 0.4), max_nfev=25)
     np.testing.assert_allclose([fit["values"][p] for p in paths], truth, rtol=0.02)
     rh = with_parameters(rig, fit["values"])
-    assert calibrate.natural_frequencies_hz(rh, 2)[1] == pytest.approx(
-        calibrate.natural_frequencies_hz(rt, 2)[1], rel=0.02)
+    assert natural_frequencies_hz(rh, 2)[1] == pytest.approx(
+        natural_frequencies_hz(rt, 2)[1], rel=0.02)
     z_t = idf.modal_damping(hybrid.modal_line(rt))
     z_h = idf.modal_damping(hybrid.modal_line(rh))
     np.testing.assert_allclose(z_h[[0, 2]], z_t[[0, 2]], rtol=0.02)

@@ -1,12 +1,15 @@
-"""Induction motor (double cage): alpha-beta model vs equivalent circuit, eq. 11,
-energy, figures."""
+"""Induction motor (double cage): the alpha-beta model (plant.motor) against
+the equivalent circuit (plant.motor_steady) and the rigid run-up
+(plant.motor_runup), eq. 11, energy; the paper's figures and the fit
+(experiments.identification.motor)."""
 import math
 
 import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from mrdrive_core.plant import load, motor
+from mrdrive_core.experiments.identification import motor as motor_figures
+from mrdrive_core.plant import load, motor, motor_runup, motor_steady
 
 MP = motor.MotorParams()
 PA = MP.as_array()
@@ -51,10 +54,10 @@ def _random_states(n=20, seed=1):
 @BOTH
 def test_thevenin_torque_equals_full_circuit(mp):
     for s in (1.0, 0.6, 0.3, 0.0611, 0.01, -0.2, -1.0):
-        assert motor.steady_state_torque(mp, s) == pytest.approx(_circuit_torque(mp, s),
+        assert motor_steady.steady_state_torque(mp, s) == pytest.approx(_circuit_torque(mp, s),
                                                                  rel=1e-11)
     s = np.array([0.0, 0.5, 1.0])
-    t = motor.steady_state_torque(mp, s)
+    t = motor_steady.steady_state_torque(mp, s)
     assert t.shape == (3,) and t[0] == 0.0
 
 
@@ -64,9 +67,9 @@ def test_identical_cages_are_one_cage():
     r, lr = 2.1, 5e-3
     mp = motor.single_cage(MP, R_r=r, L_lr=lr)
     for s in (1.0, 0.4, 0.05, -0.3):
-        assert motor.steady_state_torque(mp, s) == pytest.approx(
+        assert motor_steady.steady_state_torque(mp, s) == pytest.approx(
             _single_cage_torque(mp, r, lr, s), rel=1e-11)
-    run = motor.simulate_rigid(mp, t_end=0.05, dt=2e-5)
+    run = motor_runup.simulate_rigid(mp, t_end=0.05, dt=2e-5)
     _, i1, i2 = motor.cage_currents(run.x_end, mp)
     np.testing.assert_allclose(i1, i2, rtol=1e-9, atol=1e-9)
 
@@ -80,9 +83,9 @@ def test_time_domain_at_forced_speed_equals_circuit(mp, slip):
     w = (1.0 - slip) * mp.omega_sync
     # locked rotor: the slowest electrical mode is the DC flux, ~2 1/s
     t_end = 8.0 if slip == 1.0 else 1.0
-    run = motor.simulate_rigid(mp, omega0=w, forced_speed=True, t_end=t_end, dt=5e-5)
+    run = motor_runup.simulate_rigid(mp, omega0=w, forced_speed=True, t_end=t_end, dt=5e-5)
     tail = run.T_e[-400:]
-    expect = motor.steady_state_torque(mp, slip)
+    expect = motor_steady.steady_state_torque(mp, slip)
     assert np.max(np.abs(tail - expect)) <= 1e-3 + 1e-6 * abs(expect)  # N m
     assert run.theta[-1] == pytest.approx(w * t_end, abs=1e-9 * max(1.0, w * t_end))
     if slip == 0.0:
@@ -151,18 +154,18 @@ def test_breakdown_and_rated_slip(mp):
     """Breakdown = the maximum of the circuit curve (brute force on a fine
     grid); slip_at_torque inverts the curve on the stable branch."""
     s = np.linspace(1e-4, 1.0, 200001)
-    t = motor.steady_state_torque(mp, s)
+    t = motor_steady.steady_state_torque(mp, s)
     i = int(np.argmax(t))
-    assert motor.breakdown_slip(mp) == pytest.approx(s[i], abs=2e-5)
-    assert motor.breakdown_torque(mp) == pytest.approx(t[i], rel=1e-8)
-    assert motor.breakdown_torque(mp) >= t[i]
-    assert motor.pullup_torque(mp) == pytest.approx(t[i:].min(), rel=1e-6)
-    s_n = motor.slip_at_torque(mp, 21.5)
-    assert motor.steady_state_torque(mp, s_n) == pytest.approx(21.5, rel=1e-12)
-    assert s_n < motor.breakdown_slip(mp)
+    assert motor_steady.breakdown_slip(mp) == pytest.approx(s[i], abs=2e-5)
+    assert motor_steady.breakdown_torque(mp) == pytest.approx(t[i], rel=1e-8)
+    assert motor_steady.breakdown_torque(mp) >= t[i]
+    assert motor_steady.pullup_torque(mp) == pytest.approx(t[i:].min(), rel=1e-6)
+    s_n = motor_steady.slip_at_torque(mp, 21.5)
+    assert motor_steady.steady_state_torque(mp, s_n) == pytest.approx(21.5, rel=1e-12)
+    assert s_n < motor_steady.breakdown_slip(mp)
     assert np.all(t[s < s_n] < 21.5)   # the smallest root: stable branch
     with pytest.raises(ValueError):
-        motor.slip_at_torque(mp, 2 * motor.breakdown_torque(mp))
+        motor_steady.slip_at_torque(mp, 2 * motor_steady.breakdown_torque(mp))
 
 
 def test_kloss_bound_on_random_double_cages():
@@ -177,21 +180,21 @@ def test_kloss_bound_on_random_double_cages():
                                L_m=10 ** u(-1, 0.5), R_r1=10 ** u(-1, 1.7),
                                L_lr1=10 ** u(-4.5, -1.5), R_r2=10 ** u(-1.3, 1),
                                L_lr2=10 ** u(-4, -1.3), L_lr12=10 ** u(-5, -2))
-        sb, tb = motor.breakdown_slip(mp), motor.breakdown_torque(mp)
+        sb, tb = motor_steady.breakdown_slip(mp), motor_steady.breakdown_torque(mp)
         if sb >= 1.0:
             continue
         k = u(2.0, 8.0)
-        sn = motor.slip_at_torque(mp, tb / k)
-        ratio = motor.steady_state_torque(mp, 1.0) / tb
-        worst = min(worst, ratio / motor.kloss_start_bound(sn, k))
+        sn = motor_steady.slip_at_torque(mp, tb / k)
+        ratio = motor_steady.steady_state_torque(mp, 1.0) / tb
+        worst = min(worst, ratio / motor_steady.kloss_start_bound(sn, k))
         n += 1
     assert n > 200 and worst >= 1.0 - 1e-9
     ideal = motor.single_cage(motor.MotorParams(R_s=1e-6, L_ls=2e-3, L_m=1e3), R_r=2.0,
                               L_lr=2e-3)
-    tb = motor.breakdown_torque(ideal)
-    sn = motor.slip_at_torque(ideal, tb / 4.65)
-    assert motor.steady_state_torque(ideal, 1.0) / tb == pytest.approx(
-        motor.kloss_start_bound(sn, 4.65), rel=1e-5)
+    tb = motor_steady.breakdown_torque(ideal)
+    sn = motor_steady.slip_at_torque(ideal, tb / 4.65)
+    assert motor_steady.steady_state_torque(ideal, 1.0) / tb == pytest.approx(
+        motor_steady.kloss_start_bound(sn, 4.65), rel=1e-5)
 
 
 @pytest.mark.parametrize("typ", ["constant", "proportional"])
@@ -199,11 +202,11 @@ def test_rigid_steady_speed_matches_circuit(typ):
     """Run-up under a smooth load ends at the circuit's operating point."""
     for mp in (MP, DC):
         lp = load.LoadParams(type=typ)
-        run = motor.simulate_rigid(mp, 0.215, lp, t_end=2.0, dt=5e-5)
+        run = motor_runup.simulate_rigid(mp, 0.215, lp, t_end=2.0, dt=5e-5)
         pa = lp.as_array()
-        s = brentq(lambda s: motor.steady_state_torque(mp, s)
+        s = brentq(lambda s: motor_steady.steady_state_torque(mp, s)
                    - load.retarding_torque_py((1 - s) * mp.omega_sync, 0.0, pa),
-                   1e-6, motor.breakdown_slip(mp))
+                   1e-6, motor_steady.breakdown_slip(mp))
         assert run.omega[-1] == pytest.approx((1 - s) * mp.omega_sync, rel=1e-5)
         assert run.T_e[-1] == pytest.approx(run.M_r[-1], rel=1e-4)
 
@@ -211,8 +214,8 @@ def test_rigid_steady_speed_matches_circuit(typ):
 def test_step_size_independence_of_the_start():
     """RK4 at 2e-5 s and 5e-5 s give the same direct-on-line start."""
     for mp in (MP, DC):
-        a = motor.simulate_rigid(mp, t_end=0.3, dt=2e-5, decim=5)
-        b = motor.simulate_rigid(mp, t_end=0.3, dt=5e-5, decim=2)
+        a = motor_runup.simulate_rigid(mp, t_end=0.3, dt=2e-5, decim=5)
+        b = motor_runup.simulate_rigid(mp, t_end=0.3, dt=5e-5, decim=2)
         np.testing.assert_allclose(a.t, b.t, atol=1e-12)
         assert np.max(np.abs(a.T_e - b.T_e)) < 2e-3 * np.max(np.abs(a.T_e))
         assert np.max(np.abs(a.omega - b.omega)) < 1e-3 * np.max(a.omega)
@@ -245,7 +248,7 @@ def test_params_dict_and_array():
 def test_paper_pair_start_breakdown_is_out_of_reach():
     """The paper's 3.9 Mn start and 4.65 Mn breakdown at 1680 rpm under Mn are
     not a cage motor: Kloss's bound puts the start above 3.9 Mn + 2 %."""
-    bound = motor.kloss_start_bound(1.0 - 1680.0 / 1800.0, 4.65) * 4.65
+    bound = motor_steady.kloss_start_bound(1.0 - 1680.0 / 1800.0, 4.65) * 4.65
     assert bound > 3.9 * 1.02
     assert bound == pytest.approx(4.143, abs=1e-3)
 
@@ -254,9 +257,9 @@ def test_paper_figures():
     """Rated speed, 60 Hz amplitude and run-up within the 2 % targets; the
     starting and breakdown torques miss them on either side (the Kloss bound
     above), each by less than 7 %, and the start respects the bound."""
-    figs = motor.figures(MP)
-    rows = {r["name"]: r for r in motor.compare(figs)}
-    assert list(rows) == list(motor.TARGETS)
+    figs = motor_figures.figures(MP)
+    rows = {r["name"]: r for r in motor_figures.compare(figs)}
+    assert list(rows) == list(motor_figures.TARGETS)
     for name in ("rated_speed_rpm", "transient_60hz_ratio", "runup_time_s"):
         assert rows[name]["pass"], rows[name]
     st, bd = rows["starting_torque_ratio"], rows["breakdown_torque_ratio"]
@@ -283,7 +286,7 @@ def test_cli_json(capsys):
     res = json.loads(capsys.readouterr().out)
     assert rc == 0
     assert res["all_pass"] == all(r["pass"] for r in res["targets"])
-    assert [r["name"] for r in res["targets"]] == list(motor.TARGETS)
+    assert [r["name"] for r in res["targets"]] == list(motor_figures.TARGETS)
     for key in ("rated_speed_rpm", "starting_torque_ratio", "breakdown_torque_ratio",
                 "transient_60hz_ratio", "runup_time_s"):
         assert isinstance(res[key], float)
@@ -293,7 +296,7 @@ def test_cli_json(capsys):
 
 def test_defaults_are_the_frozen_fit():
     """fit_params from its deterministic start reproduces the defaults."""
-    mp, info = motor.fit_params(dt=5e-5)
+    mp, info = motor_figures.fit_params(dt=5e-5)
     for name in ("R_s", "L_ls", "R_r1", "R_r2", "L_lr1", "L_lr2"):
         assert getattr(mp, name) == pytest.approx(getattr(MP, name), rel=2e-3)
     assert mp.L_lr12 == MP.L_lr12 == 0.0 and not info["at_bound"]

@@ -1,7 +1,7 @@
 """`experiments.prediction` (what `mrdrive predict` computes): its pieces that
 run no closed loop, against hand-made inputs.  The closed loop it summarises
 (`closed_loop.compare`): tests/core/test_closed_loop.py; the identification
-it varies (`identification.with_*`): tests/core/test_identification.py."""
+it varies (`identification.unknowns.with_*`): tests/core/test_identification.py."""
 from __future__ import annotations
 
 from types import SimpleNamespace

@@ -9,7 +9,8 @@ import math
 
 import numpy as np
 
-from ..model import calibrate, fem, hybrid
+from ..model import fem, hybrid
+from ..model.natural_frequencies import PAPER_TARGETS_HZ, PAPER_TOTAL_INERTIA_KGM2
 
 
 def analyse(rig, n_elements: int = 74, f_max_hz: float = 1500.0) -> dict:
@@ -29,11 +30,11 @@ def analyse(rig, n_elements: int = 74, f_max_hz: float = 1500.0) -> dict:
     rel = (ff - fh) / fh
     rings = sum(d.ring_inertia_kgm2 for d in rig.dampers)
     targets = {}
-    for m, f in calibrate.PAPER_TARGETS_HZ.items():
+    for m, f in PAPER_TARGETS_HZ.items():
         if m <= n:
             targets[f"f{m}_hz"] = {"target": f, "hybrid": float(fh[m - 1]),
                                    "relative_error": float(fh[m - 1] / f - 1.0)}
-    ti = calibrate.PAPER_TOTAL_INERTIA_KGM2
+    ti = PAPER_TOTAL_INERTIA_KGM2
     targets["total_inertia_kgm2"] = {
         "target": ti, "model": rig.total_inertia_kgm2,
         "relative_error": rig.total_inertia_kgm2 / ti - 1.0}

@@ -18,7 +18,7 @@ from __future__ import annotations
 from typing import Callable, Optional
 
 from ..model.rig import load_rig
-from .identification import RING_CAP_KGM2
+from .identification.unknowns import RING_CAP_KGM2
 from .limit import LimitSettings, laws_summary, limits_for, rig_variant
 
 #: actuator lags of the chart [s]

@@ -120,9 +120,9 @@ def motor_startup(mp, lp, inertia: float, path, dt: float = 2e-5) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from ..plant import load, motor
+    from ..plant import load, motor_runup, motor_steady
 
-    run = motor.simulate_rigid(mp, inertia, lp, t_end=1.2, dt=dt)
+    run = motor_runup.simulate_rigid(mp, inertia, lp, t_end=1.2, dt=dt)
     mn = lp.Mn
     fig, (ax, ax2) = plt.subplots(1, 2, figsize=(12, 4.5), gridspec_kw={"width_ratios": [2, 1]})
     ax.plot(run.t, run.T_e / mn, "k", lw=0.7, label="driving torque T_e / M_n")
@@ -142,7 +142,7 @@ def motor_startup(mp, lp, inertia: float, path, dt: float = 2e-5) -> Path:
     ax.set_title(f"direct-on-line start, rigid line {inertia:g} kg m^2, load '{lp.type}'")
     s = np.linspace(1.0, 1e-4, 800)
     n = (1 - s) * mp.omega_sync * 30 / np.pi
-    ax2.plot(n, motor.steady_state_torque(mp, s) / mn, "k", label="motor T(n) / M_n")
+    ax2.plot(n, motor_steady.steady_state_torque(mp, s) / mn, "k", label="motor T(n) / M_n")
     ax2.plot(n, load.mean_torque(lp, n * np.pi / 30) / mn, "0.6", label="mean load / M_n")
     ax2.axhline(1.0, color="C1", ls="--", lw=0.8, label="M_n")
     ax2.set_xlabel("speed n [rpm]")
@@ -481,7 +481,7 @@ def frf_figures(d: Path, rig, curves: dict, f: np.ndarray, setup) -> None:
 # identification and prediction (docs/identification.md)
 # ---------------------------------------------------------------------------
 def identification_f2(f2_result: dict, peak_segments, peak_range, share_min, path) -> Path:
-    """The f2 scan of ``identification.identify_f2``: the uncontrolled
+    """The f2 scan of ``identification.unknowns.identify_f2``: the uncontrolled
     dynamic peaks of the most affected segments against the paper's range
     (top) and the mode-2 share of the start-up torque between the dampers
     against the FFT remark's threshold (bottom); the identified (FFT-bound)

@@ -26,7 +26,7 @@ from ..control.controllers import control_setup
 from ..model import hybrid
 from ..model.rig import load_rig, with_parameters
 from . import closed_loop
-from . import identification as idf
+from .identification import unknowns as idf
 from .sweep import map_parallel
 
 PAPER = closed_loop.PAPER_PERCENT
@@ -260,11 +260,11 @@ def identified_point(name: str = "nominal") -> tuple[float, float]:
 def f2_pair(name: str = "nominal", workers: int = 2) -> tuple[float, float]:
     """(f2 of the rig, the peaks-only f2) [Hz]: the rig's second natural
     frequency and the f2 that fits the peak datum alone (the FFT constraint
-    dropped), from ``identification.identify_f2`` on a grid around it
+    dropped), from ``identification.unknowns.identify_f2`` on a grid around it
     (uncontrolled runs)."""
-    from ..model import calibrate
+    from ..model.natural_frequencies import natural_frequencies_hz
     r = load_rig(name)
-    f2 = float(calibrate.natural_frequencies_hz(r, 2)[1])
+    f2 = float(natural_frequencies_hz(r, 2)[1])
     grid = np.arange(math.floor(f2) - 1.0, math.floor(f2) + 6.5, 1.0)
     res = idf.identify_f2(r, grid_hz=grid, workers=workers)
     return f2, float(res["peaks_only"]["f2_hz"])

@@ -26,6 +26,7 @@ from ..io.runlog import read_run, rig_of
 from ..plant import load, motor
 from . import fatigue as fatigue_runs
 from . import figures
+from .identification import motor as motor_figures
 from .closed_loop import summarise
 
 MODES = ("off", "passive", "semi-active")
@@ -176,11 +177,12 @@ def build_report(mcaps, out_dir, batch: dict | None = None, runs_info=None) -> R
            "gradient between the dampers, mode 3 moves the tool and hardly the motor.", ""]
 
     md += ["## Motor figures (two-axis induction motor, eq. 11)", ""]
-    figs = motor.figures(motor.MotorParams.from_rig(first), inertia=first.total_inertia_kgm2,
-                         load=load.LoadParams.from_rig(first))
+    figs = motor_figures.figures(motor.MotorParams.from_rig(first),
+                                 inertia=first.total_inertia_kgm2,
+                                 load=load.LoadParams.from_rig(first))
     md += _md_table(["figure", "target", "obtained", "tolerance (±)", "pass"],
                     [[c["name"], c["target"], c["obtained"], c["tolerance"],
-                      "yes" if c["pass"] else "no"] for c in motor.compare(figs)])
+                      "yes" if c["pass"] else "no"] for c in motor_figures.compare(figs)])
 
     mn = float(first.rated_torque_nm)
     fig4 = figures.report_drive_torques(fig_dir, sims, mn)

@@ -12,8 +12,8 @@ cage is the special case of two identical cages (:func:`single_cage`).
 
 For the paper's figures the skin effect turns out to act the wrong way:
 with the rated slip and breakdown torque given, any cage rotor starts with
-at least Kloss's torque (:func:`kloss_start_bound`, 4.14 Mn > 3.9 Mn), and
-a skin effect only raises it.  The default parameters are therefore the
+at least Kloss's torque (``motor_steady.kloss_start_bound``, 4.14 Mn >
+3.9 Mn), and a skin effect only raises it.  The default parameters are therefore the
 best single-cage equivalent, expressed as two identical cages
 (docs/motor.md, "What the five figures allow").
 
@@ -69,19 +69,26 @@ the two cages sum to -T_e omega because sum_windings psi x i = 0).
 
 Steady state: the per-phase equivalent circuit R_s + jX_ls in series with
 jX_m parallel to [jX_lr12 + (R_r1/s + jX_lr1) || (R_r2/s + jX_lr2)]
-(:func:`steady_state_torque`).  The eigenvalues of the electrical part are
+(``plant.motor_steady``).  The eigenvalues of the electrical part are
 bounded by ~(R_s + R_r1)/L_sigma'' + omega_s + p omega (~10^3 1/s, L_sigma''
 the sub-transient leakage), so fixed-step RK4 at 2e-5 ... 1e-4 s is stable.
 
 Parameters
 ----------
 The defaults of :class:`MotorParams` (declared in ``model/sections.py``,
-``MOTOR``) are the result of :func:`fit_params`
-against the paper's motor figures (:data:`TARGETS`, :data:`FIT_WEIGHTS`,
+``MOTOR``) are the result of ``experiments.identification.motor.fit_params``
+against the paper's motor figures (its ``TARGETS`` and ``FIT_WEIGHTS``,
 docs/motor.md): V_ll = 400 V, L_m = 0.2 H and L_lr12 = 0 fixed as stated
 assumptions; R_s, L_ls = L_lr and the single-cage equivalent R_r fitted
-inside :data:`FIT_BOUNDS`.  SI units throughout: V, Hz, Ohm, H, rad,
+inside its ``FIT_BOUNDS``.  SI units throughout: V, Hz, Ohm, H, rad,
 rad/s, N m, kg m^2.
+
+This module is the model the plant integrates (eq. 11 and the voltage
+equations).  What is computed from it lives beside it: the steady state
+(``plant.motor_steady``) and the rigid-rotor run-up with the readings the
+paper's figures take off it (``plant.motor_runup``); the paper's targets
+and the fit, with the rest of the parameter identification, in
+``experiments.identification.motor``.
 """
 from __future__ import annotations
 
@@ -93,7 +100,6 @@ import numpy as np
 from numba.extending import register_jitable
 
 from ..model.sections import MOTOR
-from . import load as _load
 
 #: number of electrical states (stator, outer and inner cage flux; alpha/beta)
 N_STATES = 6
@@ -126,7 +132,8 @@ class MotorParams(MOTOR.fields("MotorFields")):
         the same supply, for tuning a controller on other runs).
 
     All values are finite; all but L_lr12 are > 0.  The defaults are the
-    fitted set (:func:`fit_params`, docs/motor.md).  Raises ValueError naming
+    fitted set (``experiments.identification.motor.fit_params``,
+    docs/motor.md).  Raises ValueError naming
     a field out of its range.
     """
 
@@ -319,470 +326,6 @@ def torque_eq11(i_s, i_r_rot, theta_mech, params: MotorParams) -> float:
                           - (i_s[0] * i_r_rot[0] + i_s[1] * i_r_rot[1]) * s)
 
 
-# ---------------------------------------------------------------------------
-# Steady state: the per-phase equivalent circuit
-# ---------------------------------------------------------------------------
-def _thevenin(params: MotorParams):
-    """Thevenin source seen by the rotor branch: (|V_th| RMS [V], Z_th [Ohm])."""
-    w = params.omega_s
-    zs = params.R_s + 1j * w * params.L_ls
-    zm = 1j * w * params.L_m
-    vph = params.V_ll / math.sqrt(3.0)
-    vth = vph * zm / (zs + zm)
-    zth = zs * zm / (zs + zm)
-    return abs(vth), zth
-
-
-def _cage_admittances(params: MotorParams, s):
-    """Admittances 1/(R_rk/s + j X_lrk) = s/(R_rk + j s X_lrk) [S] of the two
-    cages (0 at s = 0), vectorised over s."""
-    w = params.omega_s
-    s = np.asarray(s, dtype=float)
-    return (s / (params.R_r1 + 1j * s * w * params.L_lr1),
-            s / (params.R_r2 + 1j * s * w * params.L_lr2))
-
-
-def rotor_impedance(params: MotorParams, slip):
-    """Referred rotor branch impedance Z_r(s) = j X_lr12 + Z_1 || Z_2 [Ohm],
-    s != 0 (vectorised); Re Z_r = R_eq(s)/s."""
-    y1, y2 = _cage_admittances(params, slip)
-    return 1j * params.omega_s * params.L_lr12 + 1.0 / (y1 + y2)
-
-
-def steady_state_torque(params: MotorParams, slip) -> np.ndarray:
-    """Steady-state air-gap torque [N m] from the equivalent circuit.
-
-    T = 3 |I_r|^2 Re Z_r(s) / omega_sync,  I_r = V_th/(Z_th + Z_r(s)),
-    omega_sync = omega_s/p; vectorised over ``slip`` (s = 1 - p omega/omega_s),
-    T(0) = 0, negative for s < 0 (generating).
-    """
-    s = np.asarray(slip, dtype=float)
-    vth, zth = _thevenin(params)
-    y1, y2 = _cage_admittances(params, s)
-    ysum = y1 + y2
-    with np.errstate(divide="ignore", invalid="ignore"):
-        # Z_r = j X_12 + 1/ysum;  I_r = V_th ysum / ((Z_th + j X_12) ysum + 1)
-        zc = zth + 1j * params.omega_s * params.L_lr12
-        ir = vth * ysum / (zc * ysum + 1.0)
-        zr_re = np.real(1.0 / np.where(ysum == 0, 1.0, ysum))
-        t = np.where(s == 0.0, 0.0, 3.0 * np.abs(ir) ** 2 * zr_re / params.omega_sync)
-    return t if t.ndim else float(t)
-
-
-def steady_state_currents(params: MotorParams, slip):
-    """Per-phase RMS phasors (I_s, I_r1, I_r2) [A] of the full circuit at ``slip``
-    (scalar, s != 0); the phase voltage V_ll/sqrt(3) is the reference."""
-    w = params.omega_s
-    vph = params.V_ll / math.sqrt(3.0)
-    z1 = params.R_r1 / slip + 1j * w * params.L_lr1
-    z2 = params.R_r2 / slip + 1j * w * params.L_lr2
-    zr = 1j * w * params.L_lr12 + z1 * z2 / (z1 + z2)
-    zm = 1j * w * params.L_m
-    i_s = vph / (params.R_s + 1j * w * params.L_ls + zm * zr / (zm + zr))
-    i_r = i_s * zm / (zm + zr)
-    return i_s, i_r * z2 / (z1 + z2), i_r * z1 / (z1 + z2)
-
-
-def operating_point(params: MotorParams, slip: float) -> dict:
-    """Steady operating point at ``slip`` (0 < s): stator current RMS [A],
-    power factor [-], electrical input [W], shaft (air-gap mechanical) power
-    [W], copper-loss efficiency [-] (no iron, friction or stray losses are
-    modelled), torque [N m] and speed [rpm]."""
-    i_s, i1, i2 = steady_state_currents(params, slip)
-    vph = params.V_ll / math.sqrt(3.0)
-    s_in = 3.0 * vph * np.conj(i_s)
-    t = float(steady_state_torque(params, slip))
-    w = (1.0 - slip) * params.omega_sync
-    return {"I_s_rms": float(abs(i_s)), "power_factor": float(s_in.real / abs(s_in)),
-            "P_in_w": float(s_in.real), "P_mech_w": t * w,
-            "efficiency": t * w / float(s_in.real), "torque_nm": t,
-            "speed_rpm": w * 30.0 / math.pi, "I_r1_rms": float(abs(i1)),
-            "I_r2_rms": float(abs(i2))}
-
-
-def _argmax_on(params, lo, hi, n=801):
-    """Slip of the largest steady torque on [lo, hi] (grid + bounded refine)."""
-    from scipy.optimize import minimize_scalar
-
-    grid = np.geomspace(lo, hi, n)
-    tq = steady_state_torque(params, grid)
-    i = int(np.argmax(tq))
-    if i == n - 1:
-        return hi
-    a, b = grid[max(i - 1, 0)], grid[i + 1]
-    r = minimize_scalar(lambda s: -steady_state_torque(params, s), bounds=(a, b),
-                        method="bounded", options={"xatol": 1e-13 * max(1.0, b)})
-    return float(r.x)
-
-
-def breakdown_slip(params: MotorParams) -> float:
-    """Slip of the largest motoring torque on 0 < s <= 1  [-].
-
-    The maximum of the closed-form curve :func:`steady_state_torque` (a
-    double cage has no Thevenin closed form for it; a dense log grid picks
-    the global maximum, which a bounded scalar search refines to 1e-13).
-    Returns 1.0 if the curve still rises at standstill.
-    """
-    return _argmax_on(params, 1e-5, 1.0)
-
-
-def breakdown_torque(params: MotorParams) -> float:
-    """Breakdown (largest quasi-static motoring) torque on 0 < s <= 1 [N m]."""
-    return float(steady_state_torque(params, breakdown_slip(params)))
-
-
-def pullup_torque(params: MotorParams) -> float:
-    """Pull-up torque: the smallest steady torque between breakdown and
-    standstill, min over s_b <= s <= 1 [N m] (the saddle of a double cage)."""
-    sb = breakdown_slip(params)
-    grid = np.linspace(sb, 1.0, 2001)
-    return float(np.min(steady_state_torque(params, grid)))
-
-
-def slip_at_torque(params: MotorParams, torque: float) -> float:
-    """Stable-branch slip (0 < s < s_b) at which the motor gives ``torque``.
-
-    The smallest root of T(s) = torque on (0, s_b].  Raises ValueError if
-    ``torque`` is not in (0, breakdown torque).
-    """
-    from scipy.optimize import brentq
-
-    sb = breakdown_slip(params)
-    if not 0 < torque < float(steady_state_torque(params, sb)):
-        raise ValueError(f"torque {torque} N m outside (0, breakdown torque)")
-    grid = np.concatenate([[0.0], np.geomspace(1e-6 * sb, sb, 400)])
-    f = steady_state_torque(params, grid) - torque
-    i = int(np.argmax(f >= 0))
-    return brentq(lambda s: steady_state_torque(params, s) - torque, grid[i - 1], grid[i],
-                  xtol=1e-15)
-
-
-# ---------------------------------------------------------------------------
-# Rigid-rotor time-domain run (reference for the figures and the tests)
-# ---------------------------------------------------------------------------
-@numba.njit(cache=False)
-def _rk4_rigid(pm, pl, inertia, dt, n_steps, omega0, forced, decim, out):
-    """RK4 of the motor on a rigid rotor (the tool angle = the rotor angle).
-
-    y = [x_e (N_STATES), theta, omega]; ``forced``: omega stays omega0.
-    out[j] = [t, T_e, M_r, theta, omega] at step j*decim.
-    """
-    ne = N_STATES
-    y = np.zeros(ne + 2)
-    y[ne + 1] = omega0
-    yt = np.zeros(ne + 2)
-    k = np.zeros((4, ne + 2))
-    dxe = np.zeros(ne)
-    t = 0.0
-    j = 0
-    for i in range(n_steps + 1):
-        for st in range(4):
-            if st == 0:
-                h = 0.0
-            elif st == 3:
-                h = dt
-            else:
-                h = 0.5 * dt
-            for m in range(ne + 2):
-                yt[m] = y[m] + (h * k[st - 1, m] if st > 0 else 0.0)
-            te = motor_rhs(yt[0:ne], t + h, yt[ne], yt[ne + 1], pm, dxe)
-            mr = _load.retarding_torque(yt[ne + 1], yt[ne], pl)
-            for m in range(ne):
-                k[st, m] = dxe[m]
-            k[st, ne] = yt[ne + 1]
-            k[st, ne + 1] = 0.0 if forced else (te - mr) / inertia
-            if st == 0 and i % decim == 0:
-                out[j, 0] = t
-                out[j, 1] = te
-                out[j, 2] = mr
-                out[j, 3] = y[ne]
-                out[j, 4] = y[ne + 1]
-                j += 1
-        if i == n_steps:
-            break
-        for m in range(ne + 2):
-            y[m] += dt / 6.0 * (k[0, m] + 2.0 * k[1, m] + 2.0 * k[2, m] + k[3, m])
-        t = (i + 1) * dt
-    return y
-
-
-@dataclass(frozen=True)
-class RigidRun:
-    """Samples of a rigid-rotor run (all shape (n,)): t [s], T_e, M_r [N m],
-    theta [rad], omega [rad/s]; x_end (N_STATES,) final electrical state [Wb]."""
-
-    t: np.ndarray
-    T_e: np.ndarray
-    M_r: np.ndarray
-    theta: np.ndarray
-    omega: np.ndarray
-    x_end: np.ndarray
-
-
-def simulate_rigid(params: MotorParams, inertia: float = 0.215, load=None,
-                   t_end: float = 1.5, dt: float = 2e-5, omega0: float = 0.0,
-                   forced_speed: bool = False, decim: int = 1) -> RigidRun:
-    """Direct-on-line start of the motor on a rigid rotor.
-
-    Parameters
-    ----------
-    params : MotorParams
-    inertia : total mass moment of inertia of the rigid line [kg m^2].
-    load : LoadParams or None (the default eq. 12 load, z = 2, k = 2).
-    t_end, dt : duration and fixed RK4 step [s].
-    omega0 : initial speed [rad/s].
-    forced_speed : keep the speed at omega0 (locked rotor for omega0 = 0).
-    decim : record every ``decim``-th step.
-
-    The eq. 12 steps are not located within a step here (unlike the plant);
-    at dt <= 5e-5 s that moves the run-up time by < 1e-4 s.
-    """
-    lp = load if load is not None else _load.LoadParams()
-    n = int(round(t_end / dt))
-    out = np.zeros((n // decim + 1, 5))
-    y = _rk4_rigid(params.as_array(), lp.as_array(), float(inertia), float(dt), n,
-                   float(omega0), bool(forced_speed), int(decim), out)
-    return RigidRun(t=out[:, 0], T_e=out[:, 1], M_r=out[:, 2], theta=out[:, 3],
-                    omega=out[:, 4], x_end=y[:N_STATES].copy())
-
-
-# ---------------------------------------------------------------------------
-# The paper's motor figures
-# ---------------------------------------------------------------------------
-#: target, tolerance and tolerance kind ("abs" or "rel") of each figure
-TARGETS = {
-    # 2 % of the rated slip (1800 - 1680 rpm), not of the speed: 2 % of
-    # 1680 rpm (34 rpm) would be 28 % of the slip
-    "rated_speed_rpm": (1680.0, 0.02 * 120.0, "abs"),
-    "starting_torque_ratio": (3.9, 0.02, "rel"),
-    "breakdown_torque_ratio": (4.65, 0.02, "rel"),
-    "transient_60hz_ratio": (5.8, 0.02, "rel"),
-    "runup_time_s": (0.51, 0.02, "rel"),
-}
-
-
-def _swings(t, y):
-    """Successive (max, following min) pairs of y: list of (t_mid, half swing)."""
-    d = np.diff(y)
-    imax = np.nonzero((d[:-1] > 0) & (d[1:] <= 0))[0] + 1
-    imin = np.nonzero((d[:-1] < 0) & (d[1:] >= 0))[0] + 1
-    out = []
-    for i in imax:
-        later = imin[imin > i]
-        if later.size:
-            k = later[0]
-            out.append((0.5 * (t[i] + t[k]), 0.5 * (y[i] - y[k])))
-    return out
-
-
-def transient_amplitude(run: RigidRun, params: MotorParams, n_swings: int = 5) -> dict:
-    """Initial amplitude of the decaying supply-frequency torque component.
-
-    Definition (what one reads off a torque plot like the paper's Fig. 4):
-    half the first swing of the start-up torque, (T_max,1 - T_min,1)/2, with
-    T_max,1 the first local maximum of T_e(t) after switch-on and T_min,1
-    the local minimum that follows it [N m].
-
-    Also returned, for comparison [N m, s, Hz]:
-
-    - ``envelope0``: the envelope of the first ``n_swings`` half swings
-      (log-linear least squares a_j = A0 exp(-t_j/tau)) extrapolated to
-      t = 0, its decay time ``tau`` and the mean frequency ``freq`` of
-      those swings;
-    - ``centre_env`` and ``amplitude_env``: the mid-line (U + L)/2 and
-      half-width (U - L)/2 of the upper and lower envelopes at the first
-      trough, the earliest instant where both are defined by samples
-      (U interpolated linearly between the first two maxima, L = T_min,1).
-    """
-    ws = params.omega_s
-    sel = run.t <= (n_swings + 2) * 2 * math.pi / ws
-    t, y = run.t[sel], run.T_e[sel]
-    sw = _swings(t, y)
-    if not sw:
-        raise ValueError("no torque oscillation found in the start-up")
-    tm = np.array([a for a, _ in sw[:n_swings]])
-    am = np.array([b for _, b in sw[:n_swings]])
-    if len(sw) >= 2:
-        slope, icpt = np.polyfit(tm, np.log(am), 1)
-        env0, tau = float(math.exp(icpt)), (float(-1.0 / slope) if slope < 0 else math.inf)
-        freq = float((len(tm) - 1) / (tm[-1] - tm[0]))
-    else:
-        env0, tau, freq = float(am[0]), math.nan, math.nan
-    d = np.diff(y)
-    imax = np.nonzero((d[:-1] > 0) & (d[1:] <= 0))[0] + 1
-    imin = np.nonzero((d[:-1] < 0) & (d[1:] >= 0))[0] + 1
-    centre = half = math.nan
-    if imax.size >= 2:
-        i1 = imax[0]
-        later = imin[imin > i1]
-        if later.size and imax[imax > later[0]].size:
-            j1 = later[0]
-            i2 = imax[imax > j1][0]
-            u = y[i1] + (y[i2] - y[i1]) * (t[j1] - t[i1]) / (t[i2] - t[i1])
-            centre, half = float(0.5 * (u + y[j1])), float(0.5 * (u - y[j1]))
-    return {"amplitude": float(am[0]), "envelope0": env0, "tau": tau, "freq": freq,
-            "centre_env": centre, "amplitude_env": half}
-
-
-def runup_time(run: RigidRun, band: float = 0.10, final_window: float = 0.3) -> tuple[float, float]:
-    """Run-up time [s]: speed first within ``band`` (fraction) of its final mean.
-
-    The final mean is the mean speed over the last ``final_window`` s; the
-    crossing is linearly interpolated between samples.  Returns
-    ``(t_runup, omega_final)`` [s, rad/s].
-    """
-    wf = float(np.mean(run.omega[run.t >= run.t[-1] - final_window]))
-    thr = (1.0 - band) * wf
-    i = int(np.argmax(run.omega >= thr))
-    if i == 0:
-        return 0.0, wf
-    w0, w1 = run.omega[i - 1], run.omega[i]
-    frac = (thr - w0) / (w1 - w0) if w1 != w0 else 0.0
-    return float(run.t[i - 1] + frac * (run.t[i] - run.t[i - 1])), wf
-
-
-def period_mean(run: RigidRun, params: MotorParams) -> tuple[np.ndarray, np.ndarray]:
-    """Moving mean of T_e over one supply period 1/f_supply (removes the
-    60 Hz component and its harmonics exactly): ``(t_centre [s], T_mean [N m])``.
-    Requires uniformly sampled ``run``."""
-    dt = float(run.t[1] - run.t[0])
-    n = max(1, int(round(1.0 / (params.f_supply * dt))))
-    c = np.concatenate([[0.0], np.cumsum(run.T_e)])
-    m = (c[n:] - c[:-n]) / n
-    return run.t[: m.size] + 0.5 * n * dt, m
-
-
-def figures(params: MotorParams | None = None, inertia: float = 0.215, load=None,
-            dt: float = 2e-5, t_end: float = 1.5, runup_band: float = 0.10) -> dict:
-    """The paper's five motor figures computed from the model.
-
-    - ``rated_speed_rpm``: steady speed under a constant M_n (equivalent
-      circuit, stable branch) [rpm];
-    - ``starting_torque_ratio``: T(s = 1)/M_n (equivalent circuit);
-    - ``breakdown_torque_ratio``: T_b/M_n, the largest torque of the steady
-      torque-speed curve on 0 < s <= 1;
-    - ``transient_60hz_ratio``: A/M_n of :func:`transient_amplitude` in a
-      direct-on-line start of the rigid line;
-    - ``runup_time_s``: :func:`runup_time` (speed first within
-      ``runup_band`` of its final mean) of the rigid ``inertia`` [kg m^2]
-      under ``load`` (default: eq. 12 with z = 2, k = 2, mean reading).
-
-    Also returned, for information: ``runup_time_5pct_s``,
-    ``runup_time_2pct_s`` (tighter bands), ``final_speed_rpm`` (mean under
-    the load), ``breakdown_slip``, ``rated_slip``, ``pullup_torque_ratio``
-    (min of the steady curve between breakdown and standstill),
-    ``kloss_start_bound_ratio`` (:func:`kloss_start_bound`: the smallest
-    starting torque any cage rotor can have with this breakdown torque and
-    rated slip), ``transient_envelope0_ratio``, ``transient_tau_s``,
-    ``transient_freq_hz`` (see :func:`transient_amplitude`), and time-domain
-    readings of the quasi-static torque from the same run:
-    ``td_initial_centre_ratio`` and ``td_initial_amplitude_ratio`` (envelope
-    mid-line and half-width at the first trough), ``td_mean_2_6_ratio``
-    (mean of T_e over supply periods 2 to 6, i.e. 1/f ... 6/f) and
-    ``td_max_quasistatic_ratio`` (largest one-period moving mean of T_e,
-    :func:`period_mean`, from 2/f to the 2 % run-up time).
-    """
-    params = params or MotorParams()
-    lp = load if load is not None else _load.LoadParams()
-    mn = lp.Mn
-    s_n = slip_at_torque(params, mn)
-    run = simulate_rigid(params, inertia, lp, t_end=t_end, dt=dt)
-    tr = transient_amplitude(run, params)
-    t_up, wf = runup_time(run, runup_band)
-    t_up2 = runup_time(run, 0.02)[0]
-    tc, tmean = period_mean(run, params)
-    period = 1.0 / params.f_supply
-    sel = (tc >= 2.0 * period) & (tc <= t_up2)
-    w26 = (run.t >= period) & (run.t < 6.0 * period)
-    tb = breakdown_torque(params)
-    return {
-        "rated_speed_rpm": (1.0 - s_n) * params.omega_sync * 30.0 / math.pi,
-        "starting_torque_ratio": float(steady_state_torque(params, 1.0)) / mn,
-        "breakdown_torque_ratio": tb / mn,
-        "transient_60hz_ratio": tr["amplitude"] / mn,
-        "runup_time_s": t_up,
-        "runup_band": runup_band,
-        "runup_time_5pct_s": runup_time(run, 0.05)[0],
-        "runup_time_2pct_s": t_up2,
-        "final_speed_rpm": wf * 30.0 / math.pi,
-        "breakdown_slip": breakdown_slip(params),
-        "rated_slip": s_n,
-        "pullup_torque_ratio": pullup_torque(params) / mn,
-        "kloss_start_bound_ratio": kloss_start_bound(s_n, tb / mn) * tb / mn,
-        "transient_envelope0_ratio": tr["envelope0"] / mn,
-        "transient_tau_s": tr["tau"],
-        "transient_freq_hz": tr["freq"],
-        "td_initial_centre_ratio": tr["centre_env"] / mn,
-        "td_initial_amplitude_ratio": tr["amplitude_env"] / mn,
-        "td_mean_2_6_ratio": float(np.mean(run.T_e[w26])) / mn,
-        "td_max_quasistatic_ratio": (float(np.max(tmean[sel])) / mn if sel.any()
-                                     else math.nan),
-    }
-
-
-def kloss_start_bound(rated_slip: float, breakdown_over_rated: float) -> float:
-    """Smallest starting-to-breakdown torque ratio T(1)/T_b of a cage motor [-].
-
-    For a single cage with R_s = 0 and L_m -> inf the torque-speed curve is
-    Kloss's T/T_b = 2/(s/s_b + s_b/s).  Given the rated point (T_b/T_n =
-    ``breakdown_over_rated`` at s_n = ``rated_slip``) it fixes
-    s_b = s_n (k + sqrt(k^2 - 1)), k = T_b/T_n, and T(1)/T_b =
-    2/(1/s_b + s_b) (1 if s_b >= 1).  Stator resistance, a finite
-    magnetising inductance and any skin effect (double cage, deep bar:
-    the rotor resistance can only grow with rotor frequency) raise T(1)/T_b
-    above this value; tests check it on random double-cage circuits.
-    """
-    k = float(breakdown_over_rated)
-    if not k > 1.0:
-        raise ValueError("breakdown torque must exceed the rated torque")
-    sb = rated_slip * (k + math.sqrt(k * k - 1.0))
-    return 1.0 if sb >= 1.0 else 2.0 / (1.0 / sb + sb)
-
-
-def compare(figs: dict, targets: dict | None = None) -> list[dict]:
-    """Rows {name, target, obtained, tolerance (abs), error, pass} per target."""
-    rows = []
-    for name, (tgt, tol, kind) in (targets or TARGETS).items():
-        atol = tol * abs(tgt) if kind == "rel" else tol
-        got = float(figs[name])
-        rows.append({"name": name, "target": tgt, "obtained": got, "tolerance": atol,
-                     "error": got - tgt, "pass": bool(abs(got - tgt) <= atol)})
-    return rows
-
-
-#: parameters :func:`fit_params` may free, with the ranges it may search
-#: (physically plausible for a ~4 kW, 4-pole, 400 V cage motor; see
-#: docs/motor.md for the argument of each bound) [Ohm or H].  Besides the
-#: fields of MotorParams three handles describe a single cage inside the
-#: double-cage model (two identical cages, which behave exactly as one):
-#: "R_r" sets R_r1 = R_r2 = 2 R_r, "L_lr" sets L_lr1 = L_lr2 = 2 L_lr
-#: (L_lr12 = 0), and "L_l" ties L_ls = L_lr to one value.
-FIT_BOUNDS = {
-    "R_s": (0.3, 2.0),
-    "L_ls": (1.5e-3, 12e-3),
-    "L_m": (0.1, 0.4),
-    "R_r1": (1.0, 15.0),
-    "L_lr1": (0.3e-3, 8e-3),
-    "R_r2": (0.3, 3.0),
-    "L_lr2": (2e-3, 30e-3),
-    "L_lr12": (0.1e-3, 6e-3),
-    "R_r": (0.5, 5.0),
-    "L_lr": (1.5e-3, 12e-3),
-    "L_l": (1.5e-3, 12e-3),
-}
-FIT_NAMES = tuple(FIT_BOUNDS)
-#: the free parameters of the default fit and their deterministic start
-FIT_FREE = ("R_s", "L_l", "R_r")
-FIT_START = (0.8, 5e-3, 2.0)
-#: relative weights of the figures in the default fit (residual =
-#: weight (obtained - target)/tolerance): the three figures that a cage
-#: rotor can meet together (rated speed, 60 Hz amplitude, run-up) are
-#: weighted 5x; the starting and breakdown torques cannot both be met with
-#: the rated slip (:func:`kloss_start_bound`) and share the remainder.
-FIT_WEIGHTS = {"rated_speed_rpm": 5.0, "transient_60hz_ratio": 5.0, "runup_time_s": 5.0,
-               "starting_torque_ratio": 1.0, "breakdown_torque_ratio": 1.0}
-
-
 def single_cage(base: MotorParams | None = None, R_r: float | None = None,
                 L_lr: float | None = None) -> MotorParams:
     """A single cage (R_r [Ohm], L_lr [H]) expressed in the double-cage model.
@@ -797,72 +340,3 @@ def single_cage(base: MotorParams | None = None, R_r: float | None = None,
     lr = L_lr if L_lr is not None else base.L_lr1 * base.L_lr2 / (base.L_lr1 + base.L_lr2)
     return replace(base, R_r1=2.0 * r, R_r2=2.0 * r, L_lr1=2.0 * lr, L_lr2=2.0 * lr,
                    L_lr12=0.0)
-
-
-def _with(base: MotorParams, names, values) -> MotorParams:
-    """``base`` with the fit handles ``names`` set to ``values``."""
-    kw, cage = {}, {}
-    for n, v in zip(names, values):
-        v = float(v)
-        if n == "L_l":
-            kw["L_ls"] = v
-            cage["L_lr"] = v
-        elif n in ("R_r", "L_lr"):
-            cage[n] = v
-        else:
-            kw[n] = v
-    mp = replace(base, **kw)
-    return single_cage(mp, **cage) if cage else mp
-
-
-def fit_params(targets: dict | None = None, base: MotorParams | None = None,
-               free=FIT_FREE, start=FIT_START, bounds: dict | None = None,
-               weights: dict | None = None, **fig_kwargs):
-    """Weighted least-squares fit of motor parameters to the figure targets.
-
-    Residuals are weight (obtained - target)/tolerance of each target
-    (``weights`` default :data:`FIT_WEIGHTS`, 1 for a target not named);
-    the ``free`` handles (:data:`FIT_BOUNDS`) are fitted in log space by
-    ``scipy.optimize.least_squares`` (trust-region reflective, inside
-    ``bounds``, default :data:`FIT_BOUNDS`) from the deterministic ``start``
-    (same order as ``free``); the other fields stay at ``base`` (default:
-    the :class:`MotorParams` defaults; V_ll = 400 V, L_m = 0.2 H, p = 2,
-    60 Hz are fixed there).  ``fig_kwargs`` go to :func:`figures`
-    (inertia, load, dt, ...).
-
-    Returns
-    -------
-    (MotorParams, dict)
-        the fitted parameters and {"figures", "rows", "residuals" (weighted),
-        "nfev", "at_bound"} (free handles within 0.1 % of a bound).
-    """
-    from scipy.optimize import least_squares
-
-    targets = targets or TARGETS
-    base = base or MotorParams()
-    bounds = dict(FIT_BOUNDS, **(bounds or {}))
-    weights = dict(FIT_WEIGHTS if weights is None else weights)
-    free = tuple(free)
-    for n in free:
-        if n not in bounds:
-            raise ValueError(f"cannot fit {n!r}; choose from {tuple(bounds)}")
-    lo = np.log([bounds[n][0] for n in free])
-    hi = np.log([bounds[n][1] for n in free])
-    w = np.array([weights.get(k, 1.0) for k in targets])
-
-    def resid(lx):
-        try:
-            figs = figures(_with(base, free, np.exp(lx)), **fig_kwargs)
-        except ValueError:  # e.g. breakdown torque below M_n
-            return np.full(len(targets), 1e3)
-        return w * np.array([(figs[k] - t) / (tol * abs(t) if kind == "rel" else tol)
-                             for k, (t, tol, kind) in targets.items()])
-
-    x0 = np.clip(np.log(np.asarray(start, dtype=float)), lo + 1e-9, hi - 1e-9)
-    sol = least_squares(resid, x0, bounds=(lo, hi), diff_step=1e-2, jac="3-point", xtol=1e-10,
-                        ftol=1e-12, gtol=1e-12, method="trf")
-    mp = _with(base, free, np.exp(sol.x))
-    figs = figures(mp, **fig_kwargs)
-    at_bound = [n for n, v, a, b in zip(free, sol.x, lo, hi) if min(v - a, b - v) < 1e-3]
-    return mp, {"figures": figs, "rows": compare(figs, targets),
-                "residuals": resid(sol.x), "nfev": int(sol.nfev), "at_bound": at_bound}

@@ -8,7 +8,7 @@
 # the FFT remark; no geometry, no damping, no f2, no ring inertia.  Every
 # value below is tagged:
 #   [paper]       printed in the paper;
-#   [fitted]      calibration: f1, f3 and J exact (model.calibrate);
+#   [fitted]      calibration: f1, f3 and J exact (identification.calibrate);
 #   [identified]  fitted to a paper datum that is not the controlled
 #                 reduction (`mrdrive identify`, which writes these values);
 #   [prior]       no datum identifies it; a physical prior, with its bound;
@@ -122,7 +122,7 @@ tool_segment: brake_rotor
 #   2 pi R^2 L tau_y = 92 N m with a 60 kPa fluid (LORD: iron-particle MR
 #   fluids reach 50-100 kPa at 150-250 kA/m); its own drum is 0.0208 kg m^2
 #   (3.2 kg), the cap (a 50 kPa fluid: 0.027; 80 kPa: 0.013, so the design
-#   agrees with the cap but does not pin J; `identification.lightest_drum`).
+#   agrees with the cap but does not pin J; `identification.unknowns.lightest_drum`).
 # k_min [assumed]: off-state viscosity of the MR fluid, 0.02 N m s/rad (the
 #   drum above: 2 pi R^3 L eta_0 / h = 0.013 for eta_0 = 0.1 Pa s).
 # k_max [assumed]: 10 N m s/rad, above the Lanchester optimum k ~ J omega_m

@@ -14,8 +14,9 @@
 # with built-in torque meters, an electro-magnetic overload coupling between
 # two heavy inertial disks, and an electric brake (rotor about 0.02 kg m^2).
 # The values marked "fitted" were obtained with
-# mrdrive_core.model.calibrate.fit so that f1 = 42.6 Hz, f3 = 296.4 Hz and the
-# total mass moment of inertia of the line is 0.215 kg m^2 (docs/models.md).
+# mrdrive_core.experiments.identification.calibrate.fit so that f1 = 42.6 Hz,
+# f3 = 296.4 Hz and the total mass moment of inertia of the line is
+# 0.215 kg m^2 (docs/models.md).
 #
 # Units: SI everywhere (m, Pa, kg/m^3, m^4, s, kg m^2, N m/rad, N m s/rad).
 description: >-

@@ -8,8 +8,8 @@ argument and the numbers):
   diameter of the shaft between the MR dampers (the paper: mode 2 has "the
   relatively great modal displacement gradient at this part"), refitted
   together with the three calibration parameters of
-  ``calibrate.PAPER_PARAMETERS`` so that f1 = 42.6 Hz, f3 = 296.4 Hz and
-  J = 0.215 kg m^2 stay exact (``with_f2``).  Data: the uncontrolled
+  ``calibrate.PAPER_PARAMETERS`` (this package) so that f1 = 42.6 Hz,
+  f3 = 296.4 Hz and J = 0.215 kg m^2 stay exact (``with_f2``).  Data: the uncontrolled
   dynamic peaks "almost 15-20 times greater than the rated torque" of the
   two most affected segments of the nominal rig (Fig. 5a, 5b), fitted in
   log least squares, subject to the FFT remark (the start-up dynamic torque
@@ -46,18 +46,21 @@ from pathlib import Path
 
 import numpy as np
 
-from ..analysis import measures as ms
-from ..model import calibrate, hybrid
-from ..model.lines import build_line, first_elastic_hz
-from ..model.rig import Rig, get_path, load_rig, with_parameters
-from ..plant import plant as _plant
+from ...analysis import measures as ms
+from ...model import hybrid
+from ...model.lines import build_line, first_elastic_hz
+from ...model.natural_frequencies import (PAPER_TARGETS_HZ, PAPER_TOTAL_INERTIA_KGM2,
+                                          natural_frequencies_hz)
+from ...model.rig import Rig, get_path, load_rig, with_parameters
+from ...plant import plant as _plant
+from . import calibrate
 
 #: the identification never simulates a controlled run (see module doc)
 READS_CONTROLLED_RUNS = False
 
-PAPER_F1_HZ = calibrate.PAPER_TARGETS_HZ[1]
-PAPER_F3_HZ = calibrate.PAPER_TARGETS_HZ[3]
-PAPER_J_KGM2 = calibrate.PAPER_TOTAL_INERTIA_KGM2
+PAPER_F1_HZ = PAPER_TARGETS_HZ[1]
+PAPER_F3_HZ = PAPER_TARGETS_HZ[3]
+PAPER_J_KGM2 = PAPER_TOTAL_INERTIA_KGM2
 
 # ---------------------------------------------------------------------------
 # bounds and priors (each with its argument in docs/identification.md)
@@ -190,7 +193,7 @@ def coupling_dashpots(rig: Rig, eta: float, f_hz=None) -> dict:
     each coupling most (``COUPLING_MODES``); ``f_hz``: f1..f3 [Hz] (default:
     the rig's)."""
     if f_hz is None:
-        f_hz = calibrate.natural_frequencies_hz(rig, 3)
+        f_hz = natural_frequencies_hz(rig, 3)
     return {key: eta * rig.element(name).stiffness_nm_rad / (2 * math.pi * f_hz[m - 1])
             for key, (name, m) in COUPLING_MODES.items()}
 
@@ -349,7 +352,7 @@ def _f2_point_star(args):
 
 
 def _scan(base, grid, eta, tau, workers):
-    from .sweep import map_parallel
+    from ..sweep import map_parallel
     pts = map_parallel(_f2_point_star, [(base, float(f), eta, tau) for f in grid], workers)
     return [p for p in pts if p is not None]
 
@@ -677,7 +680,7 @@ def identify(base="nominal", workers: int = 2, f2_result: dict | None = None) ->
         v = fit.values[p.label]
         rows.append(Unknown(
             p.label.split(" [")[0], p.label.split("[")[-1].rstrip("]"), (p.lower, p.upper),
-            "calibration bounds (model.calibrate)",
+            "calibration bounds (identification.calibrate)",
             f"f1 = {PAPER_F1_HZ}, f2, f3 = {PAPER_F3_HZ} Hz, J = {PAPER_J_KGM2} kg m^2 "
             "(4 equations, 4 unknowns)", v, f"max relative error {err:.1e}",
             "derived", p.paths))

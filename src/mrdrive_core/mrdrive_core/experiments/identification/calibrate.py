@@ -1,9 +1,10 @@
 """Model updating: fit chosen rig parameters to measured natural frequencies.
 
 The paper gives the natural frequencies f1 = 42.6 Hz, f3 = 296.4 Hz and the
-total mass moment of inertia 0.215 kg m^2 but no geometry; the bundled rig
-files were tuned with ``fit``.  The same function updates a rig file from
-natural frequencies measured on the real rig (e.g. from run-down FFTs).
+total mass moment of inertia 0.215 kg m^2 (``model.natural_frequencies``)
+but no geometry; the bundled rig files were tuned with ``fit``.  The same
+function updates a rig file from natural frequencies measured on the real
+rig (e.g. from run-down FFTs).
 
 The fit is a bounded least-squares problem in the logarithms of the
 parameters (all positive: stiffnesses, inertias, lengths, ...), with the
@@ -17,15 +18,15 @@ order (1 = first elastic mode).
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Mapping
 
 import numpy as np
 from scipy.optimize import least_squares
 
-from . import fem, hybrid
-from .rig import Rig, get_path, with_parameters
+from ...model.natural_frequencies import (PAPER_TARGETS_HZ, PAPER_TOTAL_INERTIA_KGM2,
+                                          natural_frequencies_hz)
+from ...model.rig import Rig, get_path, with_parameters
 
 
 @dataclass(frozen=True)
@@ -106,25 +107,6 @@ def _as_parameters(parameters, rig: Rig) -> list[Parameter]:
     return out
 
 
-def natural_frequencies_hz(rig: Rig, n_modes: int, model: str = "hybrid",
-                           n_elements: int = fem.DEFAULT_ELEMENTS) -> np.ndarray:
-    """The first ``n_modes`` elastic natural frequencies [Hz] (NaN-padded)."""
-    if model == "fem":
-        w = fem.natural_frequencies(rig, n_elements)[1:n_modes + 1]
-    else:
-        f = 500.0
-        m = hybrid.build(rig)
-        while True:
-            w = m.natural_frequencies(f)
-            if len(w) > n_modes or f > 1e6:
-                break
-            f *= 2.0
-        w = w[1:n_modes + 1]
-    out = np.full(n_modes, np.nan)
-    out[:len(w)] = w / (2.0 * math.pi)
-    return out
-
-
 def fit(rig: Rig, parameters, targets: Mapping[int, float],
         total_inertia_kgm2: float | None = None,
         weights: Mapping | None = None, model: str = "hybrid",
@@ -198,9 +180,8 @@ def fit(rig: Rig, parameters, targets: Mapping[int, float],
         nfev=int(sol.nfev), paths={p.label: p.paths for p in params})
 
 
-# The calibration of the bundled rig files (docs/models.md).
-PAPER_TARGETS_HZ = {1: 42.6, 3: 296.4}
-PAPER_TOTAL_INERTIA_KGM2 = 0.215
+#: the calibration of the bundled rig files (docs/models.md): the
+#: parameters fitted to the paper's f1, f3 and total inertia
 PAPER_PARAMETERS = (
     Parameter(("elements[overload_coupling].stiffness_nm_rad",), 5.0e2, 5.0e4,
               "overload coupling stiffness [N m/rad]"),
