@@ -61,7 +61,7 @@ def run(args) -> int:
         limit_log=lambda msg: print(f"compare: limit: {msg}", file=sys.stderr))
     summary["plant_model"] = args.model
     if args.plot:
-        figures.compare_figures(figures.out_dir(args.plot), rig, results, ctrls)
+        figures.compare_figures(args.plot, rig, results, ctrls)
     if args.json:
         emit_json(summary)
         return 0

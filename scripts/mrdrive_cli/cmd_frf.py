@@ -43,7 +43,7 @@ def run(args) -> int:
     print(f"frf: {rig.name}, {args.model} line", file=sys.stderr)
     out, curves, f, setup = frfs.frf_curves(rig, args.model, args.k, args.fmax)
     if args.plot:
-        figures.frf_figures(figures.out_dir(args.plot), rig, curves, f, setup)
+        figures.frf_figures(args.plot, rig, curves, f, setup)
     if args.json:
         emit_json(out)
         return 0

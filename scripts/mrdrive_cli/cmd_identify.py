@@ -72,7 +72,7 @@ def run(args) -> int:
     if args.plot:
         figures.identification_f2(out["f2"], idf.PEAK_SEGMENTS, idf.PEAK_RANGE_MN,
                                   idf.MODE2_SHARE_MIN,
-                                  figures.out_dir(args.plot) / "identify_f2.png")
+                                  Path(args.plot) / "identify_f2.png")
     if not out["all_inside_bounds"]:
         bad = [u.name for u in rows if not u.inside_bound]
         print(f"identify: OUTSIDE THE BOUND: {bad}", file=sys.stderr)

@@ -65,7 +65,7 @@ def run(args) -> int:
         print(f"sweep: {exc}", file=sys.stderr)
         return 2
     if args.plot:
-        figures.sweep_map(figures.out_dir(args.plot), rig, res)
+        figures.sweep_map(args.plot, rig, res)
     out = res.as_dict()
     out["rig"] = rig.name
     if args.json:

@@ -5,6 +5,10 @@ Fig. 3 (eigenfunctions), Fig. 4 (driving and retarding torques), Figs. 5/9
 (FRFs), the motor's start-up and torque-speed curve, the (k1, k2) sweep map
 and the fatigue damage contributions.  Every function writes its PNG(s) and
 returns the path(s); the data come from the library, never from here.
+
+A function that writes one file takes its ``path``; one that writes several
+takes the output folder ``out_dir`` (created if needed) and names the files
+itself.
 """
 from __future__ import annotations
 
@@ -22,15 +26,17 @@ def pyplot():
     return plt
 
 
-def out_dir(path) -> Path:
-    """The --plot directory, created if needed."""
-    d = Path(path)
-    d.mkdir(parents=True, exist_ok=True)
-    return d
+def _make_out_dir(out_dir) -> Path:
+    """The output folder ``out_dir`` as a Path, created if needed."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    return out_dir
 
 
 def save(fig, path: Path) -> None:
-    """Lay out, write a PNG, close the figure and say so on stderr."""
+    """Lay out, write a PNG (its folder created if needed), close the figure
+    and say so on stderr."""
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     pyplot().close(fig)
@@ -155,7 +161,7 @@ def motor_startup(mp, lp, inertia: float, path, dt: float = 2e-5) -> Path:
     return Path(path)
 
 
-def simulate_figures(res, mn: float, rig_name: str, model: str, outdir,
+def simulate_figures(res, mn: float, rig_name: str, model: str, out_dir,
                      damper_text: str = "dampers off") -> list[str]:
     """Fig. 4-like (drive torques) and Fig. 5-like (segment torques with their
     quasi-static part) of one simulated Trace; returns the two paths."""
@@ -165,8 +171,7 @@ def simulate_figures(res, mn: float, rig_name: str, model: str, outdir,
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    d = Path(outdir)
-    d.mkdir(parents=True, exist_ok=True)
+    out_dir = _make_out_dir(out_dir)
     files = []
     fig, ax = plt.subplots(figsize=(9, 4.5))
     ax.plot(res.t, res.motor_torque / mn, color="black", lw=0.8,
@@ -180,7 +185,7 @@ def simulate_figures(res, mn: float, rig_name: str, model: str, outdir,
     ax.grid(True, alpha=0.3)
     ax.legend(loc="upper right")
     fig.tight_layout()
-    f = d / "simulate_torques.png"
+    f = out_dir / "simulate_torques.png"
     fig.savefig(f, dpi=120)
     plt.close(fig)
     files.append(str(f))
@@ -202,17 +207,18 @@ def simulate_figures(res, mn: float, rig_name: str, model: str, outdir,
     fig.suptitle(f"Fig. 5-like: elastic torques of the named segments, {rig_name} rig, "
                  f"{model} model, {damper_text}")
     fig.tight_layout()
-    f = d / "simulate_segments.png"
+    f = out_dir / "simulate_segments.png"
     fig.savefig(f, dpi=120)
     plt.close(fig)
     files.append(str(f))
     return files
 
 
-def compare_figures(d: Path, rig, results, ctrls) -> None:
+def compare_figures(out_dir, rig, results, ctrls) -> None:
     """Fig. 5/9-like torques (uncontrolled vs each controlled mode) and the
     Fig. 6-like k(t) of a ``compare`` run."""
     plt = pyplot()
+    out_dir = _make_out_dir(out_dir)
 
     mn = float(rig.rated_torque_nm)
     fig_no = 9 if getattr(rig, "layout", "") == "reverse" else 5
@@ -233,7 +239,7 @@ def compare_figures(d: Path, rig, results, ctrls) -> None:
             ax.legend(fontsize=7, loc="upper right")
         np.atleast_1d(axes)[-1].set_xlabel("time t [s]")
         fig.suptitle(f"Fig. {fig_no}-like: elastic torques, {rig.name}, {mode}")
-        save(fig, d / f"torques_{rig.name}_{mode}.png")
+        save(fig, out_dir / f"torques_{rig.name}_{mode}.png")
     fig, ax = plt.subplots(figsize=(9, 3.5))
     for mode, style in (("semi-active", "-"), ("passive", "--")):
         if mode not in results:
@@ -254,12 +260,13 @@ def compare_figures(d: Path, rig, results, ctrls) -> None:
     ax.set_title(f"Fig. 6-like: control damping coefficients, {rig.name}")
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=7)
-    save(fig, d / f"k_{rig.name}.png")
+    save(fig, out_dir / f"k_{rig.name}.png")
 
 
-def sweep_map(d: Path, rig, res) -> None:
+def sweep_map(out_dir, rig, res) -> None:
     """RMS maps over the (k1, k2) grid of a ``sweep.SweepResult``."""
     plt = pyplot()
+    out_dir = _make_out_dir(out_dir)
 
     maps = [(n, res.rms_over_mn[:, :, i]) for i, n in enumerate(res.segment_names)]
     maps.append(("all segments", res.rms_all_over_mn))
@@ -280,7 +287,7 @@ def sweep_map(d: Path, rig, res) -> None:
         ax.set_visible(False)
     fig.suptitle(f"RMS elastic torque over the damper coefficients, {rig.name}, "
                  f"{res.duration_s:g} s start-up")
-    save(fig, d / f"sweep_{rig.name}.png")
+    save(fig, out_dir / f"sweep_{rig.name}.png")
 
 
 def fatigue_damage(rig_name, damage, sn, out_dir) -> Path:
@@ -339,15 +346,15 @@ def fatigue_damage(rig_name, damage, sn, out_dir) -> Path:
         axes[1, j].set_xlabel("Goodman-equivalent shear amplitude [MPa]")
     fig.suptitle(f"Fatigue damage contributions, rig {rig_name}")
     fig.tight_layout()
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    path = out / f"fatigue_{rig_name}.png"
+    path = _make_out_dir(out_dir) / f"fatigue_{rig_name}.png"
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
 
 
-def report_torques(d, rig_name, mn, sims, fig_no):
+def report_torques(out_dir, rig_name, mn, sims, fig_no):
+    """Fig. 5/9-like torques of the report: uncontrolled and semi-active
+    recordings of one rig."""
     plt = pyplot()
     off, ctl = sims.get("off"), sims.get("semi-active")
     ref = off or ctl
@@ -365,12 +372,13 @@ def report_torques(d, rig_name, mn, sims, fig_no):
         ax.legend(fontsize=7, loc="upper right")
     np.atleast_1d(axes)[-1].set_xlabel("time t [s]")
     fig.suptitle(f"Fig. {fig_no}-like: elastic torques of the named segments, rig {rig_name}")
-    path = d / f"fig{fig_no}_torques_{rig_name}.png"
+    path = _make_out_dir(out_dir) / f"fig{fig_no}_torques_{rig_name}.png"
     save(fig, path)
     return path
 
 
-def report_drive_torques(d, sims_by_rig, mn):
+def report_drive_torques(out_dir, sims_by_rig, mn):
+    """Fig. 4-like driving and retarding torques of the report, one panel per rig."""
     plt = pyplot()
     fig, axes = plt.subplots(len(sims_by_rig), 1, figsize=(9, 3 * len(sims_by_rig)),
                              squeeze=False)
@@ -384,12 +392,13 @@ def report_drive_torques(d, sims_by_rig, mn):
         ax.legend(fontsize=7, loc="upper right")
     axes[-1, 0].set_xlabel("time t [s]")
     fig.suptitle("Fig. 4-like: driving and retarding torques during the start-up")
-    path = d / "fig4_drive_torques.png"
+    path = _make_out_dir(out_dir) / "fig4_drive_torques.png"
     save(fig, path)
     return path
 
 
-def report_k(d, sims_by_rig):
+def report_k(out_dir, sims_by_rig):
+    """Fig. 6-like semi-active k_j(t) of the report, both rigs."""
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(9, 3.5))
     for (rig_name, sims), color in zip(sims_by_rig.items(), ("black", "0.6")):
@@ -405,15 +414,17 @@ def report_k(d, sims_by_rig):
                  "(nominal black, reverse grey)")
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=7)
-    path = d / "fig6_k.png"
+    path = _make_out_dir(out_dir) / "fig6_k.png"
     save(fig, path)
     return path
 
 
-def report_frfs(d, rig, setup):
+def report_frfs(out_dir, rig, setup):
+    """Fig. 7/8-like FRFs of the report at a few constant k and the eq. 10 k0."""
     from ..control import frf
 
     plt = pyplot()
+    out_dir = _make_out_dir(out_dir)
     m = setup.model
     band = m.freq_hz <= 300.0
     f = m.freq_hz[band]
@@ -432,18 +443,19 @@ def report_frfs(d, rig, setup):
         ax.set_title(f"Fig. {fig_no}-like: FRF {title}, rig {rig.name}", fontsize=9)
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=7)
-        path = d / f"fig{fig_no}_frf_{s}_{rig.name}.png"
+        path = out_dir / f"fig{fig_no}_frf_{s}_{rig.name}.png"
         save(fig, path)
         paths.append(path)
     return paths
 
 
-def frf_figures(d: Path, rig, curves: dict, f: np.ndarray, setup) -> None:
+def frf_figures(out_dir, rig, curves: dict, f: np.ndarray, setup) -> None:
     """Fig. 7/8-like FRF curves (``frfs.frf_curves``) and the (f, k) maps
     for k1 = k2 = k over the device range."""
     from ..control import frf
 
     plt = pyplot()
+    out_dir = _make_out_dir(out_dir)
     m = setup.model
     band = m.freq_hz <= f[-1] + 1e-9
     kmin, kmax = float(setup.k_min.min()), float(setup.k_max.max())
@@ -460,7 +472,7 @@ def frf_figures(d: Path, rig, curves: dict, f: np.ndarray, setup) -> None:
                      f"{title} ({rig.name})")
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=7)
-        save(fig, d / f"frf_{rig.name}_{s}.png")
+        save(fig, out_dir / f"frf_{rig.name}_{s}.png")
         # the (f, k) surface as a map, k1 = k2 = k over the device range
         kk = np.geomspace(max(kmin, 1e-3 * kmax), kmax, 60)
         z = frf.frf(m, np.repeat(kk[:, None], m.n_dampers, axis=1), s)[:, band]
@@ -474,7 +486,7 @@ def frf_figures(d: Path, rig, curves: dict, f: np.ndarray, setup) -> None:
         ax.legend(fontsize=7, loc="upper left")
         fig.colorbar(pc, ax=ax, label=f"log10 FRF_{s} [-]")
         ax.set_title(f"Fig. {fig_no}-like map: FRF_{s}(f, k), {rig.name}")
-        save(fig, d / f"frf_{rig.name}_{s}_map.png")
+        save(fig, out_dir / f"frf_{rig.name}_{s}_map.png")
 
 
 # ---------------------------------------------------------------------------
