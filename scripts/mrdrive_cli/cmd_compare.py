@@ -60,7 +60,7 @@ def run(args) -> int:
         limit=not args.no_limit,
         limit_log=lambda msg: print(f"compare: limit: {msg}", file=sys.stderr))
     if args.plot:
-        figures.compare_figures(figures.out_dir(args.plot), rig, cmp.traces, cmp.controllers)
+        figures.compare_figures(args.plot, rig, cmp.traces, cmp.controllers)
     if args.json:
         emit_json(cmp.to_json())
         return 0

@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 
 from mrdrive_core.experiments import closed_loop
-from mrdrive_core.experiments.identification import mr_drum
+from mrdrive_core.experiments.identification.unknowns import mr_drum
 from mrdrive_core.model.rig import load_rig
 from mrdrive_core.plant import plant
 

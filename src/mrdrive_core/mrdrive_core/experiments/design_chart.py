@@ -18,7 +18,7 @@ from __future__ import annotations
 from typing import Callable, Optional
 
 from .closed_loop import Comparison, compare
-from .identification import RING_CAP_KGM2
+from .identification.unknowns import RING_CAP_KGM2
 from .limit import LimitSettings, limits_for, rig_variant
 
 #: actuator lags of the chart [s]
