@@ -6,9 +6,11 @@
   only ``model``; ``io`` only ``model``/``io``; ``plant`` only ``model``/
   ``io``/``plant``; ``control`` and ``analysis`` never ``plant`` or
   ``experiments``; ``experiments`` anything;
-* ``mrdrive_controller`` and ``mrdrive_common`` never import ``mrdrive_sim``
-  (against the real rig the simulator is not installed), and their
-  package.xml do not depend on it.
+* ``mrdrive_controller``, ``mrdrive_common`` and ``mrdrive_driver`` never
+  import ``mrdrive_sim`` (against the real rig the simulator is not
+  installed), and their package.xml do not depend on it;
+* the device side of the driver (``mrdrive_driver.device``: backend
+  protocol, command gate, pacers) imports no rclpy or ROS package either.
 """
 from __future__ import annotations
 
@@ -110,7 +112,7 @@ def test_model_imports_no_plant_and_control_no_plant():
 
 def test_controller_side_never_imports_the_simulator():
     offenders = []
-    for pkg in ("mrdrive_controller", "mrdrive_common", "mrdrive_core"):
+    for pkg in ("mrdrive_controller", "mrdrive_common", "mrdrive_core", "mrdrive_driver"):
         root = SRC / pkg
         for f in _modules(root / pkg):
             for name in _imports(f, _package_of(f, root)):
@@ -141,6 +143,39 @@ def test_core_imports_with_rclpy_unavailable():
         f"for m in {mods!r}:\n"
         "    importlib.import_module(m)\n"
         "print('ok', len(sys.modules))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+
+
+DEVICE = SRC / "mrdrive_driver" / "mrdrive_driver" / "device"
+
+
+def test_driver_device_side_imports_no_ros():
+    """Below mrdrive_driver.device: the core and the device side only, no rclpy."""
+    root = SRC / "mrdrive_driver"
+    offenders = []
+    for f in _modules(DEVICE):
+        for name in _imports(f, _package_of(f, root)):
+            top = name.split(".")[0]
+            if top in ROS_PACKAGES or (top == "mrdrive_driver"
+                                       and not name.startswith("mrdrive_driver.device")):
+                offenders.append(f"{f.relative_to(ROOT)} imports {name}")
+    assert not offenders, offenders
+    assert len(_modules(DEVICE)) >= 4
+
+
+def test_driver_device_side_imports_with_rclpy_unavailable():
+    mods = ["mrdrive_driver.device." + f.stem for f in _modules(DEVICE) if f.stem != "__init__"]
+    code = (
+        "import sys\n"
+        f"for name in {list(ROS_PACKAGES)!r}:\n"
+        "    sys.modules[name] = None\n"
+        f"sys.path[:0] = {[str(SRC / 'mrdrive_core'), str(SRC / 'mrdrive_driver')]!r}\n"
+        "import importlib\n"
+        f"for m in {mods!r}:\n"
+        "    importlib.import_module(m)\n"
+        "print('ok')\n"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr

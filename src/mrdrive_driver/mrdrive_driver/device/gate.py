@@ -1,0 +1,181 @@
+"""The command gate: every DamperCommand passes it before it reaches a device (ROS-free).
+
+What the gate guarantees (docs/rig-driver.md, docs/topic-contract.md):
+
+* **valid only**: a command is applied only when it has one finite k_j per
+  damper with 0 <= k_j <= k_max, its damper names are empty or equal the
+  rig's, and its mode is one of the DamperCommand constants (``off``,
+  ``passive``, ``semi-active``, ``feedback``; ``turbo``, ``""`` or ``OFF``
+  are invalid).  An invalid command is *rejected*: counted, logged once per
+  cause, the last valid command kept.
+* **fresh only**: a valid command answering a state more than
+  ``max_command_age_periods`` periods older than the device's time now is
+  *stale*: counted, logged once, ignored (a resumed controller cannot
+  replay its backlog).
+* **time-out**: with no valid command for ``command_timeout_s`` of device
+  time the k in effect is the off-state k_min (*fail-safe*, counted as a
+  trip); the next valid command releases it.  Until the first valid
+  command the gate is in fail-safe.
+* **in range**: the k handed to the device is finite and clipped to
+  [k_min, k_max]; mode ``off`` gives k = 0 exactly (the paper's
+  uncontrolled rig, for a simulator; a real device applies its off state).
+
+Times are the device's (the state stamps) in s, k in N*m*s/rad.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable, Sequence
+
+import numpy as np
+
+#: the DamperCommand mode constants (MODE_OFF, MODE_PASSIVE, MODE_SEMI_ACTIVE,
+#: MODE_FEEDBACK); tests/ros/test_interface.py checks they agree with the message
+MODE_OFF = "off"
+VALID_MODES = (MODE_OFF, "passive", "semi-active", "feedback")
+
+#: slack of the staleness comparison [s] (stamps are integer nanoseconds)
+_STALE_EPS_S = 1e-9
+
+
+class OnceLog:
+    """``warn(cause, text)`` passes ``text`` to ``sink`` the first time a
+    ``cause`` is seen only (one line per cause, the counts tell the rest)."""
+
+    def __init__(self, sink: Callable[[str], None]):
+        self.sink = sink
+        self.seen: set[str] = set()
+
+    def __call__(self, cause: str, text: str) -> None:
+        if cause not in self.seen:
+            self.seen.add(cause)
+            self.sink(text)
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """What the gate did with a command: ``kind`` valid, rejected or stale;
+    ``reason`` why it was not applied (None when valid)."""
+
+    kind: str
+    reason: str | None = None
+
+
+@dataclass
+class CommandGate:
+    """Validation, staleness, time-out fail-safe and counts (see the module doc).
+
+    names : the rig's damper names; k_min, k_max : (n,) [N*m*s/rad];
+    period_s : the device period [s]; command_timeout_s [s] and
+    max_command_age_periods [1] may be changed at any time;
+    counts : the dict the counts go to (valid, rejected, stale,
+    failsafe_trips), shared with the driver's other counts;
+    warn, info : one-line sinks for what the operator must know (a rejected
+    or stale command, a trip: once per cause; a release: every time).
+    """
+
+    names: tuple[str, ...]
+    k_min: np.ndarray
+    k_max: np.ndarray
+    period_s: float
+    command_timeout_s: float = 0.05
+    max_command_age_periods: float = 5.0
+    counts: dict = field(default_factory=dict)
+    warn: Callable[[str], None] = lambda text: None
+    info: Callable[[str], None] = lambda text: None
+
+    def __post_init__(self):
+        self.names = tuple(self.names)
+        self.k_min = np.asarray(self.k_min, dtype=float)
+        self.k_max = np.asarray(self.k_max, dtype=float)
+        for key in ("valid", "rejected", "stale", "failsafe_trips"):
+            self.counts.setdefault(key, 0)
+        self.log_once = OnceLog(self.warn)
+        self.reset()
+
+    def reset(self) -> None:
+        """A new run: fail-safe until the first valid command (counts kept)."""
+        self.k_cmd: np.ndarray | None = None   # the last valid k (None: mode off)
+        self.failsafe = True
+        self.last_valid_t = 0.0
+
+    # -- commands ------------------------------------------------------------
+    def why_invalid(self, names: Sequence[str], k, mode: str) -> str | None:
+        """Reason a command is invalid, or None.  Valid: a DamperCommand mode,
+        one finite k_j per damper with 0 <= k_j <= k_max (k = 0 is the
+        uncontrolled rig), names empty or the rig's."""
+        if mode not in VALID_MODES:
+            return f"mode {mode!r} is not one of {list(VALID_MODES)}"
+        k = list(k)
+        if len(k) != len(self.names):
+            return f"wrong number of dampers ({len(k)} values, the rig has {len(self.names)})"
+        if names and tuple(names) != self.names:
+            return f"damper names {list(names)} do not match the rig's {list(self.names)}"
+        arr = np.asarray(k, dtype=float)
+        if not np.all(np.isfinite(arr)):
+            return "non-finite k (NaN or inf)"
+        if np.any(arr < 0.0):
+            return "negative k"
+        if np.any(arr > self.k_max):
+            return f"k above the device maximum {self.k_max.tolist()} N*m*s/rad"
+        return None
+
+    def is_stale(self, state_t: float, now_t: float) -> bool:
+        """A command answering the state of time ``state_t`` [s] is stale at
+        device time ``now_t`` [s]: more than ``max_command_age_periods``
+        periods old."""
+        return now_t - state_t > self.max_command_age_periods * self.period_s + _STALE_EPS_S
+
+    def offer(self, *, names: Sequence[str], k, mode: str, state_t: float,
+              now_t: float) -> Verdict:
+        """Take a command answering the state of ``state_t`` [s], arriving at
+        device time ``now_t`` [s]: apply it (valid), or count and log why not."""
+        why = self.why_invalid(names, k, mode)
+        if why is None and self.is_stale(state_t, now_t):
+            self.counts["stale"] += 1
+            self.log_once("stale", f"ignored a stale DamperCommand answering t = "
+                          f"{state_t:.4f} s at t = {now_t:.4f} s (older than "
+                          f"max_command_age_periods = {self.max_command_age_periods}; "
+                          "counted, logged once)")
+            return Verdict("stale", "stale")
+        if why is not None:
+            self.counts["rejected"] += 1
+            self.log_once(why.split(" (")[0], f"rejected DamperCommand: {why}; keeping k = "
+                          f"{self.k_text()} (rejected so far: {self.counts['rejected']})")
+            return Verdict("rejected", why)
+        # mode "off" is the paper's uncontrolled rig: k = 0, rings decoupled
+        self.k_cmd = None if mode == MODE_OFF else np.asarray(k, dtype=float)
+        self.last_valid_t = now_t
+        self.counts["valid"] += 1
+        if self.failsafe and self.counts["valid"] > 1:
+            self.info("valid commands again: fail-safe released")
+        self.failsafe = False
+        return Verdict("valid")
+
+    # -- the k in effect -----------------------------------------------------
+    def k_in_effect(self, now_t: float) -> np.ndarray:
+        """The k [N*m*s/rad] to apply over the period from device time
+        ``now_t`` [s]: the off-state k_min in fail-safe (tripped here when no
+        valid command came for ``command_timeout_s``), zeros for mode off,
+        else the last valid command clipped to [k_min, k_max]."""
+        if not self.failsafe and now_t - self.last_valid_t > self.command_timeout_s:
+            self.failsafe = True
+            self.counts["failsafe_trips"] += 1
+            self.warn(f"no valid DamperCommand for {now_t - self.last_valid_t:.3f} s "
+                      f"(> command_timeout_s): dampers to fail-safe k = {self.k_min.tolist()}")
+        if self.failsafe:
+            return self.k_min.copy()
+        if self.k_cmd is None:
+            return np.zeros_like(self.k_min)
+        return np.minimum(np.maximum(self.k_cmd, self.k_min), self.k_max)
+
+    def excuse(self, duration_s: float) -> None:
+        """The device itself stalled for ``duration_s`` [s] (states that fell
+        due together): the controller could not answer states that were not
+        published yet, so that time does not count towards the time-out."""
+        if not self.failsafe:
+            self.last_valid_t += duration_s
+
+    def k_text(self) -> str:
+        """The last valid command as text (for the log)."""
+        return "off (0)" if self.k_cmd is None else str(self.k_cmd.tolist())

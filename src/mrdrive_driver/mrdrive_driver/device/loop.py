@@ -1,0 +1,295 @@
+"""The driver's state loop: backend, gate and pacer composed, without ROS.
+
+The driver node (:mod:`mrdrive_driver.driver_node`) owns the lifecycle,
+the publishers and the timers; every decision is taken here:
+
+* ``motor_on`` reads the first state (t = 0 for the simulator) and publishes it;
+* lockstep: ``on_command`` releases the pending state, ``advance`` reads and
+  publishes until the next state that waits, ``watchdog`` resends or gives up;
+* realtime: ``realtime_tick`` reads and publishes every state that fell due;
+* before every read the gate's k in effect is written to the device;
+* ``statistics`` and ``health`` give the run's figures (SI units).
+
+Each read is ``write(k)`` then ``read()``: the device holds k over the
+period that ends with the state read.  A DeviceError of the backend is not
+caught here: the node puts the device in its fail-safe and reports it.
+"""
+from __future__ import annotations
+
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from .backend import DeviceInfo, RigBackend
+from .gate import CommandGate, OnceLog
+from .pacer import LockstepPacer, RealtimePacer, Tick
+
+#: the counts of a run (the gate adds valid, rejected, stale, failsafe_trips)
+LOOP_COUNTS = ("lockstep_timeouts", "resends", "overruns", "late_states",
+               "ignored_inactive", "published")
+
+
+@dataclass
+class PeriodFigures:
+    """Where the current diagnostics period started (wall [s], device time
+    [s], the counts) and its loop latencies [s]."""
+
+    wall: float
+    t: float
+    counts: dict
+    latencies: list = field(default_factory=list)
+
+
+@dataclass
+class Warnings:
+    """Thresholds of the health report (changeable while running)."""
+
+    skip_fraction: float = 1e-3   # [1]
+    latency_s: float = 5e-3       # [s]
+
+
+class DeviceLoop:
+    """One run of a device behind the gate and a pacer (see the module doc).
+
+    publish(sample, step) -> stamp_ns : the node's publishing of a state;
+    resend() : the node publishes its last state once more;
+    on_done() : the duration is reached (after the statistics were logged);
+    log_info, log_warn : one-line log sinks; log_statistics(what, stats) :
+    the statistics line; name : the node's name in the log lines.
+    """
+
+    def __init__(self, *, backend: RigBackend, info: DeviceInfo, gate: CommandGate,
+                 lockstep: bool, command_every: int = 1, catch_up_states: int = 20,
+                 lockstep_timeout_s: float = 2.0, lockstep_resend_s: float = 1.0,
+                 duration_s: float = 0.0, publish: Callable, resend: Callable[[], None],
+                 on_done: Callable[[], None], log_info: Callable[[str], None],
+                 log_warn: Callable[[str], None], log_statistics: Callable[[str, dict], None],
+                 name: str = "plant", clock: Callable[[], float] = time.monotonic,
+                 cpu: Callable[[], float] = time.process_time):
+        self.backend, self.device, self.gate = backend, info, gate
+        self.name = name
+        self.dt = float(info.period_s)
+        self.lockstep = bool(lockstep)
+        self.time_mode = "lockstep" if lockstep else "realtime"
+        self.command_every = int(command_every)
+        self.counts = gate.counts
+        for key in LOOP_COUNTS:
+            self.counts.setdefault(key, 0)
+        self.clock, self.cpu = clock, cpu
+        self.pacer = LockstepPacer(command_every=command_every, timeout_s=lockstep_timeout_s,
+                                   resend_s=lockstep_resend_s, clock=clock)
+        self.grid = RealtimePacer(period_s=self.dt, catch_up_states=catch_up_states,
+                                  clock=clock)
+        self._publish_state, self._resend, self._on_done = publish, resend, on_done
+        self.info, self.warn = log_info, log_warn
+        self._log_stats = log_statistics
+        self.log_once = OnceLog(log_warn)
+        self.n_steps = int(round(duration_s / self.dt)) if duration_s > 0 else None
+        self.duration_s = duration_s
+        self.step = 0
+        self.t = 0.0
+        self.done = False
+        self.started = False
+        self.stats_logged = False
+        self._last_tenth = -1
+        self._published: dict[int, float] = {}   # state stamp [ns] -> wall time published
+        # state -> answering command [s], the most recent 100 000 (bounded memory)
+        self.latencies: deque[float] = deque(maxlen=100_000)
+        self.late_ticks: deque[tuple] = deque(maxlen=20)  # the last 20 stalls: (t, late) [s]
+        self.warnings = Warnings()
+        self._period = PeriodFigures(clock(), 0.0, dict(self.counts))
+        self._warned_at = -1e9
+        self._t_on = self._cpu_on = 0.0
+        self._wall_done = self._cpu_done = None
+
+    # -- reading ---------------------------------------------------------------
+    def _read(self, k: np.ndarray):
+        self.backend.write(k)
+        sample = self.backend.read()
+        self.step += 1
+        self.t = float(sample.t)
+        return sample
+
+    def _publish(self, sample) -> None:
+        stamp_ns = self._publish_state(sample, self.step)
+        self.counts["published"] += 1
+        self.t = float(sample.t)
+        # lockstep waits for the answer to every command_every-th state only
+        self.pacer.published(self.step, stamp_ns)
+        self._published[stamp_ns] = self.pacer.wait_since
+        if len(self._published) > 1000:  # unanswered states are forgotten
+            self._published.pop(next(iter(self._published)))
+        self._progress()
+
+    def _progress(self) -> None:
+        n = self.n_steps
+        if n is None:
+            return
+        tenth = max(1, n // 10)
+        if 0 < self.step < n and self.step // tenth != self._last_tenth:
+            self._last_tenth = self.step // tenth
+            self.info(f"progress {100 * self.step // n} % (t = {self.t:.3f} s)")
+        if self.step >= n:
+            self.done = True
+            self.pacer.release()
+            self._wall_done, self._cpu_done = self.clock(), self.cpu()
+            self.info(f"{self.name}: reached duration {self.duration_s} s after {self.step} steps")
+            self.log_statistics("duration reached")
+            self._on_done()
+
+    def motor_on(self) -> None:
+        """t = 0: the first state, read and published."""
+        self.started = True
+        self._t_on, self._cpu_on = self.clock(), self.cpu()
+        sample = self.backend.read()
+        self.t = float(sample.t)
+        self._publish(sample)
+
+    def resume(self) -> None:
+        """Activated again: lockstep waits anew, realtime lays its grid from
+        the held step."""
+        self.pacer.resume()
+        if not self.lockstep:
+            self.grid.start(self.step)
+
+    # -- commands ----------------------------------------------------------------
+    def on_command(self, *, names, k, mode: str, state_ns: int, active: bool) -> None:
+        """A DamperCommand answering the state of ``state_ns`` [ns]."""
+        if not active:
+            self.counts["ignored_inactive"] += 1
+            return
+        verdict = self.gate.offer(names=names, k=k, mode=mode, state_t=state_ns * 1e-9,
+                                  now_t=self.t)
+        sent = self._published.pop(state_ns, None)
+        if verdict.kind == "stale":
+            return
+        if sent is not None:
+            lat = self.clock() - sent
+            self.latencies.append(lat)
+            self._period.latencies.append(lat)
+        if self.lockstep and self.pacer.answers(state_ns):
+            self.advance()
+
+    # -- stepping ------------------------------------------------------------------
+    def advance(self) -> None:
+        """Lockstep: one period, then the next state; the states that need no
+        answer (command_every > 1) follow at once, k held."""
+        self.pacer.release()
+        while not self.done:
+            self._publish(self._read(self.gate.k_in_effect(self.t)))
+            if self.pacer.pending_ns is not None:
+                return
+
+    def watchdog(self) -> None:
+        """Lockstep: resend the unanswered state once, advance after the time-out."""
+        if self.done:
+            return
+        resend, timeout, waited = self.pacer.watch()
+        if resend:
+            self.counts["resends"] += 1
+            self.log_once("resend", f"lockstep: no answer after {waited:.2f} s at t = "
+                          f"{self.t:.4f} s; state published again (counted)")
+            self._resend()
+        if timeout:
+            self.counts["lockstep_timeouts"] += 1
+            self.log_once("lockstep_timeout", f"lockstep: no answering command within "
+                          f"{self.pacer.timeout_s} s at t = {self.t:.4f} s; "
+                          "advancing anyway (counted, reported at exit)")
+            self.advance()
+
+    def realtime_tick(self) -> None:
+        """Keep device time with the wall clock: read every period that is
+        due (k held) and publish its state; after a stall the newest
+        ``catch_up_states`` of them (late states), older ones skipped
+        (overruns), never time."""
+        if self.done:
+            return
+        tick: Tick | None = self.grid.tick(
+            self.step, None if self.n_steps is None else self.n_steps - self.step)
+        if tick is None:
+            return
+        if tick.late > self.dt:  # a stall: when (device time [s]), how late [s]
+            self.late_ticks.append((round(self.t, 4), round(tick.late, 6)))
+        k = self.gate.k_in_effect(self.t)
+        if tick.due > 1:
+            # the controller could not answer states that were not published
+            # yet: the device's own stall does not count towards command_timeout_s
+            self.gate.excuse((tick.due - 1) * self.dt)
+        self.counts["overruns"] += tick.skip
+        for _ in range(tick.skip):   # too far behind: the oldest states are not published
+            self._read(k)
+        self.counts["late_states"] += tick.publish - 1
+        for _ in range(tick.publish):
+            self._publish(self._read(k))
+        self.grid.done(tick)
+
+    # -- figures -------------------------------------------------------------------
+    def statistics(self) -> dict:
+        """The run's figures so far (SI units): counts, loop latency p50/p99
+        [s] (state published -> answering command received), skipped
+        fraction, real-time factor (device s per wall s since motor on)."""
+        lat = np.asarray(self.latencies)
+        wall = ((self._wall_done or self.clock()) - self._t_on) if self.started else 0.0
+        cpu = ((self._cpu_done or self.cpu()) - self._cpu_on) if self.started else 0.0
+        c = self.counts
+        return {**c, "cpu_s": cpu, "cpu_per_state_s": cpu / max(1, c["published"]),
+                "t_s": self.t, "steps": self.step, "wall_s": wall,
+                "latency_p50_s": float(np.percentile(lat, 50)) if lat.size else None,
+                "latency_p99_s": float(np.percentile(lat, 99)) if lat.size else None,
+                "latency_n": int(lat.size),
+                "skipped_fraction": c["overruns"] / max(1, c["overruns"] + c["published"]),
+                "speed": (self.t / wall) if wall > 0 else None,
+                **{f"tick_{name}_{q}_s": (float(np.percentile(v, int(q[1:]))) if len(v) else None)
+                   for name, v in (("late", self.grid.tick_late), ("cost", self.grid.tick_cost))
+                   for q in ("p50", "p99", "p100")},
+                "late_ticks_last": list(self.late_ticks),
+                "command_every": self.command_every, "time_mode": self.time_mode,
+                "period_s": self.dt}
+
+    def log_statistics(self, why: str) -> None:
+        self.stats_logged = True
+        self._log_stats(f"{self.name} ({why})", self.statistics())
+
+    def health(self, active: bool) -> tuple[str, str, dict]:
+        """("ok" | "warn", message, values) of the last diagnostics period;
+        warns (at most once per 10 s) when the skip rate or the latency
+        crosses its threshold (``warnings``)."""
+        now, t = self.clock(), self.t
+        per, self._period = self._period, PeriodFigures(now, t, dict(self.counts))
+        d = {k: self.counts[k] - per.counts.get(k, 0) for k in self.counts}
+        lat = np.asarray(per.latencies)
+        p50 = float(np.percentile(lat, 50)) if lat.size else float("nan")
+        p99 = float(np.percentile(lat, 99)) if lat.size else float("nan")
+        skipped = d["overruns"] / max(1, d["overruns"] + d["published"])
+        rtf = (t - per.t) / (now - per.wall) if now > per.wall else float("nan")
+        values = {"plant time [s]": t, "states published": d["published"],
+                  "skipped states": d["overruns"], "skipped fraction [1]": skipped,
+                  "skipped states total": self.counts["overruns"],
+                  "late states (published after a stall)": d["late_states"],
+                  "late states total": self.counts["late_states"],
+                  "loop latency p50 [s]": p50, "loop latency p99 [s]": p99,
+                  "answered states": int(lat.size),
+                  "fail-safe trips total": self.counts["failsafe_trips"],
+                  "fail-safe active": bool(self.gate.failsafe and self.started),
+                  "rejected commands (invalid) total": self.counts["rejected"],
+                  "rejected commands (stale) total": self.counts["stale"],
+                  "valid commands": d["valid"], "real-time factor [1]": rtf,
+                  "lockstep timeouts total": self.counts["lockstep_timeouts"],
+                  "time mode": self.time_mode, "active": active}
+        problems = []
+        if skipped > self.warnings.skip_fraction:
+            problems.append(f"{100 * skipped:.2f} % of the states skipped")
+        if lat.size and p99 > self.warnings.latency_s:
+            problems.append(f"loop latency p99 {p99 * 1e3:.2f} ms")
+        if d["failsafe_trips"]:
+            problems.append(f"fail-safe tripped {d['failsafe_trips']} time(s)")
+        if problems and now - self._warned_at >= 10.0:
+            self._warned_at = now
+            self.warn(f"{self.name} health: " + "; ".join(problems) + " in the last "
+                      f"{now - per.wall:.1f} s (thresholds warn_skip_fraction, warn_latency_s)")
+        if not self.started:
+            return "ok", ("waiting for the motor start" if active else "inactive"), values
+        return ("warn" if problems else "ok"), ("; ".join(problems) or "running"), values

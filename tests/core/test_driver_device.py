@@ -1,0 +1,343 @@
+"""The device side of the rig driver without rclpy (mrdrive_driver.device):
+the command gate, the lockstep and realtime pacers, and the loop composing
+them with a backend (issue 20, items 1 and 4; issue 24, item 2)."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mrdrive_core.io.channels import Sample, Schema
+from mrdrive_driver.device.backend import (DeviceError, DeviceInfo, RigBackend, backend_class,
+                                           check_info, make_backend)
+from mrdrive_driver.device.gate import VALID_MODES, CommandGate
+from mrdrive_driver.device.loop import DeviceLoop
+from mrdrive_driver.device.pacer import LockstepPacer, RealtimePacer
+
+NAMES = ("d1", "d2")
+K_MIN = np.array([0.02, 0.02])
+K_MAX = np.array([10.0, 8.0])
+PERIOD = 1e-3
+
+
+class FakeClock:
+    """A wall clock the test moves [s]."""
+
+    def __init__(self):
+        self.now = 100.0
+
+    def __call__(self) -> float:
+        return self.now
+
+
+def _gate(**kw) -> tuple[CommandGate, list]:
+    said = []
+    gate = CommandGate(names=NAMES, k_min=K_MIN, k_max=K_MAX, period_s=PERIOD,
+                       warn=said.append, info=said.append, **kw)
+    return gate, said
+
+
+def _offer(gate, k=(1.0, 2.0), mode="passive", names=NAMES, state_t=0.0, now_t=0.0):
+    return gate.offer(names=names, k=list(k), mode=mode, state_t=state_t, now_t=now_t)
+
+
+# -- the gate ------------------------------------------------------------------------
+def test_fail_safe_until_the_first_valid_command():
+    gate, _ = _gate()
+    assert gate.failsafe and gate.k_in_effect(0.0).tolist() == K_MIN.tolist()
+    assert _offer(gate).kind == "valid"
+    assert not gate.failsafe and gate.k_in_effect(0.0).tolist() == [1.0, 2.0]
+
+
+@pytest.mark.parametrize("mode", ["turbo", "", "OFF", "Passive", "semi_active"])
+def test_a_mode_outside_the_message_constants_is_rejected_and_counted(mode):
+    gate, said = _gate()
+    verdict = _offer(gate, mode=mode)
+    assert verdict.kind == "rejected" and "mode" in verdict.reason
+    assert gate.counts["rejected"] == 1 and gate.counts["valid"] == 0
+    assert gate.failsafe, "a rejected command must not release the fail-safe"
+    assert gate.k_in_effect(0.0).tolist() == K_MIN.tolist()
+    assert any("rejected DamperCommand" in s for s in said)
+
+
+def test_the_valid_modes_are_the_controllers():
+    from mrdrive_core.control.controllers import MODES
+
+    assert set(VALID_MODES) == set(MODES)
+    gate, _ = _gate()
+    for mode in VALID_MODES:
+        assert gate.why_invalid(NAMES, [1.0, 1.0], mode) is None, mode
+
+
+@pytest.mark.parametrize("names,k,what", [
+    (NAMES, [1.0], "wrong number"),
+    (("d2", "d1"), [1.0, 1.0], "damper names"),
+    (NAMES, [np.nan, 1.0], "non-finite"),
+    (NAMES, [np.inf, 1.0], "non-finite"),
+    (NAMES, [-1e-9, 1.0], "negative"),
+    (NAMES, [10.0, 8.0001], "above"),
+])
+def test_invalid_commands_are_rejected_and_the_last_valid_kept(names, k, what):
+    gate, said = _gate()
+    _offer(gate, k=(3.0, 4.0))
+    verdict = _offer(gate, k=k, names=names)
+    assert verdict.kind == "rejected" and what in verdict.reason
+    assert gate.k_in_effect(0.0).tolist() == [3.0, 4.0]
+    assert gate.counts == {"valid": 1, "rejected": 1, "stale": 0, "failsafe_trips": 0}
+
+
+def test_the_range_is_zero_to_k_max_and_below_k_min_is_applied_as_k_min():
+    gate, _ = _gate()
+    for ok in ([0.0, 0.0], [0.01, 0.01], [10.0, 8.0]):
+        assert gate.why_invalid(NAMES, ok, "passive") is None, ok
+    assert gate.why_invalid((), [1.0, 1.0], "passive") is None     # names may be empty
+    _offer(gate, k=(0.01, 8.0))
+    assert gate.k_in_effect(0.0).tolist() == [0.02, 8.0]
+
+
+def test_mode_off_is_k_zero_exactly_whatever_k_says():
+    gate, _ = _gate()
+    _offer(gate, k=(5.0, 5.0), mode="off")
+    assert gate.k_cmd is None and gate.k_in_effect(0.0).tolist() == [0.0, 0.0]
+
+
+def test_a_stale_command_is_ignored_and_counted_once_logged():
+    gate, said = _gate(max_command_age_periods=5.0)
+    _offer(gate, k=(1.0, 1.0), state_t=0.0, now_t=0.0)
+    # answering a state 5 periods old: still fresh; 6 periods: stale
+    assert _offer(gate, k=(2.0, 2.0), state_t=0.010, now_t=0.015).kind == "valid"
+    for _ in range(3):
+        assert _offer(gate, k=(3.0, 3.0), state_t=0.010, now_t=0.016).kind == "stale"
+    assert gate.counts["stale"] == 3 and gate.k_in_effect(0.016).tolist() == [2.0, 2.0]
+    assert sum("stale" in s for s in said) == 1
+
+
+def test_no_valid_command_for_the_timeout_trips_the_fail_safe_and_the_next_releases_it():
+    gate, said = _gate(command_timeout_s=0.05)
+    _offer(gate, k=(1.0, 1.0), state_t=0.1, now_t=0.1)
+    assert gate.k_in_effect(0.15).tolist() == [1.0, 1.0]    # exactly the timeout: not yet
+    assert gate.k_in_effect(0.151).tolist() == K_MIN.tolist()
+    assert gate.failsafe and gate.counts["failsafe_trips"] == 1
+    gate.k_in_effect(0.3)
+    assert gate.counts["failsafe_trips"] == 1               # one trip, not one per period
+    _offer(gate, k=(2.0, 2.0), state_t=0.3, now_t=0.3)
+    assert not gate.failsafe and gate.k_in_effect(0.3).tolist() == [2.0, 2.0]
+    assert any("fail-safe released" in s for s in said)
+
+
+def test_a_stall_of_the_device_itself_is_excused():
+    gate, _ = _gate(command_timeout_s=0.05)
+    _offer(gate, now_t=0.0)
+    gate.excuse(0.1)
+    assert gate.k_in_effect(0.12).tolist() == [1.0, 2.0]
+
+
+def test_a_rejection_is_logged_once_per_cause():
+    gate, said = _gate()
+    for _ in range(5):
+        _offer(gate, k=(np.nan, 1.0))
+        _offer(gate, mode="turbo")
+    assert gate.counts["rejected"] == 10
+    assert sum("rejected" in s for s in said) == 2
+
+
+# -- the pacers ------------------------------------------------------------------------
+def test_lockstep_waits_for_the_answer_to_every_nth_state():
+    clock = FakeClock()
+    pacer = LockstepPacer(command_every=3, clock=clock)
+    pacer.published(0, 0)
+    assert pacer.pending_ns == 0 and pacer.answers(0) and not pacer.answers(5)
+    pacer.published(1, 1_000_000)
+    assert pacer.pending_ns is None and not pacer.answers(1_000_000)
+    pacer.published(3, 3_000_000)
+    assert pacer.answers(3_000_000)
+
+
+def test_lockstep_resends_once_then_gives_up_after_the_timeout():
+    clock = FakeClock()
+    pacer = LockstepPacer(timeout_s=2.0, resend_s=1.0, clock=clock)
+    pacer.published(0, 0)
+    clock.now += 0.5
+    assert pacer.watch()[:2] == (False, False)
+    clock.now += 0.6
+    assert pacer.watch()[:2] == (True, False)
+    assert pacer.watch()[:2] == (False, False)               # once per state
+    clock.now += 1.0
+    assert pacer.watch()[:2] == (False, True)
+
+
+def test_a_lockstep_pause_is_no_timeout():
+    clock = FakeClock()
+    pacer = LockstepPacer(timeout_s=2.0, resend_s=1.0, clock=clock)
+    pacer.published(0, 0)
+    clock.now += 30.0      # held (deactivated)
+    pacer.resume()
+    assert pacer.watch()[:2] == (False, False)
+
+
+def test_realtime_keeps_the_period_and_splits_a_stall_into_late_and_skipped_states():
+    clock = FakeClock()
+    pacer = RealtimePacer(period_s=PERIOD, catch_up_states=5, clock=clock)
+    pacer.start(0)
+    assert pacer.tick(0) is None                             # nothing due yet
+    clock.now += 1.2 * PERIOD
+    tick = pacer.tick(0)
+    assert (tick.due, tick.skip, tick.publish) == (1, 0, 1)
+    assert tick.late == pytest.approx(0.2 * PERIOD)
+    clock.now += 12 * PERIOD                                 # a stall of 12 periods
+    tick = pacer.tick(1)
+    assert (tick.due, tick.skip, tick.publish) == (12, 7, 5)
+    tick = pacer.tick(13, steps_left=3)                      # the run ends in 3 states
+    assert tick is None or tick.due <= 3
+
+
+def test_realtime_resumes_from_the_held_step():
+    clock = FakeClock()
+    pacer = RealtimePacer(period_s=PERIOD, clock=clock)
+    clock.now += 50.0
+    pacer.start(40)           # resume at step 40: nothing of the pause is due
+    assert pacer.tick(40) is None
+    clock.now += 1.01 * PERIOD
+    assert pacer.tick(40).due == 1
+
+
+# -- a backend and the loop --------------------------------------------------------------
+SCHEMA = Schema(("motor", "tool"), NAMES, ())
+
+
+class ToyBackend:
+    """A device for the tests: speed = the sum of the k applied so far."""
+
+    def __init__(self, fail_at: int | None = None):
+        self.fail_at = fail_at
+        self.written, self.n, self.stopped, self.off = [], 0, 0, 0
+
+    def start(self):
+        return DeviceInfo(rig_name="toy", schema=SCHEMA, damper_names=NAMES, k_min=K_MIN,
+                          k_max=K_MAX, period_s=PERIOD, simulated=True)
+
+    def read(self):
+        if self.fail_at is not None and self.n >= self.fail_at:
+            raise DeviceError("link lost")
+        row = np.full(SCHEMA.n_columns, np.nan)
+        row[0] = self.n * PERIOD
+        row[SCHEMA.columns("sensor_speeds")] = sum(float(k.sum()) for k in self.written)
+        self.n += 1
+        return Sample(SCHEMA, row)
+
+    def write(self, k):
+        self.written.append(np.array(k))
+
+    def fail_safe(self):
+        self.off += 1
+
+    def stop(self):
+        self.stopped += 1
+
+
+def _loop(backend, lockstep=True, clock=None, **kw):
+    info = backend.start()
+    gate = CommandGate(names=NAMES, k_min=K_MIN, k_max=K_MAX, period_s=PERIOD)
+    out = {"states": [], "resent": 0, "done": 0, "stats": []}
+
+    def publish(sample, step):
+        out["states"].append((step, sample.t))
+        return int(round(sample.t * 1e9))
+
+    loop = DeviceLoop(backend=backend, info=info, gate=gate, lockstep=lockstep,
+                      publish=publish, resend=lambda: out.__setitem__("resent", out["resent"] + 1),
+                      on_done=lambda: out.__setitem__("done", out["done"] + 1),
+                      log_info=lambda s: None, log_warn=lambda s: None,
+                      log_statistics=lambda what, st: out["stats"].append(what),
+                      clock=clock or FakeClock(), **kw)
+    return loop, out
+
+
+def test_the_toy_backend_meets_the_protocol():
+    assert isinstance(ToyBackend(), RigBackend)
+    check_info(ToyBackend().start())
+
+
+def test_lockstep_loop_advances_on_each_answer_and_stops_at_the_duration():
+    backend = ToyBackend()
+    loop, out = _loop(backend, duration_s=3 * PERIOD)
+    loop.motor_on()
+    assert out["states"] == [(0, 0.0)]
+    for i in range(3):
+        loop.on_command(names=NAMES, k=[1.0, 1.0], mode="passive",
+                        state_ns=int(round(i * PERIOD * 1e9)), active=True)
+    assert [s for s, _ in out["states"]] == [0, 1, 2, 3]
+    assert loop.done and out["done"] == 1 and out["stats"] == ["plant (duration reached)"]
+    # before each read the k in effect: fail-safe? no: the answer came first
+    assert [k.tolist() for k in backend.written] == [[1.0, 1.0]] * 3
+    assert loop.statistics()["latency_n"] == 3
+
+
+def test_lockstep_loop_ignores_commands_while_inactive_and_a_wrong_stamp():
+    loop, out = _loop(ToyBackend())
+    loop.motor_on()
+    loop.on_command(names=NAMES, k=[1.0, 1.0], mode="passive", state_ns=0, active=False)
+    loop.on_command(names=NAMES, k=[1.0, 1.0], mode="passive", state_ns=7, active=True)
+    assert loop.counts["ignored_inactive"] == 1 and len(out["states"]) == 1
+
+
+def test_lockstep_watchdog_resends_then_advances_with_the_fail_safe_k():
+    clock = FakeClock()
+    backend = ToyBackend()
+    loop, out = _loop(backend, clock=clock, lockstep_timeout_s=2.0, lockstep_resend_s=1.0)
+    loop.motor_on()
+    clock.now += 1.5
+    loop.watchdog()
+    assert out["resent"] == 1 and loop.counts["resends"] == 1
+    clock.now += 1.0
+    loop.watchdog()
+    assert loop.counts["lockstep_timeouts"] == 1 and len(out["states"]) == 2
+    assert backend.written[0].tolist() == K_MIN.tolist()
+
+
+def test_realtime_loop_publishes_late_states_and_skips_the_oldest():
+    clock = FakeClock()
+    backend = ToyBackend()
+    loop, out = _loop(backend, lockstep=False, clock=clock, catch_up_states=4)
+    loop.motor_on()
+    loop.resume()
+    clock.now += 10.5 * PERIOD
+    loop.realtime_tick()
+    assert loop.counts["overruns"] == 6 and loop.counts["late_states"] == 3
+    assert [s for s, _ in out["states"]] == [0, 7, 8, 9, 10]
+    assert backend.n == 11                     # every period read, the skipped ones too
+    assert loop.statistics()["skipped_fraction"] == pytest.approx(6 / 11)
+
+
+def test_a_device_error_reaches_the_caller():
+    loop, _ = _loop(ToyBackend(fail_at=1))
+    loop.motor_on()
+    with pytest.raises(DeviceError, match="link lost"):
+        loop.on_command(names=NAMES, k=[1.0, 1.0], mode="passive", state_ns=0, active=True)
+
+
+def test_health_reports_the_fail_safe_and_the_rejections():
+    loop, _ = _loop(ToyBackend())
+    loop.motor_on()
+    loop.on_command(names=NAMES, k=[1.0, 1.0], mode="turbo", state_ns=0, active=True)
+    level, message, values = loop.health(active=True)
+    assert values["rejected commands (invalid) total"] == 1
+    assert values["fail-safe active"] is True and level in ("ok", "warn")
+
+
+# -- resolving a backend -------------------------------------------------------------
+def test_backend_specs_resolve_or_say_why():
+    assert backend_class("tests.core.test_driver_device:ToyBackend") is ToyBackend
+    for bad, why in (("nonsense", "expected"), ("no_such_pkg.mod:Cls", "cannot import"),
+                     ("tests.core.test_driver_device:Nope", "has no")):
+        with pytest.raises(ValueError, match=why):
+            backend_class(bad)
+    with pytest.raises(ValueError, match="unexpected keyword"):
+        make_backend("tests.core.test_driver_device:ToyBackend", {"port": 1})
+
+
+def test_inconsistent_device_info_is_a_device_error():
+    good = ToyBackend().start()
+    for change in ({"k_min": np.array([1.0])}, {"period_s": 0.0}, {"rig_name": ""},
+                   {"damper_names": ("a", "b")}, {"k_min": np.array([20.0, 20.0])}):
+        with pytest.raises(DeviceError):
+            check_info(DeviceInfo(**{**good.__dict__, **change}))
