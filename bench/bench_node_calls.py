@@ -43,14 +43,15 @@ def main() -> int:
     from mrdrive_core.model.rig import load_rig
     from mrdrive_core.plant.plant import Plant
     from mrdrive_msgs.msg import DamperCommand, DriveState
-    from mrdrive_sim.plant_node import CommandCheck
+    from mrdrive_driver.device.gate import CommandGate
 
     rig = load_rig("nominal")
     plant = Plant(rig)
     plant.warm_up()
     k = np.array([1.0, 2.0])
     names = tuple(d.name for d in rig.dampers)
-    check = CommandCheck(names, np.array([d.k_max for d in rig.dampers]))
+    check = CommandGate(names=names, k_min=np.array([d.k_min for d in rig.dampers]),
+                        k_max=np.array([d.k_max for d in rig.dampers]), period_s=1e-3)
     sample = plant.sample()
     state = state_message(sample, rig.name)
     raw = serialize_message(state)
@@ -71,7 +72,7 @@ def main() -> int:
         "plant: sample": (plant.sample, 2000),
         "plant: state_message (DriveState build)": (lambda: state_message(sample, rig.name), 2000),
         "plant: joint_state_mirror": (lambda: joint_state_mirror(state), 2000),
-        "plant: command check": (lambda: check.why_invalid(cmd.damper_names, cmd.k), 2000),
+        "plant: command check": (lambda: check.why_invalid(cmd.damper_names, cmd.k, "passive"), 2000),
         "DriveState serialise (CDR)": (lambda: serialize_message(state), 2000),
         "DriveState deserialise": (lambda: deserialize_message(raw, DriveState), 2000),
         "estimator: update": (update, 2000),

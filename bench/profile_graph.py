@@ -33,15 +33,15 @@ PUBLISH = [("rclpy/publisher.py", "publish")]
 #: add up (chosen so that none of one label calls another of the same label)
 COSTS = {
     "plant": {
-        "callbacks (all)": [("plant_node.py", "_realtime_tick"), ("plant_node.py", "on_command"),
-                            ("plant_node.py", "_lockstep_watchdog")],
+        "callbacks (all)": [("device/loop.py", "realtime_tick"), ("driver_node.py", "on_command"),
+                            ("device/loop.py", "watchdog")],
         "integration (plant.advance, after warm-up)": [("plant/plant.py", "advance"),
                                                        ("plant/plant.py", "warm_up", -1)],
         "plant.sample": [("plant/plant.py", "sample")],
         "DriveState build (state_message)": [("messages.py", "state_message")],
         "JointState mirror build": [("joint_states.py", "joint_state_mirror")],
         "publish (serialise + DDS write)": PUBLISH,
-        "command check (why_invalid)": [("plant_node.py", "why_invalid")],
+        "command check (why_invalid)": [("device/gate.py", "why_invalid")],
         "logging": LOGGING,
     },
     "estimator": {

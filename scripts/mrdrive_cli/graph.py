@@ -77,9 +77,10 @@ def run_graph(rig: str, mode: str, duration_s: float, out_dir: Path, *,
         else:
             procs += [sup.start("estimator", "mrdrive_controller", "estimator", ros_args=ctl),
                       sup.start("controller", "mrdrive_controller", "controller", ros_args=ctl)]
-        # drive_state's subscribers: recorder, estimator (+ controller in mode feedback;
-        # one process with two nodes counts two)
-        n_sub = 3 if mode == "feedback" else 2
+        # drive_state's subscribers: recorder, estimator, controller (it checks its
+        # mode's needs on the first state, and keeps the subscription in mode
+        # feedback only; one process with two nodes counts two)
+        n_sub = 3
         plant = sup.start("plant", "mrdrive_sim", "plant", ros_args=[
             "-p", f"rig:={rig}", "-p", f"model:={model}", "-p", f"time_mode:={time_mode}",
             "-p", f"duration_s:={duration_s}", "-p", f"min_subscribers:={n_sub}",

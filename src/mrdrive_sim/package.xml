@@ -15,6 +15,7 @@
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>mrdrive_msgs</exec_depend>
   <exec_depend>mrdrive_common</exec_depend>
+  <exec_depend>mrdrive_driver</exec_depend>
   <exec_depend>lifecycle_msgs</exec_depend>
   <exec_depend>mrdrive_core</exec_depend>
   <exec_depend>ament_index_python</exec_depend>

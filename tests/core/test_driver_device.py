@@ -316,12 +316,28 @@ def test_a_device_error_reaches_the_caller():
 
 
 def test_health_reports_the_fail_safe_and_the_rejections():
+    """Stuck in fail-safe (no valid command over a whole period) is an error;
+    a valid command in the period makes it ok again (issue 24: health that
+    tells the truth)."""
     loop, _ = _loop(ToyBackend())
     loop.motor_on()
     loop.on_command(names=NAMES, k=[1.0, 1.0], mode="turbo", state_ns=0, active=True)
     level, message, values = loop.health(active=True)
     assert values["rejected commands (invalid) total"] == 1
-    assert values["fail-safe active"] is True and level in ("ok", "warn")
+    assert values["fail-safe active"] is True
+    assert level == "error" and "fail-safe" in message
+    loop.on_command(names=NAMES, k=[1.0, 1.0], mode="passive", state_ns=0, active=True)
+    level, message, values = loop.health(active=True)
+    assert values["fail-safe active"] is False and level == "ok", message
+
+
+def test_health_of_a_deactivated_loop_is_not_ok():
+    loop, _ = _loop(ToyBackend())
+    assert loop.health(active=False)[0] == "warn"          # configured, never started
+    loop.motor_on()
+    loop.on_command(names=NAMES, k=[1.0, 1.0], mode="passive", state_ns=0, active=True)
+    level, message, _ = loop.health(active=False)           # held by a deactivate
+    assert level == "warn" and "inactive" in message
 
 
 # -- resolving a backend -------------------------------------------------------------

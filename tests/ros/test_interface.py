@@ -6,6 +6,7 @@ rcl_interfaces/SetParameters service, from another node.
 from __future__ import annotations
 
 import importlib
+import math
 import re
 from pathlib import Path
 
@@ -124,12 +125,20 @@ def test_parameters_start_up_only_are_refused_run_time_ones_apply(graph, tmp_pat
     assert refused >= 20
     # the issue's case: a running plant refuses a new control period
     res = Params(probe, "plant").set("control_period_s", 0.002)
-    assert not res.successful and plant.dt == 1e-3
+    assert not res.successful and plant.device.period_s == 1e-3
 
     # the plant is the clock: use_sim_time true is refused with the reason
     res = Params(probe, "plant").set("use_sim_time", True)
     assert not res.successful and "clock" in res.reason, res.reason
     assert plant.get_parameter("use_sim_time").value is False
+    # ... and `ros2 param describe /plant use_sim_time` says so
+    assert "false only" in plant.describe_parameter("use_sim_time").additional_constraints
+    # start-up parameters are refused once the motor is on (issue 24)
+    for name, value in (("min_subscribers", 0), ("start_timeout_s", 1.0), ("discovery_s", 0.1)):
+        before = plant.cfg[name]
+        res = Params(probe, "plant").set(name, value)
+        assert not res.successful and "start-up only" in res.reason and name in res.reason
+        assert plant.cfg[name] == before
     n = len(states)
     wait_for(lambda: len(states) > n + 3, 30, "the plant to go on publishing")
     # ... the estimator follows a clock: it may switch
@@ -166,6 +175,33 @@ def test_joint_names_unique_and_mirror_the_state():
     assert js.velocity[i] == msg.sensor_speeds[list(msg.sensor_names).index("tool")]
     with pytest.raises(ValueError):
         joint_names(("a", "a"), (), ())
+    assert len(js.position) == len(js.name)   # robot_state_publisher needs one per name
+
+
+def test_joint_angles_integrate_the_speeds():
+    """issue 24: positions are the speeds integrated (rad): a speed linear
+    in time, w = a + b*t, gives the angle a*t + b*t**2/2 (trapezoidal rule
+    exact), a resent stamp changes nothing, a jump back starts anew."""
+    from types import SimpleNamespace
+
+    from mrdrive_common.joint_states import JointAngles
+
+    def state(t_ns, w, ring):
+        stamp = SimpleNamespace(sec=t_ns // 1_000_000_000, nanosec=t_ns % 1_000_000_000)
+        return SimpleNamespace(header=SimpleNamespace(stamp=stamp), sensor_speeds=[w, np.nan],
+                               ring_speeds=[ring], segment_names=["s"])
+
+    a, b, dt_ns = 3.0, 40.0, 1_000_000
+    angles = JointAngles()
+    for n in range(1501):
+        t = n * dt_ns * 1e-9
+        out = angles.update(state(n * dt_ns, a + b * t, -2.0))
+    t = 1.5
+    assert out[0] == pytest.approx(a * t + b * t * t / 2, rel=1e-12)
+    assert math.isnan(out[1]) and math.isnan(out[3])   # not measured; a segment
+    assert out[2] == pytest.approx(-2.0 * t, rel=1e-12)
+    assert angles.update(state(1500 * dt_ns, 0.0, 0.0)) == out   # the same state again
+    assert angles.update(state(0, 5.0, 5.0))[:3:2] == [0.0, 0.0]  # a new run
 
 
 def _contract_table() -> dict[str, str]:
@@ -205,25 +241,29 @@ def test_qos_of_joint_states_is_what_default_subscribers_accept():
 
 
 def test_damper_command_modes_and_range_agree():
-    """Item 7: the message's mode constants are the core's modes; the plant
-    accepts k in [0, k_max] as the message and the contract say."""
+    """Item 7: the message's mode constants are the core's modes and the
+    driver's command gate's; the gate accepts k in [0, k_max] as the
+    message and the contract say, and rejects any other mode (issue 24)."""
     from mrdrive_core.control.controllers import MODES
+    from mrdrive_driver.device.gate import VALID_MODES, CommandGate
     from mrdrive_msgs.msg import DamperCommand
-    from mrdrive_sim.plant_node import CommandCheck
 
     consts = (DamperCommand.MODE_OFF, DamperCommand.MODE_PASSIVE,
               DamperCommand.MODE_SEMI_ACTIVE, DamperCommand.MODE_FEEDBACK)
-    assert set(consts) == set(MODES) and len(MODES) == 4
+    assert set(consts) == set(MODES) == set(VALID_MODES) and len(MODES) == 4
     msg_text = (ROOT / "src" / "mrdrive_msgs" / "msg" / "DamperCommand.msg").read_text()
     page = (ROOT / "docs" / "topic-contract.md").read_text()
     assert "[0, k_max]" in msg_text and "[0, k_max]" in page
     assert "[k_min, k_max]" not in msg_text
     k_max = np.array([10.0, 8.0])
-    check = CommandCheck(("d1", "d2"), k_max)
+    check = CommandGate(names=("d1", "d2"), k_min=np.array([0.02, 0.02]), k_max=k_max,
+                        period_s=1e-3)
     for ok in ([0.0, 0.0], [0.01, 0.01], [10.0, 8.0]):   # 0.01 < k_min: accepted
-        assert check.why_invalid(("d1", "d2"), ok) is None, ok
+        assert check.why_invalid(("d1", "d2"), ok, "passive") is None, ok
     for bad in ([-1e-9, 0.0], [10.0, 8.0001], [np.nan, 1.0]):
-        assert check.why_invalid(("d1", "d2"), bad) is not None, bad
+        assert check.why_invalid(("d1", "d2"), bad, "passive") is not None, bad
+    for bad_mode in ("turbo", "", "OFF"):
+        assert check.why_invalid(("d1", "d2"), [1.0, 1.0], bad_mode) is not None, bad_mode
 
 
 def test_start_up_error_reaches_rosout(ros_env, rclpy_node):

@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import time
 
+import numpy as np
+
 from tests.ros.conftest import wait_for
 
 
@@ -173,3 +175,37 @@ def test_a_destroyed_plant_leaves_the_graph_while_its_process_goes_on(domain_id,
     g.close()                  # `plant` (a local) still refers to the node object
     wait_for(lambda: not listed(), 10, "the destroyed plant to leave the graph")
     del plant
+
+
+def test_a_lockstep_pause_resumes_at_the_held_time_bit_for_bit(graph):
+    """Issue 24: a lockstep plant deactivated for longer than its
+    lockstep_timeout_s and activated again counts no time-out, and the run
+    ends in the same state as the batch core's unpaused run, bit for bit."""
+    from mrdrive_controller.controller_node import ControllerNode
+    from mrdrive_controller.estimator_node import EstimatorNode
+    from mrdrive_core.control.controllers import control_setup
+    from mrdrive_core.experiments import closed_loop
+    from mrdrive_sim.plant_node import PlantNode
+
+    duration, timeout_s = 0.2, 0.5
+    graph.add(EstimatorNode, rig="nominal")
+    graph.add(ControllerNode, rig="nominal", mode="semi-active")
+    plant = graph.add(PlantNode, rig="nominal", duration_s=duration, exit_when_done=False,
+                      min_subscribers=2, lockstep_timeout_s=timeout_s)
+    probe = graph.probe()
+    graph.start()
+    lc = Lifecycle(probe, "plant")
+    wait_for(lambda: plant.step >= 50, 120, "the plant to pass step 50")
+    assert lc.set("deactivate")
+    held = plant.step
+    _observe(3 * timeout_s)      # the pause: three time-outs long
+    assert plant.step == held
+    assert lc.set("activate")
+    wait_for(lambda: plant.done, 120, "the plant to reach the duration")
+    assert plant.counts["lockstep_timeouts"] == 0
+    batch, _ = closed_loop.run_mode("nominal", "semi-active", duration,
+                                    setup=control_setup("nominal"), output_rate_hz=1000.0)
+    last = plant.plant.sample()
+    assert last.t == batch.t[-1]
+    for ch in ("sensor_speeds", "ring_speeds", "segment_torques", "k_effective"):
+        assert np.array_equal(getattr(last, ch), getattr(batch, ch)[-1]), ch

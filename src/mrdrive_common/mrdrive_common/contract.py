@@ -45,12 +45,18 @@ CLOCK_QOS = _volatile_keep_last(1, ReliabilityPolicy.BEST_EFFORT)
 #: /diagnostics: reliable, keep last 10, volatile (what diagnostic aggregators use)
 DIAGNOSTICS_QOS = _volatile_keep_last(10, ReliabilityPolicy.RELIABLE)
 
-#: topic -> (type name, QoS) of everything the plant (or a rig driver) offers/takes
-PLANT_PUBLISHES = {
+#: topic -> (type name, QoS) of what every driver (the simulator's and a rig's) publishes
+DRIVER_PUBLISHES = {
     DRIVE_STATE: ("mrdrive_msgs/msg/DriveState", STATE_QOS),
     JOINT_STATES: ("sensor_msgs/msg/JointState", JOINT_STATE_QOS),
+    DIAGNOSTICS: ("diagnostic_msgs/msg/DiagnosticArray", DIAGNOSTICS_QOS),
+}
+#: ... and what only the simulator publishes (it is the clock; a rig is not)
+SIMULATOR_PUBLISHES = {
     CLOCK: ("rosgraph_msgs/msg/Clock", CLOCK_QOS),
 }
+#: everything the simulated plant offers
+PLANT_PUBLISHES = {**DRIVER_PUBLISHES, **SIMULATOR_PUBLISHES}
 PLANT_SUBSCRIBES = {
     DAMPER_COMMAND: ("mrdrive_msgs/msg/DamperCommand", COMMAND_QOS),
 }

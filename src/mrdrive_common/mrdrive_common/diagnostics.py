@@ -2,7 +2,8 @@
 
 Every mrdrive node of the loop publishes one ``diagnostic_msgs/DiagnosticArray``
 per reporting period (wall time, default 1 s) on the standard absolute topic
-``/diagnostics``: one ``DiagnosticStatus`` named after the node, its
+``/diagnostics``: one ``DiagnosticStatus`` named ``<node>: <task>`` (the
+form of diagnostic_updater, e.g. ``plant: rig``, ``controller: commands``), its
 ``hardware_id`` the rig name, its ``values`` the figures of that period
 (keys with their unit in brackets).  What the figures are is the node's
 business (``values()`` callback); :class:`MessageCost` is the shared part of
@@ -28,13 +29,19 @@ def _text(v) -> str:
     return str(v)
 
 
+def status_name(node_name: str, task: str) -> str:
+    """The DiagnosticStatus name of ``task`` of node ``node_name``: ``node: task``."""
+    return f"{node_name}: {task}"
+
+
 class HealthReporter:
     """Publishes ``values()`` -> (level, message, {key: value}) on /diagnostics
     every ``period_s`` of wall (steady) time, also under ``use_sim_time``."""
 
     def __init__(self, node, values: Callable[[], tuple[int, str, dict]],
-                 hardware_id: str = "", period_s: float = 1.0) -> None:
+                 hardware_id: str = "", period_s: float = 1.0, task: str = "health") -> None:
         self.node = node
+        self.name = status_name(node.get_name(), task)
         self.values = values
         self.hardware_id = hardware_id
         self.pub = node.create_publisher(DiagnosticArray, DIAGNOSTICS, DIAGNOSTICS_QOS)
@@ -44,7 +51,7 @@ class HealthReporter:
 
     def report(self) -> None:
         level, message, vals = self.values()
-        st = DiagnosticStatus(level=level, name=self.node.get_fully_qualified_name(),
+        st = DiagnosticStatus(level=level, name=self.name,
                               message=message, hardware_id=self.hardware_id,
                               values=[KeyValue(key=k, value=_text(v)) for k, v in vals.items()])
         arr = DiagnosticArray(status=[st])
@@ -107,12 +114,12 @@ class MessageCost:
         return measured
 
 
-def message_health(node, hardware_id: str = "") -> MessageCost:
+def message_health(node, hardware_id: str = "", task: str = "messages") -> MessageCost:
     """A MessageCost whose figures ``node`` reports on /diagnostics every
     second (level OK; the estimator's and the controller's health)."""
     cost = MessageCost()
     cost.reporter = HealthReporter(node, lambda: (OK, "running", cost.period_values()),
-                                   hardware_id=hardware_id)
+                                   hardware_id=hardware_id, task=task)
     return cost
 
 

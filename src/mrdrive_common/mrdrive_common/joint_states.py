@@ -4,15 +4,20 @@ Joint names carry the kind of the quantity as a suffix, so that they are
 unique even where a sensor and a segment share a name (the nominal rig has
 a sensor and a segment both called ``brake_input``):
 
-=====================  =====================  ==========================
-joint                  velocity [rad/s]       effort [N*m]
-=====================  =====================  ==========================
-``<sensor>_sensor``    measured speed         NaN
-``<damper>_ring``      ring speed             NaN
-``<segment>_segment``  NaN                    elastic torque
-=====================  =====================  ==========================
+=====================  =============  =================  ====================
+joint                  position [rad] velocity [rad/s]   effort [N*m]
+=====================  =============  =================  ====================
+``<sensor>_sensor``    angle          measured speed     NaN
+``<damper>_ring``      angle          ring speed         NaN
+``<segment>_segment``  NaN            NaN                elastic torque
+=====================  =============  =================  ====================
 
-in this order (sensors, rings, segments); ``position`` is empty.  A plant or
+in this order (sensors, rings, segments).  The angles are the speeds
+integrated over the state stamps by the publisher (:class:`JointAngles`,
+trapezoidal rule, 0 at the first state and anew after a jump back in
+time); NaN where the speed is not measured (NaN), so that
+robot_state_publisher, which ignores a JointState whose ``position`` does
+not hold one value per name, takes every message.  A plant or
 a real-rig driver publishes it with ``contract.JOINT_STATE_QOS``.
 """
 from __future__ import annotations
@@ -38,8 +43,39 @@ def joint_names(sensors: tuple[str, ...], dampers: tuple[str, ...],
     return names
 
 
-def joint_state_mirror(msg) -> JointState:
-    """JointState of a DriveState (same header: stamp and frame_id)."""
+class JointAngles:
+    """The joint angles [rad] of a stream of DriveStates: each speed
+    [rad/s] integrated over the stamps by the trapezoidal rule (exact for a
+    speed linear in time), starting at 0 with the first state; a stamp not
+    after the previous one (a resent state) leaves the angles as they are, a
+    jump back in time starts them anew at 0 (a new run).  Segments have no
+    angle (NaN)."""
+
+    def __init__(self) -> None:
+        self.t_ns: int | None = None
+        self.speeds: list[float] = []
+        self.angles: list[float] = []
+
+    def update(self, msg) -> list[float]:
+        """The angles after ``msg`` (one per joint of the mirror, in its order)."""
+        t_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        speeds = list(msg.sensor_speeds) + list(msg.ring_speeds)
+        if self.t_ns is None or len(speeds) != len(self.speeds) or t_ns < self.t_ns:
+            self.angles = [0.0] * len(speeds)
+        elif t_ns > self.t_ns:
+            h = 0.5e-9 * (t_ns - self.t_ns)
+            self.angles = [a + h * (w0 + w1) for a, w0, w1 in
+                           zip(self.angles, self.speeds, speeds)]
+        else:   # the same state again
+            return self.angles + [math.nan] * len(msg.segment_names)
+        self.t_ns, self.speeds = t_ns, speeds
+        return self.angles + [math.nan] * len(msg.segment_names)
+
+
+def joint_state_mirror(msg, position: list[float] | None = None) -> JointState:
+    """JointState of a DriveState (same header: stamp and frame_id);
+    ``position`` the angles from :meth:`JointAngles.update` (None: the
+    angle of this state alone, 0, as the first of a stream)."""
     js = JointState()
     js.header = msg.header
     js.name = list(joint_names(tuple(msg.sensor_names), tuple(msg.damper_names),
@@ -48,4 +84,6 @@ def joint_state_mirror(msg) -> JointState:
     n_speed = len(msg.sensor_names) + len(msg.damper_names)
     js.velocity = list(msg.sensor_speeds) + list(msg.ring_speeds) + [nan] * len(msg.segment_names)
     js.effort = [nan] * n_speed + list(msg.segment_torques)
+    js.position = (list(position) if position is not None
+                   else [0.0] * n_speed + [nan] * len(msg.segment_names))
     return js

@@ -31,9 +31,50 @@ FAILURE = TransitionCallbackReturn.FAILURE
 
 
 class ManagedNode(LifecycleNode):
-    """A LifecycleNode whose transitions log their errors (see module doc)."""
+    """A LifecycleNode whose transitions log their errors (see module doc).
+
+    A subclass writes the bodies only: :meth:`do_configure` and
+    :meth:`do_activate` (raise ConfigError to refuse, logged in one line),
+    :meth:`activation_refused` (a reason not to activate now, or None),
+    :meth:`do_deactivate` and :meth:`release`; the ``on_*`` callbacks of
+    rclpy, the logging and the lifecycle publishers' (de)activation are
+    here, once."""
 
     _transition_error: BaseException | None = None
+
+    # -- the bodies (overridden) ----------------------------------------------------
+    def do_configure(self) -> None:
+        """Build what the node runs with (publishers, the device, the file)."""
+
+    def activation_refused(self) -> str | None:
+        """Why the node must not be activated now (None: it may)."""
+        return None
+
+    def do_activate(self) -> None:
+        """Start the work (the lifecycle publishers are active already)."""
+
+    def do_deactivate(self) -> None:
+        """Hold the work (before the lifecycle publishers are deactivated)."""
+
+    # -- rclpy's transition callbacks ------------------------------------------------
+    def on_configure(self, state):
+        return self.run_transition("configure", self.do_configure)
+
+    def on_activate(self, state):
+        why = self.activation_refused()
+        if why is not None:
+            return self.refuse("activate", why)
+        # the lifecycle publishers first: do_activate may publish at once
+        # (a resumed lockstep driver sends its pending state again)
+        super().on_activate(state)
+        result = self.run_transition("activate", self.do_activate)
+        if result != SUCCESS:
+            super().on_deactivate(state)
+        return result
+
+    def on_deactivate(self, state):
+        self.do_deactivate()
+        return super().on_deactivate(state)
 
     def run_transition(self, what: str, fn) -> TransitionCallbackReturn:
         """Run ``fn()`` as the body of transition ``what``: SUCCESS, FAILURE

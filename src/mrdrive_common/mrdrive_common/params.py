@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from typing import Any, Callable, Sequence
 
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                SetParametersResult)
+                                ParameterType, SetParametersResult)
 from rclpy.exceptions import InvalidParameterValueException
 
 from mrdrive_common.runner import ConfigError
@@ -122,6 +122,10 @@ def refuse_sim_time(node, why: str) -> None:
     ``why`` as the reason at run time."""
     if node.get_parameter("use_sim_time").value is True:
         raise ConfigError(f"parameter 'use_sim_time': {why}")
+    # what `ros2 param describe` shows (the constraint is enforced below)
+    node.set_descriptor("use_sim_time", ParameterDescriptor(
+        type=ParameterType.PARAMETER_BOOL, description="use /clock as the node's time: must stay false here",
+        additional_constraints=f"false only: {why}"))
 
     def on_set(changes):
         for c in changes:

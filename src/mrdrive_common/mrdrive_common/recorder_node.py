@@ -86,23 +86,18 @@ class RecorderNode(ManagedNode):
             self.autostart()
 
     # -- lifecycle ---------------------------------------------------------
-    def on_configure(self, state):
-        return self.run_transition("configure", self._configure)
-
-    def on_activate(self, state):
+    def do_activate(self) -> None:
         self._recording = True
         self.get_logger().info(f"recorder: recording -> {self.log.path}")
-        return super().on_activate(state)
 
-    def on_deactivate(self, state):
+    def do_deactivate(self) -> None:
         self._recording = False
         self.get_logger().info(f"recorder: paused ({self.counts})")
-        return super().on_deactivate(state)
 
     def release(self) -> None:  # cleanup, shutdown, error
         self.close()
 
-    def _configure(self) -> None:
+    def do_configure(self) -> None:
         p = self.cfg
         from mrdrive_core.io.mcaplog import McapLog
 
@@ -285,7 +280,7 @@ class _StampGaps:
 def _health_reporter(node: RecorderNode):
     from mrdrive_common.diagnostics import HealthReporter
 
-    return HealthReporter(node, node.health_values)
+    return HealthReporter(node, node.health_values, task="recording")
 
 
 def recorder_health(*, state: str, failure: str | None, got: int, missed: int,

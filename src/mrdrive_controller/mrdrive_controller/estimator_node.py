@@ -56,7 +56,7 @@ class EstimatorNode(Node):
         self._jumps_unlogged = 0
         self._jump_logged_at = None   # wall time [s] of the last line about a jump
         self._frame_warned = False
-        self.cost = message_health(self, hardware_id=rig.name)  # /diagnostics
+        self.cost = message_health(self, hardware_id=rig.name, task="spectra")  # /diagnostics
         self.pub = self.create_publisher(ExcitationSpectrum, contract.EXCITATION_SPECTRUM,
                                          contract.SPECTRUM_QOS)
         self.create_subscription(DriveState, contract.DRIVE_STATE, self.cost.wrap(self.on_state),

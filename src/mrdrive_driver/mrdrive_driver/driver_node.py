@@ -28,12 +28,12 @@ import time
 import numpy as np
 
 from mrdrive_common import contract
-from mrdrive_common.diagnostics import OK, WARN, HealthReporter, log_statistics
+from mrdrive_common.diagnostics import ERROR, OK, WARN, HealthReporter, log_statistics
 from mrdrive_common.graph_checks import duplicate_clock_source
-from mrdrive_common.joint_states import joint_state_mirror
-from mrdrive_common.managed import AUTOSTART, SUCCESS, ManagedNode
+from mrdrive_common.joint_states import JointAngles, joint_state_mirror
+from mrdrive_common.managed import AUTOSTART, ManagedNode
 from mrdrive_common.messages import state_message, time_ns
-from mrdrive_common.params import Param, declare_all, refuse_sim_time
+from mrdrive_common.params import Param, declare_all, refuse_after_start, refuse_sim_time
 from mrdrive_common.runner import ConfigError, reports_config_errors, run_node
 from mrdrive_msgs.msg import DamperCommand, DriveState
 from rcl_interfaces.msg import ParameterDescriptor
@@ -44,6 +44,9 @@ from sensor_msgs.msg import JointState
 from .device.backend import DeviceError, check_info, make_backend
 from .device.gate import CommandGate
 from .device.loop import DeviceLoop
+
+#: the task of the driver's DiagnosticStatus (``<node>: rig``, e.g. ``plant: rig``)
+HEALTH_TASK = "rig"
 
 #: prefix of the backend's own parameters
 BACKEND_PREFIX = "backend."
@@ -96,6 +99,7 @@ COMMON_PARAMS = [
           "exceeds this [s]", lo=0.0, hi=60.0),
     Param("exit_when_done", True, "exit the process (code 0) once duration_s is reached; "
           "false: stay up, publishing nothing more"),
+    # changeable until the motor start (t = 0), refused after it
     Param("min_subscribers", 1, "the start-up (t = 0) waits until drive_state has this many "
           "subscribers and damper_command a publisher [1]", lo=0, hi=100),
     Param("start_timeout_s", 60.0, "wall time to wait for those peers before starting "
@@ -114,6 +118,9 @@ PARAMS = [
     time_mode_param("auto", ("auto", "lockstep", "realtime")),
     *COMMON_PARAMS,
 ]
+
+#: read before the motor start only: refused once it is on (they would do nothing)
+START_ONLY = ("min_subscribers", "start_timeout_s", "discovery_s")
 
 #: parameters changeable while running -> where the loop keeps them
 _LIVE = {"lockstep_timeout_s": ("pacer", "timeout_s"),
@@ -140,6 +147,8 @@ class DriverNode(ManagedNode):
         self.cfg = declare_all(self, self.PARAMS)
         self._backend_params = self._declare_backend_params()
         refuse_sim_time(self, self.SIM_TIME_WHY)
+        refuse_after_start(self, START_ONLY, lambda: self.loop is not None and self.loop.started,
+                           "the motor is on (t = 0 has passed)")
         self.backend = self.loop = self.device = self.health = None
         self.counts: dict = {}
         self._step_timers: list = []   # the loop's own timers (not rclpy's Node._timers)
@@ -176,6 +185,11 @@ class DriverNode(ManagedNode):
         return True if self.loop is None else self.loop.gate.failsafe
 
     @property
+    def k_min(self):
+        """The device's off-state k [N*m*s/rad] (the fail-safe; None until configured)."""
+        return None if self.device is None else self.device.k_min
+
+    @property
     def check(self):
         return None if self.loop is None else self.loop.gate
 
@@ -188,28 +202,20 @@ class DriverNode(ManagedNode):
         return self.loop is not None and self.loop.done
 
     # -- lifecycle -------------------------------------------------------------
-    def on_configure(self, state):
-        return self.run_transition("configure", self._configure)
+    def activation_refused(self) -> str | None:
+        return self._conflict()
 
-    def on_activate(self, state):
-        why = self._conflict()
-        if why is not None:
-            return self.refuse("activate", why)
-        result = self.run_transition("activate", self._activate)
-        return super().on_activate(state) if result == SUCCESS else result
-
-    def on_deactivate(self, state):
+    def do_deactivate(self) -> None:
         self._hold()
         self._device_off()
         self.get_logger().info(f"{self.get_name()}: deactivated, held at t = "
                                f"{self._t_text()} s")
-        return super().on_deactivate(state)
 
     def release(self) -> None:  # cleanup, shutdown, error
         self._release()
         self.get_logger().info(f"{self.get_name()}: released")
 
-    def _configure(self) -> None:
+    def do_configure(self) -> None:
         p = self.cfg
         spec, params = self.backend_spec()
         try:
@@ -246,6 +252,7 @@ class DriverNode(ManagedNode):
         self.loop.warnings.skip_fraction = p["warn_skip_fraction"]
         self.loop.warnings.latency_s = p["warn_latency_s"]
         self._last_state = None
+        self._angles = JointAngles()
         self.pub_state = self.create_lifecycle_publisher(DriveState, contract.DRIVE_STATE,
                                                          contract.STATE_QOS)
         self.pub_joint = (self.create_lifecycle_publisher(JointState, contract.JOINT_STATES,
@@ -267,7 +274,7 @@ class DriverNode(ManagedNode):
         self._wait_since = time.monotonic()
         self._peers_seen = None
         self.health = HealthReporter(self, self._health, hardware_id=info.rig_name,
-                                     period_s=p["diagnostics_period_s"])
+                                     period_s=p["diagnostics_period_s"], task=HEALTH_TASK)
 
     def _on_params(self, changes) -> None:
         """After an accepted change: into the gate, the pacer, the thresholds."""
@@ -280,7 +287,7 @@ class DriverNode(ManagedNode):
                           "warnings": self.loop.warnings}[where[0]]
                 setattr(target, where[1], float(c.value))
 
-    def _activate(self) -> None:
+    def do_activate(self) -> None:
         self._active = True
         if not self.loop.started:
             self._wait_since = time.monotonic()
@@ -440,8 +447,10 @@ class DriverNode(ManagedNode):
             self.pub_clock.publish(Clock(clock=stamp))
         self.pub_state.publish(msg)
         self._last_state = msg
-        if self.pub_joint is not None and step % self.cfg["joint_states_every"] == 0:
-            self.pub_joint.publish(joint_state_mirror(msg))
+        if self.pub_joint is not None:
+            angles = self._angles.update(msg)   # every state, for the integral
+            if step % self.cfg["joint_states_every"] == 0:
+                self.pub_joint.publish(joint_state_mirror(msg, angles))
         return time_ns(stamp)
 
     def _send_again(self) -> None:
@@ -475,7 +484,7 @@ class DriverNode(ManagedNode):
         if self.loop is None:
             return OK, "not configured", {}
         level, message, values = self.loop.health(self._active)
-        return (WARN if level == "warn" else OK), message, values
+        return {"ok": OK, "warn": WARN, "error": ERROR}[level], message, values
 
 
 def main(args=None):

@@ -254,8 +254,10 @@ class DeviceLoop:
         self._log_stats(f"{self.name} ({why})", self.statistics())
 
     def health(self, active: bool) -> tuple[str, str, dict]:
-        """("ok" | "warn", message, values) of the last diagnostics period;
-        warns (at most once per 10 s) when the skip rate or the latency
+        """("ok" | "warn" | "error", message, values) of the last diagnostics
+        period: error while stuck in fail-safe (no valid command over the whole
+        period), warn while inactive (deactivated) or when a threshold was
+        crossed, else ok; warns (at most once per 10 s) when the skip rate or the latency
         crosses its threshold (``warnings``)."""
         now, t = self.clock(), self.t
         per, self._period = self._period, PeriodFigures(now, t, dict(self.counts))
@@ -290,6 +292,15 @@ class DeviceLoop:
             self._warned_at = now
             self.warn(f"{self.name} health: " + "; ".join(problems) + " in the last "
                       f"{now - per.wall:.1f} s (thresholds warn_skip_fraction, warn_latency_s)")
+        if not active:   # deactivated: nothing is read or published, the dampers off
+            return "warn", (f"inactive: held at t = {t:.4f} s" if self.started
+                            else "inactive: not started"), values
         if not self.started:
-            return "ok", ("waiting for the motor start" if active else "inactive"), values
+            return "ok", "waiting for the motor start", values
+        if self.done:
+            return "ok", f"duration reached at t = {t:.4f} s", values
+        if self.gate.failsafe and d["valid"] == 0:   # stuck: no valid command all period
+            problems.insert(0, f"in fail-safe: no valid command for "
+                            f"{t - self.gate.last_valid_t:.3f} s")
+            return "error", "; ".join(problems), values
         return ("warn" if problems else "ok"), ("; ".join(problems) or "running"), values

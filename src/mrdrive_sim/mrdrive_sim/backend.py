@@ -1,0 +1,71 @@
+"""The simulated rig as a driver backend: ``backend:=sim``.
+
+Wraps the ROS-free plant core (:class:`mrdrive_core.plant.plant.Plant`) in
+the device protocol of :mod:`mrdrive_driver.device.backend`: ``start``
+loads the rig and builds (and compiles) the plant, ``read`` returns the
+state at t = 0 first and then advances one control period per call with
+the k last written, ``write`` holds k (all zeros: mode off, k = 0 exactly,
+the paper's uncontrolled rig with the rings decoupled), ``fail_safe``
+holds k_min.  A lockstep run through the driver is bit-identical to the
+batch core (tests/ros/test_graph.py).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from mrdrive_common.params import load_rig_param
+from mrdrive_driver.device.backend import DeviceInfo
+
+
+class SimBackend:
+    """The simulated plant behind the device protocol (module doc).
+
+    rig : rig name or path; model : "hybrid" (eq. 8) or "fem" (eq. 5);
+    n_modes : modes incl. the rigid-body one (0 = the model's default);
+    n_elements : FEM elements; control_period_s : the period [s].
+    """
+
+    def __init__(self, *, rig: str = "nominal", model: str = "hybrid", n_modes: int = 0,
+                 n_elements: int = 74, control_period_s: float = 1e-3):
+        self.rig_param, self.model = rig, model
+        self.n_modes, self.n_elements = int(n_modes), int(n_elements)
+        self.period_s = float(control_period_s)
+        self.plant = None
+        self.rig = None
+        self._k = None        # the held command (None: off, k = 0)
+        self._first = True
+
+    def start(self) -> DeviceInfo:
+        from mrdrive_core.plant import plant as plant_core
+
+        self.rig = load_rig_param(self.rig_param)
+        self.plant = plant_core.Plant(self.rig, model=self.model, n_modes=self.n_modes or None,
+                                      n_elements=self.n_elements)
+        self.plant.warm_up()   # compile the kernels now, not at the first real-time step
+        dampers = self.rig.dampers
+        self.k_min = np.array([d.k_min for d in dampers], dtype=float)
+        self._k = self.k_min.copy()
+        self._first = True
+        return DeviceInfo(rig_name=self.rig.name, schema=self.plant.schema,
+                          damper_names=tuple(d.name for d in dampers), k_min=self.k_min,
+                          k_max=np.array([d.k_max for d in dampers], dtype=float),
+                          period_s=self.period_s, simulated=True)
+
+    def describe(self) -> str:
+        return (f"simulated ({self.rig.source}), model {self.model} (n={self.plant.line.n})")
+
+    def read(self):
+        if self._first:   # the state at t = 0 (motor on)
+            self._first = False
+        else:
+            self.plant.advance(self.period_s, self._k)
+        return self.plant.sample()
+
+    def write(self, k: np.ndarray) -> None:
+        self._k = None if not np.any(k) else k
+
+    def fail_safe(self) -> None:
+        self._k = self.k_min.copy()
+
+    def stop(self) -> None:
+        self.plant = None
