@@ -9,6 +9,7 @@ import pytest
 
 DOC = Path(__file__).resolve().parents[2] / "docs" / "nodes.md"
 NODES = {"mrdrive_sim.plant_node": "mrdrive_sim plant",
+         "mrdrive_driver.driver_node": "mrdrive_driver driver",
          "mrdrive_common.recorder_node": "mrdrive_common recorder",
          "mrdrive_common.replayer_node": "mrdrive_common replayer",
          "mrdrive_controller.estimator_node": "mrdrive_controller estimator",

@@ -89,3 +89,28 @@ def test_feedback_is_refused_next_to_a_rig_without_its_sensors(graph):
     assert all(c.mode == "passive" for c in commands[n:])
     # a mode whose needs the rig meets is taken
     assert params.set("mode", "off").successful and ctl.mode == "off"
+
+
+def test_feedback_at_start_up_is_an_invalid_configuration(graph):
+    """-p mode:=feedback next to the same rig: refused on the first state
+    with the reason, as an invalid configuration (exit code 2)."""
+    from mrdrive_controller.controller_node import ControllerNode
+
+    from mrdrive_common import contract
+    from mrdrive_msgs.msg import DriveState
+
+    _driver(graph, min_subscribers=1)
+    ctl = graph.add(ControllerNode, rig="nominal", mode="feedback")
+    probe = graph.probe()
+    states = []
+    probe.create_subscription(DriveState, contract.DRIVE_STATE, states.append,
+                              contract.STATE_SUB_QOS)
+    graph.start()
+    wait_for(lambda: ctl.exit_code is not None, 180,
+             "the controller's verdict on the first drive_state")
+    assert ctl.exit_code == 2 and ctl.offer is not None
+    assert ctl.why_refused("feedback") and ctl.why_refused("passive") is None
+    # the states after the verdict are not answered (no exception in the executor)
+    n = len(states)
+    wait_for(lambda: len(states) >= n + 20, 60, "20 more states")
+    assert graph._thread.is_alive(), "a callback raised in the executor"

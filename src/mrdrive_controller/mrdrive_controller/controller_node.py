@@ -62,6 +62,7 @@ class ControllerNode(Node):
         self.mode = p["mode"]
         self.k_last = self.setup.passive.k.copy()
         self.counts = {"malformed": 0}
+        self.exit_code = None      # set (2) when the mode is refused at start-up
         self.offer = None          # what the first drive_state offers (needs.Offer)
         self._feedback_sensors = None
         self._mode_set_at_run_time = None
@@ -170,6 +171,8 @@ class ControllerNode(Node):
     def on_state(self, msg: DriveState) -> None:
         """The first state: the modes' needs; mode feedback: one command per
         state (a repeat gets the same answer)."""
+        if self.exit_code is not None:   # refused at start-up: the process ends
+            return
         if self.offer is None and not self._first_state(msg):
             return
         if self.mode != DamperCommand.MODE_FEEDBACK:
