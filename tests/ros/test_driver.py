@@ -30,6 +30,18 @@ def _driver(graph, **params):
                      discovery_s=0.2, **params)
 
 
+def _collect(probe, topic: str) -> list:
+    """Every message of ``topic`` (a contract topic) the probe receives."""
+    from mrdrive_common import contract
+    from mrdrive_msgs.msg import DamperCommand, DriveState
+
+    msg_type, qos = {contract.DRIVE_STATE: (DriveState, contract.STATE_SUB_QOS),
+                     contract.DAMPER_COMMAND: (DamperCommand, contract.COMMAND_QOS)}[topic]
+    out: list = []
+    probe.create_subscription(msg_type, topic, out.append, qos)
+    return out
+
+
 def test_a_command_with_an_unknown_mode_is_rejected_and_counted(graph):
     from mrdrive_common import contract
     from mrdrive_common.messages import command_message
@@ -66,15 +78,12 @@ def test_feedback_is_refused_next_to_a_rig_without_its_sensors(graph):
     from mrdrive_common import contract
     from mrdrive_controller.controller_node import ControllerNode
     from mrdrive_controller.estimator_node import EstimatorNode
-    from mrdrive_msgs.msg import DamperCommand
 
     _driver(graph, min_subscribers=2)
     graph.add(EstimatorNode, rig="nominal")
     ctl = graph.add(ControllerNode, rig="nominal", mode="passive")
     probe = graph.probe()
-    commands = []
-    probe.create_subscription(DamperCommand, contract.DAMPER_COMMAND, commands.append,
-                              contract.COMMAND_QOS)
+    commands = _collect(probe, contract.DAMPER_COMMAND)
     graph.start()
     wait_for(lambda: ctl.offer is not None and len(commands) >= 5, 180,
              "the controller's first drive_state and its passive commands")
@@ -97,14 +106,10 @@ def test_feedback_at_start_up_is_an_invalid_configuration(graph):
     from mrdrive_controller.controller_node import ControllerNode
 
     from mrdrive_common import contract
-    from mrdrive_msgs.msg import DriveState
 
     _driver(graph, min_subscribers=1)
     ctl = graph.add(ControllerNode, rig="nominal", mode="feedback")
-    probe = graph.probe()
-    states = []
-    probe.create_subscription(DriveState, contract.DRIVE_STATE, states.append,
-                              contract.STATE_SUB_QOS)
+    states = _collect(graph.probe(), contract.DRIVE_STATE)
     graph.start()
     wait_for(lambda: ctl.exit_code is not None, 180,
              "the controller's verdict on the first drive_state")

@@ -73,11 +73,13 @@ class ControllerNode(Node):
                                          contract.COMMAND_QOS)
         self.create_subscription(ExcitationSpectrum, contract.EXCITATION_SPECTRUM,
                                  self.cost.wrap(self.on_spectrum), contract.SPECTRUM_QOS)
-        # drive_state: the first one for the modes' needs, then every one in mode feedback
+        # drive_state: the first one for the modes' needs, then every one in mode
+        # feedback; subscribed last, once the observer is built (seconds), since
+        # the plant starts when it sees the subscription
         self._sub_state = None
-        self._subscribe_states()
         if self.mode == DamperCommand.MODE_FEEDBACK:
             self._start_feedback()
+        self._subscribe_states()
         self.get_logger().info(
             f"controller: rig '{rig.name}', mode {self.mode}, range "
             f"[{self.setup.k_min.tolist()}, {self.setup.k_max.tolist()}] N*m*s/rad, passive "
