@@ -37,6 +37,13 @@ def test_controller_side_imports_without_the_simulator(ros_env):
             "assert importlib.util.find_spec('mrdrive_sim') is None, 'mrdrive_sim importable'\n"
             "import mrdrive_controller.estimator_node, mrdrive_controller.controller_node\n"
             "import mrdrive_core.control.controllers, mrdrive_common.messages\n"
+            # the rig driver too; its sim backend says that it is not installed
+            "import mrdrive_driver.driver_node\n"
+            "from mrdrive_driver.device.backend import backend_class\n"
+            "try:\n"
+            "    backend_class('sim'); sys.exit('the sim backend without mrdrive_sim')\n"
+            "except ValueError as exc:\n"
+            "    assert 'not installed' in str(exc), exc\n"
             "from ament_index_python.packages import get_packages_with_prefixes\n"
             "print(json.dumps(sorted(get_packages_with_prefixes())))\n")
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
@@ -44,6 +51,7 @@ def test_controller_side_imports_without_the_simulator(ros_env):
     assert out.returncode == 0, out.stderr
     packages = json.loads(out.stdout.strip().splitlines()[-1])
     assert "mrdrive_controller" in packages and "mrdrive_sim" not in packages
+    assert "mrdrive_driver" in packages
 
 
 def test_estimator_and_controller_on_recorded_states(ros_env, supervisor, rclpy_node):

@@ -47,6 +47,11 @@ def _observe(seconds: float) -> None:
     time.sleep(seconds)
 
 
+def _t(state) -> float:
+    """A state's stamp [s]."""
+    return state.header.stamp.sec + 1e-9 * state.header.stamp.nanosec
+
+
 def test_plant_lifecycle_transitions(graph):
     from mrdrive_common import contract
     from mrdrive_msgs.msg import DriveState
@@ -75,14 +80,19 @@ def test_plant_lifecycle_transitions(graph):
 
     assert lc.set("deactivate") and lc.state() == "inactive"
     held_t = plant.plant.t
-    n = len(states)
     _observe(0.3)
-    assert plant.plant.t == held_t and len(states) <= n + 1     # held: time stands still
+    n = len(states)
+    # held: time stands still, no state after the held time (the probe may
+    # still take states published before the deactivate on a loaded machine)
+    assert plant.plant.t == held_t
+    assert max(_t(s) for s in states) <= held_t + 1e-9
 
     assert lc.set("activate")                                   # resumes at the held time
     wait_for(lambda: len(states) >= n + 20, 60, "states again")
-    t_resumed = [s.header.stamp.sec + 1e-9 * s.header.stamp.nanosec for s in states[n:]]
-    assert min(t_resumed) >= held_t - 1e-9 and plant.plant.t > held_t
+    # resumed at the held time: the first state after it is not 0.3 s (the
+    # pause) later, as it would be if the pause were skipped
+    after = [_t(s) for s in states if _t(s) > held_t + 1e-9]
+    assert after and min(after) < held_t + 0.25 and plant.plant.t > held_t
 
     assert lc.set("deactivate") and lc.set("cleanup") and lc.state() == "unconfigured"
     assert plant.plant is None
