@@ -427,7 +427,12 @@ class DriverNode(ManagedNode):
             # interval; the grid of due times is laid when the timer starts
             # (loop.resume), so that a tick fires just after its state is due
             # and a late wake-up of up to one period skips nothing
-            self._timer(self.device.period_s, loop.realtime_tick)
+            self._timer(self.device.period_s, self._realtime_tick)
+
+    def _realtime_tick(self) -> None:
+        """One realtime tick of the loop (looked up when the timer is made,
+        so that a test can watch the ticks)."""
+        self.loop.realtime_tick()
 
     # -- commands and states -------------------------------------------------------
     def on_command(self, msg: DamperCommand) -> None:
