@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import time
 
+import numpy as np
+
 from tests.ros.conftest import wait_for
 
 
@@ -45,6 +47,11 @@ def _observe(seconds: float) -> None:
     time.sleep(seconds)
 
 
+def _t(state) -> float:
+    """A state's stamp [s]."""
+    return state.header.stamp.sec + 1e-9 * state.header.stamp.nanosec
+
+
 def test_plant_lifecycle_transitions(graph):
     from mrdrive_common import contract
     from mrdrive_msgs.msg import DriveState
@@ -73,14 +80,19 @@ def test_plant_lifecycle_transitions(graph):
 
     assert lc.set("deactivate") and lc.state() == "inactive"
     held_t = plant.plant.t
-    n = len(states)
     _observe(0.3)
-    assert plant.plant.t == held_t and len(states) <= n + 1     # held: time stands still
+    n = len(states)
+    # held: time stands still, no state after the held time (the probe may
+    # still take states published before the deactivate on a loaded machine)
+    assert plant.plant.t == held_t
+    assert max(_t(s) for s in states) <= held_t + 1e-9
 
     assert lc.set("activate")                                   # resumes at the held time
     wait_for(lambda: len(states) >= n + 20, 60, "states again")
-    t_resumed = [s.header.stamp.sec + 1e-9 * s.header.stamp.nanosec for s in states[n:]]
-    assert min(t_resumed) >= held_t - 1e-9 and plant.plant.t > held_t
+    # resumed at the held time: the first state after it is not 0.3 s (the
+    # pause) later, as it would be if the pause were skipped
+    after = [_t(s) for s in states if _t(s) > held_t + 1e-9]
+    assert after and min(after) < held_t + 0.25 and plant.plant.t > held_t
 
     assert lc.set("deactivate") and lc.set("cleanup") and lc.state() == "unconfigured"
     assert plant.plant is None
@@ -173,3 +185,37 @@ def test_a_destroyed_plant_leaves_the_graph_while_its_process_goes_on(domain_id,
     g.close()                  # `plant` (a local) still refers to the node object
     wait_for(lambda: not listed(), 10, "the destroyed plant to leave the graph")
     del plant
+
+
+def test_a_lockstep_pause_resumes_at_the_held_time_bit_for_bit(graph):
+    """Issue 24: a lockstep plant deactivated for longer than its
+    lockstep_timeout_s and activated again counts no time-out, and the run
+    ends in the same state as the batch core's unpaused run, bit for bit."""
+    from mrdrive_controller.controller_node import ControllerNode
+    from mrdrive_controller.estimator_node import EstimatorNode
+    from mrdrive_core.control.controllers import control_setup
+    from mrdrive_core.experiments import closed_loop
+    from mrdrive_sim.plant_node import PlantNode
+
+    duration, timeout_s = 0.2, 0.5
+    graph.add(EstimatorNode, rig="nominal")
+    graph.add(ControllerNode, rig="nominal", mode="semi-active")
+    plant = graph.add(PlantNode, rig="nominal", duration_s=duration, exit_when_done=False,
+                      min_subscribers=2, lockstep_timeout_s=timeout_s)
+    probe = graph.probe()
+    graph.start()
+    lc = Lifecycle(probe, "plant")
+    wait_for(lambda: plant.step >= 50, 120, "the plant to pass step 50")
+    assert lc.set("deactivate")
+    held = plant.step
+    _observe(3 * timeout_s)      # the pause: three time-outs long
+    assert plant.step == held
+    assert lc.set("activate")
+    wait_for(lambda: plant.done, 120, "the plant to reach the duration")
+    assert plant.counts["lockstep_timeouts"] == 0
+    batch, _ = closed_loop.run_mode("nominal", "semi-active", duration,
+                                    setup=control_setup("nominal"), output_rate_hz=1000.0)
+    last = plant.plant.sample()
+    assert last.t == batch.t[-1]
+    for ch in ("sensor_speeds", "ring_speeds", "segment_torques", "k_effective"):
+        assert np.array_equal(getattr(last, ch), getattr(batch, ch)[-1]), ch
