@@ -15,7 +15,7 @@ def _subcommands() -> dict[str, object]:
     found = {}
     for info in pkgutil.iter_modules(mrdrive_cli.__path__):
         if info.name.startswith("cmd_"):
-            found[info.name[4:]] = f"mrdrive_cli.{info.name}"
+            found[info.name[4:].replace("_", "-")] = f"mrdrive_cli.{info.name}"
     return dict(sorted(found.items()))
 
 

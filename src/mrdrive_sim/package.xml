@@ -17,6 +17,7 @@
   <exec_depend>mrdrive_common</exec_depend>
   <exec_depend>lifecycle_msgs</exec_depend>
   <exec_depend>mrdrive_core</exec_depend>
+  <exec_depend>mrdrive_driver</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>

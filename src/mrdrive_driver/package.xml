@@ -1,0 +1,21 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>mrdrive_driver</name>
+  <version>0.1.0</version>
+  <description>The mrdrive rig driver: device backends and the UDP link to a rig's DAQ (docs/rig-protocol.md).</description>
+  <maintainer email="mrdrive@example.com">mrdrive developers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>mrdrive_msgs</exec_depend>
+  <exec_depend>mrdrive_common</exec_depend>
+  <exec_depend>mrdrive_core</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

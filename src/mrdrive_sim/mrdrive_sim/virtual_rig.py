@@ -1,0 +1,449 @@
+"""The virtual rig: the simulated plant behind the I/O of a real rig's DAQ.
+
+ROS-free (no rclpy; ``scripts/mrdrive virtual-rig`` starts it).  It runs
+``mrdrive_core.plant.Plant`` in real time, one period (1 ms) at a time, and
+talks the UDP protocol of ``mrdrive_driver.device.protocol`` (version 1,
+docs/rig-protocol.md) on loopback, as a microcontroller or DAQ would:
+
+* **encoders**: one quadrature counter per measured cross-section of the
+  rig (the rig's ``sensors``) and per damper ring; ``lines`` per revolution
+  (x4 counts, ``protocol.QUADRATURE``), counter = floor(theta * 4 lines /
+  2 pi) as a wrapping u32, theta the absolute angle since the rig started
+  [rad]; an index pulse once per revolution at ``index_angle_rad`` latches
+  the counter.  Shaft angles are exact (theta = C_sensor q, the line's
+  output map); ring angles are the trapezoidal integral of the ring speeds
+  over each period.
+* **torque meters** built into the couplings (default ``coupling_1`` and
+  ``coupling_2``): the coupling's torque k_c (theta_b - theta_a) + d_c
+  (omega_b - omega_a) [N m] between its two hubs (the sign of the segment
+  torques, G J dtheta/dx), through a first-order low-pass of
+  ``torque_bandwidth_hz`` (exact discretisation for a torque held over the
+  period) plus white Gaussian noise of ``torque_noise_nm`` [N m, 1 sigma]
+  from a seeded generator.
+* **coil currents**: the set-point I [A] per damper, clipped to [0,
+  i_max]; until the real MR actuator model lands, k = k_min + (k_max -
+  k_min) I / i_max (linear, k_min at 0 A, k_max at i_max; k_min and k_max
+  of the rig file's dampers), applied through the plant's actuator lag
+  (``lag_s``, the coil and fluid); the read-back is the current of the k in
+  effect, I = i_max (k_eff - k_min) / (k_max - k_min).
+* **hardware watchdog**: with no valid SETPOINT for ``watchdog_s`` (wall
+  time) every coil current is set to 0 A (k_min) and MEASUREMENT says
+  STATUS_WATCHDOG, until the next valid set-point.
+
+The motor is switched on (plant time 0) at the first HELLO; from then on the
+plant runs whether or not a host listens.  Loopback only: ``host`` must be a
+loopback address.  Test hooks (a real DAQ's fault injection): SIGUSR1 drops
+the next ``drop_burst`` MEASUREMENT frames (their sequence numbers are used
+up, so the host sees a gap); SIGUSR2 sends one bad frame of each kind (CRC,
+version, magic, length) before the next good one.
+
+Units: SI (s, rad, rad/s, N m, N m s/rad, A); times on the wire in ns.
+"""
+from __future__ import annotations
+
+import math
+import signal
+import socket
+import sys
+import threading
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from mrdrive_core.model.rig import Rig, load_rig, rig_from_dict
+from mrdrive_core.plant.plant import Plant
+from mrdrive_driver.device import protocol as pr
+
+#: default UDP port of the virtual rig
+DEFAULT_PORT = 47800
+#: distance of a torque meter's two angle probes from the coupling's hubs,
+#: inside the adjacent shafts [m] (the twist over it is ~1e-6 of the coupling's)
+PROBE_OFFSET_M = 1e-6
+
+
+@dataclass(frozen=True)
+class RigConfig:
+    """What the virtual rig is and how it behaves (SI units).
+
+    rig, model : rig file (name or path) and plant model ("hybrid" | "fem").
+    host, port : the UDP address it binds (loopback only; port 0: any free).
+    period_s : acquisition period (one MEASUREMENT per period) [s].
+    encoder_lines, ring_encoder_lines : lines per revolution of the shaft and
+        ring encoders (counts per revolution = 4 x lines).
+    index_angle_rad : angle of the index mark [rad] (same for every encoder).
+    torque_meters : names of the coupling elements carrying a torque meter.
+    torque_bandwidth_hz : first-order bandwidth of the torque meters [Hz].
+    torque_noise_nm : white noise of the torque meters [N m, 1 sigma].
+    seed : seed of the noise.
+    i_max_a : largest coil current of every damper [A].
+    watchdog_s : hardware watchdog time [s].
+    max_lag_s : the loop, when behind real time by more than this, gives up
+        catching up (counted as an overrun) [s].
+    drop_burst : MEASUREMENT frames dropped per SIGUSR1.
+    """
+
+    rig: str = "nominal"
+    model: str = "hybrid"
+    host: str = "127.0.0.1"
+    port: int = DEFAULT_PORT
+    period_s: float = 1e-3
+    encoder_lines: int = 2048
+    ring_encoder_lines: int = 2048
+    index_angle_rad: float = 0.0
+    torque_meters: tuple[str, ...] = ("coupling_1", "coupling_2")
+    torque_bandwidth_hz: float = 1000.0
+    torque_noise_nm: float = 0.05
+    seed: int = 0
+    i_max_a: float = 2.0
+    watchdog_s: float = 0.05
+    max_lag_s: float = 0.1
+    drop_burst: int = 50
+
+
+# ---------------------------------------------------------------------------
+# the hardware models (pure, small)
+# ---------------------------------------------------------------------------
+def encoder_count(theta_rad, lines):
+    """Quadrature count(s) of an encoder of ``lines`` lines at angle ``theta``
+    [rad]: floor(theta 4 lines / 2 pi) as int64, unbounded (the wire
+    carries it mod 2**32)."""
+    return np.floor(np.asarray(theta_rad, dtype=float) * pr.QUADRATURE
+                    * np.asarray(lines) / (2.0 * math.pi)).astype(np.int64)
+
+
+class Encoders:
+    """A bank of quadrature encoders with an index mark at ``index_angle_rad``.
+
+    ``update(theta)`` [rad] returns the wrapped u32 counters; crossing an
+    index mark (theta = index_angle + 2 pi m) latches that encoder's counter
+    value there (``latch``) and counts an index event (``events``, u32).
+    lines : (n,) lines per revolution.
+    """
+
+    def __init__(self, lines, index_angle_rad: float = 0.0):
+        self.lines = np.asarray(lines, dtype=np.int64)
+        self.index_angle_rad = float(index_angle_rad)
+        self.cpr = pr.QUADRATURE * self.lines
+        self._index_count = encoder_count(np.full(self.lines.shape, self.index_angle_rad),
+                                          self.lines)
+        self.latch = np.zeros(self.lines.shape, dtype=np.int64)
+        self.events = np.zeros(self.lines.shape, dtype=np.int64)
+        self._rev = self._revolution(np.zeros(self.lines.shape))
+
+    def _revolution(self, theta):
+        return np.floor((theta - self.index_angle_rad) / (2.0 * math.pi)).astype(np.int64)
+
+    def update(self, theta_rad) -> np.ndarray:
+        theta = np.asarray(theta_rad, dtype=float)
+        rev = self._revolution(theta)
+        crossed = rev != self._rev
+        if crossed.any():
+            m = np.maximum(rev, self._rev)          # the last boundary crossed
+            self.latch = np.where(crossed, (self._index_count + m * self.cpr) & 0xFFFFFFFF,
+                                  self.latch)
+            self.events = (self.events + np.abs(rev - self._rev)) & 0xFFFFFFFF
+            self._rev = rev
+        return encoder_count(theta, self.lines) & 0xFFFFFFFF
+
+
+class TorqueMeters:
+    """First-order low-pass (bandwidth ``bandwidth_hz``, exact for a torque
+    held over the period ``dt_s``) plus white Gaussian noise (``noise_nm``,
+    1 sigma, generator seeded with ``seed``), one channel per meter;
+    ``update(torque)`` returns the readings [N m]."""
+
+    BLOCK = 1024
+
+    def __init__(self, n: int, bandwidth_hz: float, noise_nm: float, seed: int,
+                 dt_s: float):
+        self.n = int(n)
+        self.alpha = 1.0 - math.exp(-2.0 * math.pi * float(bandwidth_hz) * float(dt_s))
+        self.noise_nm = float(noise_nm)
+        self._rng = np.random.default_rng(seed)
+        self._y = np.zeros(self.n)
+        self._noise = np.empty((0, self.n))
+        self._i = 0
+
+    def update(self, torque_nm) -> np.ndarray:
+        self._y += self.alpha * (np.asarray(torque_nm, dtype=float) - self._y)
+        if self._i >= len(self._noise):
+            self._noise = self.noise_nm * self._rng.standard_normal((self.BLOCK, self.n))
+            self._i = 0
+        self._i += 1
+        return self._y + self._noise[self._i - 1]
+
+
+def k_of_current(current_a, i_max_a, k_min, k_max) -> np.ndarray:
+    """The damping coefficient [N m s/rad] of a coil current [A]: linear,
+    k_min at 0 A, k_max at i_max (the current clipped to [0, i_max])."""
+    i = np.clip(np.asarray(current_a, dtype=float), 0.0, i_max_a)
+    return k_min + (k_max - k_min) * i / i_max_a
+
+
+def current_of_k(k, i_max_a, k_min, k_max) -> np.ndarray:
+    """The inverse of ``k_of_current`` [A] (not clipped: a k below k_min,
+    e.g. the plant's k_eff at standstill, reads as a negative current)."""
+    return i_max_a * (np.asarray(k, dtype=float) - k_min) / (k_max - k_min)
+
+
+def instrumented_rig(rig: Rig, couplings) -> tuple[Rig, list[tuple[str, str]]]:
+    """The rig with two angle probes per torque-meter coupling (sensors
+    ``<coupling>@a`` / ``@b`` just outside its two hubs, PROBE_OFFSET_M into
+    the adjacent shafts) and the probe names per coupling."""
+    data = dict(rig.data)
+    sensors = list(data.get("sensors") or [])
+    probes = []
+    for name in couplings:
+        try:
+            el = rig.element(name)
+        except KeyError:
+            raise ValueError(f"rig {rig.name!r} has no element {name!r} for a torque "
+                             "meter") from None
+        if el.kind != "coupling":
+            raise ValueError(f"torque meter {name!r}: element is a {el.kind}, not a "
+                             "coupling")
+        a, b = f"{name}@a", f"{name}@b"
+        sensors += [{"name": a, "x_m": el.x_start_m - PROBE_OFFSET_M},
+                    {"name": b, "x_m": el.x_end_m + PROBE_OFFSET_M}]
+        probes.append((a, b))
+    data["sensors"] = sensors
+    return rig_from_dict(data, source=rig.source + " (torque-meter probes)"), probes
+
+
+# ---------------------------------------------------------------------------
+# the rig
+# ---------------------------------------------------------------------------
+class VirtualRig:
+    """The virtual rig: plant, hardware models and the UDP endpoint.
+
+    ``serve(stop)`` runs the 1 kHz loop until the threading.Event ``stop``
+    is set; ``address`` is the bound (host, port).  ``drop_frames(n)`` and
+    ``send_bad_frames()`` are the test hooks (SIGUSR1/SIGUSR2 call them).
+    """
+
+    def __init__(self, config: RigConfig):
+        self.config = c = config
+        host = pr.check_loopback(c.host)
+        base = load_rig(c.rig)
+        if not base.dampers:
+            raise ValueError(f"rig {base.name!r} has no dampers")
+        rig, self._probes = instrumented_rig(base, c.torque_meters)
+        self.rig = base
+        self.plant = Plant(rig, model=c.model)
+        steps = math.ceil(c.period_s / self.plant.dt - 1e-9)
+        self.plant.dt = c.period_s / steps
+        self.plant.warm_up()
+        sn = self.plant.schema.sensor_names
+        self._shaft_rows = np.array([sn.index(s.name) for s in base.sensors], dtype=int)
+        self._probe_a = np.array([sn.index(a) for a, _ in self._probes], dtype=int)
+        self._probe_b = np.array([sn.index(b) for _, b in self._probes], dtype=int)
+        cpl = [rig.element(n) for n in c.torque_meters]
+        self._kc = np.array([e.stiffness_nm_rad for e in cpl])
+        self._dc = np.array([e.damping_nms_rad for e in cpl])
+        self.damper_names = tuple(d.name for d in base.dampers)
+        self.k_min = np.array([d.k_min for d in base.dampers])
+        self.k_max = np.array([d.k_max for d in base.dampers])
+        nd = len(self.damper_names)
+        self.plant.set_state(k_effective=self.k_min)
+        self.encoders = Encoders([c.encoder_lines] * len(self._shaft_rows)
+                                 + [c.ring_encoder_lines] * nd, c.index_angle_rad)
+        self.meters = TorqueMeters(len(cpl), c.torque_bandwidth_hz, c.torque_noise_nm,
+                                   c.seed, c.period_s)
+        self._ring_angle = np.zeros(nd)
+        self._ring_speed = np.zeros(nd)
+        self.info = pr.Info(
+            rig_name=base.name, period_ns=int(round(c.period_s * 1e9)),
+            watchdog_ns=int(round(c.watchdog_s * 1e9)),
+            encoder_names=tuple(s.name for s in base.sensors) + self.damper_names,
+            encoder_kinds=(pr.KIND_SHAFT,) * len(base.sensors) + (pr.KIND_RING,) * nd,
+            encoder_lines=(c.encoder_lines,) * len(base.sensors)
+            + (c.ring_encoder_lines,) * nd,
+            torque_meter_names=tuple(c.torque_meters), damper_names=self.damper_names,
+            i_max_a=(c.i_max_a,) * nd, k_at_zero=tuple(self.k_min),
+            k_at_max=tuple(self.k_max))
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind((host, c.port))
+        self.sock.setblocking(False)
+        self.address = self.sock.getsockname()
+        self.rx = pr.LinkCounts()
+        self.peer = None
+        self.running = False
+        self.periods = 0
+        self.overruns = 0
+        self._seq = 0
+        self._setpoint = np.zeros(nd)
+        self._setpoint_seq = 0
+        self._setpoint_wall = None
+        self._clipped = False
+        self._overrun_flag = False
+        self._drop = 0
+        self._bad_pending = False
+        self._lock = threading.Lock()
+
+    # -- test hooks ------------------------------------------------------
+    def drop_frames(self, n: int | None = None) -> None:
+        """Drop the next ``n`` (default ``drop_burst``) MEASUREMENT frames."""
+        with self._lock:
+            self._drop += int(self.config.drop_burst if n is None else n)
+
+    def send_bad_frames(self) -> None:
+        """Send one bad frame of each kind before the next good one."""
+        self._bad_pending = True
+
+    # -- the link ----------------------------------------------------------
+    def _send(self, msg) -> None:
+        self._seq = (self._seq + 1) & 0xFFFFFFFF
+        frame = pr.encode(msg, self._seq)
+        if isinstance(msg, pr.Measurement):
+            with self._lock:
+                if self._drop > 0:
+                    self._drop -= 1
+                    return
+            if self._bad_pending:
+                self._bad_pending = False
+                for bad in bad_frames(frame):
+                    self._sendto(bad)
+        self._sendto(frame)
+
+    def _sendto(self, frame: bytes) -> None:
+        if self.peer is None:
+            return
+        try:
+            self.sock.sendto(frame, self.peer)
+        except OSError:          # the host went away (ICMP port unreachable): keep running
+            pass
+
+    def _receive(self, now: float) -> None:
+        while True:
+            try:
+                frame, addr = self.sock.recvfrom(pr.MAX_FRAME + 1)
+            except BlockingIOError:
+                return
+            except OSError:      # ICMP error of an earlier send: not a frame
+                continue
+            msg = self.rx.receive(frame, session=pr.Hello)
+            if isinstance(msg, pr.Hello):
+                self.peer = addr
+                self.running = True
+                self._send(self.info)
+            elif isinstance(msg, pr.Setpoint) and addr == self.peer:
+                if len(msg.currents_a) != len(self.damper_names) or not all(
+                        math.isfinite(i) for i in msg.currents_a):
+                    self.rx.bad["payload"] += 1
+                    continue
+                i = np.asarray(msg.currents_a, dtype=float)
+                self._clipped = bool(np.any((i < 0.0) | (i > self.config.i_max_a)))
+                self._setpoint = np.clip(i, 0.0, self.config.i_max_a)
+                self._setpoint_seq = self.rx.seq.last
+                self._setpoint_wall = now
+            elif msg is not None and not isinstance(msg, (pr.Hello, pr.Setpoint)):
+                self.rx.bad["type"] += 1         # a rig->host frame sent to the rig
+
+    # -- one period ----------------------------------------------------------
+    def watchdog_tripped(self, now: float) -> bool:
+        """No valid set-point for the watchdog time (or none yet)."""
+        return (self._setpoint_wall is None
+                or now - self._setpoint_wall > self.config.watchdog_s)
+
+    def step(self, now: float) -> None:
+        """One period: read the link, apply the currents, advance the plant,
+        acquire and send a MEASUREMENT."""
+        c, P = self.config, self.plant
+        self._receive(now)
+        tripped = self.watchdog_tripped(now)
+        currents = np.zeros_like(self._setpoint) if tripped else self._setpoint
+        if self.running:
+            P.advance(c.period_s, k_of_current(currents, c.i_max_a, self.k_min, self.k_max))
+            self.periods += 1
+        n, nd = P.n, P.nd
+        y = P.state
+        q, v = y[:n], y[n:2 * n]
+        ring = y[2 * n:2 * n + nd]
+        k_eff = y[2 * n + nd:2 * n + 2 * nd]
+        self._ring_angle += 0.5 * (self._ring_speed + ring) * c.period_s
+        self._ring_speed = ring
+        Cs = P.params.Cs
+        theta = Cs @ q
+        counts = self.encoders.update(np.concatenate([theta[self._shaft_rows],
+                                                      self._ring_angle]))
+        omega = Cs @ v
+        ia, ib = self._probe_a, self._probe_b
+        torque = self._kc * (theta[ib] - theta[ia]) + self._dc * (omega[ib] - omega[ia])
+        status = ((pr.STATUS_WATCHDOG if tripped else 0)
+                  | (pr.STATUS_RUNNING if self.running else 0)
+                  | (pr.STATUS_CLIPPED if self._clipped and not tripped else 0)
+                  | (pr.STATUS_OVERRUN if self._overrun_flag else 0))
+        self._overrun_flag = False
+        msg = pr.Measurement(
+            time_ns=int(round(P.t * 1e9)), status=status, setpoint_seq=self._setpoint_seq,
+            rx_bad=self.rx.n_bad, rx_lost=self.rx.seq.lost, overruns=self.overruns,
+            counts=tuple(counts.tolist()), index_latch=tuple(self.encoders.latch.tolist()),
+            index_events=tuple(self.encoders.events.tolist()),
+            torques_nm=tuple(self.meters.update(torque).tolist()),
+            currents_a=tuple(current_of_k(k_eff, c.i_max_a, self.k_min, self.k_max).tolist()))
+        self._send(msg)
+
+    def serve(self, stop: threading.Event) -> None:
+        """Run in real time (one ``step`` per period of the monotonic clock)
+        until ``stop`` is set; behind by more than ``max_lag_s`` it skips the
+        missed periods (one overrun counted)."""
+        period = self.config.period_s
+        deadline = time.monotonic()
+        while not stop.is_set():
+            now = time.monotonic()
+            if now < deadline:
+                time.sleep(deadline - now)
+                now = time.monotonic()
+            elif now - deadline > self.config.max_lag_s:
+                self.overruns += 1
+                self._overrun_flag = True
+                deadline = now
+            self.step(now)
+            deadline += period
+
+    def close(self) -> None:
+        self.sock.close()
+
+    def start_line(self) -> str:
+        c = self.config
+        return (f"virtual-rig: rig {self.rig.name} ({c.model}) on udp "
+                f"{self.address[0]}:{self.address[1]}, protocol v{pr.VERSION}, period "
+                f"{c.period_s * 1e3:g} ms, encoders {c.encoder_lines}/{c.ring_encoder_lines} "
+                f"lines, torque meters {','.join(c.torque_meters)}, watchdog "
+                f"{c.watchdog_s * 1e3:g} ms")
+
+
+def bad_frames(frame: bytes) -> list[bytes]:
+    """One bad copy of ``frame`` per kind: CRC, version, magic, length."""
+    crc = bytearray(frame)
+    crc[-1] ^= 0xFF
+    version = bytearray(frame)
+    version[4] = pr.VERSION + 1
+    magic = bytearray(frame)
+    magic[0:4] = b"XXXX"
+    return [bytes(crc), bytes(version), bytes(magic), frame[:-5]]
+
+
+def run(config: RigConfig, out=sys.stdout) -> int:
+    """Build the rig, print its start line, serve until SIGINT/SIGTERM;
+    SIGUSR1 / SIGUSR2 are the test hooks.  Returns the exit code (0)."""
+    rig = VirtualRig(config)
+    stop = threading.Event()
+    handlers = {signal.SIGINT: lambda *_: stop.set(), signal.SIGTERM: lambda *_: stop.set(),
+                signal.SIGUSR1: lambda *_: rig.drop_frames(),
+                signal.SIGUSR2: lambda *_: rig.send_bad_frames()}
+    old = {s: signal.signal(s, h) for s, h in handlers.items()}
+    try:
+        print(rig.start_line(), file=out, flush=True)
+        rig.serve(stop)
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+        rig.close()
+    print(f"virtual-rig: stopped after {rig.periods} periods ({rig.overruns} overruns, "
+          f"{rig.rx.n_bad} bad and {rig.rx.seq.lost} lost host frames)", file=sys.stderr,
+          flush=True)
+    return 0
+
+
