@@ -5,7 +5,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 for sub in ("src/mrdrive_core", "src/mrdrive_common", "src/mrdrive_sim",
-            "src/mrdrive_controller", "scripts"):
+            "src/mrdrive_controller", "src/mrdrive_driver", "scripts"):
     p = str(ROOT / sub)
     if p not in sys.path:
         sys.path.insert(0, p)
