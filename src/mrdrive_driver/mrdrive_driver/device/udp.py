@@ -7,7 +7,10 @@ virtual rig (``scripts/mrdrive virtual-rig``):
 * ``start()`` sends HELLO until the rig answers INFO (its encoders, torque
   meters, dampers and calibration), then waits for the first MEASUREMENT,
   whose counters are the reference of the speeds;
-* ``read()`` returns the newest MEASUREMENT as a Sample: counts -> speeds
+* ``read()`` returns the next MEASUREMENT as a Sample, from a backlog of
+  at most ``max_backlog`` frames (older ones are dropped and counted
+  ``superseded``; 1: always the newest), blocking until one arrives:
+  counts -> speeds
   (``CountSpeed``: the count difference over the last ``speed_window``
   periods divided by the rig's time stamps, i.e. the mean speed over the
   window: delay ``speed_window`` x period / 2, quantisation 2 pi / (4 lines
@@ -86,6 +89,9 @@ class UdpBackend:
         MEASUREMENT [s].
     link_timeout_s : no MEASUREMENT for this long is link loss [s].
     speed_window : periods of the count difference (``CountSpeed``).
+    max_backlog : MEASUREMENTs kept for ``read()``; older ones are dropped
+        (``superseded``).  A driver that falls behind and catches up reads
+        the frames it missed (up to this many), as from a DAQ's FIFO.
     i_max_a : override of the rig's largest coil current [A] (0: the rig's).
     expect_rig : if not empty, the rig name INFO must give.
     fail_safe_repeats : copies of the 0 A set-point ``fail_safe`` sends.
@@ -93,12 +99,13 @@ class UdpBackend:
 
     def __init__(self, host: str = "127.0.0.1", port: int = DEFAULT_PORT,
                  connect_timeout_s: float = 5.0, link_timeout_s: float = 0.1,
-                 speed_window: int = 1, i_max_a: float = 0.0, expect_rig: str = "",
-                 fail_safe_repeats: int = 3, **unknown):
+                 speed_window: int = 1, max_backlog: int = 20, i_max_a: float = 0.0,
+                 expect_rig: str = "", fail_safe_repeats: int = 3, **unknown):
         if unknown:
             raise DeviceError(f"udp backend: unknown parameter(s) {', '.join(sorted(unknown))}"
                               " (known: host, port, connect_timeout_s, link_timeout_s, "
-                              "speed_window, i_max_a, expect_rig, fail_safe_repeats)")
+                              "speed_window, max_backlog, i_max_a, expect_rig, "
+                              "fail_safe_repeats)")
         try:
             self.host = pr.check_loopback(host)
         except ValueError as exc:
@@ -109,6 +116,9 @@ class UdpBackend:
         self.speed_window = int(speed_window)
         if self.speed_window < 1:
             raise DeviceError("udp backend: speed_window must be >= 1 period")
+        self.max_backlog = int(max_backlog)
+        if self.max_backlog < 1:
+            raise DeviceError("udp backend: max_backlog must be >= 1 frame")
         self.i_max_override = float(i_max_a)
         self.expect_rig = str(expect_rig)
         self.fail_safe_repeats = max(1, int(fail_safe_repeats))
@@ -128,7 +138,7 @@ class UdpBackend:
         self.watchdog_trips = 0
         self.last = None            # newest Measurement
         self._last_seq = 0
-        self._returned_ns = None
+        self._queue: deque = deque()   # Samples not read yet, oldest first
         self._seq = 0
         self._failed_safe = False
 
@@ -191,7 +201,7 @@ class UdpBackend:
         except BaseException:
             self._close()
             raise
-        self._returned_ns = self.last.time_ns
+        self._queue.clear()         # the reference frame (no speed yet) is not a sample
         return self.device
 
     def _open(self, info: pr.Info) -> None:
@@ -230,10 +240,10 @@ class UdpBackend:
         if (m.status & pr.STATUS_WATCHDOG) and self.last is not None \
                 and not self.last.status & pr.STATUS_WATCHDOG:
             self.watchdog_trips += 1       # a trip while the link was up
-        if self.last is not None and self._returned_ns is not None \
-                and self.last.time_ns > self._returned_ns:
-            self.superseded += 1       # never returned: a newer one came first
-        self._speeds = self.speed.push(m.time_ns, m.counts)
+        self._queue.append(self._sample(m, self.speed.push(m.time_ns, m.counts)))
+        if len(self._queue) > self.max_backlog:
+            self._queue.popleft()
+            self.superseded += 1       # never read: the backlog is full
         self.last = m
         self._last_seq = self.rx.seq.last
 
@@ -241,14 +251,16 @@ class UdpBackend:
         return DeviceError(f"link lost: {why} (rig at udp {self.where})")
 
     def read(self) -> Sample:
-        """The newest MEASUREMENT after the previous one, as a Sample; waits
-        at most ``link_timeout_s`` for it, else DeviceError (link lost)."""
+        """The oldest MEASUREMENT not read yet (of the newest ``max_backlog``),
+        as a Sample; waits at most ``link_timeout_s`` for one, else
+        DeviceError (link lost).  Every frame waiting in the socket is taken
+        first, so the backlog bound applies to the newest."""
         if self.sock is None:
             raise DeviceError("udp backend: read() before start()")
         deadline = time.monotonic() + self.link_timeout_s
         while True:
             now = time.monotonic()
-            fresh = self.last is not None and self.last.time_ns > self._returned_ns
+            fresh = bool(self._queue)
             try:
                 frame = self._recv(0.0 if fresh else deadline - now)
             except ConnectionRefusedError:
@@ -265,15 +277,16 @@ class UdpBackend:
             msg = self.rx.receive(frame)
             if isinstance(msg, pr.Measurement):
                 self._take(msg)
-        self._returned_ns = self.last.time_ns
-        return self._sample(self.last)
+            elif msg is not None and not isinstance(msg, pr.Info):   # a host->rig frame
+                self.rx.bad["type"] += 1
+        return self._queue.popleft()
 
-    def _sample(self, m: pr.Measurement) -> Sample:
+    def _sample(self, m: pr.Measurement, speeds: np.ndarray) -> Sample:
         sc = self.schema
         row = np.full(sc.n_columns, np.nan)
         row[sc.columns("t")] = stamp_time(m.time_ns)
-        row[sc.columns("sensor_speeds")] = self._speeds[self._shaft]
-        ring = np.where(self._ring >= 0, self._speeds[np.maximum(self._ring, 0)], np.nan)
+        row[sc.columns("sensor_speeds")] = speeds[self._shaft]
+        ring = np.where(self._ring >= 0, speeds[np.maximum(self._ring, 0)], np.nan)
         row[sc.columns("ring_speeds")] = ring
         row[sc.columns("segment_torques")] = m.torques_nm
         row[sc.columns("k_effective")] = self.k0 + (self.k1 - self.k0) * np.asarray(
@@ -330,10 +343,19 @@ class UdpBackend:
             self.sock = None
 
     # -- diagnostics -------------------------------------------------------
+    def describe(self) -> str:
+        """One line for the driver's start-up log."""
+        if self.info is None:
+            return f"udp link to {self.where} (not started)"
+        lines = sorted(set(self.info.encoder_lines))
+        return (f"udp link to the rig at {self.where} (protocol v{pr.VERSION}, encoders "
+                f"{'/'.join(map(str, lines))} lines, speeds: count difference over "
+                f"{self.speed_window} period(s), watchdog {self.info.watchdog_ns * 1e-6:g} ms)")
+
     def counts(self) -> dict:
         """Link counters for /diagnostics: frames received ``good``, ``bad``
         (and per reason), ``lost`` (sequence gaps), ``out_of_order``,
-        ``superseded`` (good but a newer one came before read()), the
+        ``superseded`` (good but dropped from a full backlog), the
         watchdog's trips seen and whether it is tripped now, the rig's own
         counters (``rig_rx_bad``, ``rig_rx_lost``, ``rig_overruns``) and
         whether ``fail_safe`` holds."""
