@@ -9,7 +9,8 @@ virtual rig (``scripts/mrdrive virtual-rig``):
   whose counters are the reference of the speeds;
 * ``read()`` returns the next MEASUREMENT as a Sample, from a backlog of
   at most ``max_backlog`` frames (older ones are dropped and counted
-  ``superseded``; 1: always the newest), blocking until one arrives:
+  ``superseded``; 1: always the newest), blocking until one arrives (the
+  rig is the clock):
   counts -> speeds
   (``CountSpeed``: the count difference over the last ``speed_window``
   periods divided by the rig's time stamps, i.e. the mean speed over the
@@ -44,6 +45,9 @@ from .backend import DeviceError, DeviceInfo
 
 #: the virtual rig's default port
 DEFAULT_PORT = 47800
+#: receive buffer asked for [bytes] (about 1 s of nominal MEASUREMENTs with
+#: the kernel's per-datagram overhead)
+RCVBUF_BYTES = 1 << 20
 
 
 class CountSpeed:
@@ -89,9 +93,10 @@ class UdpBackend:
         MEASUREMENT [s].
     link_timeout_s : no MEASUREMENT for this long is link loss [s].
     speed_window : periods of the count difference (``CountSpeed``).
-    max_backlog : MEASUREMENTs kept for ``read()``; older ones are dropped
-        (``superseded``).  A driver that falls behind and catches up reads
-        the frames it missed (up to this many), as from a DAQ's FIFO.
+    max_backlog : MEASUREMENTs kept for ``read()`` (1000: 1 s at 1 kHz);
+        older ones are dropped (``superseded``).  A driver that falls behind
+        and catches up reads the frames it missed (up to this many) without
+        waiting, as from a DAQ's FIFO.
     i_max_a : override of the rig's largest coil current [A] (0: the rig's).
     expect_rig : if not empty, the rig name INFO must give.
     fail_safe_repeats : copies of the 0 A set-point ``fail_safe`` sends.
@@ -99,7 +104,7 @@ class UdpBackend:
 
     def __init__(self, host: str = "127.0.0.1", port: int = DEFAULT_PORT,
                  connect_timeout_s: float = 5.0, link_timeout_s: float = 0.1,
-                 speed_window: int = 1, max_backlog: int = 20, i_max_a: float = 0.0,
+                 speed_window: int = 1, max_backlog: int = 1000, i_max_a: float = 0.0,
                  expect_rig: str = "", fail_safe_repeats: int = 3, **unknown):
         if unknown:
             raise DeviceError(f"udp backend: unknown parameter(s) {', '.join(sorted(unknown))}"
@@ -163,6 +168,9 @@ class UdpBackend:
         self.stop()
         self._reset_counts()
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        # room for the backlog while the driver stalls (the kernel caps it at
+        # net.core.rmem_max; what does not fit is lost and counted)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RCVBUF_BYTES)
         self.sock.bind(("127.0.0.1", 0))
         self.sock.connect((self.host, self.port))
         deadline = time.monotonic() + self.connect_timeout_s
