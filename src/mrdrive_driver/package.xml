@@ -2,12 +2,18 @@
 <?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
 <package format="3">
   <name>mrdrive_driver</name>
-  <version>0.1.0</version>
-  <description>The mrdrive rig driver: device backends and the UDP link to a rig's DAQ (docs/rig-protocol.md).</description>
+  <version>0.2.0</version>
+  <description>The rig driver of mrdrive: backend protocol, command gate and pacers (ROS-free), and one generic lifecycle driver node publishing the topic contract for any backend (the simulator, the UDP link, a lab's own DAQ).</description>
   <maintainer email="mrdrive@example.com">mrdrive developers</maintainer>
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>lifecycle_msgs</exec_depend>
   <exec_depend>mrdrive_msgs</exec_depend>
   <exec_depend>mrdrive_common</exec_depend>
   <exec_depend>mrdrive_core</exec_depend>
