@@ -11,7 +11,14 @@ the publishers and the timers; every decision is taken here:
 * ``statistics`` and ``health`` give the run's figures (SI units).
 
 Each read is ``write(k)`` then ``read()``: the device holds k over the
-period that ends with the state read.  A DeviceError of the backend is not
+period that ends with the state read.
+
+``step`` counts device periods since the motor start.  A simulated device
+gives one per read.  A real device is the clock: ``step`` follows its stamps,
+so lost acquisitions (a gap of n periods between two samples) are time
+passed, not reads still owed; and a read that waited for the device (more
+than half a period) lays the realtime grid anew from it, so a device slower
+than the wall clock paces the driver instead of showing as skipped states.  A DeviceError of the backend is not
 caught here: the node puts the device in its fail-safe and reports it.
 """
 from __future__ import annotations
@@ -104,12 +111,21 @@ class DeviceLoop:
         self._warned_at = -1e9
         self._t_on = self._cpu_on = 0.0
         self._wall_done = self._cpu_done = None
+        self._device_paced = False   # a read of this tick waited for the device
 
     # -- reading ---------------------------------------------------------------
     def _read(self, k: np.ndarray):
         self.backend.write(k)
-        sample = self.backend.read()
-        self.step += 1
+        if self.device.simulated:
+            sample = self.backend.read()
+            self.step += 1
+        else:
+            before = self.clock()
+            sample = self.backend.read()
+            if self.clock() - before > 0.5 * self.dt:
+                self._device_paced = True
+            # device periods since the previous sample (> 1 after lost ones)
+            self.step += max(1, int(round((float(sample.t) - self.t) / self.dt)))
         self.t = float(sample.t)
         return sample
 
@@ -218,12 +234,21 @@ class DeviceLoop:
             # the controller could not answer states that were not published
             # yet: the device's own stall does not count towards command_timeout_s
             self.gate.excuse((tick.due - 1) * self.dt)
-        self.counts["overruns"] += tick.skip
-        for _ in range(tick.skip):   # too far behind: the oldest states are not published
+        # read up to the step due now (a real device's read can cover more
+        # than one period: lost acquisitions)
+        target = self.step + tick.due
+        publish_from = target - tick.publish
+        self._device_paced = False
+        while self.step < publish_from:   # too far behind: the oldest are not published
             self._read(k)
-        self.counts["late_states"] += tick.publish - 1
-        for _ in range(tick.publish):
+            self.counts["overruns"] += 1
+        published = 0
+        while self.step < target and not self.done:
             self._publish(self._read(k))
+            published += 1
+        self.counts["late_states"] += max(0, published - 1)
+        if self._device_paced:     # the device is behind the wall clock: it paces
+            self.grid.start(self.step)
         self.grid.done(tick)
 
     # -- figures -------------------------------------------------------------------
