@@ -475,6 +475,9 @@ class DriverNode(ManagedNode):
         if self.loop is None:
             return OK, "not configured", {}
         level, message, values = self.loop.health(self._active)
+        counts = getattr(self.backend, "counts", None)   # a backend's own counters
+        if callable(counts):                             # (the udp link's frames)
+            values.update({f"device {k}": v for k, v in counts().items()})
         return (WARN if level == "warn" else OK), message, values
 
 
