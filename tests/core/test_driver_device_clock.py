@@ -133,3 +133,57 @@ def test_a_driver_behind_the_device_still_catches_up_and_skips_the_oldest():
     loop.realtime_tick()
     assert loop.counts["overruns"] == 6 and loop.counts["late_states"] == 3
     assert [n for _, n in states] == [0, 7, 8, 9, 10]
+
+
+class FifoWithPending(FifoDevice):
+    """A device with a FIFO that says what it holds: ``pending()`` = the
+    acquisitions due on the wall clock and not read yet."""
+
+    def pending(self):
+        if self.t0 is None:
+            return 0
+        n, due = 0, self.next
+        while self.t0 + due * PERIOD <= self.clock.now + 1e-12:
+            if due not in self.lost:
+                n += 1
+            due += 1
+        return n
+
+
+def test_a_fifo_device_paces_the_driver_one_tick_reads_all_it_holds():
+    """With pending(): each tick reads everything acquired, publishes the
+    newest catch_up_states (the rest overruns), never reads ahead of the
+    device, and follows the device's clock when the tick timer is late or
+    early (no grid to drift)."""
+    clock = FakeClock()
+    device = FifoWithPending(clock, lost=range(100, 110))
+    loop, states = _loop(device, clock, catch_up_states=4)
+    loop.motor_on()
+    loop.resume()
+    for _ in range(50):                  # on time: one acquisition per tick
+        clock.now += PERIOD
+        loop.realtime_tick()
+    assert [n for _, n in states] == list(range(51))
+    assert loop.counts["overruns"] == loop.counts["late_states"] == 0
+    clock.now += 10 * PERIOD             # the driver stalls: 10 acquired meanwhile
+    loop.realtime_tick()
+    assert [n for _, n in states][-4:] == [57, 58, 59, 60]
+    assert loop.counts["overruns"] == 6 and loop.counts["late_states"] == 3
+    for _ in range(60):                  # the timer fires twice per period: no reads ahead
+        clock.now += PERIOD / 2
+        loop.realtime_tick()
+        assert device.next * PERIOD <= clock.now - device.t0 + PERIOD + 1e-12
+    n = [n for _, n in states]
+    assert 100 not in n and 110 in n and all(step == m for step, m in states)
+    assert np.all(np.diff(n) > 0)
+
+
+def test_a_fifo_device_run_ends_at_its_duration_mid_tick():
+    clock = FakeClock()
+    device = FifoWithPending(clock)
+    loop, states = _loop(device, clock, duration_s=20 * PERIOD)
+    loop.motor_on()
+    loop.resume()
+    clock.now += 30 * PERIOD
+    loop.realtime_tick()
+    assert loop.done and states[-1] == (20, 20)

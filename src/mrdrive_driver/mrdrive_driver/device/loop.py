@@ -11,15 +11,20 @@ the publishers and the timers; every decision is taken here:
 * ``statistics`` and ``health`` give the run's figures (SI units).
 
 Each read is ``write(k)`` then ``read()``: the device holds k over the
-period that ends with the state read.
+period that ends with the state read.  A DeviceError of the backend is not
+caught here: the node puts the device in its fail-safe and reports it.
 
 ``step`` counts device periods since the motor start.  A simulated device
 gives one per read.  A real device is the clock: ``step`` follows its stamps,
 so lost acquisitions (a gap of n periods between two samples) are time
 passed, not reads still owed; and a read that waited for the device (more
 than half a period) lays the realtime grid anew from it, so a device slower
-than the wall clock paces the driver instead of showing as skipped states.  A DeviceError of the backend is not
-caught here: the node puts the device in its fail-safe and reports it.
+than the wall clock paces the driver instead of showing as skipped states.
+A real device whose backend has ``pending()`` (the acquisitions ``read()``
+returns without waiting, e.g. a DAQ's FIFO) is paced by it alone: each
+realtime tick reads the next acquisition and every one pending, and
+publishes the newest ``catch_up_states`` of them; there is no wall-clock
+grid to drift against the device's clock.
 """
 from __future__ import annotations
 
@@ -110,12 +115,18 @@ class DeviceLoop:
         self._period = PeriodFigures(clock(), 0.0, dict(self.counts))
         self._warned_at = -1e9
         self._t_on = self._cpu_on = 0.0
+        self._t_start = 0.0   # device time of the first state [s] (a rig's clock need not start at 0)
         self._wall_done = self._cpu_done = None
         self._device_paced = False   # a read of this tick waited for the device
+        # a real device that says what it holds paces the driver (_device_tick)
+        self._fifo = (not info.simulated
+                      and callable(getattr(backend, "pending", None)))
 
     # -- reading ---------------------------------------------------------------
-    def _read(self, k: np.ndarray):
-        self.backend.write(k)
+    def _read(self, k: np.ndarray | None):
+        """Write ``k`` (None: the k written last holds) and read the next state."""
+        if k is not None:
+            self.backend.write(k)
         if self.device.simulated:
             sample = self.backend.read()
             self.step += 1
@@ -161,7 +172,7 @@ class DeviceLoop:
         self.started = True
         self._t_on, self._cpu_on = self.clock(), self.cpu()
         sample = self.backend.read()
-        self.t = float(sample.t)
+        self.t = self._t_start = float(sample.t)
         self._publish(sample)
 
     def resume(self) -> None:
@@ -223,6 +234,9 @@ class DeviceLoop:
         (overruns), never time."""
         if self.done:
             return
+        if self._fifo:
+            self._device_tick()
+            return
         tick: Tick | None = self.grid.tick(
             self.step, None if self.n_steps is None else self.n_steps - self.step)
         if tick is None:
@@ -251,6 +265,35 @@ class DeviceLoop:
             self.grid.start(self.step)
         self.grid.done(tick)
 
+    def _device_tick(self) -> None:
+        """Realtime next to a device with a FIFO: read the next acquisition
+        (waiting for it at most the backend's link timeout) and all that are
+        pending; publish the newest ``catch_up_states`` of them (all but the
+        first published counted late), read and drop the older ones
+        (overruns)."""
+        k = self.gate.k_in_effect(self.t)
+        t0, t_before = self.clock(), self.t
+        first = self._read(k)
+        total = 1 + self.backend.pending()
+        skip = max(0, total - self.grid.catch_up)
+        behind = (total - 1) * self.dt        # how far behind the device this tick was [s]
+        self.grid.tick_late.append(behind)
+        if total > 1 or first.t - t_before > 1.5 * self.dt:   # a stall: (device time, lag) [s]
+            self.late_ticks.append((round(first.t, 4), round(max(behind, first.t - t_before), 6)))
+        if total > 1:
+            self.gate.excuse((total - 1) * self.dt)   # not the controller's delay
+        for i in range(total):
+            if self.done:
+                break
+            sample = first if i == 0 else self._read(None)   # k written once per tick
+            if i < skip:
+                self.counts["overruns"] += 1
+                continue
+            if i > skip:
+                self.counts["late_states"] += 1
+            self._publish(sample)
+        self.grid.tick_cost.append(self.clock() - t0)
+
     # -- figures -------------------------------------------------------------------
     def statistics(self) -> dict:
         """The run's figures so far (SI units): counts, loop latency p50/p99
@@ -266,7 +309,7 @@ class DeviceLoop:
                 "latency_p99_s": float(np.percentile(lat, 99)) if lat.size else None,
                 "latency_n": int(lat.size),
                 "skipped_fraction": c["overruns"] / max(1, c["overruns"] + c["published"]),
-                "speed": (self.t / wall) if wall > 0 else None,
+                "speed": ((self.t - self._t_start) / wall) if wall > 0 else None,
                 **{f"tick_{name}_{q}_s": (float(np.percentile(v, int(q[1:]))) if len(v) else None)
                    for name, v in (("late", self.grid.tick_late), ("cost", self.grid.tick_cost))
                    for q in ("p50", "p99", "p100")},

@@ -70,6 +70,11 @@ class CountSpeed:
         self._raw = None
         self._unwrapped = None
 
+    def reset(self) -> None:
+        """Forget the history: the next speed is over the pushes after it
+        (the counters stay unwrapped from where they are)."""
+        self._hist.clear()
+
     def push(self, time_ns: int, counts) -> np.ndarray:
         raw = np.asarray(counts, dtype=np.int64)
         if self._raw is None:
@@ -146,6 +151,7 @@ class UdpBackend:
         self._queue: deque = deque()   # Samples not read yet, oldest first
         self._seq = 0
         self._failed_safe = False
+        self._fresh = False         # the next read() starts the run (start() sets it)
 
     def _send(self, msg) -> None:
         self._seq = (self._seq + 1) & 0xFFFFFFFF
@@ -210,6 +216,7 @@ class UdpBackend:
             self._close()
             raise
         self._queue.clear()         # the reference frame (no speed yet) is not a sample
+        self._fresh = True
         return self.device
 
     def _open(self, info: pr.Info) -> None:
@@ -262,9 +269,55 @@ class UdpBackend:
         """The oldest MEASUREMENT not read yet (of the newest ``max_backlog``),
         as a Sample; waits at most ``link_timeout_s`` for one, else
         DeviceError (link lost).  Every frame waiting in the socket is taken
-        first, so the backlog bound applies to the newest."""
+        first, so the backlog bound applies to the newest.  The first read
+        after ``start()`` drops what came before it (the driver may have
+        waited minutes for its peers) and returns a frame acquired after
+        it, its speed over ``speed_window`` fresh periods."""
         if self.sock is None:
             raise DeviceError("udp backend: read() before start()")
+        if self._fresh:
+            self._fresh = False
+            self._drain()
+            self._queue.clear()
+            self.superseded = 0
+            self.speed.reset()
+            for _ in range(self.speed_window + 1):   # fresh frames only
+                sample = self._next()
+            self._queue.clear()
+            return sample
+        return self._next()
+
+    def pending(self) -> int:
+        """MEASUREMENTs that ``read()`` returns without waiting (the frames
+        in the socket taken first).  The driver reads them all in one tick:
+        the rig, not the driver's wall-clock grid, is the clock."""
+        if self.sock is None:
+            raise DeviceError("udp backend: pending() before start()")
+        self._drain()
+        return len(self._queue)
+
+    def _drain(self) -> None:
+        """Take every frame waiting in the socket, without waiting."""
+        while True:
+            try:
+                frame = self._recv(0.0)
+            except ConnectionRefusedError:
+                raise self._lost("the rig's port is unreachable (the rig stopped or "
+                                 "crashed)") from None
+            except OSError as exc:
+                raise self._lost(f"socket error {exc}") from None
+            if frame is None:
+                return
+            self._frame(frame)
+
+    def _frame(self, frame: bytes) -> None:
+        msg = self.rx.receive(frame)
+        if isinstance(msg, pr.Measurement):
+            self._take(msg)
+        elif msg is not None and not isinstance(msg, pr.Info):   # a host->rig frame
+            self.rx.bad["type"] += 1
+
+    def _next(self) -> Sample:
         deadline = time.monotonic() + self.link_timeout_s
         while True:
             now = time.monotonic()
@@ -282,11 +335,7 @@ class UdpBackend:
                 if time.monotonic() >= deadline:
                     raise self._lost(f"no MEASUREMENT for {self.link_timeout_s:g} s")
                 continue
-            msg = self.rx.receive(frame)
-            if isinstance(msg, pr.Measurement):
-                self._take(msg)
-            elif msg is not None and not isinstance(msg, pr.Info):   # a host->rig frame
-                self.rx.bad["type"] += 1
+            self._frame(frame)
         return self._queue.popleft()
 
     def _sample(self, m: pr.Measurement, speeds: np.ndarray) -> Sample:
