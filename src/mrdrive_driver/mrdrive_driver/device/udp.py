@@ -296,18 +296,20 @@ class UdpBackend:
         self._drain()
         return len(self._queue)
 
+    def _link_recv(self, timeout_s: float):
+        """One datagram within ``timeout_s`` (None if none); a dead link is
+        DeviceError (link lost)."""
+        try:
+            return self._recv(timeout_s)
+        except ConnectionRefusedError:
+            raise self._lost("the rig's port is unreachable (the rig stopped or "
+                             "crashed)") from None
+        except OSError as exc:
+            raise self._lost(f"socket error {exc}") from None
+
     def _drain(self) -> None:
         """Take every frame waiting in the socket, without waiting."""
-        while True:
-            try:
-                frame = self._recv(0.0)
-            except ConnectionRefusedError:
-                raise self._lost("the rig's port is unreachable (the rig stopped or "
-                                 "crashed)") from None
-            except OSError as exc:
-                raise self._lost(f"socket error {exc}") from None
-            if frame is None:
-                return
+        while (frame := self._link_recv(0.0)) is not None:
             self._frame(frame)
 
     def _frame(self, frame: bytes) -> None:
@@ -318,24 +320,18 @@ class UdpBackend:
             self.rx.bad["type"] += 1
 
     def _next(self) -> Sample:
+        """The oldest queued sample, the socket drained first; waits at most
+        ``link_timeout_s`` for one."""
         deadline = time.monotonic() + self.link_timeout_s
-        while True:
-            now = time.monotonic()
-            fresh = bool(self._queue)
-            try:
-                frame = self._recv(0.0 if fresh else deadline - now)
-            except ConnectionRefusedError:
-                raise self._lost("the rig's port is unreachable (the rig stopped or "
-                                 "crashed)") from None
-            except OSError as exc:
-                raise self._lost(f"socket error {exc}") from None
-            if frame is None:
-                if fresh:
-                    break
-                if time.monotonic() >= deadline:
-                    raise self._lost(f"no MEASUREMENT for {self.link_timeout_s:g} s")
-                continue
-            self._frame(frame)
+        self._drain()
+        while not self._queue:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                raise self._lost(f"no MEASUREMENT for {self.link_timeout_s:g} s")
+            frame = self._link_recv(left)
+            if frame is not None:
+                self._frame(frame)
+                self._drain()
         return self._queue.popleft()
 
     def _sample(self, m: pr.Measurement, speeds: np.ndarray) -> Sample:
