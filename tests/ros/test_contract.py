@@ -1,6 +1,7 @@
 """A running driver checked against the topic contract (docs/topic-contract.md).
 
-Checked: the simulated plant (``mrdrive_sim plant``) and the minimal rig
+Checked: the simulated plant (``mrdrive_sim plant``), the ``udp`` driver
+next to the virtual rig (docs/rig-protocol.md) and the minimal rig
 driver kept in tests/ (``tests/ros/minimal_driver.py`` through the generic
 ``mrdrive_driver driver``: no /clock, stamps from its own clock, no segment
 torques, two encoders).  Point the test at another driver, e.g. your rig's, with
@@ -38,7 +39,19 @@ def minimal_driver(supervisor, *more_args: str):
         "-p", f"backend:={MINIMAL}", "-p", "backend.rig_name:=nominal", *more_args])
 
 
-@pytest.fixture(params=["sim", "minimal"])
+def udp_driver(request, supervisor):
+    """The generic driver with backend:=udp next to the virtual rig
+    (docs/rig-protocol.md), the rig stopped at the test's end."""
+    from tests.core.test_virtual_rig import Rig
+
+    rig = Rig(request.getfixturevalue("tmp_path"))
+    request.addfinalizer(rig.stop)
+    return supervisor.start("driver", "mrdrive_driver", "driver", ros_args=[
+        "-p", "backend:=udp", "-p", f"backend.port:={rig.port}",
+        "-p", "backend.link_timeout_s:=5.0", "-p", "backend.connect_timeout_s:=60.0"])
+
+
+@pytest.fixture(params=["sim", "minimal", "udp"])
 def driver_under_test(request, supervisor):
     """(the process, simulated?)"""
     cmd = os.environ.get("MRDRIVE_PLANT_CMD")
@@ -50,6 +63,8 @@ def driver_under_test(request, supervisor):
     if request.param == "sim":
         return supervisor.start("plant", "mrdrive_sim", "plant",
                                 ros_args=["-p", "rig:=nominal"]), True
+    if request.param == "udp":
+        return udp_driver(request, supervisor), False
     return minimal_driver(supervisor), False
 
 
