@@ -62,6 +62,7 @@ class ControllerNode(Node):
         self.mode = p["mode"]
         self.k_last = self.setup.passive.k.copy()
         self.counts = {"malformed": 0}
+        self.exit_code = None      # set (2) when the mode is refused at start-up
         self.offer = None          # what the first drive_state offers (needs.Offer)
         self._feedback_sensors = None
         self._mode_set_at_run_time = None
@@ -72,11 +73,13 @@ class ControllerNode(Node):
                                          contract.COMMAND_QOS)
         self.create_subscription(ExcitationSpectrum, contract.EXCITATION_SPECTRUM,
                                  self.cost.wrap(self.on_spectrum), contract.SPECTRUM_QOS)
-        # drive_state: the first one for the modes' needs, then every one in mode feedback
+        # drive_state: the first one for the modes' needs, then every one in mode
+        # feedback; subscribed last, once the observer is built (seconds), since
+        # the plant starts when it sees the subscription
         self._sub_state = None
-        self._subscribe_states()
         if self.mode == DamperCommand.MODE_FEEDBACK:
             self._start_feedback()
+        self._subscribe_states()
         self.get_logger().info(
             f"controller: rig '{rig.name}', mode {self.mode}, range "
             f"[{self.setup.k_min.tolist()}, {self.setup.k_max.tolist()}] N*m*s/rad, passive "
@@ -170,6 +173,8 @@ class ControllerNode(Node):
     def on_state(self, msg: DriveState) -> None:
         """The first state: the modes' needs; mode feedback: one command per
         state (a repeat gets the same answer)."""
+        if self.exit_code is not None:   # refused at start-up: the process ends
+            return
         if self.offer is None and not self._first_state(msg):
             return
         if self.mode != DamperCommand.MODE_FEEDBACK:
