@@ -34,7 +34,8 @@ from mrdrive_common.joint_states import JointAngles, joint_state_mirror
 from mrdrive_common.managed import AUTOSTART, ManagedNode
 from mrdrive_common.messages import state_message, time_ns
 from mrdrive_common.params import Param, declare_all, refuse_after_start, refuse_sim_time
-from mrdrive_common.runner import ConfigError, reports_config_errors, run_node
+from mrdrive_common.config_errors import ConfigError, reports_config_errors
+from mrdrive_common.node_main import run_node
 from mrdrive_msgs.msg import DamperCommand, DriveState
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock as RclClock, ClockType
