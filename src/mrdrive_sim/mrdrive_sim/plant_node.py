@@ -22,8 +22,8 @@ import sys
 
 from mrdrive_common import contract
 from mrdrive_common.joint_states import joint_state_mirror  # noqa: F401 (public here too)
-from mrdrive_common.params import Param
 from mrdrive_common.node_main import run_node
+from mrdrive_common.params import Param
 from mrdrive_driver.driver_node import COMMON_PARAMS, DriverNode, time_mode_param
 
 #: the simulator's own parameters (the SimBackend's), then the driver's
