@@ -213,8 +213,11 @@ def test_a_lockstep_pause_resumes_at_the_held_time_bit_for_bit(graph):
     assert lc.set("activate")
     wait_for(lambda: plant.done, 120, "the plant to reach the duration")
     assert plant.counts["lockstep_timeouts"] == 0
-    batch, _ = closed_loop.run_mode("nominal", "semi-active", duration,
-                                    setup=control_setup("nominal"), output_rate_hz=1000.0)
+    from mrdrive_core.model.rig import load_rig
+
+    rig = load_rig("nominal")
+    batch, _ = closed_loop.run_mode(rig, "semi-active", duration_s=duration,
+                                    setup=control_setup(rig), output_rate_hz=1000.0)
     last = plant.plant.sample()
     assert last.t == batch.t[-1]
     for ch in ("sensor_speeds", "ring_speeds", "segment_torques", "k_effective"):
