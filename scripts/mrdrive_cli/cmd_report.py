@@ -39,7 +39,7 @@ def check(args) -> tuple[list[Path], Path]:
 def run(args) -> int:
     from mrdrive_cli.provenance import of_command
     from mrdrive_core.experiments.report import DuplicateRun, build_report
-    from mrdrive_core.io.runlog import NoRig
+    from mrdrive_core.model.rig import NoRig
 
     files, out = check(args)
     try:
