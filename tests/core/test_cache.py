@@ -55,6 +55,7 @@ def _no_build(*_a, **_k):
     raise AssertionError("built although cached")
 
 
+@pytest.mark.slow
 def test_miss_writes_hit_loads_identical(cache_dir, rig, reference, monkeypatch):
     first = controllers.control_setup(rig)
     assert len(_entries(cache_dir)) == 1
@@ -64,6 +65,7 @@ def test_miss_writes_hit_loads_identical(cache_dir, rig, reference, monkeypatch)
     _same(second, reference)
 
 
+@pytest.mark.slow
 def test_corrupt_file_rebuilds(cache_dir, rig, reference):
     controllers.control_setup(rig)
     (f,) = _entries(cache_dir)
@@ -79,6 +81,7 @@ def test_foreign_entry_is_ignored(cache_dir, rig, reference):
     _same(controllers.control_setup(rig), reference)
 
 
+@pytest.mark.slow
 def test_rig_change_misses(cache_dir, rig, monkeypatch):
     controllers.control_setup(rig)
     d0 = rig.dampers[0]
@@ -103,6 +106,7 @@ def test_same_rig_from_another_path_hits(rig):
     assert cache.setup_key(moved) == cache.setup_key(rig)
 
 
+@pytest.mark.slow
 def test_disabled_cache_builds_and_writes_nothing(tmp_path, monkeypatch, rig):
     monkeypatch.setenv(diskcache.ENV, "off")
     assert diskcache.cache_root() is None
@@ -176,6 +180,7 @@ def test_a_writable_or_creatable_cache_is_usable(tmp_path):
     assert not (tmp_path / "new").exists()
 
 
+@pytest.mark.slow
 def test_plant_line_and_cholesky_cached_bit_identical(cache_dir, rig):
     from scipy.linalg import cholesky
 

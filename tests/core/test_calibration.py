@@ -156,6 +156,7 @@ def test_eigen_json(name):
     assert np.max(np.abs(f[:6] / h[:6] - 1)) < 0.01
 
 
+@pytest.mark.slow
 def test_eigen_table_and_plot(tmp_path):
     png = tmp_path / "eig.png"
     rc, out = _cli(["eigen", "--elements", "40", "--plot", str(png)])

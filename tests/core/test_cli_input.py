@@ -327,6 +327,7 @@ def test_simulation_rate_is_the_plants_default():
     assert checks.SIMULATION_RATE_HZ == default
 
 
+@pytest.mark.slow
 def test_recover_a_recording_cut_by_sigkill(tmp_path, main_cli):
     """A child writing an MCAP is SIGKILLed; `mrdrive recover` makes the file
     one that rosbags (which refuses the cut file) opens, with every message

@@ -103,6 +103,7 @@ def test_controllers_never_leave_range(nominal):
         CL.make_controller(rig, "active")
 
 
+@pytest.mark.slow
 def test_closed_loop_runs_reduce_vibration(nominal):
     rig, setup = nominal
     cmp = CL.compare(rig, duration_s=0.6, setup=setup)

@@ -2,12 +2,14 @@
 import json
 
 import numpy as np
+import pytest
 
 from mrdrive_core.control.controllers import control_setup
 from mrdrive_core.experiments import closed_loop, limit
 from mrdrive_core.model.rig import load_rig
 
 
+@pytest.mark.slow
 def test_compare_reads_a_cached_limit_and_runs_its_schedule(tmp_path, monkeypatch):
     """A cached schedule holding the passive optimum's k constant gives the
     passive run's figures (same plant, same k from t = 0), and without a
@@ -44,6 +46,7 @@ def test_compare_reads_a_cached_limit_and_runs_its_schedule(tmp_path, monkeypatc
     assert got < 99.0          # the dampers act: not the uncontrolled run
 
 
+@pytest.mark.slow
 def test_feedback_grid_case_on_the_rig_as_it_is_equals_compare():
     """The design chart's causal column at the rig's own lag and rings is the
     feedback mode of compare on the rig itself (rig_variant is the identity)."""

@@ -20,6 +20,7 @@ def setup():
     return m, F.frf_table(m, axes)
 
 
+@pytest.mark.slow
 def test_passive_is_global_and_interior(setup):
     m, t = setup
     res = C.passive_optimum(m, t, KMIN, KMAX)

@@ -51,6 +51,7 @@ def _ring_plant(k_max, lag=0.0, I_shaft=0.1, J=0.01, ty=0.0, kernel="numba"):
                  kernel=kernel)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kernel", ["numba", "numpy"])
 def test_ring_relative_speed_decays_in_closed_form(kernel):
     # shaft (two disks, rigid mode only) at w0, ring at rest: eq. 7 + reaction

@@ -172,6 +172,7 @@ def _write_recording(path, mode, amp_nm, rig_name="nominal"):
     return t, tq
 
 
+@pytest.mark.slow
 def test_fatigue_command_on_recordings(tmp_path, capsys):
     import argparse
     import json as _json

@@ -220,6 +220,7 @@ def test_encoder_counts_and_resolution():
     assert abs(reads[1:].mean() - w) < res / 199 + 1e-9
 
 
+@pytest.mark.slow
 def test_robustness_runs_a_short_case(rig):
     from mrdrive_core.experiments import feedback_study as fs
 
@@ -231,6 +232,7 @@ def test_robustness_runs_a_short_case(rig):
     assert set(c["peaks"]) == set(out["passive"]["peaks"])
 
 
+@pytest.mark.slow
 def test_tuning_table_applies_the_rule(rig):
     """tuning_table: per grid point the tuning runs with and without the
     extra delay next to passive; "chosen" = lowest mean among the robust."""

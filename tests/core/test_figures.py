@@ -5,6 +5,7 @@ tested where they are computed."""
 import math
 
 import numpy as np
+import pytest
 
 from mrdrive_core.experiments import figures
 from mrdrive_core.experiments.sweep import SweepResult
@@ -19,6 +20,7 @@ def _is_png(path) -> bool:
     return len(data) > len(PNG_MAGIC) and data.startswith(PNG_MAGIC)
 
 
+@pytest.mark.slow
 def test_motor_startup_writes_a_png(tmp_path):
     """The Fig. 4-like motor plot: a rigid run-up (plant.motor_runup) and the
     steady torque-speed curve (plant.motor_steady), at a coarse 1e-4 s step."""
@@ -27,6 +29,7 @@ def test_motor_startup_writes_a_png(tmp_path):
     assert got == path and _is_png(path)
 
 
+@pytest.mark.slow
 def test_sweep_map_creates_its_out_dir(tmp_path):
     k1, k2 = np.array([0.1, 1.0, 10.0]), np.array([0.2, 2.0])
     names = ("a", "b", "c")

@@ -32,6 +32,7 @@ def curves(request):
     return frfs.frf_curves(load_rig(request.param), f_max_hz=400.0, ks=[0.0, 0.3, 1e6])
 
 
+@pytest.mark.slow
 def test_curves_are_the_frf_library_on_the_band(curves):
     summary, c, f, setup = curves
     m = setup.model

@@ -130,6 +130,7 @@ def _hubs(r):
     return out
 
 
+@pytest.mark.slow
 def test_orthogonality_of_the_eigenfunctions(nominal):
     """int rho (J_E + J_I) Theta_m Theta_n dx + sum I_0 Theta_m Theta_n =
     delta_mn gamma_m^2, and the same with G J_E Theta' and the coupling
@@ -171,6 +172,7 @@ def test_rigid_body_mode(nominal):
     assert math.isclose(m.modal_mass(0), r.total_inertia_kgm2, rel_tol=1e-12)
 
 
+@pytest.mark.slow
 def test_normalisation_max_abs_one(nominal):
     r, m = nominal
     x = np.union1d(np.linspace(0, r.length_m, 20001), rig.build_chain(r).x_m)
@@ -221,6 +223,7 @@ def test_modal_line(nominal):
     assert L.b_motor[1] == pytest.approx(ref, rel=1e-10)
 
 
+@pytest.mark.slow
 def test_modal_and_fem_lines_give_the_same_low_frequency_response():
     """Receptance of the elastic torques and sensor angles to a harmonic
     motor torque: truncated modal model vs. FEM(400), undamped."""

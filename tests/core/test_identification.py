@@ -21,6 +21,7 @@ def rig():
     return load_rig("nominal")
 
 
+@pytest.mark.slow
 def test_with_f2_keeps_f1_f3_and_inertia(rig):
     r = idf.with_f2(rig, 80.0).rig
     np.testing.assert_allclose(natural_frequencies_hz(r, 3), [42.6, 80.0, 296.4],
@@ -61,6 +62,7 @@ def test_every_identified_value_of_the_rig_files_is_inside_its_bound(name):
         assert lo <= v <= hi * (1 + 1e-9), (label, v, lo, hi)
 
 
+@pytest.mark.slow
 def test_identification_never_reads_a_controlled_run(monkeypatch, rig):
     """The whole identification (f2 scan, damping sensitivity, the table)
     runs only uncontrolled runs: every simulate call has no controller, and
@@ -92,6 +94,7 @@ def test_identification_never_reads_a_controlled_run(monkeypatch, rig):
     assert 66.0 <= out["f2"]["f2_hz"] <= 67.0
 
 
+@pytest.mark.slow
 def test_synthetic_uncontrolled_run_recovers_f2_and_damping(rig):
     """A synthetic uncontrolled start-up with a known f2 knob (the shaft
     between the dampers) and known overload / brake-side dashpots: the
@@ -112,6 +115,7 @@ def test_synthetic_uncontrolled_run_recovers_f2_and_damping(rig):
     np.testing.assert_allclose(z_h[[0, 2]], z_t[[0, 2]], rtol=0.02)
 
 
+@pytest.mark.slow
 def test_ring_inertia_recovered_from_a_held_k_run_up(rig):
     """The rings add their inertia to the line's once engaged: from the motor
     speed of a synthetic run-up with the dampers held at k_max (no control

@@ -36,6 +36,7 @@ def _per_step(sens, K):
     return np.repeat(K, sens.steps_per_control, axis=0)[:sens.n_steps]
 
 
+@pytest.mark.slow
 def test_adjoint_matches_closed_form_on_one_dof_ring(rig):
     """Shaft inertia m spinning at v0, a free ring J coupled by k_eff(t) =
     c (1 - exp(-t/lag)), nothing else: the slip decays as exp(-a c g(t)),
@@ -157,6 +158,7 @@ def test_limit_for_reads_the_cache_the_second_time(rig, tmp_path, monkeypatch):
     assert calls == [1, 1, 1, 1]
 
 
+@pytest.mark.slow
 def test_startup_prediction_reproduces_the_uncontrolled_run(rig):
     """The passive start-up criterion's linear prediction (constant k, the
     line's exact FRFs, the run's own excitation) against the plant: at k = 0

@@ -21,6 +21,7 @@ def test_gradient_check_agrees_with_central_differences():
     assert check["max_rel_error"] < 1e-4
 
 
+@pytest.mark.slow
 def test_pngs(tmp_path):
     t = [0.0, 0.005, 0.01, 0.015]
     g = [[1.0, -2.0], [0.5, 0.1], [0.0, 3.0], [2.0, 1.0]]

@@ -144,6 +144,7 @@ def _run_child(path, sig, run_s=1.2):
     return p.returncode, lines
 
 
+@pytest.mark.slow
 def test_sigkill_loses_only_the_open_chunk(tmp_path):
     path = tmp_path / "killed.mcap"
     rc, lines = _run_child(path, signal.SIGKILL)

@@ -308,6 +308,7 @@ def test_cli_table_exits_0_when_figures_miss_the_paper(capsys):
     assert rc == 0 and "result" in out.splitlines()[1]
 
 
+@pytest.mark.slow
 def test_defaults_are_the_frozen_fit():
     """fit_params from its deterministic start reproduces the defaults."""
     mp, info = motor_figures.fit_params(dt=5e-5)

@@ -51,6 +51,7 @@ def _lumped_damped_plant(kernel):
                  motor=dc_motor(V=50.0), load=viscous_load(0.05), kernel=kernel)
 
 
+@pytest.mark.slow
 def test_numba_and_numpy_kernels_agree_lumped():
     runs = {}
     for kern in ("numba", "numpy"):
@@ -125,6 +126,7 @@ def lines(nominal):
     return {m: build_line(nominal, m) for m in ("hybrid", "fem")}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("model", ["hybrid", "fem"])
 def test_free_vibration_conserves_energy(nominal, lines, model):
     # no damping (C = 0, dampers off), no supply, no load: a free vibration
@@ -192,6 +194,7 @@ def test_off_mode_leaves_rings_at_rest(nominal, lines):
         assert s["peak_over_mn"] >= s["rms_over_mn"] >= s["rms_dynamic_over_mn"] >= 0
 
 
+@pytest.mark.slow
 def test_hybrid_and_fem_time_histories_agree(nominal, lines):
     # the same 2 s start-up (run-up ~0.5 s, then steady operation) in both forms:
     # RMS difference of each named segment's torque < 5 % of its RMS
@@ -206,6 +209,7 @@ def test_hybrid_and_fem_time_histories_agree(nominal, lines):
         assert np.all(rel < tol), (other, dict(zip(res["fem"].segment_names, rel)))
 
 
+@pytest.mark.slow
 def test_simulate_command_json(capsys, tmp_path):
     import json
 

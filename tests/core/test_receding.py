@@ -61,6 +61,7 @@ def test_first_decision_is_the_offline_optimum_of_the_same_horizon(rig):
     np.testing.assert_allclose(K[0], off["K"][0], rtol=1e-3)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("observer", ["oracle", "kalman", "model"])
 def test_commands_stay_in_the_device_range(rig, observer):
     """Every command of a short run (oracle and both causal estimates) is
@@ -101,6 +102,7 @@ def test_model_observer_tracks_the_plant_on_the_exact_model(rig):
                                    rtol=1e-7, atol=1e-9)
 
 
+@pytest.mark.slow
 def test_mode_receding_runs_through_run_mode(rig):
     """``closed_loop.run_mode(rig, "receding")``: the causal law (model
     observer, the default horizon) in the loop, commands inside the range."""

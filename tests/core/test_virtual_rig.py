@@ -92,6 +92,7 @@ def read_until(b, predicate, max_reads: int, write=None):
     pytest.fail(f"condition not met within {max_reads} reads; counts {b.counts()}")
 
 
+@pytest.mark.slow
 def test_start_up(rig, backend):
     assert "protocol v1" in rig.start_line and "watchdog 50 ms" in rig.start_line
     info = backend.start()
@@ -191,6 +192,7 @@ def test_hardware_watchdog(backend):
                and np.allclose(s.k_effective, 5.0, rtol=1e-3), 100_000, write=k5)
 
 
+@pytest.mark.slow
 def test_cli_refuses_a_non_loopback_host():
     out = subprocess.run([str(MRDRIVE), "virtual-rig", "--host", "192.168.10.10"],
                          capture_output=True, text=True, timeout=300)
@@ -210,6 +212,7 @@ def test_start_without_a_rig_is_one_clear_error():
     b.stop()                                # idempotent
 
 
+@pytest.mark.slow
 def test_rig_crash_and_restart(tmp_path):
     """The rig killed (SIGKILL) mid-run: read() raises one DeviceError saying
     the link is lost, fail_safe() holds; a new rig on the same port and a
