@@ -193,7 +193,11 @@ def test_driver_honours_the_topic_contract(driver_under_test, rclpy_node):
     assert ours()[-1].hardware_id == first.header.frame_id
 
     # commands are applied: k_effective moves towards the commanded 0.5 N*m*s/rad
-    # (in some state: on a loaded machine the test's own answers can come too
-    # late, and the gate's fail-safe then holds k_min again by the last one)
-    closest = min(abs(s.k_effective[0] - 0.5) for s in states)
-    assert closest < abs(states[0].k_effective[0] - 0.5)
+    # in some state.  On a loaded machine the test's own answers can all come
+    # too late for a while (the gate rejects them as stale and holds k_min),
+    # so wait for the first one that is applied rather than judge the states
+    # seen so far
+    start_gap = abs(states[0].k_effective[0] - 0.5)
+    spin_until(node, lambda: any(abs(s.k_effective[0] - 0.5) < start_gap for s in states),
+               120, "a state whose k moved towards the commanded one")
+    assert proc.alive(), proc.log_tail()
