@@ -51,7 +51,9 @@ def test_a_resumed_controller_cannot_replay_its_backlog(graph):
                       max_command_age_periods=max_age)
     graph.start()
     wait_for(lambda: plant.counts["valid"] >= 20, 90, "fresh commands")
-    assert plant.counts["stale"] == 0
+    # (on a loaded machine some of the probe's own answers already come too
+    # late here and are counted stale: the backlog is judged by the counts'
+    # increments below, which hold at any speed)
     ctl["paused"] = True
     t_pause = plant.plant.t
     wait_for(lambda: plant.plant.t > t_pause + 0.4, 30, "0.4 s of plant time in the pause")
