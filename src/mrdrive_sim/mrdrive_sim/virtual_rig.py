@@ -56,16 +56,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mrdrive_core.model.rig import Rig, load_rig, rig_from_dict
+from mrdrive_core.model.rig import Rig, load_rig
+from mrdrive_core.model.sensing import (PROBE_OFFSET_M, TorqueMeters,  # noqa: F401 (public)
+                                        encoder_count, probe_rig)
 from mrdrive_core.plant.plant import Plant
 from mrdrive_driver.device import protocol as pr
 from mrdrive_driver.device.actuator import CurrentMap
 
 #: default UDP port of the virtual rig
 DEFAULT_PORT = 47800
-#: distance of a torque meter's two angle probes from the coupling's hubs,
-#: inside the adjacent shafts [m] (the twist over it is ~1e-6 of the coupling's)
-PROBE_OFFSET_M = 1e-6
 
 
 @dataclass(frozen=True)
@@ -110,14 +109,6 @@ class RigConfig:
 # ---------------------------------------------------------------------------
 # the hardware models (pure, small)
 # ---------------------------------------------------------------------------
-def encoder_count(theta_rad, lines):
-    """Quadrature count(s) of an encoder of ``lines`` lines at angle ``theta``
-    [rad]: floor(theta 4 lines / 2 pi) as int64, unbounded (the wire
-    carries it mod 2**32)."""
-    return np.floor(np.asarray(theta_rad, dtype=float) * pr.QUADRATURE
-                    * np.asarray(lines) / (2.0 * math.pi)).astype(np.int64)
-
-
 class Encoders:
     """A bank of quadrature encoders with an index mark at ``index_angle_rad``.
 
@@ -153,33 +144,6 @@ class Encoders:
         return encoder_count(theta, self.lines) & 0xFFFFFFFF
 
 
-class TorqueMeters:
-    """First-order low-pass (bandwidth ``bandwidth_hz``, exact for a torque
-    held over the period ``dt_s``) plus white Gaussian noise (``noise_nm``,
-    1 sigma, generator seeded with ``seed``), one channel per meter;
-    ``update(torque)`` returns the readings [N m]."""
-
-    BLOCK = 1024
-
-    def __init__(self, n: int, bandwidth_hz: float, noise_nm: float, seed: int,
-                 dt_s: float):
-        self.n = int(n)
-        self.alpha = 1.0 - math.exp(-2.0 * math.pi * float(bandwidth_hz) * float(dt_s))
-        self.noise_nm = float(noise_nm)
-        self._rng = np.random.default_rng(seed)
-        self._y = np.zeros(self.n)
-        self._noise = np.empty((0, self.n))
-        self._i = 0
-
-    def update(self, torque_nm) -> np.ndarray:
-        self._y += self.alpha * (np.asarray(torque_nm, dtype=float) - self._y)
-        if self._i >= len(self._noise):
-            self._noise = self.noise_nm * self._rng.standard_normal((self.BLOCK, self.n))
-            self._i = 0
-        self._i += 1
-        return self._y + self._noise[self._i - 1]
-
-
 def k_of_current(current_a, i_max_a, k_min, k_max) -> np.ndarray:
     """The damping coefficient [N m s/rad] of a coil current [A]: linear,
     k_min at 0 A, k_max at i_max (the current clipped to [0, i_max]); the
@@ -198,27 +162,9 @@ def current_of_k(k, i_max_a, k_min, k_max) -> np.ndarray:
 
 
 def instrumented_rig(rig: Rig, couplings) -> tuple[Rig, list[tuple[str, str]]]:
-    """The rig with two angle probes per torque-meter coupling (sensors
-    ``<coupling>@a`` / ``@b`` just outside its two hubs, PROBE_OFFSET_M into
-    the adjacent shafts) and the probe names per coupling."""
-    data = dict(rig.data)
-    sensors = list(data.get("sensors") or [])
-    probes = []
-    for name in couplings:
-        try:
-            el = rig.element(name)
-        except KeyError:
-            raise ValueError(f"rig {rig.name!r} has no element {name!r} for a torque "
-                             "meter") from None
-        if el.kind != "coupling":
-            raise ValueError(f"torque meter {name!r}: element is a {el.kind}, not a "
-                             "coupling")
-        a, b = f"{name}@a", f"{name}@b"
-        sensors += [{"name": a, "x_m": el.x_start_m - PROBE_OFFSET_M},
-                    {"name": b, "x_m": el.x_end_m + PROBE_OFFSET_M}]
-        probes.append((a, b))
-    data["sensors"] = sensors
-    return rig_from_dict(data, source=rig.source + " (torque-meter probes)"), probes
+    """The rig with two angle probes per torque-meter coupling and the probe
+    names per coupling (``model.sensing.probe_rig``)."""
+    return probe_rig(rig, couplings)
 
 
 # ---------------------------------------------------------------------------

@@ -18,6 +18,15 @@ Each channel has a *group* that fixes its width from the line:
     "segments"  one column per named segment      (``segment_names``)
     "currents"  the stator currents alpha, beta   (2 columns)
 
+An *optional* channel (``Channel.optional``) has its columns only in a
+schema that carries it (``Schema.optional``, e.g. the coil currents of
+current-driven dampers, the encoder angles of real sensing); elsewhere its
+width is 0, so the rows of a plant without it are laid out as before.
+
+A channel a source does not measure (real sensing, ``model.sensing``; the
+``udp`` backend) is NaN in its rows and travels as an empty array in the
+message (a NaN for the scalar fields); ``absent(trace, name)`` says so.
+
 Time stamps: a state's time travels as an integer number of nanoseconds
 (``stamp_ns``); every consumer converts it back with ``stamp_time``, so a
 batch run and the node graph see bit-identical times.
@@ -41,6 +50,7 @@ class Channel:
     unit : SI unit.
     description : what it is (paper equation where one applies).
     in_message : carried by ``mrdrive_msgs/DriveState`` (else recording-side only).
+    optional : columns only in a schema that names it in ``Schema.optional``.
     """
 
     name: str
@@ -48,6 +58,7 @@ class Channel:
     unit: str
     description: str
     in_message: bool = True
+    optional: bool = False
 
 
 #: every channel of a state, in row order (the single definition)
@@ -68,7 +79,15 @@ CHANNELS: tuple[Channel, ...] = (
     Channel("k_command", "dampers", "N m s/rad",
             "damping coefficient commanded (held since the last command)",
             in_message=False),
+    Channel("coil_currents", "dampers", "A",
+            "coil current of each damper (current-driven dampers only)", optional=True),
+    Channel("sensor_angles", "sensors", "rad",
+            "encoder angle of each measured cross-section, unwrapped from the "
+            "standstill at t = 0 (real sensing only)", optional=True),
 )
+
+#: the optional channels (``Schema.optional``)
+OPTIONAL = tuple(c.name for c in CHANNELS if c.optional)
 
 #: index of each channel in CHANNELS (the kernels address columns by it)
 INDEX = {c.name: i for i, c in enumerate(CHANNELS)}
@@ -98,17 +117,24 @@ class Schema:
     """The channel layout of one line: column ranges and labels.
 
     sensor_names, damper_names, segment_names : labels of the groups' columns.
+    optional : the optional channels this schema carries (``OPTIONAL``);
+        the others have no columns.
     """
 
     sensor_names: tuple[str, ...]
     damper_names: tuple[str, ...]
     segment_names: tuple[str, ...]
+    optional: tuple[str, ...] = ()
     _start: tuple[int, ...] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
         object.__setattr__(self, "sensor_names", tuple(self.sensor_names))
         object.__setattr__(self, "damper_names", tuple(self.damper_names))
         object.__setattr__(self, "segment_names", tuple(self.segment_names))
+        bad = [n for n in self.optional if n not in OPTIONAL]
+        if bad:
+            raise ValueError(f"not optional channels: {bad} (optional: {OPTIONAL})")
+        object.__setattr__(self, "optional", tuple(n for n in OPTIONAL if n in self.optional))
         start, c = [], 0
         for ch in CHANNELS:
             start.append(c)
@@ -130,8 +156,17 @@ class Schema:
         return getattr(self, GROUP_NAMES_FIELD[group])
 
     def width(self, name: str) -> int:
-        """Number of columns of channel ``name``."""
-        return len(self.labels(CHANNELS[INDEX[name]].group))
+        """Number of columns of channel ``name`` (0: an optional channel
+        this schema does not carry)."""
+        ch = CHANNELS[INDEX[name]]
+        if ch.optional and name not in self.optional:
+            return 0
+        return len(self.labels(ch.group))
+
+    def with_optional(self, *names: str) -> "Schema":
+        """The same labels, carrying the optional channels ``names`` too."""
+        return Schema(self.sensor_names, self.damper_names, self.segment_names,
+                      tuple(self.optional) + tuple(names))
 
     def columns(self, name: str) -> slice:
         """Column range of channel ``name`` in a row."""
@@ -245,6 +280,13 @@ class Trace(_Channels):
         n = len(self)
         span = f"{self.data[0, 0]:.4g}..{self.data[-1, 0]:.4g} s" if n else "empty"
         return f"Trace({n} samples, {span})"
+
+
+def absent(data, name: str) -> bool:
+    """True when channel ``name`` of a Trace or Sample is not measured: no
+    columns (an optional channel not carried) or every value NaN."""
+    x = np.asarray(getattr(data, name), dtype=float)
+    return x.size == 0 or bool(np.all(np.isnan(x)))
 
 
 def empty_rows(schema: Schema, n: int) -> np.ndarray:

@@ -258,3 +258,28 @@ def actuators_of(rig) -> tuple:
     sec = getattr(rig, "mr_actuator", {}) or {}
     return tuple(MRActuator.of(sec, d) if getattr(d, "model", "viscous") == "bingham"
                  else None for d in rig.dampers)
+
+
+def set_points(k, slip, k0, k1, i_max, actuators, naive: bool = False) -> np.ndarray:
+    """Coil set-points [A] of the commanded k [N m s/rad] per damper: the one
+    k -> current decision of every backend (the driver's ``CurrentMap``, the
+    batch core's run with real sensing, ``model.sensing``).
+
+    Linear I = i_max (k - k0) / (k1 - k0) clipped to [0, i_max] for a damper
+    without an actuator (None), with ``naive`` or where the measured slip
+    [rad/s] is not finite (no encoder at the damper or its ring); else the
+    inverse model ``MRActuator.current_for`` of k clipped to [k_off, k1] at
+    the slip.  k0, k1, i_max : (n,) [N m s/rad], [A]; actuators : (n,) None
+    or MRActuator; slip : (n,) or None."""
+    k = np.asarray(k, dtype=float).reshape(-1)
+    lin = np.clip(i_max * (k - k0) / (k1 - k0), 0.0, i_max)
+    if naive or not any(a is not None for a in actuators):
+        return lin
+    s = (np.full(k.shape, np.nan) if slip is None
+         else np.asarray(slip, dtype=float).reshape(-1))
+    out = lin.copy()
+    for d, a in enumerate(actuators):
+        if a is not None and np.isfinite(s[d]):
+            kd = min(max(k[d], a.k_off), k1[d])
+            out[d] = float(a.current_for(kd, s[d]))
+    return out

@@ -36,6 +36,7 @@ from typing import Any, Mapping
 import yaml
 
 from .sections import LOAD, SECTIONS, Key
+from .sensing import SensingSpec, parse_sensing
 
 RIG_PACKAGE = "mrdrive_core.rigs"
 RPM_TO_RAD_S = 2.0 * math.pi / 60.0
@@ -278,6 +279,9 @@ class Rig:
         keys given, except ``load``, which defaults to eq. 12 with z = k = 2).
     data : the merged mapping the rig was built from (for
         ``with_parameters``).
+    mr_actuator : the current-driven drums' section (``model.actuator``).
+    sensing : the ``sensing`` section (``model.sensing.SensingSpec``;
+        default ideal sensing).
     """
 
     name: str
@@ -303,6 +307,7 @@ class Rig:
     control: dict
     data: dict = field(repr=False, compare=False)
     mr_actuator: dict = field(default_factory=dict)
+    sensing: SensingSpec = field(default_factory=SensingSpec)
 
     def nameplate(self) -> "Nameplate":
         """The rig's nameplate data (Mn, Omega_n, f_s, p)."""
@@ -558,7 +563,7 @@ _TOP_FIELDS = {"name", "description", "layout", "rated_torque_nm",
                "rated_speed_rpm", "supply_hz", "pole_pairs", "shaft_defaults", "elements",
                "motor_segment", "tool_segment", "dampers", "sensors",
                "segments", "segment_descriptions", "motor", "load",
-               "fatigue", "control", "mr_actuator"}
+               "fatigue", "control", "mr_actuator", "sensing"}
 #: the load section of a rig that gives none (values: ``sections.LOAD``'s defaults)
 _DEFAULT_LOAD_KEYS = ("type", "z", "k")
 
@@ -929,6 +934,16 @@ class _Builder:
             if x is not None:
                 sensors.append(Sensor(m["name"], x))
 
+        auto = {"motor", "tool"} | {dm.name for dm in dampers}
+        sensing, errors = parse_sensing(
+            d.get("sensing"), [s.name for s in sensors],
+            [e.name for e in elements if e.kind == "coupling"],
+            [s.name for s in sensors if s.name in auto])
+        for path, reason in errors:
+            names_check = path.startswith(("sensing.encoders", "sensing.torque_meters"))
+            if not (names_check and (self.broken_line or seg_m is None or seg_t is None)):
+                self.err(path, reason)   # names unknown behind a bad element: not checked
+
         segments = []
         descr = d.get("segment_descriptions", {}) or {}
         if not isinstance(descr, dict):
@@ -978,7 +993,7 @@ class _Builder:
                    segments=tuple(segments), motor=sections["motor"],
                    load=load, fatigue=sections["fatigue"],
                    control=sections["control"], data=copy.deepcopy(d),
-                   mr_actuator=sections["mr_actuator"] or {})
+                   mr_actuator=sections["mr_actuator"] or {}, sensing=sensing)
 
     def check_bingham(self, section: dict, dampers) -> None:
         """The derived coil of every bingham damper: its current loop must

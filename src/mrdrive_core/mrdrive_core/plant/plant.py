@@ -281,6 +281,7 @@ class Plant:
             from .cache import cached_line   # the same object build_line returns
             line = cached_line(rig, model, n_modes, n_elements)
         self.line = line
+        self.n_elements = int(n_elements)   # of a FEM line (the sensors' probe line)
         self.model = self.line.kind
         self.fem_mass = fem_mass if self.line.kind == "fem" else None
         if self.fem_mass == "lumped":

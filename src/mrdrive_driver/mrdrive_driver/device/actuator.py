@@ -68,18 +68,8 @@ class CurrentMap:
     def currents_of(self, k, slip=None) -> np.ndarray:
         """Set-points [A] of the commanded k [N m s/rad] at the measured slip
         [rad/s] (needed by bingham dampers only), clipped to [0, i_max]."""
-        k = np.asarray(k, dtype=float).reshape(-1)
-        lin = np.clip(self.i_max * (k - self.k0) / (self.k1 - self.k0), 0.0, self.i_max)
-        if self.naive or not self.bingham:
-            return lin
-        s = (np.full(k.shape, np.nan) if slip is None
-             else np.asarray(slip, dtype=float).reshape(-1))
-        out = lin.copy()
-        for d, a in enumerate(self.actuators):
-            if a is not None and np.isfinite(s[d]):
-                kd = min(max(k[d], a.k_off), self.k1[d])
-                out[d] = float(a.current_for(kd, s[d]))
-        return out
+        from mrdrive_core.model.actuator import set_points
+        return set_points(k, slip, self.k0, self.k1, self.i_max, self.actuators, self.naive)
 
     def linear_current(self, k) -> np.ndarray:
         """The linear map's current [A] of k, not clipped (a read-back: a k
