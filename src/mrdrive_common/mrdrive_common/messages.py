@@ -36,7 +36,10 @@ def time_s(msg_time) -> float:
 
 
 def state_message(sample, frame_id: str = "") -> DriveState:
-    """DriveState of a Sample (the schema's channels and names)."""
+    """DriveState of a Sample (the schema's channels and names).  A channel
+    the sample does not measure (every value NaN: real sensing, a rig's DAQ;
+    or an optional channel its schema does not carry) goes as an empty
+    array; a scalar one as NaN (docs/topic-contract.md)."""
     msg = DriveState()
     msg.header.stamp = time_msg(sample.t)
     msg.header.frame_id = frame_id
@@ -48,7 +51,11 @@ def state_message(sample, frame_id: str = "") -> DriveState:
         if not ch.in_message:
             continue
         vals = row[sc.columns(ch.name)]
-        setattr(msg, ch.name, float(vals[0]) if sc.is_scalar(ch.name) else vals.tolist())
+        if sc.is_scalar(ch.name):
+            setattr(msg, ch.name, float(vals[0]))
+        elif vals.size and not np.isnan(vals).all():
+            setattr(msg, ch.name, vals.tolist())
+        # else: not measured, the field stays empty
     return msg
 
 

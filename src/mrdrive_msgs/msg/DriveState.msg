@@ -20,3 +20,11 @@ float64[] segment_torques            # elastic torque transmitted by each segmen
 float64 motor_torque                 # motor electromagnetic torque T_e, eq. 11 [N*m]
 float64 retarding_torque             # tool (brake) retarding torque M_r, eq. 12 [N*m]
 float64[] motor_currents             # stator currents i_alpha, i_beta [A] (empty if not measured)
+
+# Not measured (real sensing, a rig's DAQ): an array field is empty, a scalar
+# field (motor_torque, retarding_torque) is NaN.
+
+# Optional fields (empty when the source does not measure them; a recording
+# made before they existed reads them as not measured):
+float64[] coil_currents              # [A], one per damper; empty unless the actuator is current-driven
+float64[] sensor_angles              # [rad] encoder angle of each sensor_names entry, unwrapped (counted from the standstill at the start); empty if not measured

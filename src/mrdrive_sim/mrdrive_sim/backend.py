@@ -10,7 +10,12 @@ holds k_min.  A lockstep run through the driver is bit-identical to the
 batch core (tests/ros/test_graph.py).  A rig whose dampers are current-driven
 (``dampers.model: bingham``) gets its coil set-points from the driver's
 shared map (``mrdrive_driver.device.actuator.CurrentMap``: the inverse model
-at the slip of the last sample), as the ``udp`` backend does.
+at the slip of the last sample), as the ``udp`` backend does.  What it
+publishes is the plant's state as the rig file's sensing reads it
+(``mrdrive_core.plant.sensing.Sensors``, the batch core's too): ideal (the
+plant's outputs, plus the coil currents of current-driven dampers) or the
+rig's encoders and torque meters (``sensing: {model: rig}``, the fields a
+rig does not measure empty).
 """
 from __future__ import annotations
 
@@ -43,18 +48,20 @@ class SimBackend:
 
     def start(self) -> DeviceInfo:
         from mrdrive_core.plant import plant as plant_core
+        from mrdrive_core.plant.sensing import Sensors
 
         self.rig = load_rig_param(self.rig_param)
         self.plant = plant_core.Plant(self.rig, model=self.model, n_modes=self.n_modes or None,
                                       n_elements=self.n_elements)
         self.plant.warm_up()   # compile the kernels now, not at the first real-time step
+        self.sensors = Sensors.of(self.plant, self.period_s)
         dampers = self.rig.dampers
         self.k_min = np.array([d.k_min for d in dampers], dtype=float)
         self._k = self.k_min.copy()
         self._first = True
         self.map = CurrentMap.from_rig(self.rig)
         self._names = tuple(d.name for d in dampers)
-        return DeviceInfo(rig_name=self.rig.name, schema=self.plant.schema,
+        return DeviceInfo(rig_name=self.rig.name, schema=self.sensors.schema,
                           damper_names=tuple(d.name for d in dampers), k_min=self.k_min,
                           k_max=np.array([d.k_max for d in dampers], dtype=float),
                           period_s=self.period_s, simulated=True)
@@ -70,7 +77,7 @@ class SimBackend:
             self.plant.advance(self.period_s, self._k, currents=currents)
         else:
             self.plant.advance(self.period_s, self._k)
-        self._last = self.plant.sample()
+        self._last = self.sensors.measure(self.plant)
         return self._last
 
     def write(self, k: np.ndarray) -> None:

@@ -312,13 +312,32 @@ def gains_from_rig(rig) -> FeedbackGains:
 def rig_design(rig, gains: FeedbackGains | None = None, line=None,
                period_s: float = 1e-3) -> FeedbackDesign:
     """``design`` for a Rig on its hybrid modal line (or ``line``); gains
-    default to the rig's (``gains_from_rig``)."""
+    default to the rig's (``gains_from_rig``).  With real sensing (the rig
+    file's ``sensing: {model: rig}``) the observer reads the encoder
+    cross-sections only (``sensing.encoders``; the others are not measured)."""
     gains = gains or gains_from_rig(rig)
     if line is None:
         from ..model.hybrid import modal_line
         line = modal_line(rig)
+    spec = getattr(rig, "sensing", None)
+    if spec is not None and spec.real:
+        line = measured_line(line, spec.encoders)
     w_sync = 2.0 * np.pi * float(rig.supply_hz) / float(rig.pole_pairs)
     return design(line, rig.dampers, gains, period_s, w_sync)
+
+
+def measured_line(line, sensor_names):
+    """The line with only the cross-sections ``sensor_names`` as its sensors
+    (C_sensor rows and names; ValueError naming one it does not have)."""
+    from dataclasses import replace
+
+    names = tuple(line.sensor_names)
+    missing = [n for n in sensor_names if n not in names]
+    if missing:
+        raise ValueError(f"the line has no sensor {missing[0]!r} (has {names})")
+    rows = [names.index(n) for n in sensor_names]
+    return replace(line, C_sensor=np.ascontiguousarray(line.C_sensor[rows]),
+                   sensor_names=tuple(sensor_names))
 
 
 @dataclass

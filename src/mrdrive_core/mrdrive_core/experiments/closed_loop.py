@@ -188,6 +188,9 @@ class Comparison:
     the drum's figures and why there is no limit (None: viscous dampers);
     naive_modes : {mode: ModeSummary} of the same laws through the naive
     constant current map (``modes`` are through the inverse model).
+    sensing : a rig with real sensing (``sensing: {model: rig}``): what the
+    controllers read and why there is no limit (``sensing_facts``; None:
+    ideal sensing).
     Not in the JSON: traces {mode: Trace} (the naive runs as "<mode>@naive"),
     controllers {mode: controller},
     setup : the ControlSetup used (``compare`` fills them).
@@ -210,6 +213,7 @@ class Comparison:
     law: str | None = None
     actuator: Mapping[str, Any] | None = None
     naive_modes: Mapping[str, ModeSummary] | None = None
+    sensing: Mapping[str, Any] | None = None
     traces: Mapping[str, Any] = field(default_factory=dict, repr=False, compare=False)
     controllers: Mapping[str, Any] = field(default_factory=dict, repr=False, compare=False)
     setup: ControlSetup | None = field(default=None, repr=False, compare=False)
@@ -236,6 +240,8 @@ class Comparison:
             out["actuator"] = dict(self.actuator)
         if self.naive_modes is not None:
             out["modes_naive_map"] = {m: s.to_json() for m, s in self.naive_modes.items()}
+        if self.sensing is not None:
+            out["sensing"] = dict(self.sensing)
         return out
 
     def uncontrolled_peaks(self) -> dict:
@@ -278,6 +284,16 @@ def run_mode(rig, mode: str, *, duration_s: float = WINDOW_S, model: str = "hybr
     return res, ctrl
 
 
+def resonant_computable(trace, line) -> bool:
+    """Whether the resonant RMS (the line's static response to the recorded
+    T_e and M_r removed) can be computed for a trace: its segments are the
+    line's and both drive torques are measured (not so for a rig's log:
+    real sensing, ``model.sensing``)."""
+    from ..io.channels import absent
+    return (tuple(trace.segment_names) == tuple(line.segment_names)
+            and not absent(trace, "motor_torque") and not absent(trace, "retarding_torque"))
+
+
 def summarise(rig, results: dict, setup: ControlSetup | None = None, *,
               t_end: float = WINDOW_S, plant_model: str | None = None) -> Comparison:
     """The Comparison of runs ``{mode: Trace}`` (needs "off") of a Rig.
@@ -297,7 +313,10 @@ def summarise(rig, results: dict, setup: ControlSetup | None = None, *,
         model = res.settings.get("model", "hybrid")
         if model not in lines:
             lines[model] = build_line(rig, model)
-        return paper_parts(res, t_end, lines[model])
+        line = lines[model]
+        if not resonant_computable(res, line):
+            line = None     # a rig's log: no static response (resonant "-")
+        return paper_parts(res, t_end, line)
 
     off = results["off"]
     p0 = _parts(off)
@@ -311,6 +330,7 @@ def summarise(rig, results: dict, setup: ControlSetup | None = None, *,
             raise ValueError(f"run {mode!r} and the uncontrolled run are sampled at "
                              "different times (same output rate needed)")
         ke = np.asarray(res.k_effective)
+        ke = ke[:, ~np.isnan(ke).all(axis=0)] if ke.ndim == 2 and ke.size else ke
         modes[mode] = ModeSummary.of(
             paper_summary(parts, p0, names, mn),
             paper.get(mode, 100.0 if mode == "off" else None),
@@ -351,6 +371,10 @@ def compare(rig, *, duration_s: float | None = None, model: str = "hybrid",
     ``sim_kw``: ``plant.simulate`` / ``Plant`` keywords of every run
     (checked before anything runs).
 
+    A rig with real sensing (``sensing: {model: rig}``, ``model.sensing``):
+    the controllers see the measured states, the measure is the plant's
+    exact trace; no limit (``sensing_facts``).
+
     A rig with current-driven dampers (``dampers.model: bingham``, issue 21)
     runs every mode through the inverse model (``drive="inverse"``, the
     headline ``modes``) and again through the naive constant current map
@@ -359,7 +383,8 @@ def compare(rig, *, duration_s: float | None = None, model: str = "hybrid",
     """
     _plant.check_options(sim_kw, _plant.SIMULATE_OPTIONS, "compare")
     bingham = any(getattr(d, "model", "viscous") == "bingham" for d in rig.dampers)
-    if bingham:
+    sensed = getattr(getattr(rig, "sensing", None), "real", False)
+    if bingham or sensed:
         limit = False
     if duration_s is None:
         duration_s = float(CONTROL.get(rig.control, "duration_s"))
@@ -386,6 +411,8 @@ def compare(rig, *, duration_s: float | None = None, model: str = "hybrid",
         ctrls["limit"] = None
     summary = summarise(rig, results, setup, t_end=window_s, plant_model=model)
     extra = {}
+    if sensed:
+        extra["sensing"] = sensing_facts(rig)
     if bingham:
         extra["actuator"] = actuator_facts(rig)
         if naive_map and "drive" not in sim_kw:
@@ -399,6 +426,25 @@ def compare(rig, *, duration_s: float | None = None, model: str = "hybrid",
             results.update({f"{m}@naive": tr for m, tr in naive.items() if m != "off"})
     return replace(summary, limit=None if best is None else LimitFacts.of(best),
                    traces=results, controllers=ctrls, setup=setup, law=law, **extra)
+
+
+#: what the measure of a rig with real sensing is taken from (docs/sensing.md)
+SENSING_NOTE = (
+    "the controllers read the rig's instruments (encoder count differences, the two "
+    "torque meters; the other fields not measured); the measure is taken from the "
+    "plant's exact segment torques, which a rig does not record. No limit: the offline "
+    "limit is an open-loop schedule that reads no sensor, the ideal rig's limit holds")
+
+
+def sensing_facts(rig) -> dict:
+    """The instruments of a rig with real sensing (the JSON's ``sensing``)."""
+    s = rig.sensing
+    return {"model": s.model, "encoders": list(s.encoders), "rings": True,
+            "encoder_lines": s.encoder_lines, "counts_per_rev": s.counts_per_rev,
+            "speed_step_rad_s": s.speed_step(1e-3), "torque_meters": list(s.torque_meters),
+            "torque_noise_nm": s.torque_noise_nm,
+            "torque_bandwidth_hz": s.torque_bandwidth_hz, "seed": s.seed,
+            "note": SENSING_NOTE}
 
 
 #: why a rig with current-driven dampers has no limit (docs/actuator.md)

@@ -22,7 +22,7 @@ from ..analysis.eigen import analyse as eigen_analyse
 from ..analysis.eigen import first_elastic_hz
 from ..analysis.measures import WINDOW_S
 from ..control.controllers import control_setup
-from ..io.channels import Trace
+from ..io.channels import Trace, absent
 from ..io.coverage import coverage_of_run
 from ..io.runlog import read_run, rig_of
 from ..plant import load, motor
@@ -47,6 +47,45 @@ def run_trace(log, rig) -> Trace:
     return Trace(log.schema, data, settings)
 
 
+def log_gaps(trace, rig) -> dict:
+    """{figure: why this log cannot give it} for the fields a recording does
+    not carry (a rig's log, real sensing: ``model.sensing``; the fields it
+    does not measure are empty, docs/topic-contract.md).  Keys:
+    "paper_measure" (the rig's named segments' torques), "resonant" (needs
+    T_e and M_r), "drive_torques" (Fig. 4), "k_effective" (Fig. 6),
+    "fatigue" (the named segments' torques).  Empty for a full log."""
+    out = {}
+    names = list(trace.segment_names)
+    T = np.asarray(trace.segment_torques, dtype=float)
+    lacking = [g.name for g in rig.segments
+               if g.name not in names or np.isnan(T[:, names.index(g.name)]).all()]
+    if lacking:
+        why = (f"the log has no torque of the segment(s) {', '.join(lacking)} (its "
+               f"segment torques are {', '.join(names) or 'none'}: a rig measures its "
+               "torque meters only)")
+        out["paper_measure"] = why
+        out["fatigue"] = why
+    drive = [c for c in ("motor_torque", "retarding_torque") if absent(trace, c)]
+    if drive:
+        out["drive_torques"] = f"{' and '.join(drive)} not measured (NaN in the log)"
+        out["resonant"] = ("the static response needs the motor and retarding torques, "
+                           "not measured")
+    if absent(trace, "k_effective"):
+        out["k_effective"] = "k_effective not measured (empty in the log)"
+    return out
+
+
+def _gaps_section(name: str, gaps: dict) -> list[str]:
+    if not gaps:
+        return []
+    what = {"paper_measure": "the paper's measure over the named segments",
+            "resonant": "the resonant RMS", "drive_torques": "Fig. 4 (drive torques)",
+            "k_effective": "Fig. 6 (k in effect)", "fatigue": "the fatigue analysis"}
+    return ([f"Rig `{name}`: what its recordings cannot give (fields not measured; the "
+             "rest is computed):", ""]
+            + _md_table(["figure", "why not"], [[what.get(k, k), v] for k, v in gaps.items()]))
+
+
 def _md_table(headers, rows) -> list[str]:
     def fmt(v):
         if isinstance(v, float):
@@ -58,9 +97,14 @@ def _md_table(headers, rows) -> list[str]:
     return out + [""]
 
 
-def _rms_section(rig_name, summary, batch) -> list[str]:
+def _rms_section(rig_name, summary, batch, gaps=None, rig=None) -> list[str]:
     w = summary["window_s"]
-    lines = [f"### Rig `{rig_name}`", "",
+    gaps = gaps or {}
+    meters = ([f"**Not the paper's segments:** {gaps['paper_measure']}. The measure below "
+               "is the same RMS over the recorded torque meters; the named segments' rows "
+               "are \u2013 (not measured). It is not comparable with the paper's value.", ""]
+              if "paper_measure" in gaps else [])
+    lines = [f"### Rig `{rig_name}`", ""] + meters + [
              "The paper's measure: RMS of the dynamic elastic torques T − T_qs (T_qs: "
              "zero-phase low-pass at f1/4 computed on the window only) of the three "
              f"segments together (`all`) over the window {w[0]:g}–{w[1]:.3g} s from "
@@ -73,6 +117,9 @@ def _rms_section(rig_name, summary, batch) -> list[str]:
                             "1 kHz: its peaks are maxima of those samples, so they can be "
                             "below the peaks `mrdrive compare` prints from its 2 kHz samples."
                             if batch else ""), ""]
+    if "paper_measure" in gaps:
+        summary = {**summary, "modes": {m: {**v, "paper_percent_of_off": None}
+                                        for m, v in summary["modes"].items()}}
     headers = ["mode", "segment", "dynamic RMS % of off", "total RMS %", "resonant RMS %",
                "dyn. peak/Mn", "peak |T|/Mn", "paper %"] + (
                    ["batch dynamic %", "batch dyn. peak/Mn (1 kHz)"] if batch else [])
@@ -90,6 +137,11 @@ def _rms_section(rig_name, summary, batch) -> list[str]:
                          s["peak_over_mn"], None]
                         + ([bs["dynamic_percent_of_off"] if bs else None,
                             bs["peak_dynamic_over_mn"] if bs else None] if batch else []))
+        if "paper_measure" in gaps and rig is not None:
+            for g in rig.segments:
+                if g.name not in m["segments"]:
+                    rows.append([mode, f"{g.name} (not measured)"] + [None] * 6
+                                + ([None, None] if batch else []))
     for mode, b in (batch or {}).get("modes", {}).items():
         if mode in summary["modes"]:
             continue  # batch-only modes (the offline limit): no recording
@@ -264,10 +316,21 @@ def build_report(mcaps, out_dir, batch: dict | None = None, runs_info=None,
                       "yes" if c["pass"] else "no"] for c in motor_figures.compare(figs)])
 
     mn = float(first.rated_torque_nm)
-    fig4 = figures.report_drive_torques(fig_dir, sims, mn)
-    md += [f"![Fig. 4-like](figures/{fig4.name})", "",
-           "Fig. 4-like: motor torque T_e (black) and retarding torque M_r (grey) over Mn "
-           "as recorded in the uncontrolled runs.", ""]
+    gaps = {}
+    for name, by_mode in sims.items():
+        for tr in by_mode.values():
+            for k, v in log_gaps(tr, rigs[name]).items():
+                gaps.setdefault(name, {}).setdefault(k, v)
+    if any(gaps.values()):
+        md += ["## What the recordings cannot give", ""]
+        for name, g in gaps.items():
+            md += _gaps_section(name, g)
+    with_drive = {n: by for n, by in sims.items() if "drive_torques" not in gaps.get(n, {})}
+    if with_drive:
+        fig4 = figures.report_drive_torques(fig_dir, with_drive, mn)
+        md += [f"![Fig. 4-like](figures/{fig4.name})", "",
+               "Fig. 4-like: motor torque T_e (black) and retarding torque M_r (grey) over "
+               "Mn as recorded in the uncontrolled runs.", ""]
 
     md += ["## Vibration reduction (the paper's measure: RMS of the dynamic torques)", ""]
     summaries = {}
@@ -277,15 +340,18 @@ def build_report(mcaps, out_dir, batch: dict | None = None, runs_info=None,
             md += [f"Rig `{name}`: no uncontrolled run recorded, no reduction computed.", ""]
             continue
         summaries[name] = summarise(rig, by_mode, t_end=_window_end(by_mode)).to_json()
-        md += _rms_section(name, summaries[name], (batch or {}).get(name))
+        md += _rms_section(name, summaries[name], (batch or {}).get(name),
+                           gaps.get(name), rig)
         fig_no = 9 if getattr(rig, "layout", "") == "reverse" else 5
         p = figures.report_torques(fig_dir, name, float(rig.rated_torque_nm), by_mode, fig_no)
         md += [f"![Fig. {fig_no}-like](figures/{p.name})", "",
                f"Fig. {fig_no}-like: elastic torques over Mn, uncontrolled (black) and "
                "semi-active (grey).", ""]
-    p = figures.report_k(fig_dir, sims)
-    md += [f"![Fig. 6-like](figures/{p.name})", "",
-           "Fig. 6-like: damping coefficients in effect during the semi-active runs.", ""]
+    with_k = {n: by for n, by in sims.items() if "k_effective" not in gaps.get(n, {})}
+    if with_k:
+        p = figures.report_k(fig_dir, with_k)
+        md += [f"![Fig. 6-like](figures/{p.name})", "",
+               "Fig. 6-like: damping coefficients in effect during the semi-active runs.", ""]
 
     md += ["## Frequency response functions", ""]
     for name, rig in rigs.items():
@@ -300,6 +366,9 @@ def build_report(mcaps, out_dir, batch: dict | None = None, runs_info=None,
         if "off" not in by_mode:
             continue
         rig = rigs[name]
+        if "fatigue" in gaps.get(name, {}):
+            md += [f"Rig `{name}`: no fatigue analysis: {gaps[name]['fatigue']}.", ""]
+            continue
         if not rig.fatigue:
             md += [f"Rig `{name}`: its rig file has no fatigue data; no fatigue analysis.", ""]
             continue

@@ -18,7 +18,7 @@ from collections import Counter
 import numpy as np
 
 from . import mcaplog
-from .channels import CHANNELS, GROUP_NAMES_FIELD, Schema, Trace, stamp_time
+from .channels import CHANNELS, GROUP_NAMES_FIELD, OPTIONAL, Schema, Trace, stamp_time
 
 DRIVE_STATE = "mrdrive_msgs/msg/DriveState"
 DAMPER_COMMAND = "mrdrive_msgs/msg/DamperCommand"
@@ -76,23 +76,33 @@ def _decoders(path):
 
 def state_row(schema: Schema, msg, row: np.ndarray) -> None:
     """Fill ``row`` (the schema's layout) from a decoded DriveState ``msg``;
-    channels the message does not carry stay as they are."""
+    a channel the message leaves empty (not measured, docs/topic-contract.md)
+    or does not have (a recording older than the field) is NaN."""
     row[schema.columns("t")] = _stamp_s(msg.header.stamp)
     for ch in CHANNELS[1:]:
         if ch.in_message:
-            vals = getattr(msg, ch.name)
             width = schema.width(ch.name)
-            if width == 1 and not isinstance(vals, (list, tuple)):
-                row[schema.columns(ch.name)] = float(vals)
+            if not width:
+                continue
+            vals = getattr(msg, ch.name, None)
+            cols = schema.columns(ch.name)
+            if vals is None:
+                row[cols] = np.nan
+            elif width == 1 and not isinstance(vals, (list, tuple)) and \
+                    not hasattr(vals, "__len__"):
+                row[cols] = float(vals)
             elif len(vals) == width:
-                row[schema.columns(ch.name)] = vals
-            # a shorter array (e.g. no current sensor on the rig): left at 0
+                row[cols] = vals
+            else:          # empty (not measured) or malformed
+                row[cols] = np.nan
 
 
 def schema_of_message(msg) -> Schema:
-    """The schema a DriveState message is laid out by (its name arrays)."""
+    """The schema a DriveState message is laid out by (its name arrays; the
+    optional channels its first message carries, ``channels.OPTIONAL``)."""
+    optional = tuple(n for n in OPTIONAL if len(getattr(msg, n, None) or ()) > 0)
     return Schema(**{field: tuple(getattr(msg, field))
-                     for field in GROUP_NAMES_FIELD.values()})
+                     for field in GROUP_NAMES_FIELD.values()}, optional=optional)
 
 
 def read_run(path, state_topic: str | None = None) -> RunLog:

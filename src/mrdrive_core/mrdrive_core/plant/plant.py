@@ -682,7 +682,7 @@ def simulate(rig, *, duration_s: float = 2.0, controller=None,
              model: str = "hybrid", n_modes=None, n_elements: int = 74,
              dt: Optional[float] = None, kernel: str = "numba",
              quasi_static_cutoff_hz: Optional[float] = None,
-             plant: Optional[Plant] = None, **plant_kw) -> Trace:
+             plant: Optional[Plant] = None, measured: bool = False, **plant_kw) -> Trace:
     """Start-up from standstill plus steady operation; returns the histories.
 
     Parameters
@@ -702,6 +702,10 @@ def simulate(rig, *, duration_s: float = 2.0, controller=None,
         torque [Hz], stored in the trace's settings; None: a quarter of the
         first elastic natural frequency.
     plant : an already built (fresh) Plant to use instead of building one.
+    measured : return the states the controller saw, one per control
+        instant, as the rig's instruments read them (``ClosedLoop.
+        measured_trace``; a controlled run of a rig with real sensing only):
+        what the graph records.
     plant_kw : further ``Plant`` keywords (``PLANT_OPTIONS``; checked by
         ``check_options``: an unknown one raises TypeError naming it; with
         ``plant`` given none is allowed, as they would be ignored).
@@ -709,7 +713,10 @@ def simulate(rig, *, duration_s: float = 2.0, controller=None,
     Returns
     -------
     Trace with ``settings`` (model, step, rates, mode, quasi-static cut-off)
-    and ``energy`` (the plant's bookkeeping at the end).
+    and ``energy`` (the plant's bookkeeping at the end).  With a rig of real
+    sensing (``rig.sensing``, ``plant.sensing``) the controller sees the
+    measured states and the Trace is still the plant's exact outputs (the
+    paper's measure is taken from them).
     """
     check_options(plant_kw, set() if plant is not None else PLANT_ONLY_OPTIONS,
                   "simulate" if plant is None else "simulate with a built plant")
@@ -723,6 +730,8 @@ def simulate(rig, *, duration_s: float = 2.0, controller=None,
     else:
         while not run.done:
             run.step(controller(run.observe()))
+    if measured:
+        return run.measured_trace(quasi_static_cutoff_hz)
     return run.trace(quasi_static_cutoff_hz)
 
 
@@ -741,6 +750,13 @@ class ClosedLoop:
         recorded rows [Hz]; dt : integration step [s] (None: the largest
         step <= ``plant.dt`` dividing the output and control periods).
     controlled : False: the uncontrolled run (``run_off``: k = 0 exactly).
+
+    Real sensing (the rig file's ``sensing: {model: rig}``, ``plant.
+    sensing``): ``observe()`` is the instruments' reading of the state
+    (``sensors.measure``, one per control instant, kept for
+    ``measured_trace``) and a current-driven damper's set-point comes from
+    the k and the *measured* slip (``sensing.rig_set_points``: the driver's
+    map), as in the graph; ``trace()`` stays the plant's exact outputs.
 
     Use: ``observe()`` (the Sample the controller sees now, at a control
     instant), ``step(k_command)`` (hold it one control period, or what is
@@ -779,6 +795,13 @@ class ClosedLoop:
         self.steps = 0
         self.recording = Recording(plant.schema, n_out + 1, self.rec_every)
         self._kcol = plant.schema.columns("k_command")
+        self.sensors = None
+        self._measured: list = []
+        self._seen = None
+        spec = getattr(getattr(plant, "rig", None), "sensing", None)
+        if controlled and spec is not None and spec.real:
+            from .sensing import Sensors
+            self.sensors = Sensors.of(plant, control_period_s)
         plant.command(None)
         self.recording.append(plant.sample())
 
@@ -791,6 +814,10 @@ class ClosedLoop:
         """The plant's outputs at this control instant, as ``simulate``'s
         controller gets them (the held command in ``k_command``)."""
         plant = self.plant
+        if self.sensors is not None:
+            s = self._seen = self.sensors.measure(plant)
+            self._measured.append(s.data.copy())
+            return s
         if self.ctrl_every % self.rec_every == 0:
             # control instants are output instants: the controller sees
             # the row just recorded (bit-identical to plant.sample())
@@ -809,7 +836,13 @@ class ClosedLoop:
         nst = min(periods * self.ctrl_every, self.total_steps - self.steps)
         if nst <= 0:
             raise ValueError("the run is done")
-        self.plant.advance(nst * self.plant.dt, k_command, record=self.recording)
+        currents = None
+        if (self.sensors is not None and self.sensors.coils and k_command is not None
+                and self._seen is not None):
+            from .sensing import rig_set_points
+            currents = rig_set_points(self.plant.rig, k_command, self._seen)
+        self.plant.advance(nst * self.plant.dt, k_command, record=self.recording,
+                           currents=currents)
         self.steps += nst
 
     def run_off(self) -> None:
@@ -817,6 +850,19 @@ class ClosedLoop:
         self.plant.advance((self.total_steps - self.steps) * self.plant.dt, None,
                            record=self.recording)
         self.steps = self.total_steps
+
+    def measured_trace(self, quasi_static_cutoff_hz: Optional[float] = None) -> Trace:
+        """The states the controller saw (one per ``observe``), as the
+        instruments read them, with ``trace``'s settings (``sensing`` added);
+        ValueError without real sensing."""
+        if self.sensors is None:
+            raise ValueError("no measured states: the rig's sensing is ideal (or the run "
+                             "is uncontrolled)")
+        tr = self.trace(quasi_static_cutoff_hz)
+        settings = dict(tr.settings, sensing="rig",
+                        output_rate_hz=1.0 / self.control_period_s)
+        rows = np.asarray(self._measured).reshape(-1, self.sensors.schema.n_columns)
+        return Trace(self.sensors.schema, rows, settings, tr.energy)
 
     def trace(self, quasi_static_cutoff_hz: Optional[float] = None) -> Trace:
         """The rows recorded so far as a Trace with ``simulate``'s settings

@@ -62,13 +62,13 @@ class Sensors:
         return self.spec.real
 
     def _probe_rows(self, plant) -> None:
-        from ..model.lines import build_line
+        from .cache import cached_line   # build_line through the disk cache
 
         rig = plant.rig
         prig, probes = probe_rig(rig, self.spec.torque_meters)
         ln = plant.line
-        line = build_line(prig, ln.kind, n_modes=ln.n if ln.kind == "hybrid" else None,
-                          n_elements=getattr(plant, "n_elements", 74))
+        line = cached_line(prig, ln.kind, ln.n if ln.kind == "hybrid" else None,
+                           getattr(plant, "n_elements", 74))
         if line.C_sensor.shape[1] != ln.n or not np.allclose(
                 line.C_sensor[:len(ln.sensor_names)], ln.C_sensor, rtol=1e-9, atol=1e-12):
             raise ValueError("torque-meter probes: the probed line's coordinates differ "
@@ -133,3 +133,33 @@ class Sensors:
             row[sc.columns("coil_currents")] = np.where(self._bingham, plant.coil_currents,
                                                         np.nan)
         return Sample(sc, row)
+
+
+def measured_slip(sample, damper_names) -> np.ndarray:
+    """(n,) measured slip [rad/s] of each damper in a Sample: the shaft speed
+    at the damper (the sensor named after it) minus its ring speed; NaN where
+    either is not measured."""
+    names = list(sample.sensor_names)
+    speeds = np.asarray(sample.sensor_speeds, dtype=float)
+    ring = np.asarray(sample.ring_speeds, dtype=float)
+    out = np.full(len(damper_names), np.nan)
+    for d, name in enumerate(damper_names):
+        if name in names and d < ring.size:
+            out[d] = speeds[names.index(name)] - ring[d]
+    return out
+
+
+def rig_set_points(rig, k, sample) -> np.ndarray:
+    """The coil set-points [A] the driver's shared map (``mrdrive_driver.
+    device.actuator.CurrentMap.from_rig``) gives the commanded k [N m s/rad]
+    at the slip measured in ``sample``: ``model.actuator.set_points`` with
+    k0 = k_off and i_max of each drum (k_min and 2 A for a viscous damper),
+    k1 = k_max."""
+    from ..model.actuator import actuators_of, set_points
+
+    acts = actuators_of(rig)
+    k0 = np.array([a.k_off if a is not None else d.k_min for a, d in zip(acts, rig.dampers)])
+    k1 = np.array([d.k_max for d in rig.dampers], dtype=float)
+    i_max = np.array([a.i_max if a is not None else 2.0 for a in acts])
+    return set_points(k, measured_slip(sample, [d.name for d in rig.dampers]), k0, k1,
+                      i_max, acts)

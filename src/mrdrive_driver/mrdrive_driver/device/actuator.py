@@ -94,13 +94,7 @@ class CurrentMap:
 
 def slip_of(sample, damper_names) -> np.ndarray:
     """(n,) measured slip [rad/s] of each damper in a Sample: the shaft speed
-    at the damper (the sensor named after it) minus its ring speed; NaN where
-    either is not measured."""
-    names = list(sample.sensor_names)
-    speeds = np.asarray(sample.sensor_speeds, dtype=float)
-    ring = np.asarray(sample.ring_speeds, dtype=float)
-    out = np.full(len(damper_names), np.nan)
-    for d, name in enumerate(damper_names):
-        if name in names and d < ring.size:
-            out[d] = speeds[names.index(name)] - ring[d]
-    return out
+    at the damper minus its ring speed, NaN where either is not measured
+    (``mrdrive_core.plant.sensing.measured_slip``)."""
+    from mrdrive_core.plant.sensing import measured_slip
+    return measured_slip(sample, damper_names)
