@@ -193,14 +193,16 @@ def warm(warm_starter, domain_id):
 
 def assert_recording_equals_batch(log, batch, ctrl) -> None:
     """A recorded lockstep run (``runlog.RunLog``) equals the batch core's run
-    of the same law bit for bit: every state channel, the commands the batch
+    of the same law bit for bit: every state channel (a channel not measured,
+    NaN in both, counts as equal: real sensing), the commands the batch
     controller logged, and one command per state."""
     import numpy as np
 
     assert log.data.shape == batch.data.shape
+    assert log.schema == batch.schema
     for ch in ("sensor_speeds", "ring_speeds", "segment_torques", "damper_torques",
-               "k_effective"):
-        assert np.array_equal(getattr(log, ch), getattr(batch, ch)), ch
+               "k_effective", "coil_currents", "sensor_angles"):
+        assert np.array_equal(getattr(log, ch), getattr(batch, ch), equal_nan=True), ch
     k_batch = np.array([k for _, k, _ in ctrl.log])
     assert np.array_equal(log.command_k[:len(k_batch)], k_batch)
     assert np.array_equal(log.command_state_t, log.t)  # one command per state

@@ -703,9 +703,9 @@ def simulate(rig, *, duration_s: float = 2.0, controller=None,
         first elastic natural frequency.
     plant : an already built (fresh) Plant to use instead of building one.
     measured : return the states the controller saw, one per control
-        instant, as the rig's instruments read them (``ClosedLoop.
-        measured_trace``; a controlled run of a rig with real sensing only):
-        what the graph records.
+        instant and the final one, as the rig's instruments read them
+        (``ClosedLoop.measured_trace``; a controlled run of a rig with real
+        sensing only): what the graph records.
     plant_kw : further ``Plant`` keywords (``PLANT_OPTIONS``; checked by
         ``check_options``: an unknown one raises TypeError naming it; with
         ``plant`` given none is allowed, as they would be ignored).
@@ -731,6 +731,8 @@ def simulate(rig, *, duration_s: float = 2.0, controller=None,
         while not run.done:
             run.step(controller(run.observe()))
     if measured:
+        if controller is not None and run.sensors is not None:
+            run.observe()     # the final state, which the graph publishes too
         return run.measured_trace(quasi_static_cutoff_hz)
     return run.trace(quasi_static_cutoff_hz)
 
