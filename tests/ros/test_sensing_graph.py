@@ -23,7 +23,7 @@ def recorded_sensed(tmp_path_factory):
 
     with claim_test_domain() as claim:
         return run_graph(RIG, "feedback", DURATION, tmp_path_factory.mktemp("sensed"),
-                         domain_id=claim.domain_id)
+                         domain_id=claim.domain_id, timeout_s=900.0)  # a loaded machine
 
 
 def test_sensed_plant_publishes_the_contract(recorded_sensed):

@@ -19,6 +19,8 @@ rig does not measure empty).
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from mrdrive_common.params import load_rig_param
@@ -53,6 +55,9 @@ class SimBackend:
         self.rig = load_rig_param(self.rig_param)
         self.plant = plant_core.Plant(self.rig, model=self.model, n_modes=self.n_modes or None,
                                       n_elements=self.n_elements)
+        # the largest step <= the plant's dividing the period, as the batch core's
+        # ClosedLoop chooses it (a stiff drum's stable step need not divide 1 ms)
+        self.plant.dt = self.period_s / math.ceil(self.period_s / self.plant.dt - 1e-9)
         self.plant.warm_up()   # compile the kernels now, not at the first real-time step
         self.sensors = Sensors.of(self.plant, self.period_s)
         dampers = self.rig.dampers
