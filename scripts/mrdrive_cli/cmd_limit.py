@@ -126,7 +126,8 @@ def _limit_with_laws(rig, lag_s, args) -> dict:
     k_intervals), "call_s"}."""
     import time
 
-    from mrdrive_core.experiments import closed_loop, limit
+    from mrdrive_core.experiments import closed_loop
+    from mrdrive_core.optimal import limit
 
     t0 = time.perf_counter()
     cmp = closed_loop.compare(
@@ -213,7 +214,8 @@ def _feedback_grid(args) -> int:
 
 
 def _figures(args) -> int:
-    from mrdrive_core.experiments import limit, limit_figures
+    from mrdrive_core.experiments import limit_figures
+    from mrdrive_core.optimal import limit
 
     checks.writable_dir(args.figures, "DIR")
     rigs = _bundled_rigs()

@@ -58,14 +58,14 @@ def _rig_and_sources(args, receding):
 
 
 def _robustness_job(args) -> int:
-    from mrdrive_core.experiments import receding
+    from mrdrive_core.optimal import receding
 
     rig, sources = _rig_and_sources(args, receding)
     return _robustness(rig, args, sources[0], receding)
 
 
 def run(args) -> int:
-    from mrdrive_core.experiments import receding
+    from mrdrive_core.optimal import receding
 
     rig, sources = _rig_and_sources(args, receding)
     out = receding.study(rig, args.horizon, sources, args.max_iter, args.tuning,

@@ -35,8 +35,10 @@ ALLOWED = {
     "plant": {"model", "io", "plant"},
     "control": {"model", "io", "control"},
     "analysis": {"model", "io", "analysis"},
-    "experiments": {"model", "io", "plant", "control", "analysis", "experiments", "rigs"},
-    "envs": {"model", "io", "plant", "control", "analysis", "experiments", "envs"},
+    "optimal": {"model", "io", "plant", "control", "analysis", "optimal", "experiments"},
+    "experiments": {"model", "io", "plant", "control", "analysis", "optimal", "experiments",
+                    "rigs"},
+    "envs": {"model", "io", "plant", "control", "analysis", "optimal", "experiments", "envs"},
     "rigs": set(),
     "examples": {"model", "io", "control"},   # user-level laws: the plug-in API, no plant
 }

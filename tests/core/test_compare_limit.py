@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 from mrdrive_core.control.controllers import control_setup
-from mrdrive_core.experiments import closed_loop, limit
+from mrdrive_core.experiments import closed_loop
+from mrdrive_core.optimal import limit
 from mrdrive_core.model.rig import load_rig
 
 

@@ -122,7 +122,7 @@ def test_a_schedule_replayed_as_actions_is_its_batch_run(rig, env):
     a random one) replayed at 1 ms is ``limit.run_schedule``'s run."""
     from types import SimpleNamespace
 
-    from mrdrive_core.experiments.limit import run_schedule
+    from mrdrive_core.optimal.limit import run_schedule
     rng = np.random.default_rng(4)
     times = 0.005 * np.arange(200)
     K = rng.uniform(env.unwrapped.k_min, env.unwrapped.k_max, size=(200, 2))

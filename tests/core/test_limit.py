@@ -11,7 +11,7 @@ import pytest
 
 from tests.core._plant_fixtures import bank
 from mrdrive_core.analysis.measures import dynamic_in_window
-from mrdrive_core.experiments import limit
+from mrdrive_core.optimal import limit
 from mrdrive_core.model.linear import LinearLine
 from mrdrive_core.model.rig import load_rig
 from mrdrive_core.plant import plant as P

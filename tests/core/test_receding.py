@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mrdrive_core.experiments import limit, receding
+from mrdrive_core.optimal import limit, receding
 from mrdrive_core.model.rig import load_rig
 from mrdrive_core.plant import plant as P
 

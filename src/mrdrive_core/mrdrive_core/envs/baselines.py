@@ -51,7 +51,7 @@ def make_policy(name: str, env, *, setup=None, limit=None, seed: int = 0):
     if name == "limit":
         if limit is None:
             raise ValueError("baseline limit: no limit schedule given (not in the cache)")
-        from ..experiments.limit import Schedule
+        from ..optimal.limit import Schedule
 
         law = Schedule(limit.times, limit.k)
         return lambda obs: law(u.sample())
@@ -98,7 +98,7 @@ def table(env, *, seeds=range(4), baselines=BASELINES, limit="cached", setup=Non
     setup = setup or control_setup(u.rig)
     note_limit = None
     if limit == "cached":
-        from ..experiments.limit import cached_limit
+        from ..optimal.limit import cached_limit
 
         limit = cached_limit(u.rig)
         if limit is None:

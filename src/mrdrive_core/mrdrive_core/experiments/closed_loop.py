@@ -266,7 +266,7 @@ def run_mode(rig, mode: str, *, duration_s: float = WINDOW_S, model: str = "hybr
     before anything runs, ``plant.check_options``)."""
     _plant.check_options(sim_kw, _plant.SIMULATE_OPTIONS, "run_mode")
     if mode == "receding":      # the plant's model in the loop: experiments stage
-        from .receding import make_controller as receding_controller
+        from ..optimal.receding import make_controller as receding_controller
         ctrl = receding_controller(rig)
     else:
         ctrl = make_controller(rig, mode, setup=setup, command_every=command_every,
@@ -373,7 +373,7 @@ def compare(rig, *, duration_s: float | None = None, model: str = "hybrid",
                                               **sim_kw)
     best = None
     if limit:
-        from . import limit as _limit
+        from ..optimal import limit as _limit
         lo = dict(limit_options or {})
         if limit == "cached":
             lo.pop("workers", None)

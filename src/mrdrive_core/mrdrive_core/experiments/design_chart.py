@@ -19,7 +19,7 @@ from typing import Callable, Optional
 
 from .closed_loop import Comparison, compare
 from .identification.unknowns import RING_CAP_KGM2
-from .limit import LimitSettings, limits_for, rig_variant
+from ..optimal.limit import LimitSettings, limits_for, rig_variant
 
 #: actuator lags of the chart [s]
 LAGS_S = (0.5e-3, 1e-3, 2e-3, 5e-3, 10e-3)

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .limit import LimitProblem, LimitSettings
+from ..optimal.limit import LimitProblem, LimitSettings
 
 
 def gradient_check(rig, duration_s: float = 0.4, interval_s: float = 0.005,

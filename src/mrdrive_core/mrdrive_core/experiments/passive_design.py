@@ -32,7 +32,7 @@ from ..analysis.measures import WINDOW_S
 from ..control import frf as _frf
 from ..model.lines import build_line, first_elastic_hz
 from ..plant import plant as _plant
-from .limit import LimitProblem, LimitSettings, best_constant, filter_operator
+from ..optimal.limit import LimitProblem, LimitSettings, best_constant, filter_operator
 
 #: zero padding of the start-up excitation [s] (the line's slowest decay,
 #: 1/(zeta1 omega1) ~ 0.8 s at zeta1 = 0.5 %, fits many times)

@@ -549,7 +549,7 @@ def study(rig, horizons=(10, 20, 40), sources=SOURCES, max_iter: int = 5,
     dynamic_percent_of_off, peaks (dynamic / Mn per segment), wall_s,
     decision_ms (mean wall time per decision), evaluations (mean objective
     and gradient evaluations per decision)}]}."""
-    from . import feedback_study
+    from ..experiments import feedback_study
 
     say = log or (lambda msg: None)
     runs = ([("scored", rig)] if not tuning else
@@ -585,7 +585,7 @@ def robustness(rig, observer: str = "model", settings: RecedingSettings = DEFAUL
     intervals of the lag), else it plans as if there were none."""
     from dataclasses import replace
 
-    from . import feedback_study
+    from ..experiments import feedback_study
 
     def controller(r, line, delay_s):
         s = settings

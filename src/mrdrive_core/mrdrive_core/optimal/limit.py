@@ -43,8 +43,8 @@ from ..model.lines import build_line, first_elastic_hz
 from ..model.rig import with_parameters
 from ..plant import plant as _plant
 from ..plant.adjoint import Sensitivity
-from . import progress
-from .sweep import map_parallel
+from ..experiments import progress
+from ..experiments.sweep import map_parallel
 
 #: bump when the computation changes (invalidates the disk cache)
 LIMIT_VERSION = 1
@@ -289,7 +289,7 @@ def starting_points(problem: LimitProblem, names=STARTS, setup=None) -> dict:
     run, averaged over each interval); "best-constant" maps to None (found
     by ``best_constant`` in the worker that optimises from it)."""
     from ..control.controllers import control_setup
-    from .closed_loop import run_mode
+    from ..experiments.closed_loop import run_mode
 
     out = {}
     ones = np.ones((problem.n_int, problem.nd))
