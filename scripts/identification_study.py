@@ -57,7 +57,7 @@ def study_rig(name: str, duration: float = 2.5) -> dict:
     line = build_line(rig, "hybrid")
     f1 = first_elastic_hz(line)
     runs = {m: closed_loop.run_mode(rig, m, duration_s=duration, setup=setup)[0]
-            for m in closed_loop.LAWS}
+            for m in closed_loop.DEFAULT_LAWS}
     off = runs["off"]
     out = {"rig": name, "k_passive": setup.passive.k.tolist(), "window": {}}
     for te in ENDS:

@@ -47,7 +47,7 @@ def add_arguments(p) -> None:
 
 def run(args) -> int:
     from mrdrive_core.control.controllers import control_setup, make_controller
-    LAWS = checks.control_registry().LAWS
+    LAWS = checks.control_registry().DEFAULT_LAWS
     from mrdrive_core.experiments import closed_loop, figures
     from mrdrive_core.model.sections import CONTROL
 

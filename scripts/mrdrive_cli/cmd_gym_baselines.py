@@ -40,7 +40,7 @@ def run(args) -> int:
     env = gymnasium.make("mrdrive/Rig-v0", rig=rig, variations=args.variations)
     limit = "cached"
     if args.limit:
-        from mrdrive_core.optimal.limit import limit_for
+        from mrdrive_core.experiments.limit_runs import limit_for
 
         limit = limit_for(rig, log=lambda msg: print(f"gym-baselines: {msg}", file=sys.stderr))
     out = baselines.table(env, seeds=range(args.seeds), limit=limit)

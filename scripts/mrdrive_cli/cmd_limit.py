@@ -214,12 +214,11 @@ def _feedback_grid(args) -> int:
 
 
 def _figures(args) -> int:
-    from mrdrive_core.experiments import limit_figures
-    from mrdrive_core.optimal import limit
+    from mrdrive_core.experiments import limit_figures, limit_runs
 
     checks.writable_dir(args.figures, "DIR")
     rigs = _bundled_rigs()
-    res = {rig.name: limit.limit_for(rig, workers=args.workers, log=_say).as_dict()
+    res = {rig.name: limit_runs.limit_for(rig, workers=args.workers, log=_say).as_dict()
            for rig in rigs}
     _say("gradient check (adjoint vs central differences, 0.4 s nominal run) ...")
     paths, chk = limit_figures.write_all(args.figures, rigs[0], results=res)

@@ -65,11 +65,12 @@ def _robustness_job(args) -> int:
 
 
 def run(args) -> int:
+    from mrdrive_core.experiments import receding_study
     from mrdrive_core.optimal import receding
 
     rig, sources = _rig_and_sources(args, receding)
-    out = receding.study(rig, args.horizon, sources, args.max_iter, args.tuning,
-                         log=lambda m: print(f"receding: {m}", file=sys.stderr))
+    out = receding_study.study(rig, args.horizon, sources, args.max_iter, args.tuning,
+                               log=lambda m: print(f"receding: {m}", file=sys.stderr))
     if args.json:
         emit_json(out)
         return 0
@@ -88,7 +89,9 @@ def _robustness(rig, args, source, receding) -> int:
         raise checks.UsageError("needs a causal --source (kalman or model)")
     s = receding.RecedingSettings(horizon=args.horizon[0], max_iter=args.max_iter,
                                   past_s=receding.DEFAULT_SETTINGS.past_s)
-    out = receding.robustness(rig, source, s, known_delay=args.known_delay)
+    from mrdrive_core.experiments import receding_study
+
+    out = receding_study.robustness(rig, source, s, known_delay=args.known_delay)
     if args.json:
         emit_json(out)
         return 0

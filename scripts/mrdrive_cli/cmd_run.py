@@ -40,8 +40,10 @@ HELP = ("the main job: emulate the rig end to end (nominal/reverse x off/passive
 
 RIGS = ("nominal", "reverse")
 #: the modes a run has by default and can have: the built-in laws (feedback:
-#: docs/control.md section 9; a plug-in law runs with the controller's mode plugin)
-MODES = ALL_MODES = tuple(checks.control_registry().LAWS)
+#: docs/control.md section 9; a plug-in law runs with the controller's mode plugin);
+#: by default without the slow ones (receding: registry.SLOW_LAWS)
+MODES = tuple(checks.control_registry().DEFAULT_LAWS)
+ALL_MODES = tuple(checks.control_registry().LAWS)
 ROOT = Path(__file__).resolve().parents[2]
 #: highest ROS domain id, as in the help text; parsing checks against
 #: mrdrive_launch.domains.MAX_DOMAIN_ID itself (imported then: the help needs

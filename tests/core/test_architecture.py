@@ -4,9 +4,12 @@
   package, statically or at run time;
 * inside the core, each stage imports only the stages before it: ``model``
   only ``model``; ``io`` only ``model``/``io``; ``plant`` only ``model``/
-  ``io``/``plant``; ``control`` and ``analysis`` never ``plant`` or
+  ``io``/``plant``; ``control`` and ``analysis`` never ``plant``,
+  ``optimal`` or ``experiments``; ``optimal`` (the limit and the
+  receding-horizon law) ``plant``, ``control``, ``analysis``, never
   ``experiments``; ``experiments`` anything but ``envs``; ``envs`` (the
   Gymnasium environments) anything;
+* no import circle among the core's modules (function-local imports count);
 * ``mrdrive_controller``, ``mrdrive_common`` and ``mrdrive_driver`` never
   import ``mrdrive_sim`` (against the real rig the simulator is not
   installed), and their package.xml do not depend on it;
@@ -35,7 +38,7 @@ ALLOWED = {
     "plant": {"model", "io", "plant"},
     "control": {"model", "io", "control"},
     "analysis": {"model", "io", "analysis"},
-    "optimal": {"model", "io", "plant", "control", "analysis", "optimal", "experiments"},
+    "optimal": {"model", "io", "plant", "control", "analysis", "optimal"},
     "experiments": {"model", "io", "plant", "control", "analysis", "optimal", "experiments",
                     "rigs"},
     "envs": {"model", "io", "plant", "control", "analysis", "optimal", "experiments", "envs"},
@@ -105,6 +108,94 @@ def test_core_stages_import_only_earlier_stages():
             if parts[1] not in ALLOWED[stage]:
                 offenders.append(f"{rel} ({stage}) imports {name}")
     assert not offenders, offenders
+
+
+def _module_name(path: Path) -> str:
+    rel = path.relative_to(SRC / "mrdrive_core").with_suffix("")
+    parts = list(rel.parts)
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def _import_graph() -> dict[str, set[str]]:
+    """{module: the core modules it imports} over every module of the core,
+    function-local imports included (``from pkg import mod`` names the module
+    ``pkg.mod`` when that is one, else ``pkg``); a package's own
+    ``__init__`` is not an edge of its submodules."""
+    mods = {_module_name(f): f for f in _modules(CORE)}
+    root = SRC / "mrdrive_core"
+    graph = {}
+    for name, f in mods.items():
+        out = set()
+        for imp in _imports(f, _package_of(f, root)):
+            # longest prefix that is a module of the core
+            parts = imp.split(".")
+            while parts and ".".join(parts) not in mods:
+                parts.pop()
+            target = ".".join(parts)
+            if target and target != name and not name.startswith(target + "."):
+                out.add(target)
+        graph[name] = out
+    return graph
+
+
+def _a_cycle(graph: dict[str, set[str]]):
+    """One import circle of ``graph`` as [m0, m1, ..., m0], or None."""
+    state, stack = {}, []
+
+    def visit(m):
+        state[m] = 1
+        stack.append(m)
+        for n in sorted(graph.get(m, ())):
+            if state.get(n) == 1:
+                return stack[stack.index(n):] + [n]
+            if n not in state:
+                found = visit(n)
+                if found:
+                    return found
+        stack.pop()
+        state[m] = 2
+        return None
+
+    for m in sorted(graph):
+        if m not in state:
+            found = visit(m)
+            if found:
+                return found
+    return None
+
+
+def test_the_cycle_finder_finds_a_circle_and_no_false_one():
+    assert _a_cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}}) in (["a", "b", "c", "a"],)
+    assert _a_cycle({"a": {"b", "c"}, "b": {"c"}, "c": set()}) is None
+    assert _a_cycle({"a": {"a"}}) == ["a", "a"]
+
+
+def test_no_import_circle_among_core_modules():
+    """The core's module import graph (every import, function-local ones
+    too) has no circle: each module can be read and tested after the ones it
+    uses."""
+    graph = _import_graph()
+    assert "mrdrive_core.optimal.limit" in graph
+    assert "mrdrive_core.plant.adjoint" in graph["mrdrive_core.optimal.limit"]
+    cycle = _a_cycle(graph)
+    assert cycle is None, "import circle: " + " -> ".join(cycle)
+
+
+#: the stages in order: each imports only itself and stages before it
+STAGE_ORDER = (("rigs",), ("model",), ("io",), ("plant", "control", "analysis"),
+               ("optimal",), ("experiments",), ("envs",))
+
+
+def test_stage_order_holds_in_the_allowed_table():
+    """``ALLOWED`` never lets a stage import a later one of STAGE_ORDER
+    (``examples``, user-level laws, stand aside)."""
+    rank = {s: i for i, group in enumerate(STAGE_ORDER) for s in group}
+    for stage, allowed in ALLOWED.items():
+        if stage not in rank:
+            continue
+        later = {a for a in allowed if rank.get(a, -1) > rank[stage]}
+        assert not later, f"{stage} may import the later stage(s) {sorted(later)}"
+    assert set(rank) >= set(ALLOWED) - {"examples"}
 
 
 def test_model_imports_no_plant_and_control_no_plant():

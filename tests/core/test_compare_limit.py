@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from mrdrive_core.control.controllers import control_setup
-from mrdrive_core.experiments import closed_loop
+from mrdrive_core.experiments import closed_loop, limit_runs
 from mrdrive_core.optimal import limit
 from mrdrive_core.model.rig import load_rig
 
@@ -33,7 +33,7 @@ def test_compare_reads_a_cached_limit_and_runs_its_schedule(tmp_path, monkeypatc
         total_percent_of_off=float("nan"), peaks_over_mn={}, objective=float("nan"),
         iterations=0, history=[], starts={}, best_start="passive",
         settings={"duration_s": 0.3})
-    path = limit._cache_path(rig, settings)
+    path = limit_runs._cache_path(rig, settings)
     path.parent.mkdir(parents=True)
     path.write_text(json.dumps(res.as_dict()))
 

@@ -11,6 +11,7 @@ import pytest
 
 from tests.core._plant_fixtures import bank
 from mrdrive_core.analysis.measures import dynamic_in_window
+from mrdrive_core.experiments import limit_runs
 from mrdrive_core.optimal import limit
 from mrdrive_core.model.linear import LinearLine
 from mrdrive_core.model.rig import load_rig
@@ -145,16 +146,16 @@ def test_limit_for_reads_the_cache_the_second_time(rig, tmp_path, monkeypatch):
                                   history=[60.0, 50.0], starts={}, best_start="k_max")
                 for r, _ in cases]
 
-    monkeypatch.setattr(limit, "compute_limits", fake)
-    a = limit.limit_for(rig)
-    b = limit.limit_for(rig)
-    c = limit.limit_for(rig, lag_s=0.002)
+    monkeypatch.setattr(limit_runs, "compute_limits", fake)
+    a = limit_runs.limit_for(rig)
+    b = limit_runs.limit_for(rig)
+    c = limit_runs.limit_for(rig, lag_s=0.002)
     assert calls == [1, 1]
     assert a.dynamic_percent_of_off == b.dynamic_percent_of_off == 50.0
     assert b.cache.startswith(str(tmp_path)) and b.cache != c.cache
     monkeypatch.setenv("MRDRIVE_CACHE", "off")
-    limit.limit_for(rig)
-    limit.limit_for(rig)
+    limit_runs.limit_for(rig)
+    limit_runs.limit_for(rig)
     assert calls == [1, 1, 1, 1]
 
 

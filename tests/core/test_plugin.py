@@ -256,7 +256,7 @@ def test_compare_with_a_plug_in_law_keeps_the_schema(main_cli):
                             "--law", SKYHOOK, "--law-params", '{"c": 2.0}', "--json")
     assert rc == 0, err
     data = json.loads(out)
-    assert list(data["modes"]) == [*registry.LAWS, "plugin"] and data["law"] == SKYHOOK
+    assert list(data["modes"]) == [*registry.DEFAULT_LAWS, "plugin"] and data["law"] == SKYHOOK
     keys = {m: set(s) for m, s in data["modes"].items()}
     assert all(k == keys["off"] for k in keys.values())
     assert np.isfinite(data["modes"]["plugin"]["dynamic_percent_of_off"])

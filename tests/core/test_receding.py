@@ -104,13 +104,19 @@ def test_model_observer_tracks_the_plant_on_the_exact_model(rig):
 
 @pytest.mark.slow
 def test_mode_receding_runs_through_run_mode(rig):
-    """``closed_loop.run_mode(rig, "receding")``: the causal law (model
-    observer, the default horizon) in the loop, commands inside the range."""
+    """``closed_loop.run_mode(rig, "receding")``: the registry's law (the
+    causal law, model observer, the default horizon) through control's one
+    command path (a trusted LawRunner, as the controller node runs it),
+    commands inside the range."""
+    from mrdrive_core.control import plugin, registry
     from mrdrive_core.experiments import closed_loop
 
     tr, ctrl = closed_loop.run_mode(rig, "receding", duration_s=0.02)
-    assert isinstance(ctrl, receding.CausalLaw)
-    assert ctrl.law.model.H == receding.DEFAULT_SETTINGS.horizon
+    assert registry.LAWS["receding"] == "mrdrive_core.optimal.receding:Receding"
+    assert isinstance(ctrl, plugin.LawController) and ctrl.runner.trusted
+    assert isinstance(ctrl.law, receding.Receding)
+    assert isinstance(ctrl.law.law, receding.CausalLaw)
+    assert ctrl.law.law.law.model.H == receding.DEFAULT_SETTINGS.horizon
     k = np.asarray(tr.k_command)[1:]
     lo = np.array([d.k_min for d in rig.dampers])
     hi = np.array([d.k_max for d in rig.dampers])

@@ -250,8 +250,8 @@ def test_damper_command_modes_and_range_agree():
 
     consts = (DamperCommand.MODE_OFF, DamperCommand.MODE_PASSIVE,
               DamperCommand.MODE_SEMI_ACTIVE, DamperCommand.MODE_FEEDBACK,
-              DamperCommand.MODE_PLUGIN)
-    assert set(consts) == set(MODES) == set(VALID_MODES) and len(MODES) == 5
+              DamperCommand.MODE_RECEDING, DamperCommand.MODE_PLUGIN)
+    assert set(consts) == set(MODES) == set(VALID_MODES) and len(MODES) == 6
     msg_text = (ROOT / "src" / "mrdrive_msgs" / "msg" / "DamperCommand.msg").read_text()
     page = (ROOT / "docs" / "topic-contract.md").read_text()
     assert "[0, k_max]" in msg_text and "[0, k_max]" in page

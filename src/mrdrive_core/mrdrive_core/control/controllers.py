@@ -27,14 +27,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..io.channels import Sample, stamp_ns, stamp_time
+from ..io.channels import Sample
 from ..model.rig import require_rig
 from . import estimator as _est
 from . import feedback as _fb
 from . import frf as _frf
 from . import laws as _laws
 
-from .registry import LAWS, MODES, PLUGIN  # noqa: F401  (MODES re-exported)
+from .plugin import message_time as _message_time   # a state's time as the nodes see it
+from .registry import COMPILED, LAWS, MODES, PLUGIN  # noqa: F401  (MODES re-exported)
 
 
 @dataclass(frozen=True)
@@ -125,17 +126,6 @@ def command_k(setup: ControlSetup, mode: str, lines_e=None, lines_r=None):
     return np.clip(k, setup.k_min, setup.k_max)
 
 
-def _message_time(t) -> float:
-    """The time [s] a node computes from the state's stamp (its integer
-    nanoseconds); non-finite or non-numeric times pass unchanged (the
-    estimator ignores them)."""
-    try:
-        t = float(t)
-    except (TypeError, ValueError):
-        return float("nan")
-    return stamp_time(stamp_ns(t)) if np.isfinite(t) else t
-
-
 class Controller:
     """``callable(Sample) -> k_command`` for ``plant.simulate`` (batch runs).
 
@@ -159,14 +149,17 @@ class Controller:
 
     def __init__(self, setup: ControlSetup | None, mode: str, log: bool = True,
                  design: "_fb.FeedbackDesign | None" = None, command_every: int = 1):
-        if mode not in LAWS:
-            raise ValueError(f"mode must be one of {tuple(LAWS)}, not {mode!r} (mode "
-                             "plugin: make_controller)")
+        if mode not in COMPILED:
+            raise ValueError(f"mode must be one of {COMPILED}, not {mode!r} (the other "
+                             "modes: make_controller)")
         if int(command_every) < 1:
             raise ValueError(f"command_every must be >= 1, not {command_every!r}")
         if mode == "feedback" and int(command_every) != 1:
             raise ValueError("mode feedback answers every state: command_every must be 1")
         self.command_every = int(command_every)
+        #: mode off: every command None (k = 0 exactly), so a batch run may
+        #: integrate it as the uncontrolled run (``plant.simulate(controller=None)``)
+        self.uncontrolled = mode == "off"
         self._calls = 0
         self._k_held = None
         if mode == "feedback" and design is None:
@@ -292,7 +285,9 @@ def make_controller(rig, mode: str, line=None, setup: ControlSetup | None = None
     ----------
     rig : Rig.
     mode : one of ``registry.MODES``: "off" | "passive" | "semi-active" |
-        "feedback" | "plugin".
+        "feedback" (``registry.COMPILED``: the compiled ``Controller``) |
+        "receding" (its class through a trusted ``plugin.LawController``, as
+        the controller node runs it) | "plugin".
     line : LinearLine used for the controller's FRFs (default: the rig's
         hybrid line) or the feedback observer's (default: its modal line).
     setup : a prebuilt ControlSetup (skips the start-up computation).
@@ -313,6 +308,9 @@ def make_controller(rig, mode: str, line=None, setup: ControlSetup | None = None
         return plugin_controller(rig, law, law_params, setup=setup or control_setup(rig, line=line),
                                  command_every=command_every, budget_s=budget_s,
                                  max_failures=max_failures, log=log)
+    if mode not in COMPILED:     # a registered law without a compiled form: its own class
+        return plugin_controller(rig, None, setup=setup or control_setup(rig, line=line),
+                                 mode=mode)
     if mode == "off":
         return Controller(None, "off")
     if mode == "feedback":
@@ -335,16 +333,20 @@ def law_context(rig, setup: ControlSetup, control_period_s: float = 1e-3):
 
 def plugin_controller(rig, law: str | None, law_params=None, *, setup: ControlSetup,
                       command_every: int = 1, budget_s: float | None = None,
-                      max_failures: int | None = None, log=None, control_period_s=1e-3):
+                      max_failures: int | None = None, log=None, control_period_s=1e-3,
+                      mode: str = PLUGIN):
     """Mode plugin in the batch core: the law ``package.module:Class`` loaded
     and started as the controller node does (``plugin.start_law``), behind
-    its ``LawRunner``, as a ``plugin.LawController``."""
+    its ``LawRunner``, as a ``plugin.LawController``.  ``mode`` a built-in
+    law's (``registry.LAWS``, ``law`` None): its class, trusted as the node
+    trusts it (no budget, no clip)."""
     from . import plugin as _pl
     from .registry import law_spec
 
-    spec = law_spec(PLUGIN, law)
+    spec = law_spec(mode, law)
     started = _pl.start_law(spec, law_context(rig, setup, control_period_s), law_params)
     runner = _pl.LawRunner(started, law_context(rig, setup, control_period_s),
                            budget_s=budget_s, log=log, name=f"law {spec}",
-                           max_failures=max_failures or _pl.DEFAULT_MAX_FAILURES)
+                           max_failures=max_failures or _pl.DEFAULT_MAX_FAILURES,
+                           trusted=mode in LAWS)
     return _pl.LawController(runner, estimator=setup.estimator, command_every=command_every)

@@ -47,12 +47,23 @@ from typing import Any, Callable, Mapping, Protocol, Sequence, runtime_checkable
 
 import numpy as np
 
-from .controllers import _message_time   # a state's time as the nodes compute it
+from ..io.channels import stamp_ns, stamp_time
 from .feedback import Measured
 
 __all__ = ["Law", "LawContext", "Lines", "Measured", "LawRunner", "LawController",
            "load_law_class", "parse_law_params", "start_law", "message_lines",
            "DEFAULT_MAX_FAILURES", "CAUSES"]
+
+def message_time(t) -> float:
+    """The time [s] a node computes from the state's stamp (its integer
+    nanoseconds); non-finite or non-numeric times pass unchanged (the
+    estimator ignores them)."""
+    try:
+        t = float(t)
+    except (TypeError, ValueError):
+        return float("nan")
+    return stamp_time(stamp_ns(t)) if np.isfinite(t) else t
+
 
 #: failures in a row after which the runner commands the passive optimum
 DEFAULT_MAX_FAILURES = 10
@@ -351,7 +362,7 @@ class LawController:
         self.log = [] if log else None
 
     def __call__(self, sample):
-        t = _message_time(getattr(sample, "t", float("nan")))
+        t = message_time(getattr(sample, "t", float("nan")))
         names = tuple(getattr(sample, "sensor_names", ()))
         speeds = np.asarray(getattr(sample, "sensor_speeds", ()), dtype=float)
         new = not self._calls % self.command_every

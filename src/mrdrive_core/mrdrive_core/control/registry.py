@@ -10,12 +10,20 @@ built-in laws are listed here by that name and loaded by the same loader
 ``passive``    the constant eq. 10 optimum
 ``semi-active`` eq. 9 solved for every spectrum
 ``feedback``   the state feedback of ``control.feedback`` (every state's speeds)
+``receding``   the receding-horizon law of ``optimal.receding`` (every state's
+               speeds; a horizon optimised every actuator lag on the plant's model)
 =============  ================================================================
 
 ``MODES`` (the values of the controller's ``mode`` and of
 ``DamperCommand.mode``) are these names and ``"plugin"``: the law named by
 the controller's ``law`` parameter (``--law`` of ``mrdrive compare``).
 Nothing else in the project lists the modes.
+
+A law is named here by its string only (no import), so the registry in
+``control`` may name a law of a later stage (``optimal``): it is imported
+when a controller of its mode is built.  ``SLOW_LAWS`` are the laws whose
+decision takes longer than the graph's control period (1 ms) on this
+machine: ``compare`` and ``mrdrive run`` leave them out unless asked for.
 """
 from __future__ import annotations
 
@@ -25,7 +33,19 @@ LAWS = {
     "passive": "mrdrive_core.control.builtin:Passive",
     "semi-active": "mrdrive_core.control.builtin:SemiActive",
     "feedback": "mrdrive_core.control.builtin:Feedback",
+    "receding": "mrdrive_core.optimal.receding:Receding",
 }
+
+#: the built-in laws with a compiled batch form (``controllers.Controller``,
+#: equal to their class bit for bit); the others run their class
+COMPILED = ("off", "passive", "semi-active", "feedback")
+
+#: the laws whose decision takes longer than the control period (tens of ms
+#: per 5 ms decision, docs/control.md section 9.8): not run unless asked for
+SLOW_LAWS = ("receding",)
+
+#: the laws run by default (``compare``, ``mrdrive run``): LAWS but SLOW_LAWS
+DEFAULT_LAWS = tuple(m for m in LAWS if m not in SLOW_LAWS)
 
 #: the mode of a plug-in law (its class named by ``law``)
 PLUGIN = "plugin"
@@ -35,7 +55,7 @@ MODES = (*LAWS, PLUGIN)
 
 #: the paper's modes (off, passive, semi-active): what ``compare``, the
 #: fatigue study and the report run by default
-PAPER_MODES = tuple(m for m in LAWS if m != "feedback")
+PAPER_MODES = ("off", "passive", "semi-active")
 
 
 def law_spec(mode: str, law: str | None = None) -> str:

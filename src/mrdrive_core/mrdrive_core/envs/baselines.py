@@ -13,7 +13,7 @@ A policy is ``callable(obs) -> action``, made fresh per episode by
 * ``passive``: eq. 10's constant optimum;
 * ``semi-active``: eq. 9 (``control.controllers``, mode "semi-active");
 * ``feedback``: the state feedback (``control.feedback``);
-* ``limit``: the offline limit's open-loop schedule (``experiments.limit``)
+* ``limit``: the offline limit's open-loop schedule (``optimal.limit``)
   replayed as actions, when it is in the disk cache (``scripts/mrdrive
   compare --limit`` or ``scripts/mrdrive limit`` computes it, minutes);
   otherwise its row says so.
@@ -98,7 +98,7 @@ def table(env, *, seeds=range(4), baselines=BASELINES, limit="cached", setup=Non
     setup = setup or control_setup(u.rig)
     note_limit = None
     if limit == "cached":
-        from ..optimal.limit import cached_limit
+        from ..experiments.limit_runs import cached_limit
 
         limit = cached_limit(u.rig)
         if limit is None:

@@ -21,7 +21,7 @@ from ..model.rig import load_rig, with_parameters
 from . import closed_loop
 
 #: the laws measured: every built-in law but "off" (passive, semi-active, feedback)
-LAWS = tuple(m for m in registry.LAWS if m != "off")
+LAWS = tuple(m for m in registry.DEFAULT_LAWS if m != "off")
 #: the end of the start-up the chart shows [s]
 CHART_T_END = 0.6
 

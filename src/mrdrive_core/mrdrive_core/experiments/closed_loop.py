@@ -36,7 +36,7 @@ import numpy as np
 from ..analysis.measures import STARTUP_S, WINDOW_S, paper_parts, paper_summary
 from ..analysis.measures import static_response  # noqa: F401  (re-exported)
 from ..control.controllers import ControlSetup, control_setup, make_controller
-from ..control.registry import LAWS, MODES, PAPER_MODES, PLUGIN  # noqa: F401  (re-exported)
+from ..control.registry import DEFAULT_LAWS, LAWS, MODES, PAPER_MODES, PLUGIN  # noqa: F401
 from ..model.lines import build_line
 from ..model.sections import CONTROL
 from ..plant import plant as _plant
@@ -142,7 +142,7 @@ class ModeSummary:
 @dataclass(frozen=True)
 class LimitFacts:
     """The optimisation facts of the offline limit in a comparison
-    (``experiments.limit.LimitResult``): lag_s, interval_s [s]; intervals
+    (``optimal.limit.LimitResult``): lag_s, interval_s [s]; intervals
     of the schedule; iterations of the best start; best_start;
     objective_percent : the optimiser's value [%]; starts : {start:
     objective [%]}; result : the LimitResult itself (not in the JSON)."""
@@ -260,20 +260,18 @@ def run_mode(rig, mode: str, *, duration_s: float = WINDOW_S, model: str = "hybr
 
     ``command_every`` N: one new command per N control periods, the
     estimator fed every period (the graph's plant ``command_every``).
-    Mode ``"receding"`` (batch only, docs/control.md section 9.8): the
-    receding-horizon law of ``experiments.receding`` (tens of seconds per run).
+    Every mode's controller is ``control.controllers.make_controller``'s
+    (mode ``"receding"``: the receding-horizon law of ``optimal.receding``,
+    tens of seconds per run; docs/control.md section 9.8); one that is
+    ``uncontrolled`` (mode off) runs as the plant's uncontrolled run.
     ``sim_kw``: further ``plant.simulate`` / ``Plant`` keywords (checked
     before anything runs, ``plant.check_options``)."""
     _plant.check_options(sim_kw, _plant.SIMULATE_OPTIONS, "run_mode")
-    if mode == "receding":      # the plant's model in the loop: experiments stage
-        from ..optimal.receding import make_controller as receding_controller
-        ctrl = receding_controller(rig)
-    else:
-        ctrl = make_controller(rig, mode, setup=setup, command_every=command_every,
-                               **({"law": law, "law_params": law_params}
-                                  if mode == PLUGIN else {}))
+    ctrl = make_controller(rig, mode, setup=setup, command_every=command_every,
+                           **({"law": law, "law_params": law_params}
+                              if mode == PLUGIN else {}))
     res = _plant.simulate(rig, duration_s=duration_s,
-                          controller=None if mode == "off" else ctrl,
+                          controller=None if getattr(ctrl, "uncontrolled", False) else ctrl,
                           model=model, **sim_kw)
     return res, ctrl
 
@@ -341,7 +339,7 @@ def compare(rig, *, duration_s: float | None = None, model: str = "hybrid",
     ``duration_s`` defaults to the rig's ``control.duration_s`` (default the
     measure's window, 1.0 s); the summary's window is [0, min(duration,
     window_s)] (``window_s`` default 1.0 s, the paper's measure).
-    ``limit``: add the offline limit (``experiments.limit.limit_for``: the
+    ``limit``: add the offline limit (``experiments.limit_runs.limit_for``: the
     best open-loop k(t) at the rig's lag, from the disk cache or computed,
     minutes on a cold cache) as mode "limit", its schedule run through the
     same plant; its optimisation facts are ``Comparison.limit``.
@@ -374,13 +372,14 @@ def compare(rig, *, duration_s: float | None = None, model: str = "hybrid",
     best = None
     if limit:
         from ..optimal import limit as _limit
+        from . import limit_runs
         lo = dict(limit_options or {})
         if limit == "cached":
             lo.pop("workers", None)
             lo.pop("refresh", None)
-            best = _limit.cached_limit(rig, **lo)
+            best = limit_runs.cached_limit(rig, **lo)
         else:
-            best = _limit.limit_for(rig, log=limit_log, **lo)
+            best = limit_runs.limit_for(rig, log=limit_log, **lo)
     if best is not None:
         results["limit"] = _limit.limit_trace(rig, best, duration_s, model=model, **sim_kw)
         ctrls["limit"] = None

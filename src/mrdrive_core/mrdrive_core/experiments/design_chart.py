@@ -3,7 +3,7 @@ actuator lag x ring inertia, both rigs (issue 13, deliverable 5).
 
 For each rig, ring inertia J (the identified bound, ``identification.
 RING_CAP_KGM2`` = 0.02 kg m^2 per ring, and twice it) and actuator lag
-(0.5-10 ms): the limit (``experiments.limit``, intervals as long as the
+(0.5-10 ms): the limit (``optimal.limit``, intervals as long as the
 lag), the paper's laws on that J (the better of eq. 9 / eq. 10, at the
 rig's lag) and the reference, the better of the paper's laws on the rig as
 it is.  ``causal`` is a hook for a causal law's result on a variant
@@ -19,7 +19,8 @@ from typing import Callable, Optional
 
 from .closed_loop import Comparison, compare
 from .identification.unknowns import RING_CAP_KGM2
-from ..optimal.limit import LimitSettings, limits_for, rig_variant
+from ..optimal.limit import LimitSettings, rig_variant
+from .limit_runs import limits_for
 
 #: actuator lags of the chart [s]
 LAGS_S = (0.5e-3, 1e-3, 2e-3, 5e-3, 10e-3)

@@ -5,7 +5,7 @@ H-infinity criterion on the tool-torque FRF).  The start-up the paper
 scores is a transient: the excitation sweeps through the resonances once,
 so the relevant quantity is the energy of the response, not its worst
 harmonic amplitude.  Three criteria are compared here with the time-domain
-truth (the plant's dynamic RMS, ``experiments.limit.best_constant``):
+truth (the plant's dynamic RMS, ``optimal.limit.best_constant``):
 
 * ``eq10`` : min_k max_f FRF_r(f, k) (``control.laws.passive_optimum``);
 * ``h2``   : min_k int FRF_r(f, k)^2 df over the FRF band (an H2 norm of

@@ -19,7 +19,8 @@ samples of D); dR/dK follows from the discrete adjoint of the plant's RK4
 (``plant.adjoint``), summed over the steps of each interval.  The
 optimiser is L-BFGS-B in u = ln K with the device bounds, from several
 starts (eq. 10's constant k, k_max, eq. 9's trajectory, the time-domain best
-constant), spread over ``experiments.sweep.map_parallel``.
+constant); ``experiments.limit_runs`` spreads the starts over worker
+processes and keeps the results in the disk cache (``limit_for``).
 
 Second objective: the peak, as a smooth maximum (the p-norm of each
 segment's torque over the window, % of the uncontrolled run's, averaged
@@ -29,12 +30,8 @@ Units: k in N m s/rad, times in s, torques in N m; measures in %.
 """
 from __future__ import annotations
 
-import json
 import math
-import os
-import time
 from dataclasses import asdict, dataclass, field
-from pathlib import Path
 
 import numpy as np
 
@@ -43,8 +40,6 @@ from ..model.lines import build_line, first_elastic_hz
 from ..model.rig import with_parameters
 from ..plant import plant as _plant
 from ..plant.adjoint import Sensitivity
-from ..experiments import progress
-from ..experiments.sweep import map_parallel
 
 #: bump when the computation changes (invalidates the disk cache)
 LIMIT_VERSION = 1
@@ -216,8 +211,9 @@ class LimitProblem:
 # ---------------------------------------------------------------------------
 # Optimisation
 # ---------------------------------------------------------------------------
-def optimise(problem: LimitProblem, K0, max_iter: int = 300) -> dict:
-    """L-BFGS-B from the schedule K0 (n_int, nd) or a constant (nd,).
+def optimise(problem: LimitProblem, K0, max_iter: int = 300, on_iteration=None) -> dict:
+    """L-BFGS-B from the schedule K0 (n_int, nd) or a constant (nd,);
+    ``on_iteration()`` is called after each iteration (progress).
 
     Returns {"K": (n_int, nd), "objective", "start_objective", "iterations",
     "evaluations", "history" (objective per iteration, the start first)}."""
@@ -233,17 +229,15 @@ def optimise(problem: LimitProblem, K0, max_iter: int = 300) -> dict:
         last["J"] = J
         return J, g
 
-    steps = progress.Steps("optimiser iterations (at most)", int(max_iter))
-
     def cb(_u):
         hist.append(float(last["J"]))
-        steps.advance()
+        if on_iteration is not None:
+            on_iteration()
 
     e0 = problem.n_evals
-    with steps:
-        res = minimize(fun, u0, jac=True, method="L-BFGS-B", bounds=problem.bounds(),
-                       callback=cb, options=dict(maxiter=int(max_iter), maxcor=20,
-                                                 ftol=1e-10, gtol=1e-8))
+    res = minimize(fun, u0, jac=True, method="L-BFGS-B", bounds=problem.bounds(),
+                   callback=cb, options=dict(maxiter=int(max_iter), maxcor=20,
+                                             ftol=1e-10, gtol=1e-8))
     u = res.x
     J = problem.value(u)
     if J > j0:           # never worse than the start
@@ -288,8 +282,7 @@ def starting_points(problem: LimitProblem, names=STARTS, setup=None) -> dict:
     constant), "k_max", "semi-active" (eq. 9's commands of a closed-loop
     run, averaged over each interval); "best-constant" maps to None (found
     by ``best_constant`` in the worker that optimises from it)."""
-    from ..control.controllers import control_setup
-    from ..experiments.closed_loop import run_mode
+    from ..control.controllers import control_setup, make_controller
 
     out = {}
     ones = np.ones((problem.n_int, problem.nd))
@@ -301,8 +294,9 @@ def starting_points(problem: LimitProblem, names=STARTS, setup=None) -> dict:
         elif name == "k_max":
             out[name] = ones * problem.k_max
         elif name == "semi-active":
-            tr, _ = run_mode(problem.rig, "semi-active",
-                             duration_s=problem.settings.duration_s, setup=setup)
+            tr = _plant.simulate(problem.rig, duration_s=problem.settings.duration_s,
+                                 controller=make_controller(problem.rig, "semi-active",
+                                                            setup=setup))
             kc = np.asarray(tr.k_command, dtype=float)
             idx = np.minimum((np.asarray(tr.t) / problem.tau + 1e-6).astype(int),
                              problem.n_int - 1)
@@ -313,62 +307,6 @@ def starting_points(problem: LimitProblem, names=STARTS, setup=None) -> dict:
             out[name] = None
         else:
             raise ValueError(f"unknown start {name!r}; one of {STARTS}")
-    return out
-
-
-_PROBLEMS: dict = {}
-
-
-def _problem(rig, settings) -> LimitProblem:
-    """A per-process LimitProblem (the compiled plant and adjoint reused;
-    worker processes forked after the first build inherit the compiled code)."""
-    key = (json.dumps(rig.data, sort_keys=True, default=str), settings)
-    if key not in _PROBLEMS:
-        if len(_PROBLEMS) > 4:
-            _PROBLEMS.clear()
-        _PROBLEMS[key] = LimitProblem(rig, settings)
-    return _PROBLEMS[key]
-
-
-def _task_path(rig, settings, name) -> Path:
-    """Where a finished (case, start) task is kept, so an interrupted
-    computation resumes (``cache_dir()``, next to the results)."""
-    d = cache_dir()
-    return None if d is None else d / f"limit-task-{cache_key(rig, settings)}-{name}.json"
-
-
-def _optimise_task(task):
-    rig, settings, name, K0 = task
-    path = _task_path(rig, settings, name)
-    if path is not None and path.is_file():
-        try:
-            return json.loads(path.read_text())
-        except (OSError, ValueError):
-            pass
-    out = _optimise_fresh(rig, settings, name, K0)
-    if path is None:
-        return out
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(f".{os.getpid()}.tmp")
-        tmp.write_text(json.dumps({**out, "K": np.asarray(out["K"]).tolist()}))
-        tmp.replace(path)
-    except OSError:
-        pass
-    return out
-
-
-def _optimise_fresh(rig, settings, name, K0):
-    t0 = time.perf_counter()
-    prob = _problem(rig, settings)
-    bc = None
-    if K0 is None:
-        bc = best_constant(prob)
-        K0 = np.ones((prob.n_int, prob.nd)) * np.asarray(bc["k"])
-    out = optimise(prob, K0, settings.max_iter)
-    out["name"] = name
-    out["best_constant"] = None if bc is None else {"k": bc["k"], "objective": bc["objective"]}
-    out["elapsed_s"] = time.perf_counter() - t0
     return out
 
 
@@ -386,7 +324,8 @@ class LimitResult:
     the best start; history : its objective per iteration [%]; starts :
     per start {objective, start_objective, iterations, history, elapsed_s};
     best_start; best_constant {k, objective}; settings; elapsed_s : wall
-    time of the computation [s].
+    time of the computation [s]; cache : the file it was read from or
+    stored to (``experiments.limit_runs``).
     """
 
     rig: str
@@ -443,160 +382,13 @@ def evaluate_schedule(rig, times, K, duration_s: float = WINDOW_S,
                          list(tr.segment_names), float(rig.rated_torque_nm))
 
 
-def compute_limits(cases, workers: int = 2, log=None) -> list:
-    """The limits of ``cases`` [(rig, LimitSettings)]: every (case, start)
-    pair is one L-BFGS-B task over at most ``workers`` processes
-    (``sweep.map_parallel``); each case's best schedule is re-run through
-    ``plant.simulate`` and summarised as ``compare`` does.  Returns a
-    LimitResult per case."""
-    t0 = time.perf_counter()
-    say = log or (lambda msg: None)
-    tasks, probs = [], []
-    for base, settings in cases:
-        prob = _problem(base, settings)
-        probs.append((base, prob))
-        say(f"limit {base.name}: {prob.n_int} intervals of {prob.tau * 1e3:g} ms x "
-            f"{prob.nd} dampers, rings {prob.plant.bank.ring_inertia.tolist()} kg m^2; "
-            f"starts {', '.join(settings.starts)}")
-        for name, K0 in starting_points(prob, settings.starts).items():
-            tasks.append((len(probs) - 1, (base, settings, name, K0)))
-    outs = map_parallel(_optimise_task, [t for _, t in tasks], workers,
-                        label="limit optimisations")
-    results = []
-    for c, (base, prob) in enumerate(probs):
-        mine = [o for (ci, _), o in zip(tasks, outs) if ci == c]
-        best = min(mine, key=lambda o: o["objective"])
-        bc = next((o["best_constant"] for o in mine if o["best_constant"]), {})
-        s = prob.settings
-        summ = evaluate_schedule(prob.rig, prob.times, best["K"], s.duration_s, s.window_s)
-        say(f"limit {base.name}: {summ['dynamic_percent_of_off']:.2f} % "
-            f"(start {best['name']}, {best['iterations']} iterations)")
-        results.append(LimitResult(
-            rig=base.name, times=prob.times.tolist(), k=np.asarray(best["K"]).tolist(),
-            interval_s=prob.tau, lag_s=float(np.max(prob.plant.bank.lag_s)),
-            ring_inertia_kgm2=prob.plant.bank.ring_inertia.tolist(),
-            dynamic_percent_of_off=float(summ["dynamic_percent_of_off"]),
-            total_percent_of_off=float(summ["total_percent_of_off"]),
-            peaks_over_mn={n: v["peak_over_mn"] for n, v in summ["segments"].items()},
-            objective=best["objective"], iterations=best["iterations"],
-            history=best["history"],
-            starts={o["name"]: {k: o[k] for k in ("objective", "start_objective",
-                                                  "iterations", "evaluations", "history",
-                                                  "elapsed_s", "message")} for o in mine},
-            best_start=best["name"], best_constant=bc, settings=_settings_dict(s),
-            elapsed_s=time.perf_counter() - t0))
-    return results
-
-
-def compute_limit(rig, settings: LimitSettings = LimitSettings(), workers: int = 2,
-                  log=None) -> "LimitResult":
-    """The limit of one rig (``compute_limits`` of one case)."""
-    return compute_limits([(rig, settings)], workers, log)[0]
-
-
-def _settings_dict(s: LimitSettings) -> dict:
+def settings_dict(s: LimitSettings) -> dict:
+    """The settings as JSON-ready values (the LimitResult's ``settings``)."""
     d = asdict(s)
     d["starts"] = list(s.starts)
     return d
 
 
-# ---------------------------------------------------------------------------
-# Disk cache
-# ---------------------------------------------------------------------------
-#: the core stages whose code a cached limit depends on (the plant, its
-#: line and the measure); a change of their source misses the cache
-CACHE_STAGES = ("model", "plant", "analysis")
-
-
-def cache_dir() -> Path | None:
-    """``io.diskcache.cache_root()``/limit ($MRDRIVE_CACHE or ~/.cache/mrdrive,
-    never inside the repository); None when the cache is off."""
-    from ..io.diskcache import cache_root
-
-    root = cache_root()
-    return None if root is None else root / "limit"
-
-
-def cache_key(rig, settings: LimitSettings) -> str:
-    """sha256 (24 hex) of the code of CACHE_STAGES, the rig's content, the
-    settings and LIMIT_VERSION (the limit's own code)."""
-    from ..io.diskcache import key_of, rig_fingerprint
-
-    return key_of(CACHE_STAGES, rig_fingerprint(rig),
-                  json.dumps(_settings_dict(settings), sort_keys=True),
-                  LIMIT_VERSION)[:24]
-
-
-def _cache_path(rig, settings) -> Path | None:
-    d = cache_dir()
-    return None if d is None else d / f"limit-{cache_key(rig, settings)}.json"
-
-
-def _read_cached(path: Path | None):
-    if path is None:
-        return None
-    try:
-        d = json.loads(path.read_text())
-        d["cache"] = str(path)
-        return LimitResult(**d)
-    except (OSError, ValueError, TypeError):
-        return None
-
-
-def limits_for(cases, workers: int = 2, refresh: bool = False, log=None) -> list:
-    """Cached ``compute_limits``: cases [(rig, LimitSettings)] found under
-    ``cache_dir()`` are read back, the others computed (together) and stored."""
-    cases = list(cases)
-    paths = [_cache_path(r, s) for r, s in cases]
-    out = [None if refresh else _read_cached(p) for p in paths]
-    todo = [i for i, r in enumerate(out) if r is None]
-
-    def task_files(i):
-        d = cache_dir()
-        return [] if d is None else d.glob(f"limit-task-{cache_key(*cases[i])}-*.json")
-
-    if refresh:
-        for i in todo:
-            for f in task_files(i):
-                f.unlink(missing_ok=True)
-    if todo:
-        for i, res in zip(todo, compute_limits([cases[i] for i in todo], workers, log)):
-            out[i] = res
-            if paths[i] is None:
-                continue
-            res.cache = str(paths[i])
-            paths[i].parent.mkdir(parents=True, exist_ok=True)
-            tmp = paths[i].with_suffix(".tmp")
-            tmp.write_text(json.dumps(res.as_dict()))
-            tmp.replace(paths[i])
-            for f in task_files(i):
-                f.unlink(missing_ok=True)
-    return out
-
-
-def limit_for(rig, lag_s: float | None = None, duration_s: float = WINDOW_S,
-              ring_inertia_kgm2: float | None = None, workers: int = 2,
-              refresh: bool = False, log=None, **settings_kw) -> LimitResult:
-    """The cached limit of a rig (``compute_limit``): the first call computes
-    and stores it under ``cache_dir()/limit-<key>.json`` (key: the code of
-    CACHE_STAGES, the rig's content, the settings, LIMIT_VERSION); later calls
-    read it back.  MRDRIVE_CACHE=off: always computed.  ``settings_kw``:
-    further ``LimitSettings`` fields."""
-    settings = LimitSettings(lag_s=lag_s, duration_s=duration_s,
-                             ring_inertia_kgm2=ring_inertia_kgm2, **settings_kw)
-    return limits_for([(rig, settings)], workers, refresh, log)[0]
-
-
-def cached_limit(rig, lag_s: float | None = None, duration_s: float = WINDOW_S,
-                 ring_inertia_kgm2: float | None = None, **settings_kw):
-    """The limit ``limit_for`` would return if it is in the disk cache, else
-    None (nothing is computed)."""
-    settings = LimitSettings(lag_s=lag_s, duration_s=duration_s,
-                             ring_inertia_kgm2=ring_inertia_kgm2, **settings_kw)
-    return _read_cached(_cache_path(rig, settings))
-
-
-__all__ = ["LimitSettings", "LimitProblem", "LimitResult", "Schedule", "best_constant",
-           "compute_limit", "compute_limits", "limits_for", "limit_trace", "run_schedule",
-           "evaluate_schedule", "filter_operator", "limit_for", "cached_limit",
-           "optimise", "rig_variant", "starting_points", "cache_dir"]
+__all__ = ["LIMIT_VERSION", "LimitSettings", "LimitProblem", "LimitResult", "Schedule",
+           "best_constant", "limit_trace", "run_schedule", "evaluate_schedule",
+           "filter_operator", "optimise", "rig_variant", "settings_dict", "starting_points"]

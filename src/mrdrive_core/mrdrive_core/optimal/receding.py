@@ -7,7 +7,7 @@ on a model of the plant, the first interval is applied, and the horizon
 moves on by one interval (warm start: the previous solution shifted by one).
 The model is the plant itself (``plant.Plant``'s kernel, actuator lag
 included) and the gradient its discrete adjoint (``plant.adjoint``), so the
-only differences to the offline limit (``experiments.limit``) are the
+only differences to the offline limit (``optimal.limit``) are the
 horizon and the objective.
 
 Objective: the paper's measure restricted to a sliding window.  The
@@ -43,7 +43,8 @@ State the model starts from:
   by the same Kalman gain on the measured speeds.
 
 ``MixedState`` replaces parts of the true state by the estimate's (what
-each part costs); ``study`` and ``robustness`` are the measurements of
+each part costs); ``Receding`` is mode ``receding`` of the control
+registry; ``experiments.receding_study`` has the measurements of
 docs/control.md section 9.8.
 
 Time: the horizon model starts at t = 0 of its own clock; the supply's
@@ -511,12 +512,47 @@ DEFAULT_SETTINGS = RecedingSettings(horizon=40, max_iter=5, past_s=0.25)
 
 
 def make_controller(rig, settings: RecedingSettings = DEFAULT_SETTINGS,
-                    observer: str = "model", period_s: float = 1e-3, line=None) -> CausalLaw:
-    """The controller of mode ``"receding"`` for ``plant.simulate`` at the
+                    observer: str = "model", period_s: float = 1e-3, line=None,
+                    r_off: float | None = None) -> CausalLaw:
+    """The causal receding-horizon controller for ``plant.simulate`` at the
     control period ``period_s`` (the estimate every period, a new horizon
-    every actuator lag): ``CausalLaw`` on the rig's own model (or ``line``)."""
-    return CausalLaw(rig, settings, off_rms(rig, settings), period_s, observer=observer,
-                     line=line)
+    every actuator lag): ``CausalLaw`` on the rig's own model (or ``line``);
+    ``r_off`` [N m]: the normalisation (None: ``off_rms`` of the rig)."""
+    r_off = off_rms(rig, settings) if r_off is None else float(r_off)
+    return CausalLaw(rig, settings, r_off, period_s, observer=observer, line=line)
+
+
+class Receding:
+    """Mode ``receding`` as a law of ``control.plugin``'s protocol
+    (``control.registry.LAWS``): what the controller node and the batch
+    runs (``control.controllers.make_controller``) run alike.
+
+    A state law: each state's ``Measured`` (t [s], the cross-sections'
+    speeds, the ring speeds [rad/s]) updates the observer ``model`` of
+    ``CausalState``; a new horizon of ``DEFAULT_SETTINGS`` is optimised
+    every actuator lag and its first interval held in between
+    (``CausalLaw`` at the context's control period).  It is given the
+    switch-on time (t = 0 of the states) and the rig's own model, load
+    phase included (docs/control.md section 9.8).  k in N m s/rad.
+    """
+
+    wants = "state"
+    needs_ring_speeds = True
+
+    def start(self, context) -> None:
+        self.rig = context.rig
+        self.period_s = float(context.control_period_s)
+        self.r_off = off_rms(self.rig)
+        self.reset()
+        d = self.law.est.d
+        self.needs_sensors = tuple(dict.fromkeys((*d.sensor_names, "motor", "tool")))
+
+    def reset(self) -> None:
+        """A new run: the observer and the horizon from the switch-on."""
+        self.law = make_controller(self.rig, period_s=self.period_s, r_off=self.r_off)
+
+    def command(self, x):
+        return self.law(x)
 
 
 # ---------------------------------------------------------------------------
@@ -537,61 +573,3 @@ def run(rig, source: str, settings: RecedingSettings = DEFAULT_SETTINGS,
     if source not in SOURCES:
         raise ValueError(f"source must be one of {SOURCES}, not {source!r}")
     return run_causal(rig, settings, duration_s, observer=source, line=line)
-
-
-def study(rig, horizons=(10, 20, 40), sources=SOURCES, max_iter: int = 5,
-          tuning: bool = False, duration_s: float = WINDOW_S, log=None) -> dict:
-    """The receding law per (source, horizon) on the scored run, or with
-    ``tuning`` on the tuning runs of the feedback study (other supply and
-    tool-step phases, ``feedback_study.TUNING_PHASES``).
-
-    Returns {"rig", "runs": [{run, source, horizon, max_iter,
-    dynamic_percent_of_off, peaks (dynamic / Mn per segment), wall_s,
-    decision_ms (mean wall time per decision), evaluations (mean objective
-    and gradient evaluations per decision)}]}."""
-    from ..experiments import feedback_study
-
-    say = log or (lambda msg: None)
-    runs = ([("scored", rig)] if not tuning else
-            [(f"supply {a:.3g}, tool {b:.3g} rad", feedback_study.tuning_rig(rig, a, b))
-             for a, b in feedback_study.TUNING_PHASES])
-    out = {"rig": rig.name, "runs": []}
-    for name, r in runs:
-        runner = feedback_study.Runner(r, duration_s)
-        for source in sources:
-            for H in horizons:
-                s = RecedingSettings(horizon=int(H), max_iter=int(max_iter),
-                                     past_s=DEFAULT_SETTINGS.past_s)
-                t0 = time.perf_counter()
-                tr, law = run(r, source, s, duration_s)
-                wall = time.perf_counter() - t0
-                law = getattr(law, "law", law)
-                pct, peaks = feedback_study.percent_and_peaks(r, runner.off, tr)
-                row = {"run": name, "source": source, "horizon": int(H),
-                       "max_iter": int(max_iter), "dynamic_percent_of_off": pct,
-                       "peaks": peaks, "wall_s": wall,
-                       "decision_ms": 1e3 * float(np.mean(law.stats["wall_s"])),
-                       "evaluations": float(np.mean(law.stats["nfev"]))}
-                say(f"{rig.name} {name} {source} H={H}: {pct:.2f} % ({wall:.0f} s)")
-                out["runs"].append(row)
-    return out
-
-
-def robustness(rig, observer: str = "model", settings: RecedingSettings = DEFAULT_SETTINGS,
-               duration_s: float = WINDOW_S, known_delay: bool = False) -> dict:
-    """``feedback_study.robustness``'s cases for the causal receding law
-    (its model and observer on the perturbed line); ``known_delay``: the
-    law is told each case's extra delay (``delay_intervals``, whole
-    intervals of the lag), else it plans as if there were none."""
-    from dataclasses import replace
-
-    from ..experiments import feedback_study
-
-    def controller(r, line, delay_s):
-        s = settings
-        if known_delay and delay_s > 0:
-            tau = float(np.max([d.lag_s for d in r.dampers]))
-            s = replace(settings, delay_intervals=int(round(delay_s / tau)))
-        return make_controller(r, s, observer=observer, line=line)
-
-    return feedback_study.robustness(rig, duration_s=duration_s, controller=controller)

@@ -44,7 +44,7 @@ import numpy as np
 from mrdrive_core.control.registry import MODES
 
 #: the DamperCommand mode constants (MODE_OFF, MODE_PASSIVE, MODE_SEMI_ACTIVE,
-#: MODE_FEEDBACK, MODE_PLUGIN): the control registry's MODES;
+#: MODE_FEEDBACK, MODE_RECEDING, MODE_PLUGIN): the control registry's MODES;
 #: tests/ros/test_interface.py checks they agree with the message
 MODE_OFF = "off"
 VALID_MODES = MODES
