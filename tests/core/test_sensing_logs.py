@@ -148,3 +148,31 @@ def test_report_names_what_a_sensed_log_cannot_give(sensed_runs):
     assert "| semi-active | coupling_1 |" in text
     assert not re.search(r"\bnan\b", text.lower())
     assert "\n".join(report._gaps_section(rig.name, gaps)).count("|") > 10
+
+
+def test_sensed_bingham_set_points_follow_the_drive_map():
+    """Real sensing + Bingham: the inverse model's set-points come from the
+    measured slip (``rig_set_points``), the naive drive's from the constant
+    map (no slip): the naive set-point of a held k is I_max (k - k_off) /
+    (k_max - k_off)."""
+    from mrdrive_core.model.actuator import actuators_of
+    from mrdrive_core.plant.plant import ClosedLoop, Plant
+    from mrdrive_core.plant.sensing import measured_slip
+
+    rig = load_rig("nominal_bingham_sensed")
+    k = np.array([5.0, 2.0])
+    out = {}
+    for drive in ("inverse", "naive"):
+        plant = Plant(rig, drive=drive)
+        run = ClosedLoop(plant, duration_s=0.03, control_period_s=1e-3, output_rate_hz=1000.0)
+        while not run.done:
+            seen = run.observe()
+            run.step(k)
+        out[drive] = (plant.current_setpoints, measured_slip(seen, ("damper_1", "damper_2")))
+    acts = actuators_of(rig)
+    naive = np.array([a.naive_current(kd) for a, kd in zip(acts, k)])
+    assert np.allclose(out["naive"][0], naive, rtol=0, atol=1e-12)
+    slip = out["inverse"][1]
+    inverse = np.array([a.current_for(kd, s) for a, kd, s in zip(acts, k, slip)])
+    assert np.allclose(out["inverse"][0], inverse, rtol=0, atol=1e-12)
+    assert not np.allclose(out["inverse"][0], out["naive"][0])

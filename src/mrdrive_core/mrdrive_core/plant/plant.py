@@ -758,7 +758,7 @@ class ClosedLoop:
     (``sensors.measure``, one per control instant, kept for
     ``measured_trace``) and a current-driven damper's set-point comes from
     the k and the *measured* slip (``sensing.rig_set_points``: the driver's
-    map), as in the graph; ``trace()`` stays the plant's exact outputs.
+    map; the plant's ``drive="naive"``: the constant map), as in the graph; ``trace()`` stays the plant's exact outputs.
 
     Use: ``observe()`` (the Sample the controller sees now, at a control
     instant), ``step(k_command)`` (hold it one control period, or what is
@@ -842,7 +842,8 @@ class ClosedLoop:
         if (self.sensors is not None and self.sensors.coils and k_command is not None
                 and self._seen is not None):
             from .sensing import rig_set_points
-            currents = rig_set_points(self.plant.rig, k_command, self._seen)
+            currents = rig_set_points(self.plant.rig, k_command, self._seen,
+                                      naive=self.plant.drive == "naive")
         self.plant.advance(nst * self.plant.dt, k_command, record=self.recording,
                            currents=currents)
         self.steps += nst

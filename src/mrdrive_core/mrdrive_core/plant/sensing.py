@@ -149,12 +149,12 @@ def measured_slip(sample, damper_names) -> np.ndarray:
     return out
 
 
-def rig_set_points(rig, k, sample) -> np.ndarray:
+def rig_set_points(rig, k, sample, naive: bool = False) -> np.ndarray:
     """The coil set-points [A] the driver's shared map (``mrdrive_driver.
     device.actuator.CurrentMap.from_rig``) gives the commanded k [N m s/rad]
     at the slip measured in ``sample``: ``model.actuator.set_points`` with
     k0 = k_off and i_max of each drum (k_min and 2 A for a viscous damper),
-    k1 = k_max."""
+    k1 = k_max; ``naive``: the constant (linear) map, no slip."""
     from ..model.actuator import actuators_of, set_points
 
     acts = actuators_of(rig)
@@ -162,4 +162,4 @@ def rig_set_points(rig, k, sample) -> np.ndarray:
     k1 = np.array([d.k_max for d in rig.dampers], dtype=float)
     i_max = np.array([a.i_max if a is not None else 2.0 for a in acts])
     return set_points(k, measured_slip(sample, [d.name for d in rig.dampers]), k0, k1,
-                      i_max, acts)
+                      i_max, acts, naive)
