@@ -76,15 +76,29 @@ def test_summarise_a_sensed_log_uses_the_meters_without_resonant(sensed_runs):
 
 
 def _measured_off(rig):
-    from mrdrive_core.plant.plant import ClosedLoop, Plant
+    from mrdrive_core.plant.plant import simulate
 
+    return simulate(rig, duration_s=DURATION, output_rate_hz=1000.0, measured=True)
+
+
+def test_measured_off_run_is_the_uncontrolled_plant(sensed_runs):
+    """simulate(measured=True) without a controller: the uncontrolled run
+    (k = 0 held period by period) read every period; its plant is the one of
+    the ordinary uncontrolled run (the same exact trace)."""
+    from mrdrive_core.plant.plant import ClosedLoop, Plant, simulate
+
+    rig, _ = sensed_runs
+    meas = _measured_off(rig)
+    assert len(meas) == round(DURATION / 1e-3) + 1
+    assert np.array_equal(meas.k_command, np.zeros_like(meas.k_command))
+    exact = simulate(rig, duration_s=DURATION, output_rate_hz=1000.0)
     plant = Plant(rig)
     run = ClosedLoop(plant, duration_s=DURATION, control_period_s=1e-3,
                      output_rate_hz=1000.0)
     while not run.done:
         run.observe()
         run.step(None)
-    return run.measured_trace()
+    assert np.array_equal(run.trace().segment_torques, exact.segment_torques)
 
 
 def test_a_sensed_recording_reads_back_with_its_empty_fields(sensed_runs, tmp_path):

@@ -704,8 +704,9 @@ def simulate(rig, *, duration_s: float = 2.0, controller=None,
     plant : an already built (fresh) Plant to use instead of building one.
     measured : return the states the controller saw, one per control
         instant and the final one, as the rig's instruments read them
-        (``ClosedLoop.measured_trace``; a controlled run of a rig with real
-        sensing only): what the graph records.
+        (``ClosedLoop.measured_trace``; a rig with real sensing only; with
+        ``controller`` None the uncontrolled run read every control
+        period): what the graph records.
     plant_kw : further ``Plant`` keywords (``PLANT_OPTIONS``; checked by
         ``check_options``: an unknown one raises TypeError naming it; with
         ``plant`` given none is allowed, as they would be ignored).
@@ -724,14 +725,16 @@ def simulate(rig, *, duration_s: float = 2.0, controller=None,
         plant = Plant(rig, model=model, n_modes=n_modes, n_elements=n_elements,
                       dt=None, kernel=kernel, **plant_kw)
     run = ClosedLoop(plant, duration_s=duration_s, control_period_s=control_period_s,
-                     output_rate_hz=output_rate_hz, dt=dt, controlled=controller is not None)
-    if controller is None:
+                     output_rate_hz=output_rate_hz, dt=dt,
+                     controlled=controller is not None or measured)
+    if controller is None and not measured:
         run.run_off()
-    else:
+    else:               # off with ``measured``: k = 0 held period by period, read
         while not run.done:
-            run.step(controller(run.observe()))
+            seen = run.observe()
+            run.step(None if controller is None else controller(seen))
     if measured:
-        if controller is not None and run.sensors is not None:
+        if run.sensors is not None:
             run.observe()     # the final state, which the graph publishes too
         return run.measured_trace(quasi_static_cutoff_hz)
     return run.trace(quasi_static_cutoff_hz)

@@ -15,8 +15,35 @@ from __future__ import annotations
 import numpy as np
 
 from ..io.channels import Sample, Schema
-from ..model.sensing import SensingSpec, TorqueMeters, count_angle, count_speed, \
-    encoder_count, probe_rig
+from ..model.rig import rig_from_dict
+from ..model.sensing import PROBE_OFFSET_M, SensingSpec, TorqueMeters, count_angle, \
+    count_speed, encoder_count
+
+
+def probe_rig(rig, couplings):
+    """The rig with two angle probes per torque-meter coupling (sensors
+    ``<coupling>@a`` / ``@b`` just outside its two hubs, PROBE_OFFSET_M into
+    the adjacent shafts) and the probe names per coupling; ValueError for a
+    name that is not a coupling of the rig."""
+    data = dict(rig.data)
+    sensors = list(data.get("sensors") or [])
+    probes = []
+    for name in couplings:
+        try:
+            el = rig.element(name)
+        except KeyError:
+            raise ValueError(f"rig {rig.name!r} has no element {name!r} for a torque "
+                             "meter") from None
+        if el.kind != "coupling":
+            raise ValueError(f"torque meter {name!r}: element is a {el.kind}, not a "
+                             "coupling")
+        a, b = f"{name}@a", f"{name}@b"
+        sensors += [{"name": a, "x_m": el.x_start_m - PROBE_OFFSET_M},
+                    {"name": b, "x_m": el.x_end_m + PROBE_OFFSET_M}]
+        probes.append((a, b))
+    data["sensors"] = sensors
+    data.pop("sensing", None)
+    return rig_from_dict(data, source=rig.source + " (torque-meter probes)"), probes
 
 
 class Sensors:
