@@ -123,7 +123,10 @@ def run(args) -> int:
         print(f"{name}: eq. 10 k = {[round(k, 3) for k in ev['k_passive']]} "
               f"(tie-break {ev['passive_tie_break']}); passive run-up "
               f"{r['runup_passive_s']:.3f} s vs {r['runup_off_s']:.3f} s uncontrolled "
-              f"({100 * r['retardation']:+.1f} %, bound +{100 * idf.RETARDATION_MAX:.0f} %)")
+              f"({100 * r['retardation']:+.1f} % after the {r['smooth_hz']:g} Hz smoothing the "
+              f"bound +{100 * idf.RETARDATION_MAX:.0f} % is checked on; raw "
+              f"{r['runup_passive_raw_s']:.3f} s vs {r['runup_off_raw_s']:.3f} s, "
+              f"{100 * r['retardation_raw']:+.1f} %)")
     if args.chart:
         print()
         best = result["chart"]["admissible_best"]

@@ -17,7 +17,7 @@ HELP = ("the receding-horizon law (docs/control.md section 9.8): every actuator 
 def add_arguments(p) -> None:
     _law_options(p)
     p.add_argument("--tuning", action="store_true",
-                   help="on the tuning runs (other supply / tool-step phases) instead")
+                   help="on the tuning runs (other tool-step phases) instead")
     jobs.add_jobs(p, {"robustness": (
         "the robustness cases of `mrdrive robustness` for the causal law (--source "
         "kalman|model, the first --horizon)", _robustness_args, _robustness_job)})

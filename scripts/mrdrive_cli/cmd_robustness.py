@@ -92,8 +92,8 @@ def _tuning(rig, args) -> int:
              "<-" if r["gains"] == out["chosen"] else ""] for r in out["rows"]]
     print_table(["gains", "dynamic % per tuning run", "mean", "with +5 ms", "below passive "
                  "with +5 ms", "chosen"], rows,
-                title=f"{rig.name}: law {out['law']} on the tuning runs (supply / tool-step "
-                      f"phases {out['phases']}); passive "
+                title=f"{rig.name}: law {out['law']} on the tuning runs (tool-step phases "
+                      f"{[round(p, 4) for p in out['phases']]} rad); passive "
                       + " / ".join(f"{x:.2f}" for x in out["passive"]))
     return 0
 

@@ -192,9 +192,21 @@ def test_load_phase_is_an_angle_shift():
 def test_tuning_rig_changes_only_the_phases(rig):
     from mrdrive_core.experiments.feedback_study import tuning_rig
 
-    r = tuning_rig(rig, 0.5, 1.5)
-    assert r.motor["supply_phase_rad"] == 0.5 and r.load["phase_rad"] == 1.5
+    r = tuning_rig(rig, 1.5)
+    assert r.load["phase_rad"] == 1.5 and r.motor == rig.motor
     assert r.dampers == rig.dampers and r.elements == rig.elements
+
+
+def test_tuning_and_scored_load_phases_are_disjoint():
+    """No run a law is scored on (phase 0, the 8 scoreboard phases) is a
+    tuning run, and the tuning runs vary the load phase only."""
+    from mrdrive_core.experiments import feedback_study, phases
+
+    assert feedback_study.TUNING_PHASES is phases.TUNING_PHASES
+    scored = (0.0, *phases.SCORE_PHASES)
+    assert len(set(phases.SCORE_PHASES)) == 8
+    for t in phases.TUNING_PHASES:
+        assert all(abs(np.remainder(t - s + np.pi, 2 * np.pi) - np.pi) > 0.1 for s in scored)
 
 
 def test_perturbed_line_scales_frequencies(rig):

@@ -1,9 +1,10 @@
 """The feedback law measured: tuning runs, candidates, robustness.
 
-* ``tuning_rig(rig, supply_phase_rad, load_phase_rad)``: the same rig
-  switched on at another instant of the supply and with the tool's steps at
-  another initial phase; gains are tuned on these runs and scored on the
-  rig's own (phase 0) run only.
+* ``tuning_rig(rig, load_phase_rad)``: the same rig with the tool's steps
+  at another initial phase (``phases.TUNING_PHASES``); gains are tuned on
+  these runs only, never on phase 0 or a scored phase
+  (``phases.SCORE_PHASES``).  The supply's switch-on phase is not varied:
+  the motor is invariant to it (``experiments.phases``).
 * ``score(rig, gains)``: one closed-loop start-up of the feedback law,
   the paper's dynamic RMS measure (% of the uncontrolled run, window 0-1 s)
   and the dynamic peaks per segment over Mn.
@@ -27,20 +28,16 @@ from ..analysis.measures import WINDOW_S
 from ..control import feedback as _fb
 from ..control.controllers import Controller, control_setup
 from ..model.hybrid import modal_line
-from ..model.rig import with_parameters
 from ..plant import plant as _plant
 from . import progress
 from .closed_loop import summarise
-
-#: the phases of the tuning runs (supply switch-on [rad], tool steps [rad])
-TUNING_PHASES = ((np.pi / 3.0, np.pi / 2.0), (4.0 * np.pi / 3.0, 3.0 * np.pi / 2.0))
+from .phases import TUNING_PHASES, load_phase_rig   # TUNING_PHASES: the tuning runs' [rad]
 
 
-def tuning_rig(rig, supply_phase_rad: float, load_phase_rad: float):
-    """``rig`` switched on at supply phase ``supply_phase_rad`` with the
-    tool's steps at ``load_phase_rad`` (motor/load keys of docs/models.md)."""
-    return with_parameters(rig, {"motor.supply_phase_rad": supply_phase_rad,
-                                        "load.phase_rad": load_phase_rad})
+def tuning_rig(rig, load_phase_rad: float):
+    """``rig`` with the tool's steps at ``load_phase_rad`` [rad] (load key
+    ``phase_rad``, docs/models.md): a tuning run."""
+    return load_phase_rig(rig, load_phase_rad)
 
 
 def percent_and_peaks(rig, off, res) -> tuple[float, dict]:
@@ -103,7 +100,7 @@ def tune(rig, grid: dict, base=None, phases=TUNING_PHASES, duration_s: float = W
     Returns (best FeedbackGains, [(dict of fields, mean %, [% per run])]).
     """
     base = base or _fb.FeedbackGains()
-    runners = [Runner(tuning_rig(rig, a, b), duration_s) for a, b in phases]
+    runners = [Runner(tuning_rig(rig, b), duration_s) for b in phases]
     rows = []
     keys = list(grid)
     for values in itertools.product(*(grid[k] for k in keys)):
@@ -131,7 +128,7 @@ def tuning_table(rig, grid: dict | None = None, delay_s: float = 0.005,
     """
     base = _fb.gains_from_rig(rig)
     grid = grid or TUNING_GRIDS.get(base.law, {})
-    runners = [Runner(tuning_rig(rig, a, b), duration_s) for a, b in phases]
+    runners = [Runner(tuning_rig(rig, b), duration_s) for b in phases]
     passive = []
     for r in runners:
         kp = r.setup.passive.k.copy()
@@ -150,7 +147,7 @@ def tuning_table(rig, grid: dict | None = None, delay_s: float = 0.005,
                      "robust": bool(all(x <= p for x, p in zip(late, passive)))})
     ok = [row for row in rows if row["robust"]] or rows
     chosen = min(ok, key=lambda row: row["mean"])
-    return {"rig": rig.name, "law": base.law, "phases": [list(p) for p in phases],
+    return {"rig": rig.name, "law": base.law, "phases": [float(p) for p in phases],
             "delay_s": delay_s, "passive": passive, "rows": rows, "chosen": chosen["gains"]}
 
 

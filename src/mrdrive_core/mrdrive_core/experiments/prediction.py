@@ -74,17 +74,25 @@ def passive_retardation(rig, setup=None) -> dict:
     run-up of the motor speed (``measures.runup_time``, 1.5 s runs) with
     the dampers at the constant eq. 10 k against the uncontrolled run
     (rings free).  A bound check on the ring inertia (the paper's "slight
-    run-up retardation"), not identification data."""
+    run-up retardation"), not identification data.
+
+    ``retardation`` (what the 20 % bound is checked on) reads the speed
+    after the 10 Hz zero-phase low-pass of ``runup_time`` (the torsional
+    ripple would cross the band early); ``retardation_raw`` the same
+    from the unsmoothed speed (``smooth_hz=None``), reported beside it."""
     from ..plant import plant as _plant
     setup = setup or control_setup(rig)
 
     def t_up(ctrl):
         r = _plant.simulate(rig, duration_s=RUNUP_RUN_S, controller=ctrl)
-        return ms.runup_time(r.t, idf.motor_speed(r))
+        w = idf.motor_speed(r)
+        return ms.runup_time(r.t, w), ms.runup_time(r.t, w, smooth_hz=None)
 
-    t0, tp = t_up(None), t_up(ConstantK(setup.passive.k))
+    (t0, t0_raw), (tp, tp_raw) = t_up(None), t_up(ConstantK(setup.passive.k))
     return {"runup_off_s": t0, "runup_passive_s": tp, "retardation": tp / t0 - 1.0,
-            "k_passive": setup.passive.k.tolist()}
+            "runup_off_raw_s": t0_raw, "runup_passive_raw_s": tp_raw,
+            "retardation_raw": tp_raw / t0_raw - 1.0,
+            "smooth_hz": ms.RUNUP_SMOOTH_HZ, "k_passive": setup.passive.k.tolist()}
 
 
 def predict(rigs) -> dict:

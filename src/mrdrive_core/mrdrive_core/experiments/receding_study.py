@@ -22,8 +22,8 @@ from . import feedback_study
 def study(rig, horizons=(10, 20, 40), sources=SOURCES, max_iter: int = 5,
           tuning: bool = False, duration_s: float = WINDOW_S, log=None) -> dict:
     """The receding law per (source, horizon) on the scored run, or with
-    ``tuning`` on the tuning runs of the feedback study (other supply and
-    tool-step phases, ``feedback_study.TUNING_PHASES``).
+    ``tuning`` on the tuning runs of the feedback study (other tool-step
+    phases, ``phases.TUNING_PHASES``).
 
     Returns {"rig", "runs": [{run, source, horizon, max_iter,
     dynamic_percent_of_off, peaks (dynamic / Mn per segment), wall_s,
@@ -31,8 +31,8 @@ def study(rig, horizons=(10, 20, 40), sources=SOURCES, max_iter: int = 5,
     and gradient evaluations per decision)}]}."""
     say = log or (lambda msg: None)
     runs = ([("scored", rig)] if not tuning else
-            [(f"supply {a:.3g}, tool {b:.3g} rad", feedback_study.tuning_rig(rig, a, b))
-             for a, b in feedback_study.TUNING_PHASES])
+            [(f"tool {b:.3g} rad", feedback_study.tuning_rig(rig, b))
+             for b in feedback_study.TUNING_PHASES])
     out = {"rig": rig.name, "runs": []}
     for name, r in runs:
         runner = feedback_study.Runner(r, duration_s)

@@ -129,7 +129,8 @@ class MotorParams(MOTOR.fields("MotorFields")):
     L_lr12 : rotor leakage common to both cages [H] (>= 0).
     supply_phase_rad : phase of the supply at switch-on [rad] (0: v_a =
         V_pk cos(omega_s t); another value is another switch-on instant of
-        the same supply, for tuning a controller on other runs).
+        the same supply, which rotates the stator frame and leaves the
+        torque unchanged: tests/core/test_supply_phase.py).
 
     All values are finite; all but L_lr12 are > 0.  The defaults are the
     fitted set (``experiments.identification.motor.fit_params``,
