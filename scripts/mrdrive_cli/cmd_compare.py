@@ -40,6 +40,10 @@ def add_arguments(p) -> None:
     p.add_argument("--law-params", metavar="JSON", default="",
                    help="the law's own parameters: one JSON/YAML mapping passed as keyword "
                         "arguments to its class (e.g. '{\"c\": 2.0}')")
+    p.add_argument("--no-phases", action="store_true",
+                   help="leave out the 8 load phases of the scoreboard (every mode again "
+                        "with the tool's steps at (2j+1) pi/8, disjoint from the tuning "
+                        "phases; about 8 times the run time of the modes): load phase 0 only")
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
     p.add_argument("--plot", metavar="DIR",
                    help="write Fig. 5/9-like torque plots and the Fig. 6-like k(t)")
@@ -77,27 +81,46 @@ def run(args) -> int:
         rig, duration_s=duration, model=args.model, setup=setup, modes=modes,
         limit=not args.no_limit, law=args.law or None, law_params=args.law_params,
         limit_log=lambda msg: print(f"compare: limit: {msg}", file=sys.stderr))
+    spread = None
+    if not args.no_phases:
+        from mrdrive_core.experiments import scoreboard
+
+        print(f"compare: the same modes at {len(scoreboard.SCORE_PHASES)} load phases ...",
+              file=sys.stderr)
+        spread = scoreboard.load_phase_spread(rig, modes, duration_s=duration,
+                                              model=args.model, law=args.law or None,
+                                              law_params=args.law_params)
     if args.plot:
         figures.compare_figures(args.plot, rig,
                                 {m: t for m, t in cmp.traces.items() if "@" not in m},
                                 cmp.controllers)
     if args.json:
-        emit_json(cmp.to_json())
+        out = cmp.to_json()
+        out["passive_tie_break"] = bool(setup.passive.tie_break)
+        if spread is not None:
+            out["load_phases"] = spread
+        emit_json(out)
         return 0
+    phased = {} if spread is None else spread["modes"]
     rows = []
+    tie = bool(setup.passive.tie_break)
     for mode, m in cmp.modes.items():
         paper = m.paper_percent_of_off
-        rows.append([mode, "all", m.dynamic_percent_of_off, m.total_percent_of_off,
+        ph = phased.get(mode)
+        rows.append([f"{mode} (eq. 10 tie-break)" if mode == "passive" and tie else mode, "all", m.dynamic_percent_of_off, m.total_percent_of_off,
                      m.resonant_percent_of_off, "-", "-",
-                     paper if paper is not None else "-"])
+                     paper if paper is not None else "-",
+                     ph["mean"] if ph else "-",
+                     f"{ph['min']:.2f}-{ph['max']:.2f}" if ph else "-"])
         for name, s in m.segments.items():
             rows.append([mode, name, s.dynamic_percent_of_off, s.total_percent_of_off,
                          s.resonant_percent_of_off, s.peak_dynamic_over_mn,
-                         s.peak_over_mn, "-"])
+                         s.peak_over_mn, "-", "-", "-"])
     for mode, m in (cmp.naive_modes or {}).items():
         if mode != "off":
             rows.append([f"{mode} (naive map)", "all", m.dynamic_percent_of_off,
-                         m.total_percent_of_off, m.resonant_percent_of_off, "-", "-", "-"])
+                         m.total_percent_of_off, m.resonant_percent_of_off, "-", "-", "-",
+                         "-", "-"])
     if cmp.actuator is not None:
         a = cmp.actuator
         print(f"compare: bingham actuator ({a['fluid']}, T_y,max {a['yield_torque_max_nm']:.1f} "
@@ -106,8 +129,16 @@ def run(args) -> int:
               file=sys.stderr)
     w = cmp.window_s
     print_table(["mode", "segment", "dynamic RMS % of off", "total RMS %", "resonant RMS %",
-                 "dyn. peak/Mn", "peak |T|/Mn", "paper %"], rows,
+                 "dyn. peak/Mn", "peak |T|/Mn", "paper %", "8 load phases: mean %",
+                 "min-max %"], rows,
                 title=f"{rig.name}: the paper's measure, window {w[0]:g}-{w[1]:.3g} s from "
                       f"switch-on (run {cmp.duration_s:.3g} s; passive k0 = "
-                      f"{np.round(setup.passive.k, 4).tolist()})")
+                      f"{np.round(setup.passive.k, 4).tolist()}); the first columns at load "
+                      "phase 0 (the paper's run), the last two over the load phases "
+                      "(2j+1) pi/8, j = 0..7"
+                      + ("" if spread is None or "limit" not in cmp.modes
+                         else f"; {spread['limit_note']}")
+                      + ("" if not tie else "; eq. 10's objective is flat here and its "
+                         "tie-break picked k0 (docs/control.md section 2): the time-domain "
+                         "best constant is lower (`mrdrive limit eq10`)"))
     return 0

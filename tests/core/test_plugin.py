@@ -260,6 +260,16 @@ def test_compare_with_a_plug_in_law_keeps_the_schema(main_cli):
     keys = {m: set(s) for m, s in data["modes"].items()}
     assert all(k == keys["off"] for k in keys.values())
     assert np.isfinite(data["modes"]["plugin"]["dynamic_percent_of_off"])
+    # the scoreboard: every mode again at the 8 load phases, none a tuning phase
+    ph = data["load_phases"]
+    assert set(ph["modes"]) == set(data["modes"]) and len(ph["phases_rad"]) == 8
+    assert not set(ph["phases_rad"]) & set(ph["tuning_phases_rad"]) and 0.0 not in ph["phases_rad"]
+    for m, s in ph["modes"].items():
+        assert len(s["percent"]) == 8 and s["min"] <= s["mean"] <= s["max"], m
+        assert s["min"] == min(s["percent"]) and s["max"] == max(s["percent"]), m
+    assert ph["modes"]["off"]["percent"] == pytest.approx([100.0] * 8)
+    # another load phase is another run: passive moves (the spread is not phase 0 copied)
+    assert max(ph["modes"]["passive"]["percent"]) - min(ph["modes"]["passive"]["percent"]) > 0.01
 
 
 @pytest.mark.parametrize("args,needle", [

@@ -1,0 +1,68 @@
+"""Every law over the tool's load phases: the scoreboard beside phase 0.
+
+``compare`` scores each law on one run, the paper's: the tool's load steps
+at phase 0.  The result depends on that phase (on the reverse rig strongly),
+so ``load_phase_spread`` runs the same laws at each of
+``phases.SCORE_PHASES`` (8 phases, none of them 0 or a tuning phase) and
+reports per mode the paper's measure (dynamic RMS % of that phase's own
+uncontrolled run, window 0-1 s) as mean, min and max over the phases, and
+per phase.  The controllers are designed as for phase 0 (the rig's control
+set-up does not depend on the load phase: eq. 10 / eq. 9 / the observer
+know the rig, not the run); mode ``receding`` is given the phase of each
+run (its model is the rig run at that phase, docs/control.md section 9.8).
+
+The offline limit is not in the spread: it is one optimisation per run
+(1.5-3 min per rig and phase on 2 cores, ``experiments.limit_runs``), so
+its 8 phases would cost 12-24 min per rig; it stays at phase 0.
+
+The phases fan out over ``sweep.map_parallel`` (``workers`` processes).
+Units: phases in rad; measures in %.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..analysis.measures import WINDOW_S
+from .phases import SCORE_PHASES, TUNING_PHASES, load_phase_rig
+from .sweep import map_parallel
+
+#: why the limit has no phase-averaged figure (the JSON's ``limit_note``)
+LIMIT_NOTE = ("the limit is at phase 0 only: one optimisation per run costs 1.5-3 min "
+              "per rig and phase on 2 cores, 12-24 min for the 8 phases")
+
+
+def _phase_task(task) -> dict:
+    """{mode: dynamic % of off} of the modes at one load phase."""
+    from ..control.controllers import control_setup
+    from . import closed_loop
+
+    rig, phase, modes, kw = task
+    setup = control_setup(rig)          # the design of the rig file (phase-free)
+    cmp = closed_loop.compare(load_phase_rig(rig, phase), modes=modes, setup=setup,
+                              limit=False, naive_map=False, **kw)
+    return {m: float(s.dynamic_percent_of_off) for m, s in cmp.modes.items()}
+
+
+def load_phase_spread(rig, modes, *, phases=SCORE_PHASES, workers: int = 2,
+                      duration_s: float | None = None, model: str = "hybrid",
+                      window_s: float = WINDOW_S, law: str | None = None,
+                      law_params=None, **sim_kw) -> dict:
+    """The modes of ``compare`` (must include "off") at each load phase.
+
+    Returns {"phases_rad": [...], "tuning_phases_rad": [...], "modes":
+    {mode: {"mean", "min", "max": dynamic % of off, "percent": [% per
+    phase]}}, "limit_note"}; ``law`` / ``law_params`` / ``sim_kw`` as
+    ``compare``'s (mode "plugin" with a law).
+    """
+    phases = [float(p) for p in phases]
+    kw = dict(duration_s=duration_s, model=model, window_s=window_s, law=law,
+              law_params=law_params, **sim_kw)
+    outs = map_parallel(_phase_task, [(rig, p, tuple(modes), kw) for p in phases],
+                        workers, label="load phases")
+    table = {}
+    for mode in outs[0]:
+        v = np.array([o[mode] for o in outs], dtype=float)
+        table[mode] = {"mean": float(v.mean()), "min": float(v.min()), "max": float(v.max()),
+                       "percent": v.tolist()}
+    return {"phases_rad": phases, "tuning_phases_rad": [float(p) for p in TUNING_PHASES],
+            "modes": table, "limit_note": LIMIT_NOTE}
