@@ -56,9 +56,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mrdrive_core.model.rig import Rig, load_rig
+from mrdrive_core.model.rig import Rig, load_rig, probe_rig
 from mrdrive_core.model.sensing import (PROBE_OFFSET_M, TorqueMeters,  # noqa: F401 (public)
-                                        encoder_count, probe_rig)
+                                        encoder_count)
 from mrdrive_core.plant.plant import Plant
 from mrdrive_driver.device import protocol as pr
 from mrdrive_driver.device.actuator import CurrentMap
@@ -163,7 +163,7 @@ def current_of_k(k, i_max_a, k_min, k_max) -> np.ndarray:
 
 def instrumented_rig(rig: Rig, couplings) -> tuple[Rig, list[tuple[str, str]]]:
     """The rig with two angle probes per torque-meter coupling and the probe
-    names per coupling (``model.sensing.probe_rig``)."""
+    names per coupling (``model.rig.probe_rig``)."""
     return probe_rig(rig, couplings)
 
 

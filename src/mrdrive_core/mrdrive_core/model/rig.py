@@ -36,6 +36,7 @@ from typing import Any, Mapping
 import yaml
 
 from .sections import LOAD, SECTIONS, Key
+from . import sensing as _sensing
 from .sensing import SensingSpec, parse_sensing
 
 RIG_PACKAGE = "mrdrive_core.rigs"
@@ -495,6 +496,33 @@ def with_parameters(rig: Rig, values: Mapping[str, float]) -> Rig:
     for path, value in values.items():
         set_path(data, path, float(value))
     return rig_from_dict(data, source=rig.source + " (modified)")
+
+
+def probe_rig(rig, couplings):
+    """The rig with two angle probes per torque-meter coupling (sensors
+    ``<coupling>@a`` / ``@b`` just outside its two hubs,
+    ``sensing.PROBE_OFFSET_M`` [m] into the adjacent shafts) and the probe
+    names per coupling (the torque meters of ``model.sensing``); ValueError
+    for a name that is not a coupling of the rig."""
+    data = dict(rig.data)
+    sensors = list(data.get("sensors") or [])
+    probes = []
+    for name in couplings:
+        try:
+            el = rig.element(name)
+        except KeyError:
+            raise ValueError(f"rig {rig.name!r} has no element {name!r} for a torque "
+                             "meter") from None
+        if el.kind != "coupling":
+            raise ValueError(f"torque meter {name!r}: element is a {el.kind}, not a "
+                             "coupling")
+        a, b = f"{name}@a", f"{name}@b"
+        sensors += [{"name": a, "x_m": el.x_start_m - _sensing.PROBE_OFFSET_M},
+                    {"name": b, "x_m": el.x_end_m + _sensing.PROBE_OFFSET_M}]
+        probes.append((a, b))
+    data["sensors"] = sensors
+    data.pop("sensing", None)
+    return rig_from_dict(data, source=rig.source + " (torque-meter probes)"), probes
 
 
 def _split_path(path: str) -> list:

@@ -16,7 +16,7 @@ place both the batch core (``plant.ClosedLoop``, ``closed_loop.compare``) and
 the simulated plant node (``mrdrive_sim.backend``) take their states from,
 so a lockstep graph equals the batch run to the bit; the virtual rig
 (``mrdrive_sim.virtual_rig``) uses its pieces (``encoder_count``,
-``TorqueMeters``, ``probe_rig``):
+``TorqueMeters``, ``model.rig.probe_rig``):
 
 * **encoders** at the cross-sections ``encoders`` (names of the rig's
   sensors) and on each damper's free ring: ``lines`` per revolution, x4
@@ -31,7 +31,7 @@ so a lockstep graph equals the batch run to the bit; the virtual rig
   unwrapped.
 * **torque meters** in the couplings ``torque_meters``: the coupling's torque
   k_c (theta_b - theta_a) + d_c (omega_b - omega_a) between its two hubs
-  (``probe_rig``: two angle probes PROBE_OFFSET_M into the adjacent shafts),
+  (``model.rig.probe_rig``: two angle probes PROBE_OFFSET_M into the adjacent shafts),
   through a first-order low-pass of ``torque_bandwidth_hz`` (exact for a
   torque held over the period) plus white Gaussian noise of
   ``torque_noise_nm`` (1 sigma) from a generator seeded with ``seed`` (the
@@ -218,31 +218,3 @@ class TorqueMeters:
             self._i = 0
         self._i += 1
         return self._y + self._noise[self._i - 1]
-
-
-def probe_rig(rig, couplings):
-    """The rig with two angle probes per torque-meter coupling (sensors
-    ``<coupling>@a`` / ``@b`` just outside its two hubs, PROBE_OFFSET_M into
-    the adjacent shafts) and the probe names per coupling; ValueError for a
-    name that is not a coupling of the rig."""
-    from .rig import rig_from_dict
-
-    data = dict(rig.data)
-    sensors = list(data.get("sensors") or [])
-    probes = []
-    for name in couplings:
-        try:
-            el = rig.element(name)
-        except KeyError:
-            raise ValueError(f"rig {rig.name!r} has no element {name!r} for a torque "
-                             "meter") from None
-        if el.kind != "coupling":
-            raise ValueError(f"torque meter {name!r}: element is a {el.kind}, not a "
-                             "coupling")
-        a, b = f"{name}@a", f"{name}@b"
-        sensors += [{"name": a, "x_m": el.x_start_m - PROBE_OFFSET_M},
-                    {"name": b, "x_m": el.x_end_m + PROBE_OFFSET_M}]
-        probes.append((a, b))
-    data["sensors"] = sensors
-    data.pop("sensing", None)
-    return rig_from_dict(data, source=rig.source + " (torque-meter probes)"), probes

@@ -15,8 +15,9 @@ from __future__ import annotations
 import numpy as np
 
 from ..io.channels import Sample, Schema
+from ..model.rig import probe_rig
 from ..model.sensing import SensingSpec, TorqueMeters, count_angle, count_speed, \
-    encoder_count, probe_rig
+    encoder_count
 
 
 class Sensors:
