@@ -1,7 +1,7 @@
 """ament_python package: the ROS-free core of mrdrive (no rclpy anywhere).
 
 Sub-packages are the stages of the pipeline: rigs (data) -> model -> plant ->
-io (the output schema, MCAP) -> control -> analysis -> experiments.
+io (the output schema, MCAP) -> control -> analysis -> optimal -> experiments.
 """
 from glob import glob
 
