@@ -40,6 +40,12 @@ def add_arguments(p) -> None:
     p.add_argument("--law-params", metavar="JSON", default="",
                    help="the law's own parameters: one JSON/YAML mapping passed as keyword "
                         "arguments to its class (e.g. '{\"c\": 2.0}')")
+    p.add_argument("--rate", type=checks.number(2000.0, 100000.0, unit="Hz"),
+                   default=checks.SIMULATION_RATE_HZ,
+                   help="recording rate of the runs [Hz], 2000 to 100000 (default 2000). The "
+                        "peaks are read from the recorded rows: at 2 kHz they under-read "
+                        "the brake input's by up to 5.2 %% (docs/results.md); take peaks "
+                        "at --rate 10000 (the RMS figures move by < 0.01 point)")
     p.add_argument("--no-phases", action="store_true",
                    help="leave out the 8 load phases of the scoreboard (every mode again "
                         "with the tool's steps at (2j+1) pi/8, disjoint from the tuning "
@@ -58,7 +64,7 @@ def run(args) -> int:
     rig = checks.load_rig(args.rig)
     checks.need_dampers(rig, "compare (passive and semi-active runs)")
     duration = args.duration or CONTROL.get(rig.control, "duration_s")
-    checks.check_history(rig, duration, checks.SIMULATION_RATE_HZ)
+    checks.check_history(rig, duration, args.rate, rate_option="--rate")
     if args.plot:
         checks.writable_dir(args.plot, "--plot")
     print(f"compare: {rig.name}, plant {args.model}: building FRF tables ...",
@@ -80,6 +86,7 @@ def run(args) -> int:
     cmp = closed_loop.compare(
         rig, duration_s=duration, model=args.model, setup=setup, modes=modes,
         limit=not args.no_limit, law=args.law or None, law_params=args.law_params,
+        **({} if args.rate == checks.SIMULATION_RATE_HZ else {"output_rate_hz": args.rate}),
         limit_log=lambda msg: print(f"compare: limit: {msg}", file=sys.stderr))
     spread = None
     if not args.no_phases:
@@ -89,7 +96,9 @@ def run(args) -> int:
               file=sys.stderr)
         spread = scoreboard.load_phase_spread(rig, modes, duration_s=duration,
                                               model=args.model, law=args.law or None,
-                                              law_params=args.law_params)
+                                              law_params=args.law_params,
+                                              **({} if args.rate == checks.SIMULATION_RATE_HZ
+                                                 else {"output_rate_hz": args.rate}))
     if args.plot:
         figures.compare_figures(args.plot, rig,
                                 {m: t for m, t in cmp.traces.items() if "@" not in m},
