@@ -79,11 +79,13 @@ CHANNELS: tuple[Channel, ...] = (
     Channel("k_command", "dampers", "N m s/rad",
             "damping coefficient commanded (held since the last command)",
             in_message=False),
+    # the optional channels are not (yet) fields of DriveState: recording-side only
     Channel("coil_currents", "dampers", "A",
-            "coil current of each damper (current-driven dampers only)", optional=True),
+            "coil current of each damper (current-driven dampers only)", optional=True,
+            in_message=False),
     Channel("sensor_angles", "sensors", "rad",
             "encoder angle of each measured cross-section, unwrapped from the "
-            "standstill at t = 0 (real sensing only)", optional=True),
+            "standstill at t = 0 (real sensing only)", optional=True, in_message=False),
 )
 
 #: the optional channels (``Schema.optional``)
