@@ -79,6 +79,8 @@ CHANNELS: tuple[Channel, ...] = (
     Channel("k_command", "dampers", "N m s/rad",
             "damping coefficient commanded (held since the last command)",
             in_message=False),
+    # optional: DriveState's coil_currents and sensor_angles (empty when not carried;
+    # a recording older than the fields reads without them, io.runlog)
     Channel("coil_currents", "dampers", "A",
             "coil current of each damper (current-driven dampers only)", optional=True),
     Channel("sensor_angles", "sensors", "rad",

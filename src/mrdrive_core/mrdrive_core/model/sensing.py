@@ -16,7 +16,7 @@ place both the batch core (``plant.ClosedLoop``, ``closed_loop.compare``) and
 the simulated plant node (``mrdrive_sim.backend``) take their states from,
 so a lockstep graph equals the batch run to the bit; the virtual rig
 (``mrdrive_sim.virtual_rig``) uses its pieces (``encoder_count``,
-``TorqueMeters``; ``plant.sensing.probe_rig``):
+``TorqueMeters``, ``model.rig.probe_rig``):
 
 * **encoders** at the cross-sections ``encoders`` (names of the rig's
   sensors) and on each damper's free ring: ``lines`` per revolution, x4
@@ -31,8 +31,7 @@ so a lockstep graph equals the batch run to the bit; the virtual rig
   unwrapped.
 * **torque meters** in the couplings ``torque_meters``: the coupling's torque
   k_c (theta_b - theta_a) + d_c (omega_b - omega_a) between its two hubs
-  (``plant.sensing.probe_rig``: two angle probes PROBE_OFFSET_M into the
-  adjacent shafts),
+  (``model.rig.probe_rig``: two angle probes PROBE_OFFSET_M into the adjacent shafts),
   through a first-order low-pass of ``torque_bandwidth_hz`` (exact for a
   torque held over the period) plus white Gaussian noise of
   ``torque_noise_nm`` (1 sigma) from a generator seeded with ``seed`` (the
