@@ -83,7 +83,7 @@ def test_invalid_commands_are_rejected_and_the_last_valid_kept(names, k, what):
     assert verdict.kind == "rejected" and what in verdict.reason
     assert gate.k_in_effect(0.0).tolist() == [3.0, 4.0]
     assert gate.counts == {"valid": 1, "rejected": 1, "stale": 0, "failsafe_trips": 0,
-                           "age_limit_widened": 0}
+                           "age_limit_widened": 0, "slow_holds": 0}
 
 
 def test_the_range_is_zero_to_k_max_and_below_k_min_is_applied_as_k_min():
@@ -161,6 +161,61 @@ def test_no_valid_command_for_the_timeout_trips_the_fail_safe_and_the_next_relea
     _offer(gate, k=(2.0, 2.0), state_t=0.3, now_t=0.3)
     assert not gate.failsafe and gate.k_in_effect(0.3).tolist() == [2.0, 2.0]
     assert any("fail-safe released" in s for s in said)
+
+
+def _late_controller(gate, *, until_t, lag_s=0.03, every_s=0.01):
+    """A controller that is alive but late: from t = 0.1 s on, one command
+    every ``every_s`` answering the state ``lag_s`` before (stale beyond the
+    fixed age limit of 5 periods), until ``until_t``; the gate's k in effect
+    read every period.  Returns the device time of the trip (None: none)."""
+    _offer(gate, k=(1.0, 1.0), state_t=0.1, now_t=0.1)
+    t, next_cmd, steps = 0.1, 0.1 + every_s, round((until_t - 0.1) / PERIOD)
+    for i in range(1, steps + 1):
+        t = 0.1 + i * PERIOD
+        if t >= next_cmd - 1e-12:
+            assert _offer(gate, k=(3.0, 3.0), state_t=t - lag_s, now_t=t).kind == "stale"
+            next_cmd += every_s
+        if gate.k_in_effect(t).tolist() == K_MIN.tolist():
+            return t
+    return None
+
+
+def test_a_late_controller_holds_the_last_k_until_the_slow_timeout_then_trips():
+    gate, said = _gate(command_timeout_s=0.05, slow_command_timeout_s=0.5)
+    trip = _late_controller(gate, until_t=1.0)
+    # held past command_timeout_s while stale commands kept coming, tripped after the
+    # slow time-out: 0.5 s without a valid command (within one period)
+    assert 0.1 + 0.5 - 1e-9 <= trip <= 0.1 + 0.5 + PERIOD + 1e-9
+    assert gate.counts["slow_holds"] == 1 and gate.counts["failsafe_trips"] == 1
+    assert gate.counts["valid"] == 1, "a stale command is never applied"
+    assert any("late, not silent" in s for s in said)
+    assert any("slow_command_timeout_s" in s and "fail-safe" in s for s in said)
+
+
+def test_a_late_controller_is_reported_degraded_while_held():
+    gate, _ = _gate(command_timeout_s=0.05, slow_command_timeout_s=0.5)
+    assert _late_controller(gate, until_t=0.3) is None
+    assert gate.holding and gate.degraded and not gate.failsafe
+    assert gate.k_in_effect(0.3).tolist() == [1.0, 1.0], "the last valid k is held"
+    _offer(gate, k=(2.0, 2.0), state_t=0.3, now_t=0.3)
+    assert not gate.holding and not gate.degraded
+
+
+def test_a_silent_controller_trips_after_the_command_timeout_whatever_the_slow_timeout():
+    gate, said = _gate(command_timeout_s=0.05, slow_command_timeout_s=0.5)
+    _offer(gate, k=(1.0, 1.0), state_t=0.1, now_t=0.1)
+    _offer(gate, k=(1.0, 1.0), state_t=0.1, now_t=0.13)   # one stale command, then nothing
+    assert gate.k_in_effect(0.18).tolist() == [1.0, 1.0]  # 50 ms after the last one heard
+    assert gate.k_in_effect(0.181).tolist() == K_MIN.tolist()
+    assert gate.counts["failsafe_trips"] == 1
+    assert any("no command at all" in s for s in said)
+
+
+def test_without_a_slow_timeout_a_late_controller_trips_at_the_command_timeout():
+    gate, _ = _gate(command_timeout_s=0.05)                    # default 0: off
+    trip = _late_controller(gate, until_t=1.0)
+    assert 0.1 + 0.05 - 1e-9 <= trip <= 0.1 + 0.05 + PERIOD + 1e-9
+    assert gate.counts["slow_holds"] == 0
 
 
 def test_a_stall_of_the_device_itself_is_excused():

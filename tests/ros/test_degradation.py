@@ -32,9 +32,11 @@ def _values(status) -> dict:
     return {kv.key: kv.value for kv in status.values}
 
 
-def _slow_answerer(probe, lag: int) -> None:
+def _slow_answerer(probe, lag: int, from_the_first: bool = False) -> None:
     """The probe answers every state with a command for the state ``lag``
-    states before it: a loop at least ``lag`` periods late."""
+    states before it: a loop at least ``lag`` periods late (``from_the_first``:
+    the first ``lag`` states are answered too, each with a command for the
+    first state, so that the loop starts fresh and then falls behind)."""
     from mrdrive_common import contract
     from mrdrive_msgs.msg import DamperCommand, DriveState
 
@@ -43,6 +45,9 @@ def _slow_answerer(probe, lag: int) -> None:
 
     def on_state(msg):
         stamps.append(msg.header.stamp)
+        if from_the_first and len(stamps) <= lag:
+            pub.publish(DamperCommand(state_stamp=stamps[0], k=[1.0, 1.5],
+                                      damper_names=["damper_1", "damper_2"], mode="semi-active"))
         if len(stamps) > lag:
             pub.publish(DamperCommand(state_stamp=stamps[-1 - lag], k=[1.0, 1.5],
                                       damper_names=["damper_1", "damper_2"], mode="semi-active"))
@@ -100,6 +105,48 @@ def test_a_fixed_limit_rejects_the_slow_loop_instead(graph):
     assert not plant.statistics()["degraded"]
 
 
+def test_a_late_controller_holds_the_fail_safe_off_and_says_so_but_not_for_ever(graph):
+    """Commands that keep coming, all far older than the widest age limit: the
+    controller is late, not dead.  Past command_timeout_s the plant holds the
+    last valid k (counted, WARN 'degraded' on /diagnostics) and trips only after
+    slow_command_timeout_s.  A silent controller's trip at command_timeout_s is
+    tested in tests/core/test_driver_device.py."""
+    from diagnostic_msgs.msg import DiagnosticStatus as S
+
+    from mrdrive_sim.plant_node import PlantNode
+
+    # [s], [states]: the answers age from 0 to 200 periods (1 s) and stay there, far past
+    # the widening bound of 100 periods, which in turn is far above what a loaded machine
+    # adds to the first answers; command_timeout_s is 40 periods of plant time, so only a
+    # probe stalled that long reads as silent
+    period, lag = 5e-3, 200
+    probe = graph.probe()
+    _slow_answerer(probe, lag, from_the_first=True)
+    seen = _diagnostics(probe, "plant: rig")
+    plant = graph.add(PlantNode, rig="nominal", time_mode="realtime", control_period_s=period,
+                      min_subscribers=1, discovery_s=0.5, command_timeout_s=40 * period,
+                      slow_command_timeout_s=4.0, diagnostics_period_s=0.2,
+                      widen_age_to_periods=100.0)
+    graph.start()
+    wait_for(lambda: plant.counts["slow_holds"] >= 1, 120, "the fail-safe held off")
+    valid = plant.counts["valid"]
+
+    def held_status():
+        return next((st for st in list(seen) if st.level == S.WARN
+                     and "fail-safe held" in st.message), None)
+
+    st = wait_for(held_status, 90, "a WARN 'fail-safe held' status on /diagnostics")
+    assert _values(st)["degraded"] == "True"
+    assert int(_values(st)["fail-safe held for a late controller total"]) >= 1
+    # not for ever: with no valid command the fail-safe trips in the end
+    wait_for(lambda: plant.counts["failsafe_trips"] >= 1, 120, "the fail-safe to trip")
+    assert plant.counts["valid"] == valid, "a stale command is never applied"
+    assert plant.counts["stale"] >= 1
+    stats = plant.statistics()
+    assert stats["degraded"] and stats["slow_holds"] >= 1
+    assert "held" in plant.loop.degraded_text()
+
+
 def test_late_states_lower_the_estimators_command_rate_and_it_says_so(graph):
     from diagnostic_msgs.msg import DiagnosticStatus as S
     from rosgraph_msgs.msg import Clock
@@ -143,3 +190,10 @@ def test_late_states_lower_the_estimators_command_rate_and_it_says_so(graph):
     # fewer spectra than states handled: the rate really is lower
     n_states = est.n
     assert 0 < len(spectra) < n_states
+    # a late state's answer goes to a newer state (the plant would reject it as stale),
+    # counted and reported; but the estimator never falls silent: one answer at least
+    # per decimation in effect + max_decimation states (both <= max_decimation)
+    answers, handled, top = est.cost.answers_total, est.n, est.governor.top
+    assert est.deferred > 0
+    assert "answers deferred to a newer state total" in _values(st)
+    assert answers >= handled // (2 * top) - 1, (answers, handled, top)

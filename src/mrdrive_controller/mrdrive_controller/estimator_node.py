@@ -65,6 +65,8 @@ class EstimatorNode(Node):
             int(p["max_decimation"]) if self.decimation == 1 else self.decimation))
         self._max_age_ns = lambda: int(p["max_answer_age_s"] * 1e9)
         self.n = 0
+        self._owed = 0                # states since an answer fell due and was deferred
+        self.deferred = 0             # answers deferred to a newer state (counted)
         self._names = None
         self._last_stamp = None
         self._last_out = None
@@ -121,12 +123,22 @@ class EstimatorNode(Node):
                                       list(msg.sensor_speeds))
         self.n += 1
         g = self.governor
+        late = False
         if g.top > g.base and self.cost.measured:   # graceful degradation (sim time only)
             st = msg.header.stamp
             age_ns = self.get_clock().now().nanoseconds - (st.sec * 1_000_000_000 + st.nanosec)
-            if g.observe(age_ns > self._max_age_ns()) is not None:
+            late = age_ns > self._max_age_ns()
+            if g.observe(late) is not None:
                 self._rate_changed()
-        if (self.n - 1) % g.value == 0:
+        if (self.n - 1) % g.value == 0 or self._owed:
+            # a late state (older than max_answer_age_s: the /clock, hence newer states,
+            # are ahead of it) gets no answer of its own, which the plant would reject as
+            # stale: the answer goes to the next state, at most max_decimation later
+            if late and self._owed < g.top:
+                self._owed += 1
+                self.deferred += 1
+                return
+            self._owed = 0
             self._last_out = spectrum_message(msg.header, spec, self.cfg.supply_hz,
                                               self.state.speeds, frame_id=self.rig_name)
             self.pub.publish(self._last_out)
@@ -149,6 +161,7 @@ class EstimatorNode(Node):
         text = (f"degraded: one spectrum per {g.value} states (decimation {g.base}; states "
                 "arrive late)") if g.degraded else None
         return text, {"decimation in effect": g.value, "decimation raised total": g.raised,
+                      "answers deferred to a newer state total": self.deferred,
                       "degraded": g.degraded}
 
     def _on_jump_back(self) -> None:
@@ -182,6 +195,7 @@ class EstimatorNode(Node):
                 f"{g.value}")
         log_statistics(self, "estimator (" + getattr(self, "stop_reason", "stopped") + ")",
                        {**self.cost.totals(), "decimation": g.base,
+                        "answers_deferred": self.deferred,
                         "decimation_in_effect": g.value, "decimation_max_used": g.max_used,
                         "decimation_raised": g.raised, "degraded": bool(g.raised)})
 

@@ -91,6 +91,13 @@ COMMON_PARAMS = [
     Param("command_timeout_s", 0.05, "simulated time without a valid command after which the "
           "dampers go to their fail-safe off-state k_min (realtime: a stall of the plant "
           "itself does not count) [s]", lo=1e-3, hi=1e6),
+    Param("slow_command_timeout_s", 0.5, "graceful degradation: while stale commands keep "
+          "arriving (each within command_timeout_s of the last one heard: the controller is "
+          "alive but later than the age limit), the fail-safe waits this long without a valid "
+          "command instead, holding the last valid k; counted (slow_holds), reported on "
+          "/diagnostics (WARN, 'degraded') and at the end of the run; a silent (killed) "
+          "controller still trips after command_timeout_s; <= command_timeout_s: off [s]",
+          lo=0.0, hi=1e6),
     Param("max_command_age_periods", 5.0, "a command answering a state older than this many "
           "control periods (plant time) is ignored and counted as stale, so that a resumed "
           "controller cannot replay a backlog [1]", lo=0.0, hi=1e6),
@@ -134,6 +141,7 @@ START_ONLY = ("min_subscribers", "start_timeout_s", "discovery_s")
 _LIVE = {"lockstep_timeout_s": ("pacer", "timeout_s"),
          "lockstep_resend_s": ("pacer", "resend_s"),
          "command_timeout_s": ("gate", "command_timeout_s"),
+         "slow_command_timeout_s": ("gate", "slow_command_timeout_s"),
          "max_command_age_periods": ("gate", "max_command_age_periods"),
          "widen_age_to_periods": ("gate", "widen_age_to_periods"),
          "warn_skip_fraction": ("warnings", "skip_fraction"),
@@ -247,6 +255,7 @@ class DriverNode(ManagedNode):
         self.counts = {}
         gate = CommandGate(names=info.damper_names, k_min=info.k_min, k_max=info.k_max,
                            period_s=info.period_s, command_timeout_s=p["command_timeout_s"],
+                           slow_command_timeout_s=p["slow_command_timeout_s"],
                            max_command_age_periods=p["max_command_age_periods"],
                            widen_age_to_periods=p["widen_age_to_periods"],
                            counts=self.counts, warn=self.get_logger().warning,

@@ -28,6 +28,16 @@ What the gate guarantees (docs/rig-driver.md, docs/topic-contract.md):
   time the k in effect is the off-state k_min (*fail-safe*, counted as a
   trip); the next valid command releases it.  Until the first valid
   command the gate is in fail-safe.
+* **a late controller is not a dead one** (graceful degradation): while
+  stale commands keep arriving (each within ``command_timeout_s`` of the
+  last command heard), the controller is alive but slower than the age
+  limit; the time-out is then ``slow_command_timeout_s`` instead (when
+  longer), the last valid k is held meanwhile, and each such hold is
+  counted (``slow_holds``) and logged once.  A controller that falls silent
+  (killed) trips after ``command_timeout_s`` as before; one that only ever
+  answers too late trips after ``slow_command_timeout_s``.
+  ``slow_command_timeout_s`` <= ``command_timeout_s`` (default 0 here; the
+  driver's parameter defaults to 0.5 s) disables the hold.
 * **in range**: the k handed to the device is finite and clipped to
   [k_min, k_max]; mode ``off`` gives k = 0 exactly (the paper's
   uncontrolled rig, for a simulator; a real device applies its off state).
@@ -85,8 +95,8 @@ class CommandGate:
 
     names : the rig's damper names; k_min, k_max : (n,) [N*m*s/rad];
     period_s : the device period [s]; command_timeout_s [s],
-    max_command_age_periods [1] and widen_age_to_periods [1] may be changed
-    at any time;
+    slow_command_timeout_s [s], max_command_age_periods [1] and
+    widen_age_to_periods [1] may be changed at any time;
     counts : the dict the counts go to (valid, rejected, stale,
     failsafe_trips), shared with the driver's other counts;
     warn, info : one-line sinks for what the operator must know (a rejected
@@ -98,6 +108,7 @@ class CommandGate:
     k_max: np.ndarray
     period_s: float
     command_timeout_s: float = 0.05
+    slow_command_timeout_s: float = 0.0
     max_command_age_periods: float = 5.0
     widen_age_to_periods: float = 0.0
     counts: dict = field(default_factory=dict)
@@ -108,7 +119,8 @@ class CommandGate:
         self.names = tuple(self.names)
         self.k_min = np.asarray(self.k_min, dtype=float)
         self.k_max = np.asarray(self.k_max, dtype=float)
-        for key in ("valid", "rejected", "stale", "failsafe_trips", "age_limit_widened"):
+        for key in ("valid", "rejected", "stale", "failsafe_trips", "age_limit_widened",
+                    "slow_holds"):
             self.counts.setdefault(key, 0)
         self.log_once = OnceLog(self.warn)
         self.reset()
@@ -125,8 +137,9 @@ class CommandGate:
 
     @property
     def degraded(self) -> bool:
-        """The age limit in effect is above ``max_command_age_periods``."""
-        return self.age_limit > float(self.max_command_age_periods)
+        """The age limit in effect is above ``max_command_age_periods``, or
+        the fail-safe is held off for a late (not silent) controller."""
+        return self.age_limit > float(self.max_command_age_periods) or self.holding
 
     def _judge_age(self, age: float, now_t: float) -> bool:
         """True when a command ``age`` periods old is fresh enough, widening
@@ -162,6 +175,8 @@ class CommandGate:
         self.k_cmd: np.ndarray | None = None   # the last valid k (None: mode off)
         self.failsafe = True
         self.last_valid_t = 0.0
+        self.last_stale_t = 0.0   # device time of the last stale command [s]
+        self.holding = False      # past command_timeout_s, held for a late controller
         self._widened: float | None = None   # the widened limit [periods] (None: the base)
         self.age_limit_max = float(self.max_command_age_periods)  # widest used [periods]
         self._window_t0: float | None = None  # device time the narrowing window began [s]
@@ -206,6 +221,7 @@ class CommandGate:
                           f"{state_t:.4f} s at t = {now_t:.4f} s (older than the age limit "
                           f"{self.age_limit:g} periods, max_command_age_periods = "
                           f"{self.max_command_age_periods}; counted, logged once)")
+            self.last_stale_t = now_t
             return Verdict("stale", "stale")
         if why is not None:
             self.counts["rejected"] += 1
@@ -219,6 +235,7 @@ class CommandGate:
         if self.failsafe and self.counts["valid"] > 1:
             self.info("valid commands again: fail-safe released")
         self.failsafe = False
+        self.holding = False
         return Verdict("valid")
 
     # -- the k in effect -----------------------------------------------------
@@ -227,16 +244,46 @@ class CommandGate:
         ``now_t`` [s]: the off-state k_min in fail-safe (tripped here when no
         valid command came for ``command_timeout_s``), zeros for mode off,
         else the last valid command clipped to [k_min, k_max]."""
-        if not self.failsafe and now_t - self.last_valid_t > self.command_timeout_s:
+        limit = None if self.failsafe else self._timed_out(now_t)
+        if limit is not None:
             self.failsafe = True
+            self.holding = False
             self.counts["failsafe_trips"] += 1
             self.warn(f"no valid DamperCommand for {now_t - self.last_valid_t:.3f} s "
-                      f"(> command_timeout_s): dampers to fail-safe k = {self.k_min.tolist()}")
+                      f"(> {limit}): dampers to fail-safe k = {self.k_min.tolist()}")
         if self.failsafe:
             return self.k_min.copy()
         if self.k_cmd is None:
             return np.zeros_like(self.k_min)
         return np.minimum(np.maximum(self.k_cmd, self.k_min), self.k_max)
+
+    def _slow_limit(self) -> bool:
+        """A late controller gets ``slow_command_timeout_s`` (longer than
+        ``command_timeout_s``)."""
+        return float(self.slow_command_timeout_s) > float(self.command_timeout_s)
+
+    def _timed_out(self, now_t: float) -> str | None:
+        """The limit passed (its parameter's name), or None: no valid command
+        for ``command_timeout_s`` and none heard at all (silence; stale ones
+        count as heard) for that long, or, while stale commands keep
+        arriving, none valid for ``slow_command_timeout_s``."""
+        without_valid = now_t - self.last_valid_t
+        if without_valid <= self.command_timeout_s:
+            return None
+        if not self._slow_limit():
+            return "command_timeout_s"
+        if now_t - max(self.last_valid_t, self.last_stale_t) > self.command_timeout_s:
+            return "command_timeout_s (no command at all)"
+        if without_valid > self.slow_command_timeout_s:
+            return "slow_command_timeout_s (only stale commands)"
+        if not self.holding:   # alive, but later than the age limit: hold, count, say so
+            self.holding = True
+            self.counts["slow_holds"] += 1
+            self.log_once("slow_hold", f"no valid DamperCommand for {without_valid:.3f} s, but "
+                          f"stale ones keep arriving: the controller is late, not silent; "
+                          f"k = {self.k_text()} held, fail-safe after slow_command_timeout_s = "
+                          f"{self.slow_command_timeout_s:g} s (counted, reported; logged once)")
+        return None
 
     def excuse(self, duration_s: float) -> None:
         """The device itself stalled for ``duration_s`` [s] (states that fell
@@ -244,6 +291,7 @@ class CommandGate:
         published yet, so that time does not count towards the time-out."""
         if not self.failsafe:
             self.last_valid_t += duration_s
+            self.last_stale_t += duration_s
 
     def k_text(self) -> str:
         """The last valid command as text (for the log)."""

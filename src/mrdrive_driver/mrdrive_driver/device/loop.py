@@ -319,11 +319,12 @@ class DeviceLoop:
                 # graceful degradation (CommandGate): the age limit now and the widest used
                 "age_limit_periods": self.gate.age_limit,
                 "age_limit_max_periods": self.gate.age_limit_max,
-                "degraded": bool(c["age_limit_widened"])}
+                "slow_holds": c["slow_holds"],
+                "degraded": bool(c["age_limit_widened"] or c["slow_holds"])}
 
     def log_statistics(self, why: str) -> None:
         self.stats_logged = True
-        if self.counts["age_limit_widened"]:
+        if self.counts["age_limit_widened"] or self.counts["slow_holds"]:
             self.warn(self.degraded_text())
         self._log_stats(f"{self.name} ({why})", self.statistics())
 
@@ -334,7 +335,9 @@ class DeviceLoop:
                 f"{g.max_command_age_periods:g}; the command age limit was widened "
                 f"{self.counts['age_limit_widened']} time(s), up to {g.age_limit_max:.1f} "
                 f"periods ({g.age_limit_max * self.dt * 1e3:.1f} ms, bound widen_age_to_periods "
-                f"= {g.widen_age_to_periods:g}); now {g.age_limit:.1f}")
+                f"= {g.widen_age_to_periods:g}); now {g.age_limit:.1f}; the fail-safe was held "
+                f"{self.counts['slow_holds']} time(s) for a late, not silent, controller "
+                f"(slow_command_timeout_s = {g.slow_command_timeout_s:g} s)")
 
     def health(self, active: bool) -> tuple[str, str, dict]:
         """("ok" | "warn" | "error", message, values) of the last diagnostics
@@ -365,6 +368,7 @@ class DeviceLoop:
                   "lockstep timeouts total": self.counts["lockstep_timeouts"],
                   "command age limit [periods]": self.gate.age_limit,
                   "command age limit widened total": self.counts["age_limit_widened"],
+                  "fail-safe held for a late controller total": self.counts["slow_holds"],
                   "degraded": bool(self.gate.degraded),
                   "time mode": self.time_mode, "active": active}
         problems = []
@@ -374,11 +378,14 @@ class DeviceLoop:
             problems.append(f"loop latency p99 {p99 * 1e3:.2f} ms")
         if d["failsafe_trips"]:
             problems.append(f"fail-safe tripped {d['failsafe_trips']} time(s)")
-        if self.gate.degraded or d["age_limit_widened"]:
+        if self.gate.age_limit > self.gate.max_command_age_periods or d["age_limit_widened"]:
             problems.append(f"degraded: command age limit widened to "
                             f"{self.gate.age_limit:.1f} periods "
                             f"({self.gate.age_limit * self.dt * 1e3:.1f} ms; the loop is slower "
                             "than max_command_age_periods)")
+        if self.gate.holding or d["slow_holds"]:
+            problems.append(f"degraded: fail-safe held {d['slow_holds']} time(s) for a late "
+                            "controller (only stale commands; slow_command_timeout_s)")
         if problems and now - self._warned_at >= 10.0:
             self._warned_at = now
             self.warn(f"{self.name} health: " + "; ".join(problems) + " in the last "
