@@ -31,7 +31,9 @@ run).  A run spec's option ``fixed`` runs the plant with
 ``widen_age_to_periods=0`` and the estimator with ``max_decimation`` = its
 decimation: the fixed command age limit and command rate of the graph
 before the graceful degradation (docs/nodes.md), so ``realtime:1:1:fixed``
-and ``realtime:1:1`` compare before and after side by side.  ``--no-floor``
+and ``realtime:1:1`` compare before and after side by side; ``nohold`` runs
+the plant with ``slow_command_timeout_s=0`` (a late controller trips the
+fail-safe after ``command_timeout_s`` as a silent one does).  ``--no-floor``
 skips the relay floor.
 
 Usage: source scripts/env.sh && python bench/bench_graph.py [--duration 2]
@@ -139,6 +141,8 @@ def graph_run(spec: str, duration: float, out: Path, domain: int, rig: str, mode
     if "fixed" in opt:   # the graph before the graceful degradation: fixed age limit and rate
         params["widen_age_to_periods"] = 0.0
         est_params["max_decimation"] = every
+    if "nohold" in opt:  # no hold of the fail-safe for a late controller (before it came)
+        params["slow_command_timeout_s"] = 0.0
     running = start_hogs(hogs)
     try:
         if hogs:
@@ -169,6 +173,7 @@ def graph_run(spec: str, duration: float, out: Path, domain: int, rig: str, mode
             "stale_commands": p["stale"], "rejected_commands": p["rejected"],
             "stale_fraction": p["stale"] / max(1, p["stale"] + p["valid"]),
             "degraded": p.get("degraded"), "age_limit_widened": p.get("age_limit_widened"),
+            "slow_holds": p.get("slow_holds"), "answers_deferred": e.get("answers_deferred"),
             "age_limit_max_periods": p.get("age_limit_max_periods"), "hogs": hogs,
             "decimation_max_used": e.get("decimation_max_used"),
             "decimation_raised": e.get("decimation_raised"),
