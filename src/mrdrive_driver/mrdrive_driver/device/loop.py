@@ -335,9 +335,10 @@ class DeviceLoop:
                 f"{g.max_command_age_periods:g}; the command age limit was widened "
                 f"{self.counts['age_limit_widened']} time(s), up to {g.age_limit_max:.1f} "
                 f"periods ({g.age_limit_max * self.dt * 1e3:.1f} ms, bound widen_age_to_periods "
-                f"= {g.widen_age_to_periods:g}); now {g.age_limit:.1f}; the fail-safe was held "
-                f"{self.counts['slow_holds']} time(s) for a late, not silent, controller "
-                f"(slow_command_timeout_s = {g.slow_command_timeout_s:g} s)")
+                f"= {g.widen_age_to_periods:g}); now {g.age_limit:.1f}"
+                + (f"; the fail-safe was held {self.counts['slow_holds']} time(s) for a late, "
+                   f"not silent, controller (slow_command_timeout_s = "
+                   f"{g.slow_command_timeout_s:g} s)" if self.counts["slow_holds"] else ""))
 
     def health(self, active: bool) -> tuple[str, str, dict]:
         """("ok" | "warn" | "error", message, values) of the last diagnostics
