@@ -40,6 +40,7 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
+import numba
 import numpy as np
 from numba import njit
 
@@ -115,7 +116,7 @@ class KernelParams(NamedTuple):
 _CACHE: dict = {}
 
 
-def _jit(fn, disk_key: str | None = None):
+def _jit(fn, disk_key: str | None = None, inline: str = "never"):
     """njit without numba's reference-counting runtime (NRT).
 
     The kernels allocate nothing; with NRT on, every call of the rhs
@@ -125,17 +126,42 @@ def _jit(fn, disk_key: str | None = None):
     numba version rejects it the kernels fall back to the default.
     ``disk_key``: keep the compiled code in numba's on-disk cache under
     this key (``kernel_cache.enable``); None compiles in memory only.
+    ``inline="always"``: numba inlines its body into every njit caller (the
+    rhs into the RK4 step, the step into ``advance``: no call passing the
+    ~30 arrays of ``KernelParams`` per stage; measured 13 % of the kernel).
     """
     try:
-        disp = njit(cache=False, _nrt=False)(fn)
+        disp = njit(cache=False, _nrt=False, inline=inline)(fn)
     except (TypeError, KeyError, ValueError):  # pragma: no cover
-        disp = njit(cache=False)(fn)
+        disp = njit(cache=False, inline=inline)(fn)
     if disk_key is not None:
         from . import cache as kernel_cache
         kernel_cache.enable(disp, disk_key)
     return disp
 
 _jit_module = _jit
+
+def entry_point(dispatcher, args):
+    """The compiled code of ``dispatcher`` for the types of ``args``, as a
+    plain callable (numba's ``overloads[signature].entry_point``), compiling
+    it first if need be; ``dispatcher`` itself if numba does not offer it.
+
+    A dispatcher call resolves the types of its arguments every time: for
+    the ~30 arrays of ``KernelParams`` that was measured at ~8 us per call
+    (bench/bench_gym.py), 1 us through the entry point.  The entry point
+    converts its arguments by the signature it was compiled for, unchecked:
+    a caller must pass the same types every time (the plant's own arrays,
+    C-contiguous float64 rows, Python ints and floats)."""
+    try:
+        sig = tuple(numba.typeof(a) for a in args)
+        cres = dispatcher.overloads.get(sig)
+        if cres is None:
+            dispatcher.compile(sig)
+            cres = dispatcher.overloads[sig]
+        return cres.entry_point
+    except Exception:  # pragma: no cover - another numba: the dispatcher
+        return dispatcher
+
 
 #: a change of M_r with the tool angle alone (frozen speed) larger than this
 #: fraction of |M_r| within one step is treated as a jump (eq. 12's sgn)
@@ -202,8 +228,11 @@ def build(motor_rhs, retarding_torque, motor_power):
     from . import cache as kernel_cache
     dk = kernel_cache.disk_key(motor_rhs, retarding_torque, motor_power)
 
-    def _jit(fn, _dk=dk):  # the module's _jit, with the triple's disk key
-        return _jit_module(fn, _dk)
+    def _jit(fn, _dk=dk, inline="never"):  # the module's _jit, with the triple's disk key
+        return _jit_module(fn, _dk, inline)
+
+    def _jit_inline(fn):
+        return _jit(fn, inline="always")
 
     def rhs_body(t, y, dy, kcmd, P, f, dxe, aux, freeze, thf):
         n, nd, ne = P.n, P.nd, P.ne
@@ -250,23 +279,26 @@ def build(motor_rhs, retarding_torque, motor_power):
         aux[0] = Te
         aux[1] = Mr
         # --- generalised forces, passive part: f = b_m T_e - b_t M_r - C q' - K q
-        pc = 0.0
-        same = bwC == bwK
+        # Column-wise (j outer): every row's sum still runs over its band in
+        # ascending j from 0.0, so each f[i] and (C q')_i is the row-wise
+        # loop's to the bit, but the n rows' sums are independent chains
+        # (the row-wise loop waited on one add per product).  (C q')_i is
+        # held in dy[iv + i] until the accelerations overwrite it.
         for i in range(n):
-            s = 0.0
-            cv = 0.0
-            j0 = max(0, i - bwC)
-            j1 = min(n, i + bwC + 1)
-            if same:
-                for j in range(j0, j1):
-                    cv += C[i, j] * y[iv + j]
-                    s -= K[i, j] * y[j]
-            else:
-                for j in range(j0, j1):
-                    cv += C[i, j] * y[iv + j]
-                for j in range(max(0, i - bwK), min(n, i + bwK + 1)):
-                    s -= K[i, j] * y[j]
-            f[i] = s - cv
+            f[i] = 0.0
+            dy[iv + i] = 0.0
+        for j in range(n):
+            vj = y[iv + j]
+            for i in range(max(0, j - bwC), min(n, j + bwC + 1)):
+                dy[iv + i] += C[i, j] * vj
+        for j in range(n):
+            qj = y[j]
+            for i in range(max(0, j - bwK), min(n, j + bwK + 1)):
+                f[i] -= K[i, j] * qj
+        pc = 0.0
+        for i in range(n):
+            cv = dy[iv + i]
+            f[i] = f[i] - cv
             pc += y[iv + i] * cv
         for i in range(sp[0, 0], sp[0, 1]):
             f[i] += bm[i] * Te
@@ -319,7 +351,7 @@ def build(motor_rhs, retarding_torque, motor_power):
         dy[iw + 2] = pc
         dy[iw + 3] = pd
 
-    rhs = _jit(rhs_body)
+    rhs = _jit(rhs_body, inline="always")
 
     @_jit
     def record(t, y, row, kcmd, P, aux):
@@ -366,7 +398,7 @@ def build(motor_rhs, retarding_torque, motor_power):
         rhs(t, y, w[0], kcmd, P, w[5], w[6], w[7], False, 0.0)
         record(t, y, row, kcmd, P, w[7])
 
-    @_jit
+    @_jit_inline
     def step(y, t, h, kcmd, P, w, freeze, thf):
         """One classical RK4 step of length h from (t, y), in place.
 

@@ -140,13 +140,17 @@ class DamperBank:
         if self.omega_eps <= 0:
             raise ValueError("omega_eps must be > 0 rad/s")
 
-    def clip(self, k_cmd) -> np.ndarray:
-        """Commanded coefficients limited to the device range, shape (n,)."""
+    def clip(self, k_cmd, out=None) -> np.ndarray:
+        """Commanded coefficients limited to the device range, shape (n,);
+        ``out``: a (n,) float array to write them into (returned)."""
         k = np.asarray(k_cmd, dtype=float)
         if k.shape != (self.n,):
             k = np.broadcast_to(k, (self.n,))
         # = np.clip(k, k_min, k_max) (NaN stays NaN), without its wrapper's cost
-        return np.minimum(np.maximum(k, self.k_min), self.k_max)
+        if out is None:
+            return np.minimum(np.maximum(k, self.k_min), self.k_max)
+        np.maximum(k, self.k_min, out=out)
+        return np.minimum(out, self.k_max, out=out)
 
     def as_arrays(self):
         """(ring_inertia, lag_s, yield_torque, k_max) as contiguous float arrays."""

@@ -305,10 +305,13 @@ class Plant:
         self._row = np.zeros(self.schema.n_columns)
         self._y = np.zeros(self.ny)
         self._kcmd = np.zeros(3 * self.nd)   # k_cmd | i_cmd [A] | on (kernel docs)
+        self._kcmd_k = self._kcmd[:self.nd]   # its k_cmd part (a view)
         self._bingham = self.bank.bingham
+        self._any_bingham = bool(np.any(self._bingham))   # constant: decided once
         self._acts = self.bank.actuators or (None,) * self.nd
         self._off = True
         self._no_lag = None
+        self._fast_advance = (None, None)   # (params, its compiled advance's entry point)
         if self.kernel == "numba":
             self._kern = _kernels.build(self.motor.rhs, self.load.torque,
                                         self.motor.power or _kernels.no_power)
@@ -482,9 +485,9 @@ class Plant:
             self._kcmd[:] = 0.0
             self._off = True
         else:
-            self._kcmd[:nd] = self.bank.clip(k_command)
+            self.bank.clip(k_command, out=self._kcmd_k)
             self._off = False
-            if self._bingham.any():
+            if self._any_bingham:
                 self._command_currents(currents)
         no_lag = self._no_lag
         if no_lag is None:   # the dampers' lags are constant: decided once
@@ -533,9 +536,19 @@ class Plant:
             if start + (phase + nsteps) // every > rows.shape[0]:
                 raise ValueError("the Recording is full")
         if self.kernel == "numba":
-            nr = self._kern.advance(self._y, self._t_base, self._steps, self._dt, nsteps,
-                                    rows, every, phase, start, self._kcmd, self.params,
-                                    self._work)
+            args = (self._y, float(self._t_base), int(self._steps), float(self._dt),
+                    int(nsteps), rows, int(every), int(phase), int(start), self._kcmd,
+                    self.params, self._work)
+            # the compiled advance called through its entry point (no type
+            # resolution per call, _kernels.entry_point): for this plant's
+            # params and C-contiguous float64 rows, the types it compiled for
+            held, run = self._fast_advance
+            if (held is not self.params or rows.dtype != np.float64
+                    or not rows.flags.c_contiguous or rows.ndim != 2):
+                run = _kernels.entry_point(self._kern.advance, args)
+                ok = rows.dtype == np.float64 and rows.flags.c_contiguous and rows.ndim == 2
+                self._fast_advance = (self.params, run) if ok else (None, None)
+            nr = run(*args)
         else:
             nr = self._advance_numpy(nsteps, rows, every, phase, start)
         self._steps += nsteps
