@@ -304,6 +304,7 @@ class Plant:
                              self.load.torque_py)
         self._work = np.zeros((8, max(self.ny, 2 + self.nd)))
         self._row = np.zeros(self.schema.n_columns)
+        self._row2 = self._row.reshape(1, -1)    # the same row as rows (a view)
         self._y = np.zeros(self.ny)
         self._kcmd = np.zeros(3 * self.nd)   # k_cmd | i_cmd [A] | on (kernel docs)
         self._kcmd_k = self._kcmd[:self.nd]   # its k_cmd part (a view)
@@ -312,7 +313,8 @@ class Plant:
         self._acts = self.bank.actuators or (None,) * self.nd
         self._off = True
         self._no_lag = None
-        self._fast_advance = (None, None)   # (params, its compiled advance's entry point)
+        # (params, rows, the compiled advance's entry point for their types)
+        self._fast_advance = (None, None, None)
         if self.kernel == "numba":
             self._kern = _kernels.build(self.motor.rhs, self.load.torque,
                                         self.motor.power or _kernels.no_power)
@@ -530,7 +532,7 @@ class Plant:
         if nsteps <= 0:
             return
         if record is None:
-            rows, every, phase, start = self._row.reshape(1, -1), 0, 0, 0
+            rows, every, phase, start = self._row2, 0, 0, 0
         else:
             rows, every, phase, start = (record.rows, record.every_steps, record.phase,
                                          record.n)
@@ -543,12 +545,11 @@ class Plant:
             # the compiled advance called through its entry point (no type
             # resolution per call, _kernels.entry_point): for this plant's
             # params and C-contiguous float64 rows, the types it compiled for
-            held, run = self._fast_advance
-            if (held is not self.params or rows.dtype != np.float64
-                    or not rows.flags.c_contiguous or rows.ndim != 2):
+            held, held_rows, run = self._fast_advance
+            if held is not self.params or held_rows is not rows:
                 run = _kernels.entry_point(self._kern.advance, args)
                 ok = rows.dtype == np.float64 and rows.flags.c_contiguous and rows.ndim == 2
-                self._fast_advance = (self.params, run) if ok else (None, None)
+                self._fast_advance = (self.params, rows, run) if ok else (None, None, None)
             nr = run(*args)
         else:
             nr = self._advance_numpy(nsteps, rows, every, phase, start)
