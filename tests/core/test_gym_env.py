@@ -357,3 +357,40 @@ def test_gym_baselines_command_prints_one_json_object(capsys, env):
     with pytest.raises(SystemExit) as exc:
         main(["gym-baselines", "--seeds", "101"])
     assert exc.value.code == 2 and "a whole number in [0, 100]" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------------------
+# the opt-in larger integration step
+# ---------------------------------------------------------------------------
+def test_integration_step_is_checked_and_named(rig):
+    """A step that is no number, does not divide the output period or
+    exceeds the plant's RK4 stability limit is refused, naming the field."""
+    from mrdrive_core.envs.rig import STEP_FAST_S
+
+    for bad, why in (("fast", "None or a step"), (0.0, "None or a step"),
+                     (3e-4, "dividing the 0.5 ms output period"),
+                     (2.5e-4, "RK4 stability limit")):
+        with pytest.raises(ValueError, match=f"^integration_step_s: .*{why}"):
+            RigEnv(rig, integration_step_s=bad)
+    assert STEP_FAST_S < pl.Plant(rig).dt_stable
+
+
+@pytest.mark.slow
+def test_a_larger_step_keeps_the_return_map_and_the_figure(rig, setup):
+    """With ``integration_step_s`` the episode is integrated at that step
+    (its uncontrolled reference too), the return is still minus its
+    dynamic RMS % of off, and the figure is the default step's within the
+    0.05 percentage points docs/gym.md promises for ``STEP_FAST_S`` (the
+    step is 1/6 ms instead of 0.1 ms: not the same run to the bit)."""
+    from mrdrive_core.envs.rig import STEP_FAST_S
+
+    k = np.asarray(setup.passive.k, dtype=float)
+    got = {}
+    for h in (None, STEP_FAST_S):
+        e = RigEnv(rig, load_phase=0.0, integration_step_s=h)
+        ep = B.run_episode(e, lambda obs: k, seed=0)
+        assert ep["return"] == pytest.approx(-ep["dynamic_percent_of_off"], rel=0, abs=1e-9)
+        assert e.trace().settings["dt_s"] == pytest.approx(h or 1e-4, rel=1e-12)
+        got[h] = ep["dynamic_percent_of_off"]
+    assert got[STEP_FAST_S] != got[None]
+    assert got[STEP_FAST_S] == pytest.approx(got[None], rel=0, abs=0.05)

@@ -64,6 +64,7 @@ from ..analysis.measures import WINDOW_S, paper_parts, paper_summary, rms
 from ..experiments.feedback_study import ROBUSTNESS_CASES, Encoder, perturbed_line
 from ..model.lines import first_elastic_hz
 from ..model.rig import Rig, load_rig
+from ..plant import _kernels
 from ..plant import plant as _plant
 from ..plant.cache import cached_line
 from ..plant.load import LoadParams
@@ -78,6 +79,9 @@ NOMINAL_DRAW = {"load_phase_rad": 0.0, "stiffness": 1.0, "damping": 1.0, "delay_
 #: the figures of ``paper_summary`` in the last step's info [%]
 FINAL_INFO = ("dynamic_percent_of_off", "total_percent_of_off",
               "dynamic_startup_percent_of_off", "dynamic_steady_percent_of_off")
+#: the opt-in larger RK4 step of ``integration_step_s`` [s]: the largest dividing
+#: the 0.5 ms output period below the rigs' stability limit (docs/gym.md: its error)
+STEP_FAST_S = 1.0 / 6000.0
 #: plants and uncontrolled references kept per draw (LRU)
 PLANTS_KEPT, REFERENCES_KEPT = 4, 64
 
@@ -153,6 +157,16 @@ class RigEnv(gymnasium.Env):
     load_phase : "random" (drawn by ``reset``) or a fixed phase [rad].
     variations : False, True (``Variations()``) or a Variations.
     model : the plant's line, "hybrid" (eq. 8) or "fem" (eq. 5).
+    integration_step_s : the plant's RK4 step [s]; None (the default):
+        ``simulate``'s and ``compare``'s (the largest step <= 0.1 ms dividing
+        the output and control periods), so an episode is their run to the
+        bit.  A larger step is an opt-in approximation, faster in proportion
+        (``STEP_FAST_S`` = 1/6 ms: 6 steps per 1 ms period instead of 10;
+        its error against the default is measured in docs/gym.md); it must
+        divide the 0.5 ms output period and the control period and stay
+        below the plant's RK4 stability limit (``Plant.dt_stable``, 0.235 ms
+        for the rig files).  The uncontrolled reference of
+        the reward is run with the same step.
     render_mode : None only (nothing to render).
     """
 
@@ -160,7 +174,7 @@ class RigEnv(gymnasium.Env):
 
     def __init__(self, rig="nominal", *, torque_meters: bool = False, action_every: int = 1,
                  control_period_s: float = 1e-3, load_phase="random", variations=False,
-                 model: str = "hybrid", render_mode=None):
+                 model: str = "hybrid", integration_step_s=None, render_mode=None):
         _check_choice("render_mode", render_mode, render_mode is None, "this env renders nothing")
         _check_choice("action_every", action_every,
                       isinstance(action_every, (int, np.integer)) and action_every >= 1,
@@ -178,6 +192,12 @@ class RigEnv(gymnasium.Env):
                       variations is False or variations is None or
                       isinstance(variations, Variations), "False, True or a Variations")
         _check_choice("model", model, model in ("hybrid", "fem"), '"hybrid" or "fem"')
+        _check_choice("integration_step_s", integration_step_s,
+                      integration_step_s is None or (
+                          isinstance(integration_step_s, (int, float))
+                          and not isinstance(integration_step_s, bool)
+                          and 1e-6 <= integration_step_s <= 1.0 / OUTPUT_RATE_HZ),
+                      "None or a step in [1e-6, 5e-4] s")
         self.rig = rig if isinstance(rig, Rig) else load_rig(rig)
         if not self.rig.dampers:
             raise ValueError(f"rig: {self.rig.name} has no MR dampers: nothing to act on")
@@ -189,10 +209,21 @@ class RigEnv(gymnasium.Env):
         self.load_phase = load_phase
         self.variations = variations or None
         self.model = model
+        self.integration_step_s = (None if integration_step_s is None
+                                   else float(integration_step_s))
         self._line = cached_line(self.rig, model, None, 74)
         self._plants: OrderedDict = OrderedDict()
         self._refs: OrderedDict = OrderedDict()
         plant, _ = self._plant((0.0, 1.0, 1.0))
+        h = self.integration_step_s
+        if h is not None:
+            for period, what in ((1.0 / OUTPUT_RATE_HZ, "the 0.5 ms output period"),
+                                 (self.control_period_s, "the control period")):
+                m = period / h
+                _check_choice("integration_step_s", h, abs(m - round(m)) <= 1e-9 * m,
+                              f"a step dividing {what}")
+            _check_choice("integration_step_s", h, h <= plant.dt_stable,
+                          f"a step <= the RK4 stability limit {plant.dt_stable:.3g} s")
         bank, sc = plant.bank, plant.schema
         self.k_min = np.asarray(bank.k_min, dtype=np.float64).copy()
         self.k_max = np.asarray(bank.k_max, dtype=np.float64).copy()
@@ -249,7 +280,8 @@ class RigEnv(gymnasium.Env):
         plant.dt = dt         # as simulate's fresh plant: the step chosen from it
         return _plant.ClosedLoop(plant, duration_s=WINDOW_S,
                                  control_period_s=self.control_period_s,
-                                 output_rate_hz=OUTPUT_RATE_HZ, controlled=controlled)
+                                 output_rate_hz=OUTPUT_RATE_HZ, dt=self.integration_step_s,
+                                 controlled=controlled)
 
     def _reference(self, key):
         """The uncontrolled run's ``paper_parts`` of a draw (kept, LRU)."""
@@ -318,7 +350,10 @@ class RigEnv(gymnasium.Env):
         self._scale = 100.0 / (math.sqrt(n_w * self._n_seg) * r_off)
         self._z[:] = 0.0
         rec = run.recording
-        self._acc = _dynamic_squares(rec.rows, 0, rec.n, self._tcols, self._sos, self._z)
+        args = (rec.rows, 0, rec.n, self._tcols, self._sos, self._z)
+        # its compiled code called directly (no type resolution per step)
+        self._squares = _kernels.entry_point(_dynamic_squares, args)
+        self._acc = self._squares(*args)
         self._phi = self._scale * math.sqrt(self._acc)
         self._aligned = run.ctrl_every % run.rec_every == 0
         v = self.variations
@@ -344,7 +379,7 @@ class RigEnv(gymnasium.Env):
         rec = run.recording
         n0 = rec.n
         run.step(k, self.action_every)
-        self._acc += _dynamic_squares(rec.rows, n0, rec.n, self._tcols, self._sos, self._z)
+        self._acc += self._squares(rec.rows, n0, rec.n, self._tcols, self._sos, self._z)
         phi = self._scale * math.sqrt(self._acc)
         obs = self._observe()
         if not run.done:
