@@ -251,6 +251,8 @@ def _cmd(k, names=("damper_1", "damper_2"), mode="semi-active", state=None):
 
 def test_bad_commands_rejected_and_fail_safe(graph):
     """NaN/inf/negative/over-range/wrong-count commands are rejected; silence -> fail-safe."""
+    from rclpy.parameter import Parameter
+
     from mrdrive_msgs.msg import DamperCommand, DriveState
     from mrdrive_common import contract
     from mrdrive_sim.plant_node import PlantNode
@@ -260,7 +262,13 @@ def test_bad_commands_rejected_and_fail_safe(graph):
     states = []
     probe.create_subscription(DriveState, contract.DRIVE_STATE, states.append, contract.STATE_QOS)
     # (staleness is not tested here: tests/ros/test_stale_commands.py)
-    plant = graph.add(PlantNode, rig="nominal", time_mode="realtime", command_timeout_s=1.0,
+    # no time-out while the commands are judged: on a loaded machine this
+    # process may not answer for seconds, and a trip then would say nothing
+    # about the bad commands.  The time-out is set once they are judged, and
+    # short: a realtime plant counts only one period of each tick towards it
+    # (its own stall is excused, the gate's excuse()), and a plant too slow
+    # for real time makes few ticks, each a long catch-up
+    plant = graph.add(PlantNode, rig="nominal", time_mode="realtime", command_timeout_s=1e6,
                       min_subscribers=1, max_command_age_periods=1e5)
     graph.start()
     wait_for(lambda: states, 60, "the first state")
@@ -281,6 +289,8 @@ def test_bad_commands_rejected_and_fail_safe(graph):
     wait_for(lambda: (pub.publish(_cmd(good, state=states[-1])) or
                       (states and np.allclose(states[-1].k_effective, good, rtol=0.05))),
              30, "k_effective to follow the command")
+    assert not plant.failsafe
+    assert plant.set_parameters([Parameter("command_timeout_s", value=0.005)])[0].successful
     wait_for(lambda: plant.failsafe, 30, "the fail-safe after command_timeout_s")
     k_min = plant.k_min
     wait_for(lambda: np.allclose(states[-1].k_effective, k_min, rtol=0.05), 30,
@@ -351,6 +361,8 @@ def test_invalid_start_up_configuration_exits_nonzero(ros_env, pkg, exe, bad, ne
 
 def test_killed_recorder_keeps_the_run(supervisor, rclpy_node, tmp_path):
     """SIGKILL mid-run: the file is readable up to at most ~0.5 s before the kill."""
+    from diagnostic_msgs.msg import DiagnosticArray
+
     from mrdrive_msgs.msg import DriveState
     from mrdrive_common import contract
     from mrdrive_core.io.runlog import read_run
@@ -360,22 +372,41 @@ def test_killed_recorder_keeps_the_run(supervisor, rclpy_node, tmp_path):
     rec = supervisor.start("recorder", "mrdrive_common", "recorder",
                            ros_args=["-p", f"output:={out}", "-p", "topics:=[drive_state]"])
     pub = rclpy_node.create_publisher(DriveState, contract.DRIVE_STATE, contract.STATE_QOS)
+    written = [0]
+
+    def on_diag(msg):
+        for st in msg.status:
+            for kv in st.values:
+                if st.name.startswith("recorder") and kv.key == "written drive_state":
+                    written[0] = int(kv.value)
+
+    rclpy_node.create_subscription(DiagnosticArray, contract.DIAGNOSTICS, on_diag,
+                                   contract.DIAGNOSTICS_QOS)
     spin_until(rclpy_node, lambda: pub.get_subscription_count() >= 1, 60, "the recorder")
-    t_end = time.monotonic() + 2.0
     i = 0
-    while time.monotonic() < t_end:
+
+    def publish() -> None:
+        nonlocal i
         m = DriveState()
         i += 1
         m.header.stamp.sec, m.header.stamp.nanosec = i // 1000, (i % 1000) * 1_000_000
         m.sensor_names = ["motor"]
         m.sensor_speeds = [float(i)]
         pub.publish(m)
+
+    # counted, not timed: states until the recorder says it wrote 100, then
+    # on for longer than the promised bound, so those 100 are in the file
+    spin_until(rclpy_node, lambda: publish() or written[0] >= 100, 120,
+               "the recorder to write 100 states")
+    t_end = time.monotonic() + deadline(1.0)
+    while time.monotonic() < t_end:
+        publish()
         rclpy_node.executor_for_test.spin_once(timeout_sec=0.002)
     killed_ns = time.time_ns()
     os.killpg(rec.proc.pid, signal.SIGKILL)
-    rec.proc.wait(10)
+    rec.proc.wait(deadline(10))
     log = read_run(out)
-    assert len(log.t) > 100
+    assert len(log.t) >= 100
     lost_s = (killed_ns - int(log.log_time_ns[-1])) * 1e-9
     # the promise (docs/recording.md) is a bound of wall time: the open chunk
     # and what the recorder had not yet written; on a loaded machine its flush

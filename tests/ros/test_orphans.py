@@ -15,9 +15,11 @@ from pathlib import Path
 
 import pytest
 
+from tests.timing import deadline as scaled
+
 psutil = pytest.importorskip("psutil")
 
-#: deadlines [s]: generous, the machine may be busy
+#: deadlines [s] on a quiet machine, generous; scaled to this one (tests/timing.py)
 START_S = 240.0
 GONE_S = 60.0
 
@@ -95,7 +97,7 @@ def _try_start_run(out: Path):
                          stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
                          start_new_session=True)
     lines, domain = [], None
-    deadline = time.monotonic() + START_S
+    deadline = time.monotonic() + scaled(START_S)
     for line in p.stderr:
         lines.append(line.rstrip("\n"))
         found = re.search(r"on ROS domain (\d+)", line)
@@ -136,7 +138,7 @@ def _why(p, out: Path, lines: list, what: str) -> str:
 def _assert_gone_and_then_free(nodes, domain: int, run_pid: int) -> None:
     """Every node ends within GONE_S; the run's claim of the domain is never
     released while one is alive, and released once all are gone."""
-    deadline = time.monotonic() + GONE_S
+    deadline = time.monotonic() + scaled(GONE_S)
     while True:
         alive = [n for n in nodes if _alive(n)]
         if not alive:
