@@ -262,14 +262,14 @@ def test_bad_commands_rejected_and_fail_safe(graph):
     states = []
     probe.create_subscription(DriveState, contract.DRIVE_STATE, states.append, contract.STATE_QOS)
     # (staleness is not tested here: tests/ros/test_stale_commands.py)
-    # no time-out while the commands are judged: on a loaded machine this
-    # process may not answer for seconds, and a trip then would say nothing
-    # about the bad commands.  The time-out is set once they are judged, and
-    # short: a realtime plant counts only one period of each tick towards it
-    # (its own stall is excused, the gate's excuse()), and a plant too slow
-    # for real time makes few ticks, each a long catch-up
-    plant = graph.add(PlantNode, rig="nominal", time_mode="realtime", command_timeout_s=1e6,
-                      min_subscribers=1, max_command_age_periods=1e5)
+    # lockstep, advancing after 10 ms without an answer: time goes on without
+    # commands, one period per step at any speed (a realtime plant slower than
+    # real time makes few ticks, each a catch-up of seconds on a loaded
+    # machine, and counts one period of each towards the time-out: its own
+    # stall is excused).  No time-out while the commands are judged (this
+    # process may not answer for seconds); once they are, a short one
+    plant = graph.add(PlantNode, rig="nominal", lockstep_timeout_s=0.01,
+                      command_timeout_s=1e6, min_subscribers=1, max_command_age_periods=1e5)
     graph.start()
     wait_for(lambda: states, 60, "the first state")
     k_max = plant.check.k_max
