@@ -102,8 +102,11 @@ def test_plant_lifecycle_transitions(graph):
     assert lc.set("configure") and plant.plant.t == 0.0          # a new run
     assert lc.set("activate")
     n = len(states)
-    wait_for(lambda: len(states) >= n + 5, 60, "states of the new run")
-    assert states[n].header.stamp.sec == 0 and states[n].header.stamp.nanosec < 0.1e9
+    # the new run starts at t = 0.  (The first state taken after this point
+    # need not be the new run's: on a loaded machine the probe still takes
+    # states the first run published before its cleanup, t = 4.135 s at load 18)
+    wait_for(lambda: any(_t(s) < 0.1 for s in states[n:]), 60,
+             "a state of the new run (t < 0.1 s)")
 
 
 def test_plant_failed_configure_stays_unconfigured(graph):
