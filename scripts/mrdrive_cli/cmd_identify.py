@@ -5,6 +5,13 @@ it is fitted to, the identified value and the residual; uncontrolled runs
 only (``mrdrive_core.experiments.identification.unknowns``).  ``--write`` puts the
 identified values into the rig file (the bundled ``nominal.yaml`` of the
 source tree, which ``reverse.yaml`` extends).
+
+``--from FILE.mcap``: model updating from a rig's own recording of an
+uncontrolled (off) or passive start-up instead (issue 21): the stiffnesses,
+f1-f3, the modal damping, the ring inertia and the motor's circuit scales
+fitted to the encoder speeds and torque meters of the log, each with its
+bound and the residual (``identification.from_log``); ``--write NEW.yaml``
+writes the updated rig file (validated by the loader).
 """
 from __future__ import annotations
 
@@ -15,21 +22,29 @@ from mrdrive_cli import checks
 from mrdrive_cli.output import emit_json, print_table
 
 HELP = ("identify the rig's unknowns (f2, line damping, ring inertia) from the "
-        "paper's data with uncontrolled runs; --write puts them into the rig file")
+        "paper's data with uncontrolled runs; --write puts them into the rig file; "
+        "--from FILE.mcap updates the model from a rig's recorded start-up")
 
 ROOT = Path(__file__).resolve().parents[2]
 RIG_DIR = ROOT / "src" / "mrdrive_core" / "mrdrive_core" / "rigs"
 
 
 def add_arguments(p) -> None:
-    p.add_argument("--rig", default="nominal",
-                   help="the rig whose line is refitted (default nominal; bundled name or "
-                        "YAML path)")
+    p.add_argument("--rig", default=None,
+                   help="the rig whose line is refitted (default nominal; with --from the "
+                        "recording's rig; bundled name or YAML path)")
+    p.add_argument("--from", dest="from_log", metavar="FILE.mcap",
+                   help="fit a recorded uncontrolled (off) or passive start-up of the rig: "
+                        "encoder speeds and torque meters only (docs/identification.md §9)")
+    p.add_argument("--meters", metavar="SEG[,SEG]",
+                   help="with --from: the segments that are torque meters (default: the "
+                        "rig's sensing torque meters, else every segment the log carries)")
     p.add_argument("--workers", type=checks.integer(1, 256), default=2,
                    help="worker processes of the f2 scan, 1 to 256 (default 2)")
-    p.add_argument("--write", action="store_true",
+    p.add_argument("--write", nargs="?", const=True, default=None, metavar="NEW.yaml",
                    help="write the identified values into the rig file (bundled rigs: "
-                        "src/mrdrive_core/mrdrive_core/rigs/<rig>.yaml)")
+                        "src/mrdrive_core/mrdrive_core/rigs/<rig>.yaml); with --from: "
+                        "write the updated rig to NEW.yaml")
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
     p.add_argument("--plot", metavar="DIR", help="write the f2 scan figure identify_f2.png")
 
@@ -42,6 +57,14 @@ def _rig_file(name: str) -> Path:
 
 
 def run(args) -> int:
+    if args.from_log is not None:
+        return run_from_log(args)
+    if args.meters:
+        raise checks.UsageError("--meters: only with --from")
+    if isinstance(args.write, str):
+        raise checks.UsageError(f"--write {args.write}: a file name only with --from "
+                                "(without it --write rewrites the rig file itself)")
+    args.rig = args.rig or "nominal"
     from mrdrive_core.experiments import figures
     from mrdrive_core.experiments.identification import unknowns as idf
 
@@ -102,3 +125,79 @@ def run(args) -> int:
     print("rig file holds the identified values: "
           + ("yes" if not differs else f"no ({len(differs)} differ; --write)"))
     return 0 if out["all_inside_bounds"] else 1
+
+
+def run_from_log(args) -> int:
+    """``identify --from FILE.mcap``: the model updated from a recording."""
+    from mrdrive_core.experiments.identification import from_log as fl
+    from mrdrive_core.io import runlog
+    from mrdrive_core.model.rig import NoRig, load_rig
+
+    if args.plot:
+        raise checks.UsageError("--plot: not with --from (the f2 scan is the paper-data "
+                                "identification)")
+    if args.write is True:
+        raise checks.UsageError("--write: with --from give the new file, --write NEW.yaml")
+    path = checks.recording(args.from_log, "--from")
+    out = None
+    if args.write:
+        out = Path(args.write)
+        if out.suffix not in (".yaml", ".yml"):
+            raise checks.UsageError(f"--write {out}: a rig file must end in .yaml")
+        checks.writable_file(out, "--write")
+    try:
+        log = runlog.read_run(path)
+    except Exception as exc:  # a damaged or foreign file: one line, exit 2
+        raise checks.UsageError(f"--from {path}: cannot read the recording "
+                                f"({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''})"
+                                ) from None
+    if args.rig:
+        rig = checks.load_rig(args.rig)
+    else:
+        try:
+            rig = runlog.rig_of(log)
+        except NoRig as exc:
+            raise checks.UsageError(f"--from {path}: {exc}; give the model with --rig") from None
+    meters = [m.strip() for m in args.meters.split(",") if m.strip()] if args.meters else None
+    try:
+        rec = fl.record_from_log(log, rig, meters=meters)
+    except fl.RecordError as exc:
+        raise checks.UsageError(f"--from {exc}") from None
+    checks.say("mrdrive identify", f"{rig.name}: fitting the {rec.mode} start-up of "
+               f"{path.name} ({len(rec.t)} states, meters {', '.join(rec.meter_names)}, "
+               f"encoders {', '.join(rec.sensor_names)}) ...")
+    fit = fl.fit_record(rig, rec, progress=lambda m: checks.say("mrdrive identify", m))
+    written = None
+    if out is not None:
+        out.write_text(fl.rig_file_text(fit, str(path), rig.name))
+        load_rig(out)        # the loader validates it
+        written = str(out)
+        checks.say("mrdrive identify", f"wrote the updated rig to {out}")
+    if args.json:
+        emit_json({"from": str(path), "rig": rig.name, **fit.as_dict(),
+                   "meters": list(rec.meter_names), "encoders": list(rec.sensor_names),
+                   "k_held": rec.k_held.tolist(), "period_s": rec.period_s,
+                   "coil_currents_in_log": rec.coil_currents is not None,
+                   "written": written})
+        return 0
+    print_table(["quantity", "value", "unit", "2-sigma bound", "search box", "model"],
+                [[f.name, f"{f.value:.6g}", f.unit, f"{f.bound[0]:.5g} .. {f.bound[1]:.5g}",
+                  f"{f.search[0]:.4g} .. {f.search[1]:.4g}" if f.search else "",
+                  f"{f.prior:.6g}"] for f in fit.fitted],
+                title=f"identify --from {path.name}: {rig.name} updated from its {fit.mode} "
+                      "start-up (encoders and torque meters only)")
+    r, r0 = fit.residual, fit.initial_residual
+    print()
+    print(f"residual (RMS, scaled): {r['rms_relative']:.4g} (model rig: "
+          f"{r0['rms_relative']:.4g})")
+    for m, v in r["meters_rms_nm"].items():
+        print(f"  meter {m}: {v:.4g} N m RMS ({r['meters_rms_percent_of_signal'][m]:.3g} % "
+              f"of the signal)")
+    for s_, v in r["encoders_rms_rad_s"].items():
+        print(f"  encoder {s_}: {v:.4g} rad/s RMS")
+    print("not identified from the log:")
+    for k, why in fit.not_identified.items():
+        print(f"  {k}: {why}")
+    if written:
+        print(f"wrote {written}")
+    return 0

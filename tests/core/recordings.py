@@ -41,3 +41,55 @@ def write_states(path, n_states: int, period_s: float = 1e-3, *, declared_s: flo
         data = path.read_bytes()
         path.write_bytes(data[:int(len(data) * cut_fraction)])
     return path
+
+
+DAMPER_COMMAND = "mrdrive_msgs/msg/DamperCommand"
+
+
+def write_rig_run(path, *, t, sensor_names, sensor_speeds, segment_names, segment_torques,
+                  damper_names, k_held, mode: str, meta: dict | None = None,
+                  coil_currents=None) -> Path:
+    """Write a start-up as a rig's recorder does (the recorder's layout:
+    DriveState on /drive_state, one DamperCommand per state on
+    /damper_command answering it, the run's metadata): only the measured
+    fields carry data; every model-only field a rig cannot measure
+    (ring_speeds, damper_torques, k_effective, motor_torque,
+    retarding_torque) is NaN, so a reader that used one would fail.
+    t [s], sensor_speeds (n, n_s) [rad/s], segment_torques (n, n_m) [N m],
+    k_held (n_d,) [N m s/rad]."""
+    import math
+
+    path = Path(path)
+    enc_s = serialize_dynamic(DRIVE_STATE, mcaplog.message_definition(DRIVE_STATE))[DRIVE_STATE]
+    enc_c = serialize_dynamic(DAMPER_COMMAND,
+                              mcaplog.message_definition(DAMPER_COMMAND))[DAMPER_COMMAND]
+    period = float(t[1] - t[0])
+    meta = {"mode": mode, "control_period_s": repr(period),
+            "duration_s": repr(float(t[-1])), **(meta or {})}
+    nd = len(damper_names)
+    nan = [math.nan] * nd
+    t0 = 1_700_000_000_000_000_000
+    with mcaplog.McapLog(path, meta, chunk_flush_s=0.5, background_flush=False) as log:
+        cs = log.add_topic("/drive_state", DRIVE_STATE, type_hash_str="RIHS01_" + "0" * 64)
+        cc = log.add_topic("/damper_command", DAMPER_COMMAND,
+                           type_hash_str="RIHS01_" + "1" * 64)
+        for i, ti in enumerate(t):
+            ns = int(round(float(ti) * 1e9))
+            stamp = {"sec": ns // 10**9, "nanosec": ns % 10**9}
+            msg = {"header": {"stamp": stamp, "frame_id": "rig"},
+                   "sensor_names": list(sensor_names),
+                   "sensor_speeds": [float(v) for v in sensor_speeds[i]],
+                   "damper_names": list(damper_names), "ring_speeds": nan,
+                   "damper_torques": nan, "k_effective": nan,
+                   "segment_names": list(segment_names),
+                   "segment_torques": [float(v) for v in segment_torques[i]],
+                   "motor_torque": math.nan, "retarding_torque": math.nan,
+                   "motor_currents": []}
+            if coil_currents is not None:
+                msg["coil_currents"] = [float(v) for v in coil_currents[i]]
+            log.write(cs, enc_s(msg), t0 + ns)
+            cmd = {"header": {"stamp": stamp, "frame_id": "rig"}, "state_stamp": stamp,
+                   "damper_names": list(damper_names), "k": [float(v) for v in k_held],
+                   "mode": mode}
+            log.write(cc, enc_c(cmd), t0 + ns + 1000)
+    return path

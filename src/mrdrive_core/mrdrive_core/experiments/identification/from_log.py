@@ -1,0 +1,633 @@
+"""Model updating from a rig's own recording (issue 21, item 5).
+
+A recorded uncontrolled (mode "off", k = 0) or passive (every damper held at
+one constant k) start-up is fitted by re-simulating the batch core and
+matching the recorded signals (output error).  Only what a rig records is
+read (``RigRecord``):
+
+* the encoder speeds ``sensor_speeds`` [rad/s] of the cross-sections the log
+  carries (an encoder's speed is its count difference over the control
+  period: the mean speed over the period, modelled by the trapezoid of the
+  simulated speeds at the period's two ends);
+* the torque meters: the ``segment_torques`` [N m] of the metered segments;
+* the damper commands the rig sent (``DamperCommand.k``), for the held k;
+* the damper coil currents ``coil_currents`` [A], when the log carries them
+  (reported; the viscous dampers of the fit do not need them).
+
+Never read: ``damper_torques``, ``ring_speeds``, ``k_effective``,
+``motor_torque``, ``retarding_torque``, ``motor_currents`` and any segment
+that is not a meter (model-only fields).
+
+The fit (``fit_record``): bounded least squares in the logarithms of scale
+factors on the model rig's values (``GROUPS``): the shaft material's shear
+modulus (every shaft's stiffness), the stiffness of each coupling, the
+dashpot of each coupling, the ring inertia (both rings alike; only with the
+rings engaged, k > 0) and two motor-circuit scales (the rotor cage
+resistances, the leakage inductances).  Residuals: each meter's torque
+divided by its RMS, each encoder's speed divided by its RMS (weight
+``SPEED_WEIGHT``), over growing windows [0, w] (``WINDOWS_S``; a short
+window first, so that the frequency-like parameters start in the basin of
+the true minimum, as ``unknowns.fit_uncontrolled_run``).
+
+Bounds: every scale is searched within ``GROUPS``' box; each fitted value
+and each derived quantity (f1-f3, zeta1-3, the ring inertia) is reported
+with a 2-sigma bound from the linearised covariance s^2 (J^T J)^-1 at the
+optimum, s^2 = 2 cost / (N - p).  The samples are treated as independent;
+quantisation error and the encoders' smoothing are correlated in time, so
+the bound is a lower bound of the true uncertainty (docs/identification.md
+gives the recovered-against-hidden errors, which are the real check).
+
+What the log cannot identify: the stator resistance and the magnetising
+inductance act on the stator current and the supply power, which a rig log
+of shaft speeds and torques does not carry; at the air gap they move the
+torque much less than the rotor resistances and the leakages
+(``not_identified``).  In an uncontrolled run (k = 0) the rings are
+decoupled, so the ring inertia is not identifiable from it.
+
+Units: SI (s, rad/s, N m, N m/rad, N m s/rad, kg m^2, Ohm, H, Pa, Hz).
+"""
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import yaml
+
+from ...model import hybrid
+from ...model.lines import build_line
+from ...model.natural_frequencies import natural_frequencies_hz
+from ...model.rig import Rig, get_path, rig_from_dict
+from ...plant import motor as _motor
+from . import unknowns
+
+#: model-only DriveState fields a rig cannot measure; never read here
+MODEL_ONLY_FIELDS = ("damper_torques", "ring_speeds", "k_effective", "motor_torque",
+                     "retarding_torque", "motor_currents")
+
+
+@dataclass(frozen=True)
+class Group:
+    """One fitted scale factor s (the model rig's values times s).
+
+    name : label; paths : rig-file paths scaled together (``motor.X``: the
+    motor's circuit parameter X); bound : (lo, hi) search box of s [-];
+    unit : unit of the first path's value; what : description.
+    """
+
+    name: str
+    paths: tuple
+    bound: tuple
+    unit: str
+    what: str
+
+
+#: the fitted scale factors and their search boxes: stiffness +-50 %,
+#: damping x0.1-10, ring 0.1-2.5x of the model's (0.002-0.05 kg m^2 on the
+#: bundled rigs), motor circuit +-50 %
+GROUPS = (
+    Group("k_shafts", ("shaft_defaults.G_pa",), (0.5, 1.5), "Pa",
+          "shear modulus of the shafts (every shaft's torsional stiffness)"),
+    Group("k_overload", ("elements[overload_coupling].stiffness_nm_rad",), (0.5, 1.5),
+          "N m/rad", "stiffness of the overload coupling"),
+    Group("k_couplings", ("elements[coupling_2].stiffness_nm_rad",
+                          "elements[coupling_1].stiffness_nm_rad"), (0.5, 1.5), "N m/rad",
+          "stiffness of the two multi-disk couplings (coupling 2, coupling 1 alike)"),
+    Group("d_overload", ("elements[overload_coupling].damping_nms_rad",), (0.1, 10.0),
+          "N m s/rad", "dashpot of the overload coupling (mainly mode 1)"),
+    Group("d_couplings", ("elements[coupling_2].damping_nms_rad",
+                          "elements[coupling_1].damping_nms_rad"), (0.1, 10.0), "N m s/rad",
+          "dashpots of the two multi-disk couplings alike (modes 2 and 3)"),
+    Group("ring_inertia", ("dampers[*].ring_inertia_kgm2",), (0.1, 2.5), "kg m^2",
+          "inertia of each damper's free ring (equal rings)"),
+    Group("motor_R_r", ("motor.R_r1", "motor.R_r2"), (0.5, 1.5), "Ohm",
+          "rotor cage resistances (outer and inner cage together)"),
+    Group("motor_L_leak", ("motor.L_ls", "motor.L_lr1", "motor.L_lr2", "motor.L_lr12"),
+          (0.5, 1.5), "H", "leakage inductances (stator, both cages, common)"),
+)
+#: the motor-circuit parameters the log does not identify, and why
+NOT_IDENTIFIED = {
+    "motor.R_s": "stator resistance: acts on the stator current and the supply power, "
+                 "which a log of shaft speeds and torques does not carry",
+    "motor.L_m": "magnetising inductance: sets the magnetising current, not the air-gap "
+                 "torque-speed behaviour the shaft signals see",
+    "motor cage split": "the two cages are scaled together: the run-up torque fixes "
+                        "their combined behaviour, not each cage's resistance",
+}
+#: the continuation: (window end [s], the groups freed (a name prefix), the
+#: optimiser's function evaluations).  Mode 3 slips a full cycle in 0.1 s
+#: when f3 is 3 % off, so the stiffnesses start alone on a 20 ms window
+#: (six cycles of f3, a fifth of a cycle of slip); the damping follows once
+#: a few cycles of mode 1 are in, the run-up (ring, motor) last.  The last
+#: window is cut at the record's end.
+STAGES = ((0.05, ("k_",), 5), (0.12, ("k_", "d_"), 6),
+          (0.3, ("",), 6), (0.6, ("",), 5), (1.0, ("",), 5))
+#: the spectral start: the peaks of modes 1-4 in the meters' spectra, each
+#: searched within this relative band around the model rig's natural
+#: frequency [-] (stiffness +-10 % moves a frequency by about +-5 %), the
+#: supply line (60 Hz +- SUPPLY_GUARD_HZ) left out of the search
+PEAK_BAND = 0.15
+SUPPLY_GUARD_HZ = 3.0
+PEAK_MODES = (1, 2, 3, 4)
+#: high-pass [Hz] removing the quasi-static run-up torque before the FFT
+SPECTRUM_HIGHPASS_HZ = 25.0
+#: zero padding of the FFT (frequency grid 1 / (ZERO_PAD * record) [Hz])
+ZERO_PAD = 16
+SPECTRAL_ITERATIONS = 4
+#: modal coordinates of the fit's line, the rigid-body mode included (6: up to
+#: 679 Hz on the bundled rigs, above the 500 Hz Nyquist frequency of a 1 kHz
+#: log; each further mode costs model-building time and adds nothing a
+#: 1 kHz log resolves)
+FIT_MODES = 6
+#: weight of an encoder's residual against a meter's [-]
+SPEED_WEIGHT = 1.0
+#: the held k of a passive run may vary by this much [relative]
+HELD_K_RTOL = 1e-9
+
+
+@dataclass(frozen=True)
+class RigRecord:
+    """The signals of a recorded start-up that a rig measures (SI units).
+
+    t : (n,) [s], t[0] the switch-on; period_s : the control period [s];
+    sensor_names, speeds : encoders and their speeds (n, n_s) [rad/s];
+    meter_names, torques : torque meters and their torques (n, n_m) [N m];
+    k_held : (n_d,) held damper coefficient [N m s/rad] (0: mode off);
+    mode : "off" or "passive"; coil_currents : (n, n_d) [A] or None;
+    source : the file.
+    """
+
+    t: np.ndarray
+    period_s: float
+    sensor_names: tuple
+    speeds: np.ndarray
+    meter_names: tuple
+    torques: np.ndarray
+    k_held: np.ndarray
+    mode: str
+    coil_currents: np.ndarray | None = None
+    source: str = ""
+
+
+class RecordError(ValueError):
+    """A recording that cannot be fitted (one line, names the field)."""
+
+
+def record_from_log(log, rig: Rig, meters=None, sensors=None) -> RigRecord:
+    """The measured signals of a ``io.runlog.RunLog`` (``read_run``).
+
+    meters : segment names that are torque meters (default: the rig's
+    ``sensing`` torque meters if its file has that section, else every
+    segment the log carries); sensors : encoder cross-sections (default:
+    every sensor the log carries).  Raises RecordError.
+    """
+    src = getattr(log, "path", "recording")
+    t = np.asarray(log.t, dtype=float)
+    if len(t) < 50:
+        raise RecordError(f"{src}: drive_state: {len(t)} states; a start-up needs >= 50")
+    dt = np.diff(t)
+    period = float(np.median(dt))
+    if period <= 0 or np.max(np.abs(dt - period)) > 0.01 * period:
+        raise RecordError(f"{src}: drive_state.header.stamp: not evenly spaced "
+                          "(states lost or resent); refit a complete recording")
+    if t[0] > period * 1.01:
+        raise RecordError(f"{src}: drive_state.header.stamp: the record starts at "
+                          f"{t[0]:.4g} s; the fit needs the start-up from the switch-on (t = 0)")
+    seg_names = tuple(log.segment_names)
+    if meters is None:
+        sensing = rig.data.get("sensing") or {}
+        meters = sensing.get("torque_meters") or seg_names
+        if meters and isinstance(meters[0], dict):
+            meters = [m.get("segment", m.get("name")) for m in meters]
+    meters = tuple(meters)
+    for m in meters:
+        if m not in seg_names:
+            raise RecordError(f"{src}: segment_torques: no torque meter {m!r} in the log "
+                              f"(it has {list(seg_names)})")
+        if m not in {s.name for s in rig.segments}:
+            raise RecordError(f"{src}: segment_names: meter {m!r} is not a segment of rig "
+                              f"{rig.name}")
+    sen_names = tuple(log.sensor_names)
+    sensors = tuple(sensors) if sensors is not None else sen_names
+    rig_sensors = {s.name for s in rig.sensors}
+    for s in sensors:
+        if s not in sen_names or s not in rig_sensors:
+            raise RecordError(f"{src}: sensor_speeds: encoder {s!r} is not in both the log "
+                              f"({list(sen_names)}) and rig {rig.name}")
+    if not meters:
+        raise RecordError(f"{src}: segment_torques: the log carries no torque meter")
+    T = np.asarray(log.segment_torques, dtype=float)[:, [seg_names.index(m) for m in meters]]
+    W = np.asarray(log.sensor_speeds, dtype=float)[:, [sen_names.index(s) for s in sensors]]
+    for name, arr in (("segment_torques", T), ("sensor_speeds", W)):
+        if not np.all(np.isfinite(arr)):
+            raise RecordError(f"{src}: {name}: not finite")
+    mode = str(getattr(log, "mode", "") or "")
+    nd = len(rig.dampers)
+    ck = np.asarray(getattr(log, "command_k", np.zeros((0, nd))), dtype=float)
+    if mode not in ("off", "passive", "recorded", "held-k"):
+        raise RecordError(f"{src}: metadata mode: {mode!r}; identify fits an uncontrolled "
+                          "(off) or passive start-up only")
+    if mode == "off" or len(ck) == 0:
+        k = np.zeros(nd)
+        mode = "off" if mode in ("off", "recorded") else mode
+    else:
+        if ck.shape[1] != nd:
+            raise RecordError(f"{src}: DamperCommand.k: {ck.shape[1]} dampers, rig "
+                              f"{rig.name} has {nd}")
+        k = np.median(ck, axis=0)
+        if np.max(np.abs(ck - k)) > HELD_K_RTOL * max(1.0, float(np.max(np.abs(k)))):
+            raise RecordError(f"{src}: DamperCommand.k: the commands vary; identify fits "
+                              "a start-up with k held constant (off or passive)")
+        mode = "passive"
+    coil = None
+    data = getattr(log, "data", None)
+    if hasattr(log, "coil_currents"):
+        try:
+            c = np.asarray(log.coil_currents, dtype=float)
+            if c.size and np.any(c != 0):
+                coil = c
+        except (AttributeError, KeyError, ValueError):
+            coil = None
+    del data
+    return RigRecord(t=t, period_s=period, sensor_names=sensors, speeds=W,
+                     meter_names=meters, torques=T, k_held=k, mode=mode,
+                     coil_currents=coil, source=str(src))
+
+
+# ---------------------------------------------------------------------------
+# the model: a rig with scale factors applied, and its simulated record
+# ---------------------------------------------------------------------------
+def _base_values(rig: Rig, paths) -> list[float]:
+    mp = _motor.MotorParams.from_rig(rig)
+    out = []
+    for p in paths:
+        if p.startswith("motor."):
+            out.append(float(getattr(mp, p.split(".", 1)[1])))
+        elif "[*]" in p:
+            out.append(float(get_path(rig.data, p.replace("[*]", "[0]"))))
+        else:
+            out.append(float(get_path(rig.data, p)))
+    return out
+
+
+def scaled_values(rig: Rig, groups, scales) -> dict:
+    """{rig path: value} of the model rig's values times the scales
+    (``dampers[*]`` expanded to every damper)."""
+    out = {}
+    for g, s in zip(groups, scales):
+        for p, v in zip(g.paths, _base_values(rig, g.paths)):
+            if "[*]" in p:
+                for i in range(len(rig.dampers)):
+                    out[p.replace("[*]", f"[{i}]")] = v * float(s)
+            else:
+                out[p] = v * float(s)
+    return out
+
+
+def apply_values(rig: Rig, values: dict) -> Rig:
+    """The rig with ``values`` {path: value} set (``motor.X`` creates the
+    motor override), validated by the loader."""
+    from ...model.rig import set_path
+    data = copy.deepcopy(rig.data)
+    if not isinstance(data.get("motor"), dict):
+        data["motor"] = {}
+    for p, v in values.items():
+        set_path(data, p, float(v))
+    return rig_from_dict(data, source=rig.source + " (identified)")
+
+
+def simulate_record(rig: Rig, rec: RigRecord, t_end: float | None = None,
+                    n_modes: int | None = FIT_MODES, line=None) -> tuple:
+    """The model's meter torques (n, n_m) [N m] and encoder speeds (n, n_s)
+    [rad/s] of ``rec``'s start-up at its control period up to ``t_end``
+    (default the record's end); the encoder speeds are the mean over each
+    period (trapezoid).  ``n_modes``: modal coordinates of the line (None:
+    every mode to 1500 Hz); ``line``: the rig's line if already built."""
+    t_end = float(rec.t[-1] if t_end is None else t_end)
+    tr = unknowns.held_k_run(rig, rec.k_held, t_end, output_rate_hz=1.0 / rec.period_s,
+                             line=line if line is not None
+                             else build_line(rig, "hybrid", n_modes=n_modes))
+    segs = list(tr.segment_names)
+    sens = list(tr.sensor_names)
+    T = np.asarray(tr.segment_torques)[:, [segs.index(m) for m in rec.meter_names]]
+    w = np.asarray(tr.sensor_speeds)[:, [sens.index(s) for s in rec.sensor_names]]
+    W = w.copy()
+    W[1:] = 0.5 * (w[1:] + w[:-1])
+    return T, W
+
+
+# ---------------------------------------------------------------------------
+# derived quantities
+# ---------------------------------------------------------------------------
+def modal_figures(rig: Rig) -> dict:
+    """f1-f3 [Hz] (``natural_frequencies_hz``) and zeta1-3 [-] (complex
+    eigenvalues of the modal line, ``unknowns.modal_damping``) of a rig."""
+    f = natural_frequencies_hz(rig, 3)
+    z = unknowns.modal_damping(hybrid.modal_line(rig, n_modes=FIT_MODES))
+    return {"f1_hz": float(f[0]), "f2_hz": float(f[1]), "f3_hz": float(f[2]),
+            "zeta1": float(z[0]), "zeta2": float(z[1]), "zeta3": float(z[2])}
+
+
+def ring_inertia(rig: Rig) -> float:
+    """Mean ring inertia of the dampers [kg m^2] (0 without dampers)."""
+    return float(np.mean([d.ring_inertia_kgm2 for d in rig.dampers])) if rig.dampers else 0.0
+
+
+@dataclass(frozen=True)
+class Fitted:
+    """One reported value: name, value, unit, bound (2-sigma (lo, hi)), the
+    search box (lo, hi) or None, and its model-rig value (``prior``)."""
+
+    name: str
+    value: float
+    unit: str
+    bound: tuple
+    search: tuple | None
+    prior: float
+    what: str = ""
+
+    def as_dict(self) -> dict:
+        return {"name": self.name, "value": self.value, "unit": self.unit,
+                "bound_2sigma": list(self.bound),
+                "search_box": list(self.search) if self.search else None,
+                "model_value": self.prior, "what": self.what}
+
+
+@dataclass(frozen=True)
+class LogFit:
+    """Outcome of ``fit_record``.
+
+    rig : the updated rig; values : {path: fitted value}; scales : {group:
+    fitted scale}; fitted : the reported rows (``Fitted``: the groups'
+    values, f1-f3, zeta1-3, the ring inertia); residual : {"rms_relative":
+    RMS of the scaled residual [-], "meters_rms_nm": {meter: RMS of
+    recorded - model [N m]}, "encoders_rms_rad_s": {...}}; initial_residual :
+    the same for the model rig; not_identified : {quantity: why}; nfev;
+    mode; groups : the fitted group names.
+    """
+
+    rig: Rig
+    values: dict
+    scales: dict
+    fitted: tuple
+    residual: dict
+    initial_residual: dict
+    not_identified: dict
+    nfev: int
+    mode: str
+    groups: tuple = field(default_factory=tuple)
+
+    def as_dict(self) -> dict:
+        return {"mode": self.mode, "fitted": [f.as_dict() for f in self.fitted],
+                "scales": self.scales, "values": self.values, "residual": self.residual,
+                "initial_residual": self.initial_residual,
+                "not_identified": self.not_identified, "nfev": self.nfev}
+
+
+def _residual_report(rec: RigRecord, T, W) -> dict:
+    n = min(len(T), len(rec.torques))
+    dT = rec.torques[:n] - T[:n]
+    dW = rec.speeds[:n] - W[:n]
+    sT = np.sqrt(np.mean(rec.torques[:n] ** 2, axis=0))
+    sW = np.sqrt(np.mean(rec.speeds[:n] ** 2, axis=0))
+    rel = np.concatenate([(dT / sT).ravel(), SPEED_WEIGHT * (dW / sW).ravel()])
+    return {"rms_relative": float(np.sqrt(np.mean(rel ** 2))),
+            "meters_rms_nm": {m: float(np.sqrt(np.mean(dT[:, i] ** 2)))
+                              for i, m in enumerate(rec.meter_names)},
+            "meters_rms_percent_of_signal": {
+                m: float(100 * np.sqrt(np.mean(dT[:, i] ** 2)) / sT[i])
+                for i, m in enumerate(rec.meter_names)},
+            "encoders_rms_rad_s": {s: float(np.sqrt(np.mean(dW[:, i] ** 2)))
+                                   for i, s in enumerate(rec.sensor_names)}}
+
+
+def meter_spectrum(T, period_s: float):
+    """(f [Hz], power [-]): the sum over the meters of the Hann-windowed,
+    zero-padded power spectra of the high-passed torques (each meter
+    normalised by its RMS)."""
+    from scipy.signal import butter, sosfiltfilt
+
+    T = np.asarray(T, dtype=float)
+    fs = 1.0 / period_s
+    sos = butter(4, SPECTRUM_HIGHPASS_HZ / (fs / 2), btype="high", output="sos")
+    x = sosfiltfilt(sos, T, axis=0)
+    x = x / np.sqrt(np.mean(x ** 2, axis=0))
+    n = len(x)
+    win = np.hanning(n)[:, None]
+    nfft = ZERO_PAD * n
+    P = np.sum(np.abs(np.fft.rfft(x * win, n=nfft, axis=0)) ** 2, axis=1)
+    return np.fft.rfftfreq(nfft, period_s), P
+
+
+def spectral_peaks(f, P, centres_hz, supply_hz: float) -> np.ndarray:
+    """The frequency [Hz] of the largest peak of P within PEAK_BAND of each
+    centre (parabolic interpolation of log P; the supply line left out);
+    NaN where the band holds no interior maximum."""
+    out = []
+    for c in centres_hz:
+        sel = (f >= c * (1 - PEAK_BAND)) & (f <= c * (1 + PEAK_BAND))
+        sel &= np.abs(f - supply_hz) > SUPPLY_GUARD_HZ
+        idx = np.flatnonzero(sel)
+        if idx.size < 3:
+            out.append(np.nan)
+            continue
+        i = idx[np.argmax(P[idx])]
+        if i in (idx[0], idx[-1]) or i <= 0 or i >= len(P) - 1:
+            out.append(np.nan)
+            continue
+        a, b, c3 = np.log(P[i - 1]), np.log(P[i]), np.log(P[i + 1])
+        d = 0.5 * (a - c3) / (a - 2 * b + c3)
+        out.append(float(f[i] + d * (f[1] - f[0])))
+    return np.array(out)
+
+
+def spectral_start(rig: Rig, rec: RigRecord, groups, x0=None, progress=None) -> tuple:
+    """Starting log scales of the stiffness groups from the meters' spectra:
+    the peaks of modes ``PEAK_MODES`` in the recorded spectrum and in the
+    model's simulated one (the same processing, so what the rings, the motor
+    and the forcing do to a peak cancels to first order) are matched by
+    Gauss-Newton steps through the line's eigenfrequency sensitivities
+    d ln f_m / d ln s (``natural_frequencies_hz``), ``SPECTRAL_ITERATIONS``
+    times.  Returns (x, {"recorded_hz", "model_hz"} of the last step)."""
+    x = np.zeros(len(groups)) if x0 is None else np.array(x0, dtype=float)
+    kidx = [i for i, g in enumerate(groups) if g.name.startswith("k_")]
+    nmax = max(PEAK_MODES)
+    f_data = None
+    info = {}
+
+    def model(xx):
+        return apply_values(rig, scaled_values(rig, groups, np.exp(xx)))
+
+    centres = natural_frequencies_hz(rig, nmax)[[m - 1 for m in PEAK_MODES]]
+    f0, P0 = meter_spectrum(rec.torques, rec.period_s)
+    f_data = spectral_peaks(f0, P0, centres, rig.supply_hz)
+    for it in range(SPECTRAL_ITERATIONS):
+        r = model(x)
+        T, _ = simulate_record(r, rec)
+        fm, Pm = meter_spectrum(T, rec.period_s)
+        fr = natural_frequencies_hz(r, nmax)[[m - 1 for m in PEAK_MODES]]
+        f_mod = spectral_peaks(fm, Pm, fr, rig.supply_hz)
+        ok = np.isfinite(f_mod) & np.isfinite(f_data)
+        info = {"recorded_hz": f_data.tolist(), "model_hz": f_mod.tolist()}
+        if progress is not None:
+            progress(f"spectral step {it + 1}: recorded peaks "
+                     + ", ".join(f"{v:.2f}" for v in f_data) + " Hz, model "
+                     + ", ".join(f"{v:.2f}" for v in f_mod) + " Hz")
+        if ok.sum() < 1:
+            break
+        G = np.zeros((len(PEAK_MODES), len(kidx)))
+        for j, i in enumerate(kidx):
+            xp = x.copy()
+            xp[i] += 1e-3
+            G[:, j] = (np.log(natural_frequencies_hz(model(xp), nmax)[
+                [m - 1 for m in PEAK_MODES]]) - np.log(fr)) / 1e-3
+        dy = np.log(f_data[ok]) - np.log(f_mod[ok])
+        step, *_ = np.linalg.lstsq(G[ok], dy, rcond=None)
+        lo = np.log([groups[i].bound[0] for i in kidx])
+        hi = np.log([groups[i].bound[1] for i in kidx])
+        x[kidx] = np.clip(x[kidx] + step, lo, hi)
+        if np.max(np.abs(dy)) < 1e-4:
+            break
+    return x, info
+
+
+def fit_record(rig: Rig, rec: RigRecord, groups=None, stages=STAGES,
+               progress=None) -> LogFit:
+    """Fit the scale factors ``groups`` (default ``GROUPS``; without the
+    ring inertia for an uncontrolled record) of ``rig`` to a recorded
+    start-up ``rec`` (see the module docstring), continued over ``stages``
+    (``STAGES``).  ``progress``: called with a one-line status per stage.
+    Returns a LogFit."""
+    from scipy.optimize import least_squares
+
+    if groups is None:
+        groups = tuple(g for g in GROUPS
+                       if g.name != "ring_inertia" or (rec.mode == "passive" and rig.dampers))
+    groups = tuple(groups)
+    not_identified = dict(NOT_IDENTIFIED)
+    if rec.mode != "passive" and rig.dampers:
+        not_identified["ring_inertia"] = ("an uncontrolled run (k = 0) decouples the rings: "
+                                          "record a passive start-up (k held > 0)")
+    t = rec.t
+    sT = np.sqrt(np.mean(rec.torques ** 2, axis=0))
+    sW = np.sqrt(np.mean(rec.speeds ** 2, axis=0))
+    lo_all = np.log([g.bound[0] for g in groups])
+    hi_all = np.log([g.bound[1] for g in groups])
+    x, spectral = spectral_start(rig, rec, groups, progress=progress)
+    if progress is not None:
+        progress("spectral start: " + ", ".join(
+            f"{g.name} {math.exp(v):.4g}" for g, v in zip(groups, x) if g.name.startswith("k_")))
+    nfev = 0
+    sol = None
+    lines: dict = {}
+    line_paths = [i for i, g in enumerate(groups)
+                  if g.name.startswith(("k_", "d_"))]   # the line depends on these only
+
+    def model(xx):
+        return apply_values(rig, scaled_values(rig, groups, np.exp(xx)))
+
+    def line_of(xx, r):
+        key = tuple(np.round(xx[line_paths], 12))
+        if key not in lines:
+            if len(lines) > 64:
+                lines.clear()
+            lines[key] = build_line(r, "hybrid", n_modes=FIT_MODES)
+        return lines[key]
+
+    for w, prefixes, nf in tuple(stages):
+        w = min(float(w), float(t[-1]))
+        n = int(np.sum(t <= w + 1e-12))
+        free = np.array([i for i, g in enumerate(groups) if g.name.startswith(tuple(prefixes))])
+        if free.size == 0:
+            continue
+
+        def resid(xf, n=n, free=free):
+            xx = x.copy()
+            xx[free] = xf
+            r = model(xx)
+            T, W = simulate_record(r, rec, float(t[n - 1]), line=line_of(xx, r))
+            m = min(n, len(T))
+            return np.concatenate([((T[:m] - rec.torques[:m]) / sT).ravel(),
+                                   SPEED_WEIGHT * ((W[:m] - rec.speeds[:m]) / sW).ravel()])
+
+        sol = least_squares(resid, x[free], bounds=(lo_all[free], hi_all[free]),
+                            diff_step=1e-4, xtol=1e-10, ftol=1e-10, gtol=1e-10,
+                            max_nfev=int(nf), x_scale=1.0)
+        x[free] = sol.x
+        nfev += int(sol.nfev)
+        if progress is not None:
+            progress(f"window 0-{w:.3g} s, {free.size} scales: cost {sol.cost:.4g}, "
+                     + ", ".join(f"{groups[i].name} {math.exp(x[i]):.4g}" for i in free))
+        if w >= t[-1]:
+            break
+    if sol is None or len(sol.x) != len(groups):
+        raise ValueError("fit_record: the last stage must free every group")
+    best = model(x)
+    # covariance of x (log scales) from the last window's Jacobian
+    J = np.asarray(sol.jac)
+    dof = max(J.shape[0] - J.shape[1], 1)
+    s2 = 2.0 * float(sol.cost) / dof
+    cov = s2 * np.linalg.pinv(J.T @ J)
+    sig = np.sqrt(np.clip(np.diag(cov), 0, None))
+
+    values = scaled_values(rig, groups, np.exp(x))
+    rows = []
+    for i, g in enumerate(groups):
+        v0 = _base_values(rig, g.paths)[0]
+        v = v0 * math.exp(x[i])
+        rows.append(Fitted(g.name, v, g.unit,
+                           (v0 * math.exp(x[i] - 2 * sig[i]), v0 * math.exp(x[i] + 2 * sig[i])),
+                           (v0 * g.bound[0], v0 * g.bound[1]), v0, g.what))
+    # derived: f1-f3, zeta1-3 (and the ring inertia) by the delta method
+    base_fig = modal_figures(best)
+    grads = {k: np.zeros(len(groups)) for k in base_fig}
+    for i, g in enumerate(groups):
+        if g.name.startswith("motor") or g.name == "ring_inertia":
+            continue           # the line's modes do not depend on them
+        h = 1e-4
+        xp = x.copy()
+        xp[i] += h
+        fp = modal_figures(model(xp))
+        for k in base_fig:
+            grads[k][i] = (fp[k] - base_fig[k]) / h
+    prior_fig = modal_figures(rig)
+    units = {"f": "Hz", "z": "-"}
+    for k, v in base_fig.items():
+        sd = float(np.sqrt(max(grads[k] @ cov @ grads[k], 0.0)))
+        rows.append(Fitted(k, v, units[k[0]], (v - 2 * sd, v + 2 * sd), None, prior_fig[k],
+                           "natural frequency of mode " + k[1] if k[0] == "f"
+                           else "modal damping ratio of mode " + k[-1]))
+    T0, W0 = simulate_record(rig, rec)
+    T1, W1 = simulate_record(best, rec)
+    return LogFit(rig=best, values=values,
+                  scales={g.name: float(math.exp(xi)) for g, xi in zip(groups, x)},
+                  fitted=tuple(rows), residual=_residual_report(rec, T1, W1),
+                  initial_residual=_residual_report(rec, T0, W0),
+                  not_identified=not_identified, nfev=nfev, mode=rec.mode,
+                  groups=tuple(g.name for g in groups))
+
+
+# ---------------------------------------------------------------------------
+# the updated rig file
+# ---------------------------------------------------------------------------
+def rig_file_text(fit: LogFit, source: str, model_name: str) -> str:
+    """The updated rig as a complete rig file (the merged mapping of the
+    model rig with the fitted values) headed by a comment on the values'
+    provenance."""
+    lines = [f"# Rig {model_name} updated from the recording {source}",
+             f"# (`mrdrive identify --from`, {fit.mode} start-up, "
+             "mrdrive_core.experiments.identification.from_log).",
+             "# Fitted [identified from the log] (value, 2-sigma bound, search box):"]
+    for f in fit.fitted:
+        box = f" search {f.search[0]:.6g} .. {f.search[1]:.6g}" if f.search else ""
+        lines.append(f"#   {f.name} = {f.value:.7g} {f.unit} (bound {f.bound[0]:.6g} .. "
+                     f"{f.bound[1]:.6g}{box}; model {f.prior:.6g})")
+    lines.append(f"# Residual: {fit.residual['rms_relative']:.4g} (RMS of the scaled "
+                 f"residual; the model rig's {fit.initial_residual['rms_relative']:.4g}).")
+    lines.append("# Not identified from the log (kept at the model's values):")
+    for k, why in fit.not_identified.items():
+        lines.append(f"#   {k}: {why}")
+    lines.append("# Every other value is the model rig's.")
+    data = copy.deepcopy(fit.rig.data)
+    return "\n".join(lines) + "\n" + yaml.safe_dump(data, sort_keys=False)

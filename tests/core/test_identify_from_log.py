@@ -1,0 +1,200 @@
+"""`identify --from`: model updating from a rig's recording (issue 21, items 5
+and 6 "Identification").
+
+A HIDDEN perturbed rig (stiffnesses +-10 %, line damping x2.5, ring inertia
+-25 %) runs a passive start-up (both dampers held at one k) in the batch
+core with its full line (every mode to 1500 Hz) at 10 kHz.  What a rig
+records is written as the recorder does (``recordings.write_rig_run``):
+2048-line encoders (angle quantised to 2 pi / 8192, speed = count
+difference over the 1 ms control period) at the motor and the brake, two
+torque meters (the multi-disk couplings) with Gaussian noise, the commands;
+every model-only field NaN.  The fit starts from the unperturbed model rig
+and must recover f1-f3 within 1 %, zeta1 within 20 % and the ring inertia
+within 10 %, and the updated rig must predict the semi-active and feedback
+reductions (``closed_loop.compare``) of the hidden rig within 2 points.
+The true values come from the hidden rig itself (eigenvalues), not from our
+output.
+"""
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mrdrive_core.experiments.identification import from_log
+from mrdrive_core.experiments.identification import unknowns
+from mrdrive_core.io import runlog
+from mrdrive_core.model.rig import load_rig
+
+from recordings import write_rig_run
+
+ROOT = Path(__file__).resolve().parents[2]
+
+#: the lab's model rig file: the bundled nominal rig with a segment at each
+#: torque meter (coupling 1's meter on the damper side of coupling 1; coupling
+#: 2's is the brake-input segment next to coupling 2)
+MODEL_RIG = """\
+extends: nominal
+segments:
+  - {name: between_dampers, at: shaft_between_dampers, fraction: 0.5, stress_concentration: 1.4}
+  - {name: overload_coupling, at: shaft_b, fraction: 0.9, stress_concentration: 1.8}
+  - {name: brake_input, at: brake_input_shaft, fraction: 0.5, stress_concentration: 1.6}
+  - {name: coupling_1_meter, at: shaft_a1, fraction: 0.1, stress_concentration: 1.0}
+"""
+METERS = ("coupling_1_meter", "brake_input")
+ENCODERS = ("motor", "tool")
+#: the hidden rig's factors on the model's values
+HIDDEN = {"k_shafts": 1.08, "k_overload": 0.92, "k_couplings": 1.06,
+          "d_overload": 2.5, "d_couplings": 2.5, "ring_inertia": 0.75}
+HELD_K = (3.0, 3.0)          # passive start-up: both coils at one constant current
+ENCODER_LINES = 2048
+METER_NOISE_NM = 0.5         # torque meter noise, 1 sigma [N m] (2.3 % of Mn)
+PERIOD_S = 1e-3
+FINE_HZ = 10000.0
+DURATION_S = 1.0
+
+
+def encoder_speeds(t_fine, w_fine, period_s, lines=ENCODER_LINES):
+    """Speeds [rad/s] an incremental encoder of ``lines`` lines (x4 decoding)
+    gives every ``period_s``: the angle (trapezoid of the fine speeds)
+    quantised to counts, speed = count difference over the period."""
+    dt = t_fine[1] - t_fine[0]
+    theta = np.concatenate([np.zeros((1, w_fine.shape[1])),
+                            np.cumsum(0.5 * (w_fine[1:] + w_fine[:-1]) * dt, axis=0)])
+    step = int(round(period_s / dt))
+    res = 2 * math.pi / (4 * lines)
+    counts = np.floor(theta[::step] / res + 1e-9)
+    speed = np.zeros_like(counts)
+    speed[1:] = np.diff(counts, axis=0) * res / period_s
+    return speed
+
+
+def meter_torques(T, sigma_nm, seed):
+    """Torque-meter readings: the elastic torque plus Gaussian noise [N m]."""
+    return T + np.random.default_rng(seed).normal(0.0, sigma_nm, T.shape)
+
+
+def hidden_rig(model):
+    groups = [g for g in from_log.GROUPS if g.name in HIDDEN]
+    return from_log.apply_values(model, from_log.scaled_values(
+        model, groups, [HIDDEN[g.name] for g in groups]))
+
+
+def write_hidden_recording(directory: Path, seed: int = 21) -> tuple[Path, object, object]:
+    """The model rig file, the recording of the hidden rig; returns (mcap,
+    model rig, hidden rig)."""
+    directory.mkdir(parents=True, exist_ok=True)
+    rig_file = directory / "lab_model.yaml"
+    rig_file.write_text(MODEL_RIG)
+    model = load_rig(rig_file)
+    hidden = hidden_rig(model)
+    tr = unknowns.held_k_run(hidden, HELD_K, DURATION_S, output_rate_hz=FINE_HZ)
+    step = int(round(PERIOD_S * FINE_HZ))
+    sens = list(tr.sensor_names)
+    segs = list(tr.segment_names)
+    w_fine = np.asarray(tr.sensor_speeds)[:, [sens.index(s) for s in ENCODERS]]
+    speeds = encoder_speeds(np.asarray(tr.t), w_fine, PERIOD_S)
+    T = np.asarray(tr.segment_torques)[::step][:, [segs.index(m) for m in METERS]]
+    torques = meter_torques(T, METER_NOISE_NM, seed)
+    t = np.asarray(tr.t)[::step]
+    path = write_rig_run(directory / "hidden_passive.mcap", t=t, sensor_names=ENCODERS,
+                         sensor_speeds=speeds, segment_names=METERS, segment_torques=torques,
+                         damper_names=[d.name for d in model.dampers], k_held=HELD_K,
+                         mode="passive",
+                         meta={"rig_name": "lab_model", "rig_file": str(rig_file),
+                               "rig_yaml": MODEL_RIG})
+    return path, model, hidden
+
+
+def test_encoder_function_against_closed_form():
+    """A constant speed reads as the count-quantised speed: within one count
+    per period of the truth, and exact on average."""
+    t = np.arange(0, 0.1 + 1e-12, 1e-4)
+    w = np.full((len(t), 1), 100.0)
+    s = encoder_speeds(t, w, 1e-3)[1:, 0]
+    res = 2 * math.pi / (4 * ENCODER_LINES) / 1e-3
+    assert np.all(np.abs(s - 100.0) <= res + 1e-9)
+    assert abs(np.mean(s) - 100.0) < res / 10 * 100 / len(s) + res / len(s) * 2
+
+
+def test_bad_recording_is_one_line_exit_2(tmp_path):
+    bad = tmp_path / "not.mcap"
+    bad.write_bytes(b"not an mcap file")
+    out = subprocess.run([sys.executable, str(ROOT / "scripts" / "mrdrive"), "identify",
+                          "--from", str(bad), "--json"], capture_output=True, text=True,
+                         timeout=600)
+    assert out.returncode == 2, out.stderr
+    assert len(out.stderr.strip().splitlines()) == 1 and "--from" in out.stderr
+    out = subprocess.run([sys.executable, str(ROOT / "scripts" / "mrdrive"), "identify",
+                          "--from", str(tmp_path / "missing.mcap")], capture_output=True,
+                         text=True, timeout=600)
+    assert out.returncode == 2 and len(out.stderr.strip().splitlines()) == 1
+
+
+def test_record_reads_only_what_a_rig_measures(tmp_path):
+    """The model-only fields are NaN in the file; the record holds the
+    meters, the encoders and the held k only, all finite."""
+    rig_file = tmp_path / "lab_model.yaml"
+    rig_file.write_text(MODEL_RIG)
+    model = load_rig(rig_file)
+    n = 60
+    t = np.arange(n) * PERIOD_S
+    path = write_rig_run(tmp_path / "r.mcap", t=t, sensor_names=ENCODERS,
+                         sensor_speeds=np.ones((n, 2)), segment_names=METERS,
+                         segment_torques=np.ones((n, 2)),
+                         damper_names=[d.name for d in model.dampers], k_held=HELD_K,
+                         mode="passive", meta={"rig_file": str(rig_file)})
+    log = runlog.read_run(path)
+    assert np.all(np.isnan(log.damper_torques)) and np.isnan(log.motor_torque).all()
+    rec = from_log.record_from_log(log, model)
+    assert rec.meter_names == METERS and rec.sensor_names == ENCODERS
+    assert rec.mode == "passive" and np.allclose(rec.k_held, HELD_K)
+    assert np.isfinite(rec.torques).all() and np.isfinite(rec.speeds).all()
+
+
+@pytest.mark.slow
+def test_identify_from_recording_of_hidden_rig(tmp_path):
+    from mrdrive_core.experiments import closed_loop
+
+    path, model, hidden = write_hidden_recording(tmp_path)
+    new = tmp_path / "updated.yaml"
+    out = subprocess.run([sys.executable, str(ROOT / "scripts" / "mrdrive"), "identify",
+                          "--from", str(path), "--write", str(new), "--json"],
+                         capture_output=True, text=True, timeout=3000)
+    assert out.returncode == 0, out.stderr
+    res = json.loads(out.stdout)
+    fitted = {f["name"]: f for f in res["fitted"]}
+    truth = from_log.modal_figures(hidden)
+    prior = from_log.modal_figures(model)
+    for k in ("f1_hz", "f2_hz", "f3_hz"):
+        # the start is off by more than the tolerance, so the test can fail
+        assert abs(prior[k] / truth[k] - 1) > 0.01 or k == "f2_hz"
+        assert abs(fitted[k]["value"] / truth[k] - 1) < 0.01, (k, fitted[k], truth[k])
+    assert abs(prior["zeta1"] / truth["zeta1"] - 1) > 0.2
+    assert abs(fitted["zeta1"]["value"] / truth["zeta1"] - 1) < 0.20
+    J_true = from_log.ring_inertia(hidden)
+    assert abs(from_log.ring_inertia(model) / J_true - 1) > 0.1
+    assert abs(fitted["ring_inertia"]["value"] / J_true - 1) < 0.10
+    # the written file is a valid rig file holding the fitted values
+    updated = load_rig(new)
+    assert "updated from the recording" in new.read_text()
+    assert abs(from_log.ring_inertia(updated) - fitted["ring_inertia"]["value"]) < 1e-9
+    # the prediction: the controlled reductions of the hidden rig, on the
+    # paper's three segments (the bundled nominal rig's)
+    nominal = load_rig("nominal")
+    hidden_n = from_log.apply_values(nominal, from_log.scaled_values(
+        nominal, [g for g in from_log.GROUPS if g.name in HIDDEN],
+        [HIDDEN[g.name] for g in from_log.GROUPS if g.name in HIDDEN]))
+    updated_n = from_log.apply_values(nominal, res["values"])
+    modes = ("off", "semi-active", "feedback")
+    got = closed_loop.compare(updated_n, modes=modes).summary
+    want = closed_loop.compare(hidden_n, modes=modes).summary
+    for m in ("semi-active", "feedback"):
+        a = got[m].dynamic_percent_of_off
+        b = want[m].dynamic_percent_of_off
+        assert abs(a - b) < 2.0, (m, a, b)
