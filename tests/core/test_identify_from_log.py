@@ -192,9 +192,21 @@ def test_identify_from_recording_of_hidden_rig(tmp_path):
         [HIDDEN[g.name] for g in from_log.GROUPS if g.name in HIDDEN]))
     updated_n = from_log.apply_values(nominal, res["values"])
     modes = ("off", "semi-active", "feedback")
-    got = closed_loop.compare(updated_n, modes=modes).summary
-    want = closed_loop.compare(hidden_n, modes=modes).summary
+    got = closed_loop.compare(updated_n, modes=modes).modes
+    want = closed_loop.compare(hidden_n, modes=modes).modes
     for m in ("semi-active", "feedback"):
         a = got[m].dynamic_percent_of_off
         b = want[m].dynamic_percent_of_off
         assert abs(a - b) < 2.0, (m, a, b)
+
+
+if __name__ == "__main__":
+    # python tests/core/test_identify_from_log.py DIR: write the hidden rig's
+    # recording (DIR/hidden_passive.mcap) and the model rig file
+    # (DIR/lab_model.yaml), and print the hidden values (docs/identification.md §9)
+    out_dir = Path(sys.argv[1] if len(sys.argv) > 1 else "hidden_rig")
+    mcap, model_rig, hidden_rig_ = write_hidden_recording(out_dir)
+    print(json.dumps({"recording": str(mcap), "hidden": from_log.modal_figures(hidden_rig_),
+                      "hidden_ring_inertia_kgm2": from_log.ring_inertia(hidden_rig_),
+                      "model": from_log.modal_figures(model_rig),
+                      "model_ring_inertia_kgm2": from_log.ring_inertia(model_rig)}, indent=1))

@@ -25,9 +25,12 @@ dashpot of each coupling, the ring inertia (both rings alike; only with the
 rings engaged, k > 0) and two motor-circuit scales (the rotor cage
 resistances, the leakage inductances).  Residuals: each meter's torque
 divided by its RMS, each encoder's speed divided by its RMS (weight
-``SPEED_WEIGHT``), over growing windows [0, w] (``WINDOWS_S``; a short
-window first, so that the frequency-like parameters start in the basin of
-the true minimum, as ``unknowns.fit_uncontrolled_run``).
+``SPEED_WEIGHT``), and a weak prior pull towards the model rig's values
+(``PRIOR_WEIGHT``), continued over growing windows [0, w] (``STAGES``:
+the stiffnesses alone on short windows first, so that the frequency-like
+parameters start in the basin of the true minimum, as
+``unknowns.fit_uncontrolled_run``; then the damping, then the run-up's
+ring and motor).  The line of the fit keeps ``FIT_MODES`` modes.
 
 Bounds: every scale is searched within ``GROUPS``' box; each fitted value
 and each derived quantity (f1-f3, zeta1-3, the ring inertia) is reported
@@ -115,26 +118,34 @@ NOT_IDENTIFIED = {
     "motor cage split": "the two cages are scaled together: the run-up torque fixes "
                         "their combined behaviour, not each cage's resistance",
 }
-#: the continuation: (window end [s], the groups freed (a name prefix), the
-#: optimiser's function evaluations).  Mode 3 slips a full cycle in 0.1 s
-#: when f3 is 3 % off, so the stiffnesses start alone on a 20 ms window
-#: (six cycles of f3, a fifth of a cycle of slip); the damping follows once
-#: a few cycles of mode 1 are in, the run-up (ring, motor) last.  The last
-#: window is cut at the record's end.
-STAGES = ((0.05, ("k_",), 5), (0.12, ("k_", "d_"), 6),
-          (0.3, ("",), 6), (0.6, ("",), 5), (1.0, ("",), 5))
-#: the spectral start: the peaks of modes 1-4 in the meters' spectra, each
-#: searched within this relative band around the model rig's natural
-#: frequency [-] (stiffness +-10 % moves a frequency by about +-5 %), the
-#: supply line (60 Hz +- SUPPLY_GUARD_HZ) left out of the search
-PEAK_BAND = 0.15
-SUPPLY_GUARD_HZ = 3.0
-PEAK_MODES = (1, 2, 3, 4)
-#: high-pass [Hz] removing the quasi-static run-up torque before the FFT
-SPECTRUM_HIGHPASS_HZ = 25.0
-#: zero padding of the FFT (frequency grid 1 / (ZERO_PAD * record) [Hz])
-ZERO_PAD = 16
-SPECTRAL_ITERATIONS = 4
+#: the continuation.  A stage is (window end [s], the groups freed (names;
+#: "*" every group), the optimiser's function evaluations, low-pass [Hz] of
+#: the residual's signals or None) or ("scan", group, window end [s]).
+#: First every scale but the couplings' stiffness on the signals low-passed
+#: below mode 3 (modes 1 and 2 slip slowly, so the windows can grow to the
+#: whole start-up; measured: fitted on the full band from the start, the
+#: dashpots grow to damp out a mode 3 whose phase is still wrong, or the
+#: couplings' stiffness runs to its bound, and the fit ends at a residual
+#: 20x the noise's).  Then the couplings' stiffness, which sets f3 (d ln f3 /
+#: d ln s = 0.14, the shafts' 0.35, model rig), is scanned on the full band
+#: (along it the residual has a minimum every few per cent: mode 3 slips a
+#: cycle in a few tenths of a second), and last every scale is refined on
+#: the full band.  The last window is cut at the record's end.
+_LOW = ("k_shafts", "k_overload", "d_overload", "d_couplings", "ring_inertia",
+        "motor_R_r", "motor_L_leak")
+STAGES = ((0.1, _LOW, 5, 150.0), (0.3, _LOW, 5, 150.0), (0.6, _LOW, 5, 150.0),
+          (1.0, _LOW, 5, 150.0), ("scan", "k_couplings", 1.0), (1.0, ("*",), 6, None))
+#: the grid of a scan stage: the group's scale times these [-], the others
+#: held, the best point kept
+SCAN_GRID = tuple(np.exp(np.linspace(math.log(0.8), math.log(1.25), 23)))
+#: weight of the prior (the model rig's values): a residual PRIOR_WEIGHT
+#: sqrt(N) ln(s) per scale, N the data residuals of the window, so a 10 %
+#: departure costs a quarter of what a noise floor of 1 % RMS does.  Without
+#: it the scales the window does not yet see (the couplings' stiffness before
+#: mode 3 shows, at 0.1-0.2 s) wander to their search bound (measured: 1.37
+#: at 0.1 s, 1.50 at 0.2 s against 1.06 hidden) and the longer windows then
+#: start outside the true minimum's basin.
+PRIOR_WEIGHT = 0.05
 #: modal coordinates of the fit's line, the rigid-body mode included (6: up to
 #: 679 Hz on the bundled rigs, above the 500 Hz Nyquist frequency of a 1 kHz
 #: log; each further mode costs model-building time and adds nothing a
@@ -402,96 +413,6 @@ def _residual_report(rec: RigRecord, T, W) -> dict:
                                    for i, s in enumerate(rec.sensor_names)}}
 
 
-def meter_spectrum(T, period_s: float):
-    """(f [Hz], power [-]): the sum over the meters of the Hann-windowed,
-    zero-padded power spectra of the high-passed torques (each meter
-    normalised by its RMS)."""
-    from scipy.signal import butter, sosfiltfilt
-
-    T = np.asarray(T, dtype=float)
-    fs = 1.0 / period_s
-    sos = butter(4, SPECTRUM_HIGHPASS_HZ / (fs / 2), btype="high", output="sos")
-    x = sosfiltfilt(sos, T, axis=0)
-    x = x / np.sqrt(np.mean(x ** 2, axis=0))
-    n = len(x)
-    win = np.hanning(n)[:, None]
-    nfft = ZERO_PAD * n
-    P = np.sum(np.abs(np.fft.rfft(x * win, n=nfft, axis=0)) ** 2, axis=1)
-    return np.fft.rfftfreq(nfft, period_s), P
-
-
-def spectral_peaks(f, P, centres_hz, supply_hz: float) -> np.ndarray:
-    """The frequency [Hz] of the largest peak of P within PEAK_BAND of each
-    centre (parabolic interpolation of log P; the supply line left out);
-    NaN where the band holds no interior maximum."""
-    out = []
-    for c in centres_hz:
-        sel = (f >= c * (1 - PEAK_BAND)) & (f <= c * (1 + PEAK_BAND))
-        sel &= np.abs(f - supply_hz) > SUPPLY_GUARD_HZ
-        idx = np.flatnonzero(sel)
-        if idx.size < 3:
-            out.append(np.nan)
-            continue
-        i = idx[np.argmax(P[idx])]
-        if i in (idx[0], idx[-1]) or i <= 0 or i >= len(P) - 1:
-            out.append(np.nan)
-            continue
-        a, b, c3 = np.log(P[i - 1]), np.log(P[i]), np.log(P[i + 1])
-        d = 0.5 * (a - c3) / (a - 2 * b + c3)
-        out.append(float(f[i] + d * (f[1] - f[0])))
-    return np.array(out)
-
-
-def spectral_start(rig: Rig, rec: RigRecord, groups, x0=None, progress=None) -> tuple:
-    """Starting log scales of the stiffness groups from the meters' spectra:
-    the peaks of modes ``PEAK_MODES`` in the recorded spectrum and in the
-    model's simulated one (the same processing, so what the rings, the motor
-    and the forcing do to a peak cancels to first order) are matched by
-    Gauss-Newton steps through the line's eigenfrequency sensitivities
-    d ln f_m / d ln s (``natural_frequencies_hz``), ``SPECTRAL_ITERATIONS``
-    times.  Returns (x, {"recorded_hz", "model_hz"} of the last step)."""
-    x = np.zeros(len(groups)) if x0 is None else np.array(x0, dtype=float)
-    kidx = [i for i, g in enumerate(groups) if g.name.startswith("k_")]
-    nmax = max(PEAK_MODES)
-    f_data = None
-    info = {}
-
-    def model(xx):
-        return apply_values(rig, scaled_values(rig, groups, np.exp(xx)))
-
-    centres = natural_frequencies_hz(rig, nmax)[[m - 1 for m in PEAK_MODES]]
-    f0, P0 = meter_spectrum(rec.torques, rec.period_s)
-    f_data = spectral_peaks(f0, P0, centres, rig.supply_hz)
-    for it in range(SPECTRAL_ITERATIONS):
-        r = model(x)
-        T, _ = simulate_record(r, rec)
-        fm, Pm = meter_spectrum(T, rec.period_s)
-        fr = natural_frequencies_hz(r, nmax)[[m - 1 for m in PEAK_MODES]]
-        f_mod = spectral_peaks(fm, Pm, fr, rig.supply_hz)
-        ok = np.isfinite(f_mod) & np.isfinite(f_data)
-        info = {"recorded_hz": f_data.tolist(), "model_hz": f_mod.tolist()}
-        if progress is not None:
-            progress(f"spectral step {it + 1}: recorded peaks "
-                     + ", ".join(f"{v:.2f}" for v in f_data) + " Hz, model "
-                     + ", ".join(f"{v:.2f}" for v in f_mod) + " Hz")
-        if ok.sum() < 1:
-            break
-        G = np.zeros((len(PEAK_MODES), len(kidx)))
-        for j, i in enumerate(kidx):
-            xp = x.copy()
-            xp[i] += 1e-3
-            G[:, j] = (np.log(natural_frequencies_hz(model(xp), nmax)[
-                [m - 1 for m in PEAK_MODES]]) - np.log(fr)) / 1e-3
-        dy = np.log(f_data[ok]) - np.log(f_mod[ok])
-        step, *_ = np.linalg.lstsq(G[ok], dy, rcond=None)
-        lo = np.log([groups[i].bound[0] for i in kidx])
-        hi = np.log([groups[i].bound[1] for i in kidx])
-        x[kidx] = np.clip(x[kidx] + step, lo, hi)
-        if np.max(np.abs(dy)) < 1e-4:
-            break
-    return x, info
-
-
 def fit_record(rig: Rig, rec: RigRecord, groups=None, stages=STAGES,
                progress=None) -> LogFit:
     """Fit the scale factors ``groups`` (default ``GROUPS``; without the
@@ -501,23 +422,31 @@ def fit_record(rig: Rig, rec: RigRecord, groups=None, stages=STAGES,
     Returns a LogFit."""
     from scipy.optimize import least_squares
 
+    passive = rec.mode == "passive" and bool(rig.dampers)
     if groups is None:
         groups = tuple(g for g in GROUPS
-                       if g.name != "ring_inertia" or (rec.mode == "passive" and rig.dampers))
+                       if not (g.name == "ring_inertia" and not passive)
+                       and not (g.name.startswith("motor_") and passive))
     groups = tuple(groups)
+    names = [g.name for g in groups]
     not_identified = dict(NOT_IDENTIFIED)
-    if rec.mode != "passive" and rig.dampers:
+    if "ring_inertia" not in names and rig.dampers:
         not_identified["ring_inertia"] = ("an uncontrolled run (k = 0) decouples the rings: "
                                           "record a passive start-up (k held > 0)")
+    for g in GROUPS:
+        if g.name.startswith("motor_") and g.name not in names:
+            not_identified[g.name] = (
+                "a passive start-up's run-up reads the ring inertia and the motor's torque "
+                "together (measured: fitted together from the hidden rig's passive start-up, "
+                "the rotor resistance and the ring inertia drifted to 1.13 and 1.46 of the "
+                "model's against 1.00 and 0.75 hidden); fit it from an off start-up (rings "
+                "decoupled); kept at the model rig's value")
     t = rec.t
     sT = np.sqrt(np.mean(rec.torques ** 2, axis=0))
     sW = np.sqrt(np.mean(rec.speeds ** 2, axis=0))
     lo_all = np.log([g.bound[0] for g in groups])
     hi_all = np.log([g.bound[1] for g in groups])
-    x, spectral = spectral_start(rig, rec, groups, progress=progress)
-    if progress is not None:
-        progress("spectral start: " + ", ".join(
-            f"{g.name} {math.exp(v):.4g}" for g, v in zip(groups, x) if g.name.startswith("k_")))
+    x = np.zeros(len(groups))
     nfev = 0
     sol = None
     lines: dict = {}
@@ -535,21 +464,54 @@ def fit_record(rig: Rig, rec: RigRecord, groups=None, stages=STAGES,
             lines[key] = build_line(r, "hybrid", n_modes=FIT_MODES)
         return lines[key]
 
-    for w, prefixes, nf in tuple(stages):
+    from scipy.signal import butter, sosfiltfilt
+
+    def data_resid(xx, n, lowpass_hz=None):
+        r = model(xx)
+        T, W = simulate_record(r, rec, float(t[n - 1]), line=line_of(xx, r))
+        m = min(n, len(T))
+        dT = (T[:m] - rec.torques[:m]) / sT
+        dW = SPEED_WEIGHT * (W[:m] - rec.speeds[:m]) / sW
+        if lowpass_hz is not None and m > 30:
+            sos = butter(4, lowpass_hz * 2 * rec.period_s, output="sos")
+            dT = sosfiltfilt(sos, dT, axis=0)
+            dW = sosfiltfilt(sos, dW, axis=0)
+        return np.concatenate([dT.ravel(), dW.ravel()])
+
+    for stage in tuple(stages):
+        if stage[0] == "scan":
+            _, gname, w = stage
+            if gname not in names:
+                continue
+            w = min(float(w), float(t[-1]))
+            n = int(np.sum(t <= w + 1e-12))
+            i = names.index(gname)
+            best_c, best_x = None, x[i]
+            x_here = x[i]
+            for g in SCAN_GRID:
+                xx = x.copy()
+                xx[i] = min(max(x_here + math.log(g), lo_all[i]), hi_all[i])
+                d = data_resid(xx, n)
+                c = 0.5 * float(d @ d) + 0.5 * PRIOR_WEIGHT ** 2 * d.size * float(xx @ xx)
+                if best_c is None or c < best_c:
+                    best_c, best_x = c, xx[i]
+            x[i] = best_x
+            if progress is not None:
+                progress(f"window 0-{w:.3g} s, scan of {gname}: {math.exp(x[i]):.4g} "
+                         f"(cost {best_c:.4g})")
+            continue
+        w, chosen, nf, lowpass_hz = stage
         w = min(float(w), float(t[-1]))
         n = int(np.sum(t <= w + 1e-12))
-        free = np.array([i for i, g in enumerate(groups) if g.name.startswith(tuple(prefixes))])
+        free = np.array([i for i, g in enumerate(groups) if "*" in chosen or g.name in chosen])
         if free.size == 0:
             continue
 
-        def resid(xf, n=n, free=free):
+        def resid(xf, n=n, free=free, lowpass_hz=lowpass_hz):
             xx = x.copy()
             xx[free] = xf
-            r = model(xx)
-            T, W = simulate_record(r, rec, float(t[n - 1]), line=line_of(xx, r))
-            m = min(n, len(T))
-            return np.concatenate([((T[:m] - rec.torques[:m]) / sT).ravel(),
-                                   SPEED_WEIGHT * ((W[:m] - rec.speeds[:m]) / sW).ravel()])
+            data = data_resid(xx, n, lowpass_hz)
+            return np.concatenate([data, PRIOR_WEIGHT * math.sqrt(data.size) * xx])
 
         sol = least_squares(resid, x[free], bounds=(lo_all[free], hi_all[free]),
                             diff_step=1e-4, xtol=1e-10, ftol=1e-10, gtol=1e-10,
@@ -557,10 +519,10 @@ def fit_record(rig: Rig, rec: RigRecord, groups=None, stages=STAGES,
         x[free] = sol.x
         nfev += int(sol.nfev)
         if progress is not None:
-            progress(f"window 0-{w:.3g} s, {free.size} scales: cost {sol.cost:.4g}, "
+            progress(f"window 0-{w:.3g} s"
+                     + (f" below {lowpass_hz:g} Hz" if lowpass_hz else "")
+                     + f", {free.size} scales: cost {sol.cost:.4g}, "
                      + ", ".join(f"{groups[i].name} {math.exp(x[i]):.4g}" for i in free))
-        if w >= t[-1]:
-            break
     if sol is None or len(sol.x) != len(groups):
         raise ValueError("fit_record: the last stage must free every group")
     best = model(x)
