@@ -33,9 +33,10 @@ def add_arguments(p) -> None:
     p.add_argument("--rig", default=None,
                    help="the rig whose line is refitted (default nominal; with --from the "
                         "recording's rig; bundled name or YAML path)")
-    p.add_argument("--from", dest="from_log", metavar="FILE.mcap",
+    p.add_argument("--from", dest="from_log", metavar="FILE.mcap", action="append",
                    help="fit a recorded uncontrolled (off) or passive start-up of the rig: "
-                        "encoder speeds and torque meters only (docs/identification.md §9)")
+                        "encoder speeds and torque meters only; give it twice (an off and a "
+                        "passive start-up) to fit them together (docs/identification.md §9)")
     p.add_argument("--meters", metavar="SEG[,SEG]",
                    help="with --from: the segments that are torque meters (default: the "
                         "rig's sensing torque meters, else every segment the log carries)")
@@ -138,63 +139,74 @@ def run_from_log(args) -> int:
                                 "identification)")
     if args.write is True:
         raise checks.UsageError("--write: with --from give the new file, --write NEW.yaml")
-    path = checks.recording(args.from_log, "--from")
+    paths = [checks.recording(p, "--from") for p in args.from_log]
     out = None
     if args.write:
         out = Path(args.write)
         if out.suffix not in (".yaml", ".yml"):
             raise checks.UsageError(f"--write {out}: a rig file must end in .yaml")
         checks.writable_file(out, "--write")
-    try:
-        log = runlog.read_run(path)
-    except Exception as exc:  # a damaged or foreign file: one line, exit 2
-        raise checks.UsageError(f"--from {path}: cannot read the recording "
-                                f"({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''})"
-                                ) from None
+    logs = []
+    for path in paths:
+        try:
+            logs.append(runlog.read_run(path))
+        except Exception as exc:  # a damaged or foreign file: one line, exit 2
+            first = str(exc).splitlines()[0] if str(exc) else ""
+            raise checks.UsageError(f"--from {path}: cannot read the recording "
+                                    f"({type(exc).__name__}: {first})") from None
     if args.rig:
         rig = checks.load_rig(args.rig)
     else:
         try:
-            rig = runlog.rig_of(log)
+            rig = runlog.rig_of(logs[0])
         except NoRig as exc:
-            raise checks.UsageError(f"--from {path}: {exc}; give the model with --rig") from None
+            raise checks.UsageError(f"--from {paths[0]}: {exc}; give the model with --rig"
+                                    ) from None
     meters = [m.strip() for m in args.meters.split(",") if m.strip()] if args.meters else None
-    try:
-        rec = fl.record_from_log(log, rig, meters=meters)
-    except fl.RecordError as exc:
-        raise checks.UsageError(f"--from {exc}") from None
-    checks.say("mrdrive identify", f"{rig.name}: fitting the {rec.mode} start-up of "
-               f"{path.name} ({len(rec.t)} states, meters {', '.join(rec.meter_names)}, "
-               f"encoders {', '.join(rec.sensor_names)}) ...")
-    fit = fl.fit_record(rig, rec, progress=lambda m: checks.say("mrdrive identify", m))
+    recs = []
+    for log in logs:
+        try:
+            recs.append(fl.record_from_log(log, rig, meters=meters))
+        except fl.RecordError as exc:
+            raise checks.UsageError(f"--from {exc}") from None
+    for path, rec in zip(paths, recs):
+        checks.say("mrdrive identify", f"{rig.name}: the {rec.mode} start-up of {path.name} "
+                   f"({len(rec.t)} states, meters {', '.join(rec.meter_names)}, "
+                   f"encoders {', '.join(rec.sensor_names)})")
+    fit = fl.fit_record(rig, recs, progress=lambda m: checks.say("mrdrive identify", m))
+    path = paths[0]
     written = None
     if out is not None:
-        out.write_text(fl.rig_file_text(fit, str(path), rig.name))
+        out.write_text(fl.rig_file_text(fit, ", ".join(str(p) for p in paths), rig.name))
         load_rig(out)        # the loader validates it
         written = str(out)
         checks.say("mrdrive identify", f"wrote the updated rig to {out}")
     if args.json:
-        emit_json({"from": str(path), "rig": rig.name, **fit.as_dict(),
-                   "meters": list(rec.meter_names), "encoders": list(rec.sensor_names),
-                   "k_held": rec.k_held.tolist(), "period_s": rec.period_s,
-                   "coil_currents_in_log": rec.coil_currents is not None,
+        emit_json({"from": [str(p) for p in paths], "rig": rig.name, **fit.as_dict(),
+                   "records": [{"file": str(p), "mode": r.mode, "meters": list(r.meter_names),
+                                "encoders": list(r.sensor_names), "k_held": r.k_held.tolist(),
+                                "period_s": r.period_s,
+                                "coil_currents_in_log": r.coil_currents is not None}
+                               for p, r in zip(paths, recs)],
                    "written": written})
         return 0
     print_table(["quantity", "value", "unit", "2-sigma bound", "search box", "model"],
                 [[f.name, f"{f.value:.6g}", f.unit, f"{f.bound[0]:.5g} .. {f.bound[1]:.5g}",
                   f"{f.search[0]:.4g} .. {f.search[1]:.4g}" if f.search else "",
                   f"{f.prior:.6g}"] for f in fit.fitted],
-                title=f"identify --from {path.name}: {rig.name} updated from its {fit.mode} "
-                      "start-up (encoders and torque meters only)")
+                title=f"identify --from {', '.join(p.name for p in paths)}: {rig.name} "
+                      f"updated from its {fit.mode} start-up (encoders and torque meters only)")
     r, r0 = fit.residual, fit.initial_residual
     print()
     print(f"residual (RMS, scaled): {r['rms_relative']:.4g} (model rig: "
           f"{r0['rms_relative']:.4g})")
-    for m, v in r["meters_rms_nm"].items():
-        print(f"  meter {m}: {v:.4g} N m RMS ({r['meters_rms_percent_of_signal'][m]:.3g} % "
-              f"of the signal)")
-    for s_, v in r["encoders_rms_rad_s"].items():
-        print(f"  encoder {s_}: {v:.4g} rad/s RMS")
+    for q in r["records"]:
+        print(f"  {Path(q['source']).name} ({q['mode']}):")
+        for m, v in q["meters_rms_nm"].items():
+            print(f"    meter {m}: {v:.4g} N m RMS "
+                  f"({q['meters_rms_percent_of_signal'][m]:.3g} % of the signal)")
+        for s_, v in q["encoders_rms_rad_s"].items():
+            print(f"    encoder {s_}: {v:.4g} rad/s RMS")
     print("not identified from the log:")
     for k, why in fit.not_identified.items():
         print(f"  {k}: {why}")

@@ -31,9 +31,10 @@ from mrdrive_core.experiments.identification import unknowns
 from mrdrive_core.io import runlog
 from mrdrive_core.model.rig import load_rig
 
-from recordings import write_rig_run
-
 ROOT = Path(__file__).resolve().parents[2]
+if str(ROOT) not in sys.path:          # run as a script (the docs' reproduction)
+    sys.path.insert(0, str(ROOT))
+from tests.core.recordings import write_rig_run  # noqa: E402
 
 #: the lab's model rig file: the bundled nominal rig with a segment at each
 #: torque meter (coupling 1's meter on the damper side of coupling 1; coupling
@@ -57,6 +58,20 @@ METER_NOISE_NM = 0.5         # torque meter noise, 1 sigma [N m] (2.3 % of Mn)
 PERIOD_S = 1e-3
 FINE_HZ = 10000.0
 DURATION_S = 1.0
+
+
+def cli(*args, timeout=600):
+    """`python -m mrdrive_cli ARGS` (the source tree's CLI and core first);
+    the CompletedProcess.  ``timeout`` on a quiet machine, scaled
+    (tests/timing.py)."""
+    import os
+    from tests.timing import deadline
+
+    e = dict(os.environ)
+    e["PYTHONPATH"] = os.pathsep.join([str(ROOT / "scripts"), str(ROOT / "src" / "mrdrive_core"),
+                                       e.get("PYTHONPATH", "")])
+    return subprocess.run([sys.executable, "-m", "mrdrive_cli", *map(str, args)], env=e,
+                          capture_output=True, text=True, timeout=deadline(timeout))
 
 
 def encoder_speeds(t_fine, w_fine, period_s, lines=ENCODER_LINES):
@@ -85,15 +100,26 @@ def hidden_rig(model):
         model, groups, [HIDDEN[g.name] for g in groups]))
 
 
-def write_hidden_recording(directory: Path, seed: int = 21) -> tuple[Path, object, object]:
-    """The model rig file, the recording of the hidden rig; returns (mcap,
-    model rig, hidden rig)."""
+def write_hidden_recording(directory: Path, seed: int = 21) -> tuple[list, object, object]:
+    """The model rig file and two recordings of the hidden rig, an off
+    (k = 0) and a passive start-up (k = HELD_K); returns ([off mcap,
+    passive mcap], model rig, hidden rig)."""
     directory.mkdir(parents=True, exist_ok=True)
     rig_file = directory / "lab_model.yaml"
     rig_file.write_text(MODEL_RIG)
     model = load_rig(rig_file)
     hidden = hidden_rig(model)
-    tr = unknowns.held_k_run(hidden, HELD_K, DURATION_S, output_rate_hz=FINE_HZ)
+    paths = [write_start_up(directory / "hidden_off.mcap", hidden, model, rig_file, (0.0, 0.0),
+                            "off", seed),
+             write_start_up(directory / "hidden_passive.mcap", hidden, model, rig_file,
+                            HELD_K, "passive", seed + 1)]
+    return paths, model, hidden
+
+
+def write_start_up(path, hidden, model, rig_file, k, mode, seed):
+    """One start-up of the hidden rig with the dampers held at k, recorded
+    through the encoder and meter models."""
+    tr = unknowns.held_k_run(hidden, k, DURATION_S, output_rate_hz=FINE_HZ)
     step = int(round(PERIOD_S * FINE_HZ))
     sens = list(tr.sensor_names)
     segs = list(tr.segment_names)
@@ -102,13 +128,11 @@ def write_hidden_recording(directory: Path, seed: int = 21) -> tuple[Path, objec
     T = np.asarray(tr.segment_torques)[::step][:, [segs.index(m) for m in METERS]]
     torques = meter_torques(T, METER_NOISE_NM, seed)
     t = np.asarray(tr.t)[::step]
-    path = write_rig_run(directory / "hidden_passive.mcap", t=t, sensor_names=ENCODERS,
+    return write_rig_run(path, t=t, sensor_names=ENCODERS,
                          sensor_speeds=speeds, segment_names=METERS, segment_torques=torques,
-                         damper_names=[d.name for d in model.dampers], k_held=HELD_K,
-                         mode="passive",
+                         damper_names=[d.name for d in model.dampers], k_held=k, mode=mode,
                          meta={"rig_name": "lab_model", "rig_file": str(rig_file),
                                "rig_yaml": MODEL_RIG})
-    return path, model, hidden
 
 
 def test_encoder_function_against_closed_form():
@@ -125,15 +149,11 @@ def test_encoder_function_against_closed_form():
 def test_bad_recording_is_one_line_exit_2(tmp_path):
     bad = tmp_path / "not.mcap"
     bad.write_bytes(b"not an mcap file")
-    out = subprocess.run([sys.executable, str(ROOT / "scripts" / "mrdrive"), "identify",
-                          "--from", str(bad), "--json"], capture_output=True, text=True,
-                         timeout=600)
+    out = cli("identify", "--from", bad, "--json")
     assert out.returncode == 2, out.stderr
     assert len(out.stderr.strip().splitlines()) == 1 and "--from" in out.stderr
-    out = subprocess.run([sys.executable, str(ROOT / "scripts" / "mrdrive"), "identify",
-                          "--from", str(tmp_path / "missing.mcap")], capture_output=True,
-                         text=True, timeout=600)
-    assert out.returncode == 2 and len(out.stderr.strip().splitlines()) == 1
+    out = cli("identify", "--from", bad, "--write")
+    assert out.returncode == 2 and "--write" in out.stderr
 
 
 def test_record_reads_only_what_a_rig_measures(tmp_path):
@@ -161,11 +181,10 @@ def test_record_reads_only_what_a_rig_measures(tmp_path):
 def test_identify_from_recording_of_hidden_rig(tmp_path):
     from mrdrive_core.experiments import closed_loop
 
-    path, model, hidden = write_hidden_recording(tmp_path)
+    (off, passive), model, hidden = write_hidden_recording(tmp_path)
     new = tmp_path / "updated.yaml"
-    out = subprocess.run([sys.executable, str(ROOT / "scripts" / "mrdrive"), "identify",
-                          "--from", str(path), "--write", str(new), "--json"],
-                         capture_output=True, text=True, timeout=3000)
+    out = cli("identify", "--from", off, "--from", passive, "--write", new, "--json",
+              timeout=3000)
     assert out.returncode == 0, out.stderr
     res = json.loads(out.stdout)
     fitted = {f["name"]: f for f in res["fitted"]}
@@ -205,8 +224,8 @@ if __name__ == "__main__":
     # recording (DIR/hidden_passive.mcap) and the model rig file
     # (DIR/lab_model.yaml), and print the hidden values (docs/identification.md §9)
     out_dir = Path(sys.argv[1] if len(sys.argv) > 1 else "hidden_rig")
-    mcap, model_rig, hidden_rig_ = write_hidden_recording(out_dir)
-    print(json.dumps({"recording": str(mcap), "hidden": from_log.modal_figures(hidden_rig_),
+    mcaps, model_rig, hidden_rig_ = write_hidden_recording(out_dir)
+    print(json.dumps({"recordings": [str(m) for m in mcaps], "hidden": from_log.modal_figures(hidden_rig_),
                       "hidden_ring_inertia_kgm2": from_log.ring_inertia(hidden_rig_),
                       "model": from_log.modal_figures(model_rig),
                       "model_ring_inertia_kgm2": from_log.ring_inertia(model_rig)}, indent=1))

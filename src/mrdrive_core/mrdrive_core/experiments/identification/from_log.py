@@ -25,8 +25,8 @@ dashpot of each coupling, the ring inertia (both rings alike; only with the
 rings engaged, k > 0) and two motor-circuit scales (the rotor cage
 resistances, the leakage inductances).  Residuals: each meter's torque
 divided by its RMS, each encoder's speed divided by its RMS (weight
-``SPEED_WEIGHT``), and a weak prior pull towards the model rig's values
-(``PRIOR_WEIGHT``), continued over growing windows [0, w] (``STAGES``:
+``SPEED_WEIGHT``), and a weak prior pull of the stiffnesses towards the
+model rig's values (``PRIOR_WEIGHT``), continued over growing windows [0, w] (``STAGES``:
 the stiffnesses alone on short windows first, so that the frequency-like
 parameters start in the basin of the true minimum, as
 ``unknowns.fit_uncontrolled_run``; then the damping, then the run-up's
@@ -134,17 +134,18 @@ NOT_IDENTIFIED = {
 _LOW = ("k_shafts", "k_overload", "d_overload", "d_couplings", "ring_inertia",
         "motor_R_r", "motor_L_leak")
 STAGES = ((0.1, _LOW, 5, 150.0), (0.3, _LOW, 5, 150.0), (0.6, _LOW, 5, 150.0),
-          (1.0, _LOW, 5, 150.0), ("scan", "k_couplings", 1.0), (1.0, ("*",), 6, None))
+          (1.0, _LOW, 5, 150.0), ("scan", "k_couplings", 1.0), (1.0, ("*",), 10, None))
 #: the grid of a scan stage: the group's scale times these [-], the others
 #: held, the best point kept
 SCAN_GRID = tuple(np.exp(np.linspace(math.log(0.8), math.log(1.25), 23)))
-#: weight of the prior (the model rig's values): a residual PRIOR_WEIGHT
-#: sqrt(N) ln(s) per scale, N the data residuals of the window, so a 10 %
-#: departure costs a quarter of what a noise floor of 1 % RMS does.  Without
-#: it the scales the window does not yet see (the couplings' stiffness before
-#: mode 3 shows, at 0.1-0.2 s) wander to their search bound (measured: 1.37
-#: at 0.1 s, 1.50 at 0.2 s against 1.06 hidden) and the longer windows then
-#: start outside the true minimum's basin.
+#: weight of the prior on the stiffness scales (the model rig's values): a
+#: residual PRIOR_WEIGHT sqrt(N) ln(s) per stiffness scale, N the data
+#: residuals of the window, so a 10 % departure costs a quarter of what a
+#: noise floor of 1 % RMS does.  Without it a stiffness the window does not
+#: yet see (the couplings' before mode 3 shows, at 0.1-0.2 s) wanders to its
+#: search bound (measured: 1.37 at 0.1 s, 1.50 at 0.2 s against 1.06
+#: hidden) and the longer windows start outside the true minimum's basin.
+#: Not on the dashpots: the same pull held a x2.5 dashpot at x1.9.
 PRIOR_WEIGHT = 0.05
 #: modal coordinates of the fit's line, the rigid-body mode included (6: up to
 #: 679 Hz on the bundled rigs, above the 500 Hz Nyquist frequency of a 1 kHz
@@ -413,20 +414,26 @@ def _residual_report(rec: RigRecord, T, W) -> dict:
                                    for i, s in enumerate(rec.sensor_names)}}
 
 
-def fit_record(rig: Rig, rec: RigRecord, groups=None, stages=STAGES,
+def fit_record(rig: Rig, rec, groups=None, stages=STAGES,
                progress=None) -> LogFit:
-    """Fit the scale factors ``groups`` (default ``GROUPS``; without the
-    ring inertia for an uncontrolled record) of ``rig`` to a recorded
-    start-up ``rec`` (see the module docstring), continued over ``stages``
-    (``STAGES``).  ``progress``: called with a one-line status per stage.
-    Returns a LogFit."""
+    """Fit the scale factors ``groups`` of ``rig`` to recorded start-ups
+    ``rec`` (one RigRecord or several of the same rig, fitted together: the
+    residuals of all are stacked), continued over ``stages`` (``STAGES``;
+    see the module docstring).  Default groups: ``GROUPS`` without the ring
+    inertia unless a record is passive, and without the motor's unless one
+    is uncontrolled (off).  ``progress``: called with a one-line status per
+    stage.  Returns a LogFit."""
     from scipy.optimize import least_squares
 
-    passive = rec.mode == "passive" and bool(rig.dampers)
+    recs = (rec,) if isinstance(rec, RigRecord) else tuple(rec)
+    if not recs:
+        raise ValueError("fit_record: no record")
+    passive = any(r.mode == "passive" for r in recs) and bool(rig.dampers)
+    has_off = any(r.mode != "passive" for r in recs)
     if groups is None:
         groups = tuple(g for g in GROUPS
                        if not (g.name == "ring_inertia" and not passive)
-                       and not (g.name.startswith("motor_") and passive))
+                       and not (g.name.startswith("motor_") and not has_off))
     groups = tuple(groups)
     names = [g.name for g in groups]
     not_identified = dict(NOT_IDENTIFIED)
@@ -440,10 +447,10 @@ def fit_record(rig: Rig, rec: RigRecord, groups=None, stages=STAGES,
                 "together (measured: fitted together from the hidden rig's passive start-up, "
                 "the rotor resistance and the ring inertia drifted to 1.13 and 1.46 of the "
                 "model's against 1.00 and 0.75 hidden); fit it from an off start-up (rings "
-                "decoupled); kept at the model rig's value")
-    t = rec.t
-    sT = np.sqrt(np.mean(rec.torques ** 2, axis=0))
-    sW = np.sqrt(np.mean(rec.speeds ** 2, axis=0))
+                "decoupled) given together with it; kept at the model rig's value")
+    t_end = max(float(r.t[-1]) for r in recs)
+    sT = [np.sqrt(np.mean(r.torques ** 2, axis=0)) for r in recs]
+    sW = [np.sqrt(np.mean(r.speeds ** 2, axis=0)) for r in recs]
     lo_all = np.log([g.bound[0] for g in groups])
     hi_all = np.log([g.bound[1] for g in groups])
     x = np.zeros(len(groups))
@@ -452,6 +459,7 @@ def fit_record(rig: Rig, rec: RigRecord, groups=None, stages=STAGES,
     lines: dict = {}
     line_paths = [i for i, g in enumerate(groups)
                   if g.name.startswith(("k_", "d_"))]   # the line depends on these only
+    prior = np.array([1.0 if g.name.startswith("k_") else 0.0 for g in groups])
 
     def model(xx):
         return apply_values(rig, scaled_values(rig, groups, np.exp(xx)))
@@ -466,33 +474,38 @@ def fit_record(rig: Rig, rec: RigRecord, groups=None, stages=STAGES,
 
     from scipy.signal import butter, sosfiltfilt
 
-    def data_resid(xx, n, lowpass_hz=None):
+    def data_resid(xx, w, lowpass_hz=None):
         r = model(xx)
-        T, W = simulate_record(r, rec, float(t[n - 1]), line=line_of(xx, r))
-        m = min(n, len(T))
-        dT = (T[:m] - rec.torques[:m]) / sT
-        dW = SPEED_WEIGHT * (W[:m] - rec.speeds[:m]) / sW
-        if lowpass_hz is not None and m > 30:
-            sos = butter(4, lowpass_hz * 2 * rec.period_s, output="sos")
-            dT = sosfiltfilt(sos, dT, axis=0)
-            dW = sosfiltfilt(sos, dW, axis=0)
-        return np.concatenate([dT.ravel(), dW.ravel()])
+        line = line_of(xx, r)
+        out = []
+        for j, rc in enumerate(recs):
+            n = int(np.sum(rc.t <= min(w, float(rc.t[-1])) + 1e-12))
+            T, W = simulate_record(r, rc, float(rc.t[n - 1]), line=line)
+            m = min(n, len(T))
+            dT = (T[:m] - rc.torques[:m]) / sT[j]
+            dW = SPEED_WEIGHT * (W[:m] - rc.speeds[:m]) / sW[j]
+            if lowpass_hz is not None and m > 30:
+                sos = butter(4, lowpass_hz * 2 * rc.period_s, output="sos")
+                dT = sosfiltfilt(sos, dT, axis=0)
+                dW = sosfiltfilt(sos, dW, axis=0)
+            out += [dT.ravel(), dW.ravel()]
+        return np.concatenate(out)
 
     for stage in tuple(stages):
         if stage[0] == "scan":
             _, gname, w = stage
             if gname not in names:
                 continue
-            w = min(float(w), float(t[-1]))
-            n = int(np.sum(t <= w + 1e-12))
+            w = min(float(w), t_end)
             i = names.index(gname)
             best_c, best_x = None, x[i]
             x_here = x[i]
             for g in SCAN_GRID:
                 xx = x.copy()
                 xx[i] = min(max(x_here + math.log(g), lo_all[i]), hi_all[i])
-                d = data_resid(xx, n)
-                c = 0.5 * float(d @ d) + 0.5 * PRIOR_WEIGHT ** 2 * d.size * float(xx @ xx)
+                d = data_resid(xx, w)
+                c = (0.5 * float(d @ d)
+                     + 0.5 * PRIOR_WEIGHT ** 2 * d.size * float((prior * xx) @ (prior * xx)))
                 if best_c is None or c < best_c:
                     best_c, best_x = c, xx[i]
             x[i] = best_x
@@ -501,17 +514,16 @@ def fit_record(rig: Rig, rec: RigRecord, groups=None, stages=STAGES,
                          f"(cost {best_c:.4g})")
             continue
         w, chosen, nf, lowpass_hz = stage
-        w = min(float(w), float(t[-1]))
-        n = int(np.sum(t <= w + 1e-12))
+        w = min(float(w), t_end)
         free = np.array([i for i, g in enumerate(groups) if "*" in chosen or g.name in chosen])
         if free.size == 0:
             continue
 
-        def resid(xf, n=n, free=free, lowpass_hz=lowpass_hz):
+        def resid(xf, w=w, free=free, lowpass_hz=lowpass_hz):
             xx = x.copy()
             xx[free] = xf
-            data = data_resid(xx, n, lowpass_hz)
-            return np.concatenate([data, PRIOR_WEIGHT * math.sqrt(data.size) * xx])
+            data = data_resid(xx, w, lowpass_hz)
+            return np.concatenate([data, PRIOR_WEIGHT * math.sqrt(data.size) * prior * xx])
 
         sol = least_squares(resid, x[free], bounds=(lo_all[free], hi_all[free]),
                             diff_step=1e-4, xtol=1e-10, ftol=1e-10, gtol=1e-10,
@@ -560,13 +572,20 @@ def fit_record(rig: Rig, rec: RigRecord, groups=None, stages=STAGES,
         rows.append(Fitted(k, v, units[k[0]], (v - 2 * sd, v + 2 * sd), None, prior_fig[k],
                            "natural frequency of mode " + k[1] if k[0] == "f"
                            else "modal damping ratio of mode " + k[-1]))
-    T0, W0 = simulate_record(rig, rec)
-    T1, W1 = simulate_record(best, rec)
+    def report(r):
+        reps = []
+        for rc in recs:
+            T, W = simulate_record(r, rc)
+            reps.append({"source": rc.source, "mode": rc.mode, **_residual_report(rc, T, W)})
+        tot = math.sqrt(np.mean([q["rms_relative"] ** 2 for q in reps]))
+        return {"rms_relative": tot, "records": reps}
+
     return LogFit(rig=best, values=values,
                   scales={g.name: float(math.exp(xi)) for g, xi in zip(groups, x)},
-                  fitted=tuple(rows), residual=_residual_report(rec, T1, W1),
-                  initial_residual=_residual_report(rec, T0, W0),
-                  not_identified=not_identified, nfev=nfev, mode=rec.mode,
+                  fitted=tuple(rows), residual=report(best),
+                  initial_residual=report(rig),
+                  not_identified=not_identified, nfev=nfev,
+                  mode="+".join(r.mode for r in recs),
                   groups=tuple(g.name for g in groups))
 
 
