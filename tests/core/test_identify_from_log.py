@@ -179,8 +179,6 @@ def test_record_reads_only_what_a_rig_measures(tmp_path):
 
 @pytest.mark.slow
 def test_identify_from_recording_of_hidden_rig(tmp_path):
-    from mrdrive_core.experiments import closed_loop
-
     (off, passive), model, hidden = write_hidden_recording(tmp_path)
     new = tmp_path / "updated.yaml"
     out = cli("identify", "--from", off, "--from", passive, "--write", new, "--json",
@@ -205,27 +203,48 @@ def test_identify_from_recording_of_hidden_rig(tmp_path):
     assert abs(from_log.ring_inertia(updated) - fitted["ring_inertia"]["value"]) < 1e-9
     # the prediction: the controlled reductions of the hidden rig, on the
     # paper's three segments (the bundled nominal rig's)
-    nominal = load_rig("nominal")
-    hidden_n = from_log.apply_values(nominal, from_log.scaled_values(
-        nominal, [g for g in from_log.GROUPS if g.name in HIDDEN],
-        [HIDDEN[g.name] for g in from_log.GROUPS if g.name in HIDDEN]))
-    updated_n = from_log.apply_values(nominal, res["values"])
-    modes = ("off", "semi-active", "feedback")
-    got = closed_loop.compare(updated_n, modes=modes).modes
-    want = closed_loop.compare(hidden_n, modes=modes).modes
+    got = predicted_reductions(res["values"])
+    want = predicted_reductions(None, hidden=True)
+    before = predicted_reductions(None)
     for m in ("semi-active", "feedback"):
-        a = got[m].dynamic_percent_of_off
-        b = want[m].dynamic_percent_of_off
-        assert abs(a - b) < 2.0, (m, a, b)
+        assert abs(before[m] - want[m]) > 2.0        # the model rig alone misses them
+        assert abs(got[m] - want[m]) < 2.0, (m, got[m], want[m])
+
+
+def predicted_reductions(values: dict | None, hidden: bool = False) -> dict:
+    """{mode: dynamic % of off} of ``closed_loop.compare`` on the bundled
+    nominal rig (the paper's three segments) with the fitted ``values``
+    {path: value}, or the hidden rig's (``hidden``), or the model's (neither)."""
+    from mrdrive_core.experiments import closed_loop
+
+    nominal = load_rig("nominal")
+    if hidden:
+        gs = [g for g in from_log.GROUPS if g.name in HIDDEN]
+        rig = from_log.apply_values(nominal, from_log.scaled_values(
+            nominal, gs, [HIDDEN[g.name] for g in gs]))
+    else:
+        rig = from_log.apply_values(nominal, values or {})
+    c = closed_loop.compare(rig, modes=("off", "passive", "semi-active", "feedback"))
+    return {m: float(v.dynamic_percent_of_off) for m, v in c.modes.items()}
 
 
 if __name__ == "__main__":
     # python tests/core/test_identify_from_log.py DIR: write the hidden rig's
-    # recording (DIR/hidden_passive.mcap) and the model rig file
-    # (DIR/lab_model.yaml), and print the hidden values (docs/identification.md §9)
+    # recordings (DIR/hidden_off.mcap, DIR/hidden_passive.mcap) and the model
+    # rig file (DIR/lab_model.yaml), print the hidden values;
+    # ... DIR --predict FIT.json: the reductions predicted by the fit of
+    # `identify --from ... --json` (FIT.json), the hidden rig's and the
+    # model's (docs/identification.md §9)
     out_dir = Path(sys.argv[1] if len(sys.argv) > 1 else "hidden_rig")
+    if len(sys.argv) > 3 and sys.argv[2] == "--predict":
+        fit_values = json.loads(Path(sys.argv[3]).read_text())["values"]
+        print(json.dumps({"fitted": predicted_reductions(fit_values),
+                          "hidden": predicted_reductions(None, hidden=True),
+                          "model": predicted_reductions(None)}, indent=1))
+        sys.exit(0)
     mcaps, model_rig, hidden_rig_ = write_hidden_recording(out_dir)
-    print(json.dumps({"recordings": [str(m) for m in mcaps], "hidden": from_log.modal_figures(hidden_rig_),
+    print(json.dumps({"recordings": [str(m) for m in mcaps],
+                      "hidden": from_log.modal_figures(hidden_rig_),
                       "hidden_ring_inertia_kgm2": from_log.ring_inertia(hidden_rig_),
                       "model": from_log.modal_figures(model_rig),
                       "model_ring_inertia_kgm2": from_log.ring_inertia(model_rig)}, indent=1))

@@ -80,7 +80,9 @@ def state_row(schema: Schema, msg, row: np.ndarray) -> None:
     row[schema.columns("t")] = _stamp_s(msg.header.stamp)
     for ch in CHANNELS[1:]:
         if ch.in_message:
-            vals = getattr(msg, ch.name)
+            vals = getattr(msg, ch.name, None)
+            if vals is None:      # a recording made before the field existed
+                continue
             width = schema.width(ch.name)
             if width == 1 and not isinstance(vals, (list, tuple)):
                 row[schema.columns(ch.name)] = float(vals)

@@ -219,7 +219,9 @@ def record_from_log(log, rig: Rig, meters=None, sensors=None) -> RigRecord:
                               f"(it has {list(seg_names)})")
         if m not in {s.name for s in rig.segments}:
             raise RecordError(f"{src}: segment_names: meter {m!r} is not a segment of rig "
-                              f"{rig.name}")
+                              f"{rig.name} (the fit models a meter as a named segment; a "
+                              "coupling's meter of a `sensing: model: rig` log is not "
+                              "modelled yet: give --rig a rig with a segment at the meter)")
     sen_names = tuple(log.sensor_names)
     sensors = tuple(sensors) if sensors is not None else sen_names
     rig_sensors = {s.name for s in rig.sensors}
@@ -253,15 +255,12 @@ def record_from_log(log, rig: Rig, meters=None, sensors=None) -> RigRecord:
                               "a start-up with k held constant (off or passive)")
         mode = "passive"
     coil = None
-    data = getattr(log, "data", None)
-    if hasattr(log, "coil_currents"):
-        try:
-            c = np.asarray(log.coil_currents, dtype=float)
-            if c.size and np.any(c != 0):
-                coil = c
-        except (AttributeError, KeyError, ValueError):
-            coil = None
-    del data
+    try:
+        c = np.asarray(log.coil_currents, dtype=float)
+        if c.size and np.all(np.isfinite(c)) and np.any(c != 0):
+            coil = c
+    except (AttributeError, KeyError, ValueError, IndexError):
+        coil = None        # the log carries no coil currents
     return RigRecord(t=t, period_s=period, sensor_names=sensors, speeds=W,
                      meter_names=meters, torques=T, k_held=k, mode=mode,
                      coil_currents=coil, source=str(src))
