@@ -10,6 +10,11 @@ paper does not print, fitted to a datum it does print.
                (the MR drum design), the identification table and writing
                the values into a rig file (``identify``, ``mrdrive
                identify``).
+``from_log``   model updating from a rig's own recordings of off and
+               passive start-ups (encoders and torque meters only): the
+               stiffness, damping, ring and motor-circuit scales by
+               re-simulating the batch core (``fit_record``, ``mrdrive
+               identify --from``; docs/identification.md section 9).
 ``motor``      the paper's five motor figures computed from the model, their
                targets and the fit of the motor parameters to them
                (``figures``, ``compare``, ``TARGETS``, ``fit_params``,
