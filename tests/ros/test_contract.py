@@ -147,8 +147,9 @@ def test_driver_honours_the_topic_contract(driver_under_test, rclpy_node):
         assert list(s.sensor_names) == list(first.sensor_names)
         assert len(s.sensor_speeds) == len(s.sensor_names)
         assert len(s.segment_torques) == len(s.segment_names)
+        # one entry per damper, or empty: not measured (docs/topic-contract.md)
         for arr in (s.ring_speeds, s.damper_torques, s.k_effective):
-            assert len(arr) == n_d
+            assert len(arr) in (n_d, 0)
         speeds = dict(zip(s.sensor_names, s.sensor_speeds))
         assert all(math.isfinite(speeds[n]) for n in REQUIRED_SENSORS)
         # segment torques only where published: a published segment is measured
@@ -158,6 +159,7 @@ def test_driver_honours_the_topic_contract(driver_under_test, rclpy_node):
         assert max(finite) < 1000.0  # rad/s, not rpm
     if simulated:   # the simulator measures everything
         for s in states:
+            assert len(s.ring_speeds) == len(s.damper_torques) == len(s.k_effective) == n_d
             assert all(math.isfinite(v) for v in (*s.sensor_speeds, *s.ring_speeds,
                                                     *s.damper_torques, s.motor_torque,
                                                     s.retarding_torque))

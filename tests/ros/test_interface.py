@@ -189,7 +189,7 @@ def test_joint_angles_integrate_the_speeds():
     def state(t_ns, w, ring):
         stamp = SimpleNamespace(sec=t_ns // 1_000_000_000, nanosec=t_ns % 1_000_000_000)
         return SimpleNamespace(header=SimpleNamespace(stamp=stamp), sensor_speeds=[w, np.nan],
-                               ring_speeds=[ring], segment_names=["s"])
+                               ring_speeds=[ring], damper_names=["d"], segment_names=["s"])
 
     a, b, dt_ns = 3.0, 40.0, 1_000_000
     angles = JointAngles()
@@ -314,3 +314,21 @@ def test_start_up_error_reaches_rosout(ros_env, rclpy_node):
             continue
     assert errors(), f"the start-up error never reached /rosout in {attempts} starts"
     assert errors()[0].msg.startswith("invalid configuration: parameter 'decimation'")
+
+
+def test_joint_state_mirror_of_a_state_without_ring_speeds():
+    """A driver that measures no ring (ring_speeds empty: not measured,
+    docs/topic-contract.md) still gets one velocity per joint: NaN for each
+    ring, so the mirror's arrays keep the length of its names."""
+    from mrdrive_msgs.msg import DriveState
+
+    from mrdrive_common.joint_states import JointAngles, joint_state_mirror
+
+    msg = DriveState(sensor_names=["motor", "tool"], sensor_speeds=[1.0, 2.0],
+                     damper_names=["damper_1", "damper_2"], ring_speeds=[],
+                     segment_names=["coupling_1"], segment_torques=[3.0])
+    js = joint_state_mirror(msg, JointAngles().update(msg))
+    assert len(js.name) == len(js.velocity) == len(js.effort) == len(js.position) == 5
+    assert list(js.velocity[:2]) == [1.0, 2.0]
+    assert all(math.isnan(v) for v in js.velocity[2:])
+    assert js.effort[4] == 3.0

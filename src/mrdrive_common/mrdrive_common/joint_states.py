@@ -59,7 +59,7 @@ class JointAngles:
     def update(self, msg) -> list[float]:
         """The angles after ``msg`` (one per joint of the mirror, in its order)."""
         t_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-        speeds = list(msg.sensor_speeds) + list(msg.ring_speeds)
+        speeds = list(msg.sensor_speeds) + ring_speeds(msg)
         if self.t_ns is None or len(speeds) != len(self.speeds) or t_ns < self.t_ns:
             self.angles = [0.0] * len(speeds)
         elif t_ns > self.t_ns:
@@ -72,6 +72,14 @@ class JointAngles:
         return self.angles + [math.nan] * len(msg.segment_names)
 
 
+def ring_speeds(msg) -> list[float]:
+    """The ring speeds [rad/s] of ``msg``, one per damper: NaN each when the
+    driver measures none (an empty array: not measured, docs/topic-contract.md)."""
+    if len(msg.ring_speeds) == len(msg.damper_names):
+        return list(msg.ring_speeds)
+    return [math.nan] * len(msg.damper_names)
+
+
 def joint_state_mirror(msg, position: list[float] | None = None) -> JointState:
     """JointState of a DriveState (same header: stamp and frame_id);
     ``position`` the angles from :meth:`JointAngles.update` (None: the
@@ -82,7 +90,7 @@ def joint_state_mirror(msg, position: list[float] | None = None) -> JointState:
                                tuple(msg.segment_names)))
     nan = math.nan
     n_speed = len(msg.sensor_names) + len(msg.damper_names)
-    js.velocity = list(msg.sensor_speeds) + list(msg.ring_speeds) + [nan] * len(msg.segment_names)
+    js.velocity = list(msg.sensor_speeds) + ring_speeds(msg) + [nan] * len(msg.segment_names)
     js.effort = [nan] * n_speed + list(msg.segment_torques)
     js.position = (list(position) if position is not None
                    else [0.0] * n_speed + [nan] * len(msg.segment_names))
