@@ -39,7 +39,7 @@ from mrdrive_common.config_errors import ConfigError, log_config_error, reports_
 from mrdrive_common.node_main import run_node
 from mrdrive_core.control import plugin as _plugin
 from mrdrive_core.control.controllers import control_setup, law_context
-from mrdrive_core.control.registry import LAWS, MODES, PLUGIN, law_spec
+from mrdrive_core.control.registry import COMPILED, LAWS, MODES, PLUGIN, law_spec
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.parameter import Parameter
 from mrdrive_msgs.msg import DamperCommand, DriveState, ExcitationSpectrum
@@ -57,8 +57,10 @@ PARAMS = [
     Param("law", "", "mode plugin: the law's class, package.module:Class on the node's "
           "Python path (docs/control.md, 'Bring your own law'); loaded and started at "
           "start-up when given", read_only=True),
-    Param("law_params", "", "mode plugin: the law's own parameters, one JSON/YAML mapping "
-          "passed as keyword arguments to its class (e.g. '{c: 2.0}')", read_only=True),
+    Param("law_params", "", "mode plugin (and mode receding, the built-in law without a "
+          "compiled form): the law's own parameters, one JSON/YAML mapping passed as "
+          "keyword arguments to its class (e.g. '{c: 2.0}'; receding: horizon, max_iter, "
+          "past_s [s], delay_s [s], phase)", read_only=True),
     Param("law_budget_s", 0.001, "mode plugin: wall-clock time one law call may take (the "
           "control period); a slower call is a failure, its answer dropped; 0 = not "
           "checked [s]", lo=0.0, hi=60.0, read_only=True),
@@ -135,7 +137,8 @@ class ControllerNode(Node):
         if r is None:
             spec = law_spec(mode, self.law)
             law = _plugin.start_law(spec, self.law_ctx,
-                                    self.p["law_params"] if mode == PLUGIN else None)
+                                    self.p["law_params"]
+                                    if mode == PLUGIN or mode not in COMPILED else None)
             r = _plugin.LawRunner(law, self.law_ctx, trusted=mode in LAWS,
                                   budget_s=self.p["law_budget_s"],
                                   max_failures=self.p["law_max_failures"],

@@ -45,6 +45,7 @@ class StateAnswers:
         self.last_ns = ns
         k = self.runner(Measured(time_s(msg.header.stamp), tuple(msg.sensor_names),
                                  np.asarray(msg.sensor_speeds, dtype=float),
-                                 np.asarray(msg.ring_speeds, dtype=float)))
+                                 np.asarray(msg.ring_speeds, dtype=float),
+                                 np.asarray(msg.sensor_angles, dtype=float)))
         self.last_k = k
         return k

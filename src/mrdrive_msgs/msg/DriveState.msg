@@ -27,4 +27,4 @@ float64[] motor_currents             # stator currents i_alpha, i_beta [A] (empt
 # Optional fields (empty when the source does not measure them; a recording
 # made before they existed reads them as not measured):
 float64[] coil_currents              # [A], one per damper; empty unless the actuator is current-driven
-float64[] sensor_angles              # [rad] encoder angle of each sensor_names entry, unwrapped (counted from the standstill at the start); empty if not measured
+float64[] sensor_angles              # [rad] encoder angle of each sensor_names entry, unwrapped (counted from the standstill at the start; the tool's with an index pulse: from the index mark, NaN before it is passed); empty if not measured

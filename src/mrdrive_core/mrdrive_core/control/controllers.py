@@ -297,6 +297,8 @@ def make_controller(rig, mode: str, line=None, setup: ControlSetup | None = None
         N-th call only, held in between (see ``Controller``).
     law, law_params : mode plugin: ``package.module:Class`` and its own
         parameters (a mapping or a JSON/YAML text); ``plugin.start_law``.
+        ``law_params`` also of a built-in law without a compiled form
+        (mode receding: ``optimal.receding.Receding``'s parameters).
     budget_s, max_failures, log : mode plugin: the guard's wall-clock budget
         per call [s] (None: not checked, the batch default), failures in a
         row before the passive optimum, and its log sink
@@ -309,8 +311,8 @@ def make_controller(rig, mode: str, line=None, setup: ControlSetup | None = None
                                  command_every=command_every, budget_s=budget_s,
                                  max_failures=max_failures, log=log)
     if mode not in COMPILED:     # a registered law without a compiled form: its own class
-        return plugin_controller(rig, None, setup=setup or control_setup(rig, line=line),
-                                 mode=mode)
+        return plugin_controller(rig, None, law_params,
+                                 setup=setup or control_setup(rig, line=line), mode=mode)
     if mode == "off":
         return Controller(None, "off")
     if mode == "feedback":

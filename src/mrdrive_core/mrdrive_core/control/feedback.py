@@ -445,12 +445,15 @@ def step(d: FeedbackDesign, st: FeedbackState, speeds, ring_speeds,
 class Measured:
     """What a drive_state carries for this law (the attributes of a
     ``Sample`` it reads): t [s], sensor_names, sensor_speeds [rad/s],
-    ring_speeds [rad/s] (in the dampers' order)."""
+    ring_speeds [rad/s] (in the dampers' order), sensor_angles [rad] (one
+    per sensor name, NaN where not measured, or empty: the message's
+    ``sensor_angles``; the tool's entry with an index pulse, docs/sensing.md)."""
 
     t: float
     sensor_names: tuple
     sensor_speeds: np.ndarray
     ring_speeds: np.ndarray
+    sensor_angles: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
 
 class FeedbackLaw:

@@ -16,8 +16,9 @@ equals the batch run bit for bit:
 
    * ``"state"`` (default): a ``Measured`` of what the rig measures, i.e. the
      measured part of a ``Sample``: ``t`` [s], ``sensor_names``,
-     ``sensor_speeds`` [rad/s], ``ring_speeds`` [rad/s] (a law must read no
-     other attribute; a ``io.channels.Sample`` has the same four);
+     ``sensor_speeds`` [rad/s], ``ring_speeds`` [rad/s], ``sensor_angles``
+     [rad] (empty or NaN where not measured; a law must read no other
+     attribute; a ``io.channels.Sample`` has the same five);
    * ``"spectra"``: a ``Lines`` of the estimator's excitation lines (what an
      ExcitationSpectrum carries): ``t`` [s], ``lines_e``, ``lines_r`` (n, 2)
      of (frequency [Hz], amplitude [N m]), ``slip`` [-].
@@ -371,7 +372,8 @@ class LawController:
             x = self._lines(t, names, speeds)
         else:
             x = Measured(t, names, speeds,
-                         np.asarray(getattr(sample, "ring_speeds", ()), dtype=float))
+                         np.asarray(getattr(sample, "ring_speeds", ()), dtype=float),
+                         np.asarray(getattr(sample, "sensor_angles", ()), dtype=float))
         if new:
             self._k = self.runner(x)
             if self.log is not None:

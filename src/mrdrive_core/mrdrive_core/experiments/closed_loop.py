@@ -36,7 +36,7 @@ import numpy as np
 from ..analysis.measures import STARTUP_S, WINDOW_S, paper_parts, paper_summary
 from ..analysis.measures import static_response  # noqa: F401  (re-exported)
 from ..control.controllers import ControlSetup, control_setup, make_controller
-from ..control.registry import DEFAULT_LAWS, LAWS, MODES, PAPER_MODES, PLUGIN  # noqa: F401
+from ..control.registry import COMPILED, DEFAULT_LAWS, LAWS, MODES, PAPER_MODES, PLUGIN  # noqa: F401
 from ..model.lines import build_line
 from ..model.sections import CONTROL
 from ..plant import plant as _plant
@@ -262,7 +262,8 @@ def run_mode(rig, mode: str, *, duration_s: float = WINDOW_S, model: str = "hybr
     Mode ``"plugin"``: the law ``law`` (``package.module:Class``) with its
     own parameters ``law_params`` (a mapping or JSON/YAML text), loaded and
     guarded as the controller node does (``control.plugin``; no wall-clock
-    budget in a batch run).
+    budget in a batch run).  ``law_params`` also of mode ``"receding"``
+    (``optimal.receding.Receding``: horizon, max_iter, past_s, delay_s, phase).
 
     ``command_every`` N: one new command per N control periods, the
     estimator fed every period (the graph's plant ``command_every``).
@@ -275,7 +276,8 @@ def run_mode(rig, mode: str, *, duration_s: float = WINDOW_S, model: str = "hybr
     _plant.check_options(sim_kw, _plant.SIMULATE_OPTIONS, "run_mode")
     ctrl = make_controller(rig, mode, setup=setup, command_every=command_every,
                            **({"law": law, "law_params": law_params}
-                              if mode == PLUGIN else {}))
+                              if mode == PLUGIN else
+                              {"law_params": law_params} if mode not in COMPILED else {}))
     res = _plant.simulate(rig, duration_s=duration_s,
                           controller=None if getattr(ctrl, "uncontrolled", False) else ctrl,
                           model=model, **sim_kw)

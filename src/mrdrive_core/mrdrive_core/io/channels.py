@@ -85,7 +85,8 @@ CHANNELS: tuple[Channel, ...] = (
             "coil current of each damper (current-driven dampers only)", optional=True),
     Channel("sensor_angles", "sensors", "rad",
             "encoder angle of each measured cross-section, unwrapped from the "
-            "standstill at t = 0 (real sensing only)", optional=True),
+            "standstill at t = 0 (real sensing; the tool's with an index pulse: from "
+            "the index mark, NaN before it, ideal sensing too)", optional=True),
 )
 
 #: the optional channels (``Schema.optional``)

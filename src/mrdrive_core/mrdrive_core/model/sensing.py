@@ -64,7 +64,7 @@ PROBE_OFFSET_M = 1e-6
 MODELS = ("ideal", "rig")
 #: the keys of the ``sensing`` section
 KEYS = ("model", "encoder_lines", "encoders", "torque_meters", "torque_noise_nm",
-        "torque_bandwidth_hz", "seed")
+        "torque_bandwidth_hz", "seed", "tool_index", "tool_index_error_rad")
 
 
 @dataclass(frozen=True)
@@ -78,6 +78,13 @@ class SensingSpec:
     meter.  torque_noise_nm : white noise of a meter [N m, 1 sigma].
     torque_bandwidth_hz : first-order bandwidth of a meter [Hz].  seed : the
     noise generator's seed.
+    tool_index : the tool's encoder has an index pulse, its mark set at the
+        zero of eq. 12's steps (where k theta_r + phase = 0 mod 2 pi): the
+        tool's ``sensor_angles`` entry is then the angle from that mark (NaN
+        until the mark is first passed), in ideal sensing too
+        (``tool_index_angle``).  tool_index_error_rad : where the mark really
+        is, minus where it is assumed [rad of tool angle] (a misaligned
+        index; what the controller cannot know).
     """
 
     model: str = "ideal"
@@ -87,6 +94,8 @@ class SensingSpec:
     torque_noise_nm: float = 0.05
     torque_bandwidth_hz: float = 1000.0
     seed: int = 0
+    tool_index: bool = False
+    tool_index_error_rad: float = 0.0
 
     @property
     def real(self) -> bool:
@@ -140,6 +149,20 @@ def parse_sensing(raw, sensor_names, couplings, automatic=()) -> tuple[SensingSp
                                f"{lo:g}, got {v!r}"))
             else:
                 out[key] = float(v)
+    if "tool_index" in raw:
+        v = raw["tool_index"]
+        if not isinstance(v, bool):
+            errors.append(("sensing.tool_index", f"must be true or false, got {v!r}"))
+        else:
+            out["tool_index"] = v
+    if "tool_index_error_rad" in raw:
+        v = raw["tool_index_error_rad"]
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
+                or abs(v) > math.pi:
+            errors.append(("sensing.tool_index_error_rad",
+                           f"must be a number in [-pi, pi], got {v!r}"))
+        else:
+            out["tool_index_error_rad"] = float(v)
     if "seed" in raw:
         v = raw["seed"]
         if isinstance(v, bool) or not isinstance(v, int) or v < 0:
@@ -166,7 +189,21 @@ def parse_sensing(raw, sensor_names, couplings, automatic=()) -> tuple[SensingSp
         out["encoders"] = tuple(automatic)
     if model == "rig" and not out.get("encoders"):
         errors.append(("sensing.encoders", "model rig needs at least one encoder"))
+    if out.get("tool_index") and "tool" not in (out.get("encoders") if model == "rig"
+                                                 else names):
+        errors.append(("sensing.tool_index", "needs an encoder on the tool (sensor 'tool')"))
     return SensingSpec(**out), errors
+
+
+def tool_index_angle(load_params, error_rad: float = 0.0) -> float:
+    """The tool angle from the standstill [rad] at which the index mark is
+    first passed (turning forwards): the mark sits at the zero of eq. 12's
+    steps, sgn(sin(k theta_r + phase)), i.e. at theta_r + phase / k = 0 mod
+    2 pi, displaced by ``error_rad``; first passage in (0, 2 pi].
+    ``load_params``: ``plant.load.LoadParams`` (k, phase_rad)."""
+    off = (float(load_params.phase_rad) / float(load_params.k) - float(error_rad)) \
+        % (2.0 * math.pi)
+    return 2.0 * math.pi - off
 
 
 # ---------------------------------------------------------------------------

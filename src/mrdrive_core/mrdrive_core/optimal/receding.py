@@ -69,6 +69,28 @@ from .limit import filter_operator, rig_variant
 
 #: motor parameter indices (``plant.motor.MotorParams.as_array``)
 _I_OMEGA_S, _I_PHASE = 1, 19
+#: load parameter indices (``plant.load.LoadParams.as_array``)
+_L_TYPE, _L_MN, _L_Z, _L_K, _L_SCALE, _L_PHASE = 0, 1, 3, 4, 5, 6
+#: the load-step phase of the causal law's model: the rig's, or measured (index)
+PHASES = ("given", "measured")
+
+
+def set_mean_load(arr, pl0) -> None:
+    """Make the load array ``arr`` eq. 12's mean over a revolution (load
+    type "proportional" with M_n m(z) scale) of the step load ``pl0``
+    (``LoadParams.as_array``); a load that is not "step" is left as ``pl0``."""
+    from ..plant.load import LOAD_TYPES, mean_factor
+
+    arr[:] = pl0
+    if int(pl0[_L_TYPE]) == LOAD_TYPES.index("step"):
+        arr[_L_TYPE] = float(LOAD_TYPES.index("proportional"))
+        arr[_L_MN] = pl0[_L_MN] * mean_factor(float(pl0[_L_Z])) * pl0[_L_SCALE]
+
+
+def set_step_load(arr, pl0, phase_rad: float) -> None:
+    """Make ``arr`` the load ``pl0`` with the step phase ``phase_rad`` [rad]."""
+    arr[:] = pl0
+    arr[_L_PHASE] = float(phase_rad)
 
 
 @dataclass(frozen=True)
@@ -309,14 +331,34 @@ class CausalState:
     then known without measurement, and the correction is what is left
     against model errors.
 
+    ``phase`` (observer "model"): "given" (the model rig's load phase, as
+    above) or "measured": the load-step phase is not known at the start;
+    until the tool's index mark is seen, the model's tool load is eq. 12's
+    mean ((M_n/Omega_n) Omega_r, load type "proportional"); at the first
+    state whose tool ``sensor_angles`` entry (the angle alpha from the index
+    mark, ``model.sensing.tool_index_angle``) is finite, the mark's angle from
+    the standstill is theta* = theta_tool - alpha (theta_tool: the measured
+    tool speed integrated, trapezoidal), the phase phi = -k theta* mod 2 pi
+    (the mark assumed at the zero of the steps, sgn(sin(k theta_r + phi))),
+    the model's load (and that of every array in ``linked``, the horizon
+    model's) becomes eq. 12 at phi, and the observer is replayed from the
+    switch-on over the states and commands so far with it.  A rig without
+    an index never measures the phase: the mean load throughout.
+    ``phase_rad`` / ``index_t`` : the measured phase [rad] and when [s].
+
     ``__call__(sample, law)`` returns (y, t) at the last ``update``.
     """
 
     def __init__(self, rig, period_s: float = 1e-3, gains=None, substeps: int = 10,
-                 observer: str = "kalman", line=None):
+                 observer: str = "kalman", line=None, phase: str = "given"):
         if observer not in ("kalman", "model"):
             raise ValueError("observer must be 'kalman' or 'model'")
+        if phase not in PHASES:
+            raise ValueError(f"phase must be one of {PHASES}, not {phase!r}")
+        if phase == "measured" and observer != "model":
+            raise ValueError("phase 'measured' needs observer 'model'")
         self.observer = observer
+        self.phase = phase
         from ..control import feedback as _fb
 
         self.d = _fb.rig_design(rig, gains, period_s=period_s, line=line)
@@ -338,6 +380,39 @@ class CausalState:
         self.rings = np.zeros(self.nd)
         self.t = 0.0
         self._rows = None
+        self.linked = []            # load arrays switched with the observer's (horizon model)
+        self.phase_rad = None
+        self.index_t = None
+        self._history = []          # (t, y, rings, k) per period, for the replay
+        self._pl0 = np.array(self.plant.params.pl, dtype=float)
+        if phase == "measured":
+            self._k_load = float(self._pl0[_L_K])
+            set_mean_load(self.plant.params.pl, self._pl0)
+
+    def link(self, load_array) -> None:
+        """Switch ``load_array`` (a kernel's ``pl``) with the observer's load."""
+        if self.phase == "measured":
+            set_mean_load(load_array, self._pl0)
+            if self.phase_rad is not None:
+                set_step_load(load_array, self._pl0, self.phase_rad)
+        self.linked.append(load_array)
+
+    def _index(self, sample) -> None:
+        """The index mark seen (``phase`` "measured"): the phase, then the replay."""
+        ang = np.asarray(getattr(sample, "sensor_angles", ()), float)
+        if ang.size <= self._it or not np.isfinite(ang[self._it]):
+            return
+        theta_mark = self.theta_tool - float(ang[self._it])
+        self.phase_rad = float((-self._k_load * theta_mark) % (2.0 * np.pi))
+        self.index_t = float(sample.t)
+        for arr in [self.plant.params.pl, *self.linked]:
+            set_step_load(arr, self._pl0, self.phase_rad)
+        if hasattr(self, "yhat"):
+            del self.yhat
+            for t, y, rings, k in self._history:
+                self.t = t
+                self._model_update(y, rings)
+                self.advance(k, _log=False)
 
     def _motor(self, t0, w0, w1):
         h = self.T / self.sub
@@ -373,11 +448,15 @@ class CausalState:
             self.theta_tool += 0.5 * (wt_p + wt) * (t - t_p)
         self.prev = (t, wm, wt)
         self.zf = self.z + d.L @ (y - d.H @ self.z)
+        if self.phase == "measured" and self.phase_rad is None:
+            self._index(sample)
         self.rings, self.t = rings, t
         slip = y[d.damper_index] - rings
         self._slip = slip
         if self.observer == "model":
             self._model_update(y, rings)
+            if self.phase == "measured" and self.phase_rad is None:
+                self._pending = (t, y.copy(), rings.copy())
         return slip
 
     def _model_update(self, y_meas, rings):
@@ -390,15 +469,22 @@ class CausalState:
         z = np.zeros(self.d.Ad.shape[0])
         z[:nm] = yh[1:nm + 1]
         z[nm:2 * nm + 1] = yh[n:n + nm + 1]
-        dz = self.d.L @ (y_meas - self.plant.params.Cs @ yh[n:2 * n])
+        if not hasattr(self, "_Cs"):       # the model's rows of the design's sensors
+            names = list(self.plant.schema.sensor_names)
+            self._Cs = self.plant.params.Cs[[names.index(s) for s in self.d.sensor_names]]
+        dz = self.d.L @ (y_meas - self._Cs @ yh[n:2 * n])
         yh[1:nm + 1] += dz[:nm]
         yh[n:n + nm + 1] += dz[nm:2 * nm + 1]
         yh[2 * n:2 * n + nd] = rings
         self.zf = z + dz
 
-    def advance(self, k_cmd):
+    def advance(self, k_cmd, _log: bool = True):
         """The observer's time update with the command held over the period."""
         d = self.d
+        if _log and getattr(self, "_pending", None) is not None:
+            self._history.append((*self._pending, None if k_cmd is None
+                                  else np.asarray(k_cmd, float).copy()))
+            self._pending = None
         if self.observer == "model":
             p = self.plant
             p._y[:] = self.yhat
@@ -434,9 +520,10 @@ class CausalLaw:
     runs with the command acting now."""
 
     def __init__(self, rig, settings: RecedingSettings, r_off: float, period_s: float = 1e-3,
-                 gains=None, observer: str = "kalman", line=None):
-        self.est = CausalState(rig, period_s, gains, observer=observer, line=line)
+                 gains=None, observer: str = "kalman", line=None, phase: str = "given"):
+        self.est = CausalState(rig, period_s, gains, observer=observer, line=line, phase=phase)
         self.law = RecedingLaw(rig, settings, self.est, r_off, line=line)
+        self.est.link(self.law.model._P0.pl)
         self.every = int(round(self.law.model.tau / period_s))
         self.calls = 0
         self.k = None
@@ -513,13 +600,15 @@ DEFAULT_SETTINGS = RecedingSettings(horizon=40, max_iter=5, past_s=0.25)
 
 def make_controller(rig, settings: RecedingSettings = DEFAULT_SETTINGS,
                     observer: str = "model", period_s: float = 1e-3, line=None,
-                    r_off: float | None = None) -> CausalLaw:
+                    r_off: float | None = None, phase: str = "given") -> CausalLaw:
     """The causal receding-horizon controller for ``plant.simulate`` at the
     control period ``period_s`` (the estimate every period, a new horizon
     every actuator lag): ``CausalLaw`` on the rig's own model (or ``line``);
-    ``r_off`` [N m]: the normalisation (None: ``off_rms`` of the rig)."""
+    ``r_off`` [N m]: the normalisation (None: ``off_rms`` of the rig);
+    ``phase``: the load-step phase "given" or "measured" (``CausalState``)."""
     r_off = off_rms(rig, settings) if r_off is None else float(r_off)
-    return CausalLaw(rig, settings, r_off, period_s, observer=observer, line=line)
+    return CausalLaw(rig, settings, r_off, period_s, observer=observer, line=line,
+                     phase=phase)
 
 
 class Receding:
@@ -527,29 +616,70 @@ class Receding:
     (``control.registry.LAWS``): what the controller node and the batch
     runs (``control.controllers.make_controller``) run alike.
 
-    A state law: each state's ``Measured`` (t [s], the cross-sections'
-    speeds, the ring speeds [rad/s]) updates the observer ``model`` of
-    ``CausalState``; a new horizon of ``DEFAULT_SETTINGS`` is optimised
-    every actuator lag and its first interval held in between
-    (``CausalLaw`` at the context's control period).  It is given the
-    switch-on time (t = 0 of the states) and the rig's own model, load
-    phase included (docs/control.md section 9.8).  k in N m s/rad.
+    A state law on what a rig measures: each state's ``Measured`` (t [s]
+    since the switch-on, the cross-sections' speeds, the ring speeds
+    [rad/s], the tool's angle from its index mark [rad] when the rig has
+    one, ``sensing.tool_index``) updates the observer ``model`` of
+    ``CausalState`` (the plant's model run from the switch-on at t = 0 with
+    the commands, corrected by the Kalman gain on the measured speeds); a
+    new horizon is optimised every actuator lag and its first interval held
+    in between (``CausalLaw`` at the context's control period).
+
+    Parameters (the controller's ``law_params``, compare's ``--law-params``):
+    horizon : intervals per decision [-] (40); max_iter : L-BFGS-B
+    iterations per decision [-] (5); past_s : fixed past of the local
+    window [s] (0.25); delay_s : the actuator + transport delay of a
+    command beyond the actuator's lag, as configured [s] (0; rounded to
+    whole actuator lags, ``RecedingSettings.delay_intervals``); phase :
+    "measured" (default: the load-step phase from the tool's index, the
+    mean load until it is seen) or "given" (the rig's own load phase, the
+    batch law of docs/control.md section 9.8).  k in N m s/rad.
     """
 
     wants = "state"
     needs_ring_speeds = True
 
+    def __init__(self, horizon: int = DEFAULT_SETTINGS.horizon,
+                 max_iter: int = DEFAULT_SETTINGS.max_iter,
+                 past_s: float = DEFAULT_SETTINGS.past_s, delay_s: float = 0.0,
+                 phase: str = "measured"):
+        if isinstance(horizon, bool) or not isinstance(horizon, int) or horizon < 1:
+            raise ValueError(f"law_params.horizon: must be a whole number >= 1, got {horizon!r}")
+        if isinstance(max_iter, bool) or not isinstance(max_iter, int) or max_iter < 1:
+            raise ValueError(f"law_params.max_iter: must be a whole number >= 1, "
+                             f"got {max_iter!r}")
+        for name, v in (("past_s", past_s), ("delay_s", delay_s)):
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not v >= 0 \
+                    or not np.isfinite(v):
+                raise ValueError(f"law_params.{name}: must be a number >= 0 [s], got {v!r}")
+        if phase not in PHASES:
+            raise ValueError(f"law_params.phase: must be one of {PHASES}, got {phase!r}")
+        self.horizon, self.max_iter, self.past_s = int(horizon), int(max_iter), float(past_s)
+        self.delay_s, self.phase = float(delay_s), phase
+
+    def settings(self, tau: float) -> RecedingSettings:
+        """The RecedingSettings for an actuator lag ``tau`` [s]."""
+        n = int(round(self.delay_s / tau))
+        if n >= self.horizon:
+            raise ValueError(f"law_params.delay_s: {self.delay_s} s is {n} lags, not less "
+                             f"than the horizon of {self.horizon}")
+        return RecedingSettings(horizon=self.horizon, max_iter=self.max_iter,
+                                past_s=self.past_s, delay_intervals=n)
+
     def start(self, context) -> None:
         self.rig = context.rig
         self.period_s = float(context.control_period_s)
         self.r_off = off_rms(self.rig)
+        tau = float(np.max(_plant.Plant(self.rig).bank.lag_s))
+        self.s = self.settings(tau)
         self.reset()
         d = self.law.est.d
         self.needs_sensors = tuple(dict.fromkeys((*d.sensor_names, "motor", "tool")))
 
     def reset(self) -> None:
         """A new run: the observer and the horizon from the switch-on."""
-        self.law = make_controller(self.rig, period_s=self.period_s, r_off=self.r_off)
+        self.law = make_controller(self.rig, self.s, period_s=self.period_s, r_off=self.r_off,
+                                   phase=self.phase)
 
     def command(self, x):
         return self.law(x)

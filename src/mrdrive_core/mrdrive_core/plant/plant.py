@@ -818,7 +818,7 @@ class ClosedLoop:
         self._measured: list = []
         self._seen = None
         spec = getattr(getattr(plant, "rig", None), "sensing", None)
-        if controlled and spec is not None and spec.real:
+        if controlled and spec is not None and (spec.real or spec.tool_index):
             from .sensing import Sensors
             self.sensors = Sensors.of(plant, control_period_s)
         plant.command(None)
@@ -856,7 +856,8 @@ class ClosedLoop:
         if nst <= 0:
             raise ValueError("the run is done")
         currents = None
-        if (self.sensors is not None and self.sensors.coils and k_command is not None
+        if (self.sensors is not None and self.sensors.real and self.sensors.coils
+                and k_command is not None
                 and self._seen is not None):
             from .sensing import rig_set_points
             currents = rig_set_points(self.plant.rig, k_command, self._seen,

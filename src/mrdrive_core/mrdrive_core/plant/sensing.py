@@ -17,7 +17,7 @@ import numpy as np
 from ..io.channels import Sample, Schema
 from ..model.rig import probe_rig
 from ..model.sensing import SensingSpec, TorqueMeters, count_angle, count_speed, \
-    encoder_count
+    encoder_count, tool_index_angle
 
 
 class Sensors:
@@ -31,6 +31,12 @@ class Sensors:
     encoder speeds and angles, torque-meter readings, coil currents, the rest
     NaN.  ``reset()`` forgets the history (counts, ring angles, the meters'
     filters and the noise generator): the next measure is a new run's t = 0.
+
+    With ``tool_index`` (``model.sensing``) the tool's ``sensor_angles``
+    entry is the angle from the index mark (ideal sensing: exact, the
+    others NaN; rig sensing: whole counts from the mark's count), NaN until
+    the mark is first passed (at the angle ``model.sensing.tool_index_angle``
+    from the standstill).
     """
 
     def __init__(self, plant, spec: SensingSpec, period_s: float):
@@ -40,8 +46,20 @@ class Sensors:
         self._bingham = np.asarray(plant.bank.bingham, dtype=bool)
         self.coils = bool(self._bingham.any())
         ps = plant.schema
+        self._index = bool(spec.tool_index)
+        if self._index:
+            from .load import LoadParams
+
+            rig = getattr(plant, "rig", None)
+            lp = LoadParams.from_rig(rig) if rig is not None else LoadParams()
+            self._theta_index = tool_index_angle(lp, spec.tool_index_error_rad)
+            self._tool_row = ps.sensor_names.index("tool")
+            self._Ct = np.ascontiguousarray(plant.params.Cs[self._tool_row])
         if not spec.real:
-            self.schema = ps.with_optional("coil_currents") if self.coils else ps
+            opt = (("coil_currents",) if self.coils else ()) + \
+                (("sensor_angles",) if self._index else ())
+            self.schema = ps.with_optional(*opt) if opt else ps
+            self._index_seen = False
             return
         missing = [n for n in spec.encoders if n not in ps.sensor_names]
         if missing:
@@ -84,6 +102,7 @@ class Sensors:
 
     def reset(self) -> None:
         """A new run: no counts yet, ring angles 0, the meters' filter and noise anew."""
+        self._index_seen = False
         if not self.spec.real:
             return
         s = self.spec
@@ -99,12 +118,20 @@ class Sensors:
         """The published state of ``plant`` now (call once per period)."""
         if not self.spec.real:
             s = plant.sample()
-            if not self.coils:
+            if not self.coils and not self._index:
                 return s
             row = np.empty(self.schema.n_columns)
             row[:s.data.size] = s.data
-            row[self.schema.columns("coil_currents")] = np.where(self._bingham,
-                                                                 plant.coil_currents, np.nan)
+            if self.coils:
+                row[self.schema.columns("coil_currents")] = np.where(
+                    self._bingham, plant.coil_currents, np.nan)
+            if self._index:
+                ang = np.full(len(self.schema.sensor_names), np.nan)
+                theta = float(self._Ct @ plant.state[:plant.n])
+                self._index_seen = self._index_seen or theta >= self._theta_index
+                if self._index_seen:
+                    ang[self._tool_row] = theta - self._theta_index
+                row[self.schema.columns("sensor_angles")] = ang
             return Sample(self.schema, row)
         n, nd, T = plant.n, plant.nd, self.period_s
         y = plant.state
@@ -126,7 +153,14 @@ class Sensors:
         row[0] = plant.t
         row[sc.columns("sensor_speeds")] = speeds[:ne]
         row[sc.columns("ring_speeds")] = speeds[ne:]
-        row[sc.columns("sensor_angles")] = count_angle(counts[:ne], self._lines[:ne])
+        angles = count_angle(counts[:ne], self._lines[:ne])
+        if self._index:
+            j = list(self.spec.encoders).index("tool")
+            c_mark = encoder_count(self._theta_index, self._lines[j])
+            self._index_seen = self._index_seen or counts[j] >= c_mark
+            angles[j] = (count_angle(counts[j] - c_mark, self._lines[j]) if self._index_seen
+                         else np.nan)
+        row[sc.columns("sensor_angles")] = angles
         row[sc.columns("segment_torques")] = self.meters.update(torque)
         held = plant.k_command
         row[sc.columns("k_command")] = 0.0 if held is None else held

@@ -1,0 +1,66 @@
+"""Mode receding in the graph (issue 22, item 2): the receding-horizon law
+from what a rig measures (the speeds, the tool's angle from its index mark,
+the model run from the switch-on) in a lockstep run equals the batch core's
+run bit for bit.  A short run and a short horizon (4 intervals, one
+iteration per decision) keep it fast on a loaded machine; the tool's index
+mark is put 0.3 rad ahead of the start (``sensing.tool_index_error_rad``)
+so that the run passes it and the law measures the phase and replays its
+observer inside the run."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from tests.ros.conftest import assert_recording_equals_batch
+
+DURATION = 0.12  # s of simulated start-up
+LAW_PARAMS = '{"horizon": 4, "max_iter": 1}'
+RIG_TEXT = """extends: nominal
+name: nominal_index_test
+sensing: {tool_index: true, tool_index_error_rad: 0.3}
+"""
+
+
+@pytest.fixture(scope="module")
+def rig_file(tmp_path_factory):
+    path = tmp_path_factory.mktemp("rig") / "nominal_index_test.yaml"
+    path.write_text(RIG_TEXT)
+    return path
+
+
+@pytest.fixture(scope="module")
+def recorded_receding(rig_file, tmp_path_factory):
+    """A lockstep run of the installed graph in mode receding (own domain)."""
+    from mrdrive_launch.graph import run_graph
+
+    from tests.ros.conftest import claim_test_domain
+
+    with claim_test_domain() as claim:
+        return run_graph(str(rig_file), "receding", DURATION,
+                         tmp_path_factory.mktemp("receding"), domain_id=claim.domain_id,
+                         controller_params={"law_params": LAW_PARAMS},
+                         timeout_s=1800.0)  # a loaded machine
+
+
+def test_receding_lockstep_graph_equals_the_batch_run(rig_file, recorded_receding):
+    """Lockstep through DDS = ``closed_loop.run_mode(rig, "receding")`` of the
+    same law parameters, bit for bit (states, sensor angles, commands); the
+    batch law saw the index and measured the rig's load phase (0) to the
+    accuracy of the integrated tool speed."""
+    from mrdrive_core.experiments import closed_loop
+    from mrdrive_core.io.runlog import read_run
+    from mrdrive_core.model.rig import load_rig
+
+    log = read_run(recorded_receding.mcap)
+    batch, ctrl = closed_loop.run_mode(load_rig(str(rig_file)), "receding",
+                                       duration_s=DURATION, output_rate_hz=1000.0,
+                                       measured=True, law_params=LAW_PARAMS)
+    assert set(log.command_modes) == {"receding"}
+    assert_recording_equals_batch(log, batch, ctrl)
+    est = ctrl.law.law.est
+    assert est.index_t is not None and est.index_t < DURATION
+    err = (est.phase_rad + np.pi) % (2 * np.pi) - np.pi
+    assert abs(err) < 1e-3
+    tool = list(log.sensor_names).index("tool")
+    assert np.isfinite(log.sensor_angles[:, tool]).any()
+    assert np.isnan(log.sensor_angles[0, tool])
