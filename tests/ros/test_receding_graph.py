@@ -13,7 +13,7 @@ import pytest
 
 from tests.ros.conftest import assert_recording_equals_batch
 
-DURATION = 0.12  # s of simulated start-up
+DURATION = 0.3  # s of simulated start-up (as test_sensing_graph: its state count matches)
 LAW_PARAMS = '{"horizon": 4, "max_iter": 1}'
 RIG_TEXT = """extends: nominal
 name: nominal_index_test

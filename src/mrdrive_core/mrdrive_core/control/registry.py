@@ -11,7 +11,8 @@ built-in laws are listed here by that name and loaded by the same loader
 ``semi-active`` eq. 9 solved for every spectrum
 ``feedback``   the state feedback of ``control.feedback`` (every state's speeds)
 ``receding``   the receding-horizon law of ``optimal.receding`` (every state's
-               speeds; a horizon optimised every actuator lag on the plant's model)
+               speeds and the tool's angle from its index mark; a horizon
+               optimised every actuator lag on the plant's model)
 =============  ================================================================
 
 ``MODES`` (the values of the controller's ``mode`` and of

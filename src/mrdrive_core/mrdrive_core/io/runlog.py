@@ -99,7 +99,8 @@ def state_row(schema: Schema, msg, row: np.ndarray) -> None:
 
 def schema_of_message(msg) -> Schema:
     """The schema a DriveState message is laid out by (its name arrays; the
-    optional channels its first message carries, ``channels.OPTIONAL``)."""
+    optional channels its first message carries, ``channels.OPTIONAL``;
+    ``read_run`` adds those a later state carries)."""
     optional = tuple(n for n in OPTIONAL if len(getattr(msg, n, None) or ()) > 0)
     return Schema(**{field: tuple(getattr(msg, field))
                      for field in GROUP_NAMES_FIELD.values()}, optional=optional)
@@ -123,7 +124,7 @@ def read_run(path, state_topic: str | None = None) -> RunLog:
         meta = mcaplog.read_metadata(path)
     except KeyError:
         meta = {}
-    rows, logs, last_t = [], [], None
+    rows, logs, last_t, msgs, carried = [], [], None, [], set()
     cmd_t, cmd_k, cmd_mode = [], [], []
     schema = None
     for topic, _type, log_ns, data in mcaplog.read_messages(path, list(dec)):
@@ -145,12 +146,19 @@ def read_run(path, state_topic: str | None = None) -> RunLog:
         if last_t is not None and t == last_t and t > 0:
             continue  # the same state published again (lockstep resend)
         last_t = t
-        row = np.zeros(schema.n_columns)
-        state_row(schema, msg, row)
-        rows.append(row)
+        carried.update(n for n in OPTIONAL if len(getattr(msg, n, None) or ()) > 0)
+        msgs.append(msg)
         logs.append(log_ns)
     if schema is None:
         raise ValueError(f"{path}: no DriveState messages on {state_topic}")
+    # an optional channel any state carries (e.g. the tool's angle from its
+    # index mark, empty until the mark is passed) is a column of every row
+    schema = schema.with_optional(*(n for n in OPTIONAL
+                                    if n in carried and n not in schema.optional))
+    for msg in msgs:
+        row = np.zeros(schema.n_columns)
+        state_row(schema, msg, row)
+        rows.append(row)
     data = np.asarray(rows).reshape(-1, schema.n_columns)
     nd = len(schema.damper_names)
     k = np.asarray(cmd_k, dtype=float).reshape(-1, nd) if cmd_k else np.zeros((0, nd))
