@@ -39,14 +39,20 @@ def recorded_receding(rig_file, tmp_path_factory):
         return run_graph(str(rig_file), "receding", DURATION,
                          tmp_path_factory.mktemp("receding"), domain_id=claim.domain_id,
                          controller_params={"law_params": LAW_PARAMS},
+                         # a decision (the first one compiles the horizon's
+                         # adjoint) may take longer than the default 2 s wait
+                         # on a loaded machine: wait, do not step on or resend
+                         plant_params={"lockstep_timeout_s": 600.0,
+                                       "lockstep_resend_s": 300.0},
                          timeout_s=1800.0)  # a loaded machine
 
 
 def test_receding_lockstep_graph_equals_the_batch_run(rig_file, recorded_receding):
     """Lockstep through DDS = ``closed_loop.run_mode(rig, "receding")`` of the
     same law parameters, bit for bit (states, sensor angles, commands); the
-    batch law saw the index and measured the rig's load phase (0) to the
-    accuracy of the integrated tool speed."""
+    batch law saw the index and read the phase the misaligned mark gives
+    (phi - k e, phi = 0, k = 2, e = 0.3 rad) to the accuracy of the
+    integrated tool speed."""
     from mrdrive_core.experiments import closed_loop
     from mrdrive_core.io.runlog import read_run
     from mrdrive_core.model.rig import load_rig
@@ -59,7 +65,8 @@ def test_receding_lockstep_graph_equals_the_batch_run(rig_file, recorded_recedin
     assert_recording_equals_batch(log, batch, ctrl)
     est = ctrl.law.law.est
     assert est.index_t is not None and est.index_t < DURATION
-    err = (est.phase_rad + np.pi) % (2 * np.pi) - np.pi
+    # the mark is 0.3 rad off the steps' zero: the law reads phi - k e = 0 - 2 * 0.3
+    err = (est.phase_rad + 2 * 0.3 + np.pi) % (2 * np.pi) - np.pi
     assert abs(err) < 1e-3
     tool = list(log.sensor_names).index("tool")
     assert np.isfinite(log.sensor_angles[:, tool]).any()
