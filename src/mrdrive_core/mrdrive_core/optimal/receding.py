@@ -98,11 +98,12 @@ class HorizonModel:
     ``torques(y0, t0, K)``: segment torques (H spi_rows + 1, n_seg) [N m]
     of the model run from the state y0 at time t0 [s] with K (H, nd); row 0
     is y0's.  ``grad_K(gT)``: dJ/dK (H, nd) for dJ/dT = gT of the last run.
+    ``plant``: the model's Plant (default: the rig's on ``line``).
     """
 
     def __init__(self, rig, horizon: int, tau: float, output_rate_hz: float = 2000.0,
-                 line=None):
-        self.plant = _plant.Plant(rig, line=line)
+                 line=None, plant=None):
+        self.plant = _plant.Plant(rig, line=line) if plant is None else plant
         self.H, self.tau = int(horizon), float(tau)
         self.sens = Sensitivity(self.plant, self.H * self.tau, output_rate_hz,
                                 control_period_s=self.tau)
@@ -534,10 +535,17 @@ class Receding:
     (``CausalLaw`` at the context's control period).  It is given the
     switch-on time (t = 0 of the states) and the rig's own model, load
     phase included (docs/control.md section 9.8).  k in N m s/rad.
+
+    make : the controller factory ``make(rig, period_s=..., r_off=...) ->
+        CausalLaw`` (default ``make_controller``, today's decision; e.g.
+        ``horizon_fast.receding_law``'s faster decision).
     """
 
     wants = "state"
     needs_ring_speeds = True
+
+    def __init__(self, make=None):
+        self.make = make_controller if make is None else make
 
     def start(self, context) -> None:
         self.rig = context.rig
@@ -549,7 +557,7 @@ class Receding:
 
     def reset(self) -> None:
         """A new run: the observer and the horizon from the switch-on."""
-        self.law = make_controller(self.rig, period_s=self.period_s, r_off=self.r_off)
+        self.law = self.make(self.rig, period_s=self.period_s, r_off=self.r_off)
 
     def command(self, x):
         return self.law(x)

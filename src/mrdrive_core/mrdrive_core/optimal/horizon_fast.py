@@ -1,0 +1,519 @@
+"""A faster receding-horizon decision: reduced model, matrix-free measure,
+real-time iteration (issue 22 item 3; docs/control.md section 9.8,
+"Decision speed").
+
+Same law as ``optimal.receding`` (the paper's measure on a sliding window,
+L-BFGS-B in ln K, warm start from the previous plan shifted by one
+interval), with three changes, each measured by ``bench/bench_receding.py``:
+
+* **Matrix-free local measure** (``FastLocalMeasure``).  ``LocalMeasure``
+  builds A_loc = I - F_loc as an (n, n) matrix for every new local length
+  n (the first 0.25 s and the last H tau of a run: 90 of 200 decisions), at
+  0.3-6 s each on this machine.  Here D = T - F T is the measure's own
+  filter (``analysis.measures.butter_lowpass_filtfilt``) applied to the
+  three columns, and dJ/dT = 2 c (D - F^T D) uses the exact transpose of
+  that filter, written out step by step (extension, the two passes of
+  ``sosfiltfilt`` with their initial states, the slice): O(n) per call,
+  equal to the matrix form to round-off (tests/core/test_horizon_fast.py).
+* **Reduced horizon model** (``ReducedHorizonModel``): the hybrid line in
+  modal coordinates (eq. 8; M and K diagonal) truncated to the modes at or
+  below ``f_max_hz`` (Galerkin truncation: the rows and columns of the kept
+  modes of M, C, K and of every input / output map), the motor and the
+  tool as in the plant.  Without the modes above 369 Hz the RK4 step is
+  limited by the 2 kHz output rows only: 0.5 ms instead of 0.1 ms, and 26
+  states instead of 38.  The motor is not reduced: its electrical
+  eigenvalues allow a 1 ms step (``Plant.stable_dt``), so it does not bind
+  the step.  The model starts from the full state with the high modes
+  dropped.
+* **Real-time iteration**: ``max_iter`` L-BFGS-B iterations (1 by default)
+  with at most ``max_fun`` objective-and-gradient evaluations per decision,
+  warm-started from the shifted previous plan; the accepted point's torques
+  are kept, so no extra forward run follows the optimisation.
+
+Units: SI; k in N m s/rad, times in s, torques in N m; measures in %.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, replace
+from functools import partial
+
+import numpy as np
+from numba import njit
+
+from ..plant import plant as _plant
+from . import receding as _rh
+
+#: modes kept by default: f <= 400 Hz (0, 42.6, 66.7, 296.4, 368.8 Hz on both rigs)
+DEFAULT_F_MAX_HZ = 400.0
+
+
+# ---------------------------------------------------------------------------
+# The measure's filter as an operator, and its transpose
+# ---------------------------------------------------------------------------
+@njit(cache=False)
+def _biquad(sos, x, z0, z1, out):
+    """One 2nd-order section (``scipy.signal.sosfilt``'s transposed direct
+    form II, a0 = 1) along axis 0 of x (N, c), from the states z0, z1 (c,)."""
+    b0, b1, b2, a1, a2 = sos[0], sos[1], sos[2], sos[4], sos[5]
+    for j in range(x.shape[1]):
+        s0, s1 = z0[j], z1[j]
+        for i in range(x.shape[0]):
+            xi = x[i, j]
+            y = b0 * xi + s0
+            s0 = b1 * xi - a1 * y + s1
+            s1 = b2 * xi - a2 * y
+            out[i, j] = y
+
+
+_SOS: dict = {}
+
+
+def _sos(fs: float, fc: float):
+    """The measure's 2nd-order Butterworth section and sosfilt_zi, per (fs, fc)."""
+    key = (float(fs), float(fc))
+    if key not in _SOS:
+        from scipy.signal import butter, sosfilt_zi
+        sos = butter(2, fc / (0.5 * fs), output="sos")
+        _SOS[key] = (np.ascontiguousarray(sos[0], float), sosfilt_zi(sos)[0].copy())
+    return _SOS[key]
+
+
+class _Filter:
+    """F of ``butter_lowpass_filtfilt`` (2nd-order Butterworth, odd extension
+    at the start, mirror at the end, forward-backward with the initial states
+    of ``scipy.signal.sosfiltfilt``) for one length n, with F^T; the section
+    runs compiled (``_biquad``)."""
+
+    def __init__(self, n: int, fs: float, fc: float):
+        self.n = int(n)
+        self.identity = fc >= 0.5 * fs or n < 3
+        if self.identity:
+            return
+        self.sos, self.zi = _sos(fs, fc)
+        self.m = min(self.n - 1, int(3 * fs / fc))
+        self.ne = self.n + 2 * self.m
+        # zero-input response from the initial state zi (per unit first sample)
+        r = np.zeros((self.ne, 1))
+        _biquad(self.sos, np.zeros((self.ne, 1)), self.zi[:1], self.zi[1:], r)
+        self.r = r[:, 0]
+
+    def _S(self, x):
+        """One pass: the section from the state zi x[0] (linear in x)."""
+        x = np.ascontiguousarray(x)
+        out = np.empty_like(x)
+        _biquad(self.sos, x, self.zi[0] * x[0], self.zi[1] * x[0], out)
+        return out
+
+    def _S_T(self, g):
+        """Transpose of ``_S``: the anti-causal filter of g, plus r . g on row 0."""
+        gr = np.ascontiguousarray(g[::-1])
+        out = np.empty_like(gr)
+        z = np.zeros(g.shape[1])
+        _biquad(self.sos, gr, z, z, out)
+        out = out[::-1].copy()
+        out[0] += self.r @ g
+        return out
+
+    def apply(self, x):
+        """F x, x (n, c)."""
+        if self.identity:
+            return x.copy()
+        n, m = self.n, self.m
+        ext = np.concatenate([2.0 * x[:1] - x[m:0:-1], x, x[-2:-m - 2:-1]])
+        y = self._S(self._S(ext)[::-1])[::-1]
+        return y[m:m + n]
+
+    def apply_T(self, g):
+        """F^T g, g (n, c)."""
+        if self.identity:
+            return g.copy()
+        n, m = self.n, self.m
+        e = np.zeros((self.ne,) + g.shape[1:])
+        e[m:m + n] = g
+        e = self._S_T(self._S_T(e[::-1])[::-1])
+        out = e[m:m + n].copy()
+        out[0] += 2.0 * e[:m].sum(axis=0)
+        out[1:m + 1] -= e[:m][::-1]
+        out[n - m - 1:n - 1] += e[m + n:][::-1]
+        return out
+
+
+class FastLocalMeasure(_rh.LocalMeasure):
+    """``receding.LocalMeasure`` without the (n, n) operator: the same J and
+    dJ/dT (``value_grad``) from the filter and its transpose (``_Filter``)."""
+
+    def __init__(self, rate_hz: float, fc: float, r_off: float, window_s: float):
+        super().__init__(rate_hz, fc, r_off, window_s)
+        self._F = {}
+        self.F(8)               # compiles the section now, not in a decision
+
+    def F(self, n: int) -> _Filter:
+        if n not in self._F:
+            self._F[n] = _Filter(n, self.rate_hz, self.fc)
+        return self._F[n]
+
+    def value(self, T_past, T_future, row_past0: int) -> float:
+        """J alone (no gradient: one filter pass instead of two)."""
+        n_f = max(0, min(len(T_future), self.n_window - row_past0 - len(T_past)))
+        T = np.vstack([T_past, T_future[:n_f]])
+        D = T - self.F(len(T)).apply(T)
+        return 1e4 / (self.r_off ** 2 * D.size) * float(np.sum(D * D))
+
+    def value_grad(self, T_past, T_future, row_past0: int):
+        n_f = max(0, min(len(T_future), self.n_window - row_past0 - len(T_past)))
+        T = np.vstack([T_past, T_future[:n_f]])
+        F = self.F(len(T))
+        D = T - F.apply(T)
+        c = 1e4 / (self.r_off ** 2 * D.size)
+        J = c * float(np.sum(D * D))
+        g = 2.0 * c * (D - F.apply_T(D))
+        gf = np.zeros_like(T_future)
+        gf[:n_f] = g[len(T_past):]
+        return J, gf
+
+
+# ---------------------------------------------------------------------------
+# The reduced horizon model
+# ---------------------------------------------------------------------------
+def truncated_line(line, f_max_hz: float = DEFAULT_F_MAX_HZ):
+    """The hybrid (modal) ``line`` with only its modes at or below f_max_hz
+    [Hz] (the rigid-body mode always kept): Galerkin truncation of eq. 8."""
+    if line.kind != "hybrid":
+        raise ValueError(f"line.kind: modal truncation needs the hybrid line, not {line.kind!r}")
+    f = np.asarray(line.omega, float) / (2.0 * np.pi)
+    m = max(1, int(np.count_nonzero(f <= float(f_max_hz) + 1e-9)))
+    return replace(line, M=line.M[:m, :m], C=line.C[:m, :m], K=line.K[:m, :m],
+                   b_motor=line.b_motor[:m], b_tool=line.b_tool[:m],
+                   B_damper=line.B_damper[:m], C_sensor=line.C_sensor[:, :m],
+                   S_k=line.S_k[:, :m], S_c=line.S_c[:, :m], omega=line.omega[:m])
+
+
+class ReducedHorizonModel(_rh.HorizonModel):
+    """``receding.HorizonModel`` on the truncated line (``truncated_line``),
+    integrated with the largest RK4 step that is stable and divides the
+    output row period (0.5 ms at 2 kHz rows for f_max = 400 Hz).
+
+    ``torques(y0, t0, K)`` takes the FULL plant state y0 (the high modes'
+    coordinates are dropped); rows as ``HorizonModel`` [N m].
+    """
+
+    def __init__(self, rig, horizon: int, tau: float, output_rate_hz: float = 2000.0,
+                 line=None, f_max_hz: float = DEFAULT_F_MAX_HZ, motor_adjoint: bool = True):
+        self.motor_adjoint = bool(motor_adjoint)
+        full = line if line is not None else _plant.Plant(rig).line
+        self.n_full = full.n
+        red = truncated_line(full, f_max_hz)
+        super().__init__(rig, horizon, tau, output_rate_hz,
+                         plant=_plant.Plant(rig, line=red, dt_max=1.0 / float(output_rate_hz)))
+        self.n = self.plant.n
+
+    def reduce(self, y_full) -> np.ndarray:
+        """The reduced state of a full plant state (modes above f_max dropped)."""
+        y = np.asarray(y_full, float)
+        N, n = self.n_full, self.n
+        return np.concatenate([y[:n], y[N:N + n], y[2 * N:]])
+
+    def torques(self, y0, t0: float, K) -> np.ndarray:
+        return super().torques(self.reduce(y0), t0, K)
+
+    def grad_K(self, gT) -> np.ndarray:
+        """dJ/dK (H, nd); without ``motor_adjoint`` the motor is reduced in the
+        adjoint: its torque is taken as given along the forward run (its
+        sensitivity to the shaft's angle and speed, and the electrical
+        states' adjoint, dropped; the backward sweep's stages are re-run
+        without it).  The forward run is unchanged."""
+        if self.motor_adjoint:
+            return super().grad_K(gT)
+        P = self.sens.P
+        self.sens.P = P._replace(supply=False)
+        try:
+            return super().grad_K(gT)
+        finally:
+            self.sens.P = P
+
+
+# ---------------------------------------------------------------------------
+# The law
+# ---------------------------------------------------------------------------
+@dataclass(frozen=True)
+class FastSettings:
+    """What the fast decision changes against ``RecedingSettings``.
+
+    reduced : use ``ReducedHorizonModel`` (False: the full plant model);
+    f_max_hz : the reduced model's highest mode [Hz];
+    motor_adjoint : the reduced model's adjoint includes the motor (False:
+        ``ReducedHorizonModel.grad_K``'s reduced motor);
+    max_fun : at most this many objective-and-gradient evaluations per
+        decision (L-BFGS-B's ``maxfun``; with ``RecedingSettings.max_iter``);
+    matrix_free : ``FastLocalMeasure`` (False: ``LocalMeasure``);
+    rti_steps, first_du, max_du, memory : ``RTILaw``'s quasi-Newton steps per
+        decision, its first and its largest step in ln K [-], and its number
+        of (s, y) pairs;
+    prepare_iter : L-BFGS-B iterations of the first plan before the switch-on
+        (``FastRecedingLaw.prepare``; 0: none, the first decision starts
+        from the geometric mean of the device range).
+    """
+
+    reduced: bool = True
+    f_max_hz: float = DEFAULT_F_MAX_HZ
+    motor_adjoint: bool = True
+    max_fun: int = 2
+    matrix_free: bool = True
+    rti_steps: int = 1
+    first_du: float = 0.5
+    max_du: float = 2.0
+    memory: int = 10
+    prepare_iter: int = 0
+
+
+class FastRecedingLaw(_rh.RecedingLaw):
+    """``receding.RecedingLaw`` with ``FastSettings``' model, measure and
+    iteration budget; its ``__call__`` (bookkeeping of the applied rows, the
+    warm start, the commands in flight) is the parent's."""
+
+    def __init__(self, rig, settings: _rh.RecedingSettings, state_source, r_off: float,
+                 fast: FastSettings = FastSettings(), fc: float | None = None, line=None):
+        super().__init__(rig, settings, state_source, r_off, fc, line)
+        self.fast = fast
+        tau = self.model.tau
+        fc = self.measure.fc
+        if fast.reduced:
+            self.model = ReducedHorizonModel(rig, settings.horizon, tau,
+                                             settings.output_rate_hz, line, fast.f_max_hz,
+                                             fast.motor_adjoint)
+        if fast.matrix_free:
+            self.measure = FastLocalMeasure(settings.output_rate_hz, fc, r_off,
+                                            settings.window_s)
+        self.stats["cpu_s"] = []
+
+    def _past(self):
+        """As the parent's, converting only the rows the local window keeps
+        (the parent converts every row of the run, O(run length))."""
+        if not self.rows:
+            return None, 0
+        r0 = max(0, len(self.rows) - 1 - self.n_past)
+        return np.asarray(self.rows[r0:]), r0
+
+    def prepare(self, y0, iters: int) -> None:
+        """The first plan, before the switch-on: ``iters`` L-BFGS-B
+        iterations of the first horizon from the standstill state y0 (known
+        before the motor is switched on), kept as the warm start of the
+        first decision.  The decisions' cost does not include it."""
+        s, f = self.s, self.fast
+        self.s, self.fast = replace(s, max_iter=int(iters)), replace(f, max_fun=15000)
+        try:
+            self.K, *_ = FastRecedingLaw.decide(self, np.asarray(y0, float), 0.0)
+        finally:
+            self.s, self.fast = s, f
+
+    def _problem(self, y, t0):
+        """This decision's pieces: (full, run, grad, u0, lo, hi, r0) with
+        full(u) the plan K (H, nd) of the free intervals' u = ln K (the
+        commands in flight first), run(u) = (K, T, T_past) its model run,
+        grad(K, T, T_past) = (J, dJ/du) of that run (one adjoint sweep) and
+        u0 the warm start in [lo, hi]."""
+        m, H, nd, nf = self.model, self.model.H, self.model.nd, self.n_fixed
+        if self.K is None:
+            self.K = np.tile(np.sqrt(m.k_min * m.k_max), (H, 1))
+        past, r0 = self._past()
+        fixed = np.asarray(self.sent, float).reshape(nf, nd)
+        lo, hi = np.tile(self.lo, H - nf), np.tile(self.hi, H - nf)
+
+        def full(u):
+            return np.vstack([fixed, np.exp(np.reshape(u, (H - nf, nd)))])
+
+        def run(u):
+            K = full(u)
+            T = m.torques(y, t0, K)
+            # the decision instant's row from the state the model starts from
+            return K, T, (T[:1] if past is None else np.vstack([past[:-1], T[:1]]))
+
+        def grad(K, T, Tp):
+            J, gf = self.measure.value_grad(Tp, T[1:], r0)
+            gT = np.zeros_like(T)
+            gT[1:] = gf
+            return J, (m.grad_K(gT) * K)[nf:].ravel()
+
+        u0 = np.clip(np.log(self.K[nf:]).ravel(), lo, hi)
+        return full, run, grad, u0, lo, hi, r0
+
+    def decide(self, y, t0):
+        from scipy.optimize import minimize
+
+        m = self.model
+        full, run, grad, u0, lo, hi, _ = self._problem(y, t0)
+        seen = {}
+
+        def fg(u):
+            K, T, Tp = run(u)
+            seen[u.tobytes()] = T
+            return grad(K, T, Tp)
+
+        res = minimize(fg, u0, jac=True, method="L-BFGS-B", bounds=list(zip(lo, hi)),
+                       options=dict(maxiter=int(self.s.max_iter), maxfun=int(self.fast.max_fun),
+                                    maxcor=20))
+        K = np.clip(full(res.x), m.k_min, m.k_max)
+        T = seen.get(np.asarray(res.x, float).tobytes())
+        if T is None or not np.array_equal(K, full(res.x)):
+            T = m.torques(y, t0, K)
+        return K, T, float(res.fun), int(res.nfev)
+
+    def __call__(self, sample):
+        c0 = time.process_time()
+        k = super().__call__(sample)
+        self.stats["cpu_s"].append(time.process_time() - c0)
+        return k
+
+
+class RTILaw(FastRecedingLaw):
+    """Real-time iteration: ``fast.rti_steps`` quasi-Newton steps in u = ln K
+    per decision from the previous plan shifted by one interval, each one
+    adjoint sweep plus one or two forward runs, no line search.
+
+    The direction is L-BFGS's two-loop recursion on the projected gradient
+    (the components pushing past a bound set to 0), its memory (the last
+    ``fast.memory`` pairs s = du, y = dg) carried from decision to decision
+    and shifted by one interval with the plan (steepest descent while the
+    memory is empty), scaled so that no ln K moves by more than the trust
+    ``du`` (starts at ``fast.first_du``, doubled after a full step that
+    lowers J, at most ``fast.max_du``).  The step is kept only if the
+    forward run at it lowers this decision's J; else a quarter of it is
+    tried (the trust and the memory are cut), else the plan stays.  So the
+    cost per decision is bounded: ``rti_steps`` adjoint sweeps and at most
+    1 + 2 ``rti_steps`` forward runs; the accepted run's torques are the
+    rows the next decisions keep as their past."""
+
+    def __init__(self, rig, settings, state_source, r_off, fast=None, fc=None, line=None):
+        fast = fast if fast is not None else FastSettings()
+        super().__init__(rig, settings, state_source, r_off, fast, fc, line)
+        self._prev = None       # (u, g) of the last step, (nfree * nd,)
+        self._mem = []          # [(s, y)] pairs, oldest first
+        self.du = float(fast.first_du)   # the largest step in ln K now [-]
+        if not fast.matrix_free:
+            raise ValueError("fast.matrix_free: RTILaw needs FastLocalMeasure's value()")
+
+    def _shift(self, a):
+        nd = self.model.nd
+        a = a.reshape(-1, nd)
+        return np.vstack([a[1:], a[-1:]]).ravel()
+
+    def _direction(self, u, g, shifted: bool):
+        f = self.fast
+        if self._prev is not None:
+            up, gp = self._prev
+            if shifted:
+                up, gp = self._shift(up), self._shift(gp)
+                self._mem = [(self._shift(a), self._shift(b)) for a, b in self._mem]
+            sv, yv = u - up, g - gp
+            if float(sv @ yv) > 1e-12 * float(np.sqrt((sv @ sv) * (yv @ yv))):
+                self._mem = (self._mem + [(sv, yv)])[-int(f.memory):]
+        gmax = float(np.max(np.abs(g)))
+        if gmax == 0.0:
+            return np.zeros_like(g)
+        if not self._mem:
+            return -self.du / gmax * g
+        q = g.copy()
+        al = []
+        for sv, yv in reversed(self._mem):
+            rho = 1.0 / float(yv @ sv)
+            a = rho * float(sv @ q)
+            q -= a * yv
+            al.append((a, rho, sv, yv))
+        sv, yv = self._mem[-1]
+        q *= float(sv @ yv) / float(yv @ yv)
+        for a, rho, sv, yv in reversed(al):
+            bta = rho * float(yv @ q)
+            q += (a - bta) * sv
+        d = -q
+        if float(d @ g) >= 0.0:          # not a descent direction: steepest descent
+            self._mem = []
+            d = -self.du / gmax * g
+        dmax = float(np.max(np.abs(d)))
+        return d if dmax <= self.du else d * (self.du / dmax)
+
+    def decide(self, y, t0):
+        m = self.model
+        full, run, grad, u, lo, hi, r0 = self._problem(y, t0)
+        K, T, Tp = run(u)
+        nfev = 0
+        J = float("nan") if self.fast.rti_steps else self.measure.value(Tp, T[1:], r0)
+        for step in range(int(self.fast.rti_steps)):
+            J, g = grad(K, T, Tp)
+            nfev += 1
+            # the projected gradient (the components pushing past a bound are 0)
+            g = np.where(((u <= lo) & (g > 0)) | ((u >= hi) & (g < 0)), 0.0, g)
+            d = self._direction(u, g, shifted=step == 0)
+            self._prev = (u.copy(), g.copy())
+            # the step is kept only if it lowers J (forward runs only); else
+            # a quarter of it, else none; the trust in ln K follows
+            for frac in (1.0, 0.25):
+                u1 = np.clip(u + frac * d, lo, hi)
+                K1, T1, Tp1 = run(u1)
+                J1 = self.measure.value(Tp1, T1[1:], r0)
+                if J1 < J:
+                    u, K, T, Tp, J = u1, K1, T1, Tp1, J1
+                    self.du = min(self.fast.max_du, 2.0 * self.du) if frac == 1.0 else self.du
+                    break
+                self.du *= 0.25
+                self._mem = []
+        K = np.clip(full(u), m.k_min, m.k_max)
+        return K, T, J, nfev
+
+
+#: the fast variants the bench measures, by name: (law class, RecedingSettings
+#: changes, FastSettings).  "lbfgs1": L-BFGS-B with one iteration (its line
+#: search decides the evaluations); "rti": ``RTILaw``; "-motor": the reduced
+#: motor in the adjoint; "-H20": a 20-interval (100 ms) horizon.
+VARIANTS = {
+    "matrix-free": ("lbfgs", dict(), FastSettings(reduced=False, max_fun=15000)),
+    "reduced": ("lbfgs", dict(), FastSettings(reduced=True, max_fun=15000)),
+    "reduced-lbfgs1": ("lbfgs", dict(max_iter=1), FastSettings(reduced=True, max_fun=2)),
+    "rti-full": ("rti", dict(), FastSettings(reduced=False)),
+    "reduced-rti": ("rti", dict(), FastSettings(reduced=True)),
+    "reduced-rti-motor": ("rti", dict(), FastSettings(reduced=True, motor_adjoint=False)),
+    "reduced-rti-motor-H20": ("rti", dict(horizon=20),
+                              FastSettings(reduced=True, motor_adjoint=False)),
+    "reduced-rti2-motor-H20": ("rti", dict(horizon=20),
+                               FastSettings(reduced=True, motor_adjoint=False, rti_steps=2)),
+    "reduced800": ("lbfgs", dict(), FastSettings(reduced=True, f_max_hz=800.0, max_fun=15000)),
+    "reduced800-rti2-motor-H20": ("rti", dict(horizon=20),
+                                  FastSettings(reduced=True, f_max_hz=800.0, motor_adjoint=False,
+                                               rti_steps=2)),
+    "reduced-rti-motor-prep": ("rti", dict(),
+                               FastSettings(reduced=True, motor_adjoint=False, prepare_iter=100)),
+    "reduced-rti2-motor-H20-prep": ("rti", dict(horizon=20),
+                                    FastSettings(reduced=True, motor_adjoint=False, rti_steps=2,
+                                                 prepare_iter=100)),
+}
+
+
+def make_controller(rig, variant: str = "reduced-rti",
+                    settings: _rh.RecedingSettings = _rh.DEFAULT_SETTINGS,
+                    observer: str = "model", period_s: float = 1e-3, line=None,
+                    r_off: float | None = None) -> _rh.CausalLaw:
+    """``receding.make_controller`` with the decision of ``VARIANTS[variant]``
+    (the observer, its period and the bookkeeping unchanged)."""
+    if variant not in VARIANTS:
+        raise ValueError(f"variant: must be one of {sorted(VARIANTS)}, not {variant!r}")
+    kind, changes, fast = VARIANTS[variant]
+    s = replace(settings, **changes)
+    ctrl = _rh.make_controller(rig, s, observer, period_s, line, r_off)
+    cls = RTILaw if kind == "rti" else FastRecedingLaw
+    ctrl.law = cls(rig, s, ctrl.est, ctrl.law.measure.r_off, fast, line=line)
+    if fast.prepare_iter > 0:
+        ctrl.law.prepare(_plant.Plant(rig, line=line).state, fast.prepare_iter)
+    if observer == "model":
+        # the model observer's state is the propagated plant's, motor included:
+        # CausalState's separate motor replica (pure Python, 1.0-1.5 ms of CPU
+        # per 1 ms period here) feeds nothing it returns
+        ctrl.est._motor = lambda t0, w0, w1: None
+    return ctrl
+
+
+def receding_law(variant: str = "reduced-rti2-motor-H20") -> _rh.Receding:
+    """Mode receding's law (``receding.Receding``) with the decision of
+    ``VARIANTS[variant]``."""
+    if variant not in VARIANTS:
+        raise ValueError(f"variant: must be one of {sorted(VARIANTS)}, not {variant!r}")
+    return _rh.Receding(make=partial(make_controller, variant=variant))
