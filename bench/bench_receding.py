@@ -43,7 +43,8 @@ sys.path.insert(0, str(ROOT / "src/mrdrive_core"))
 PERIOD_MS = 5.0
 ALL = ("today", "matrix-free", "reduced", "reduced-lbfgs1", "rti-full", "reduced-rti",
        "reduced-rti-motor", "reduced-rti-motor-H20", "reduced-rti2-motor-H20",
-       "reduced-rti-motor-prep", "reduced-rti2-motor-H20-prep")
+       "reduced-rti-motor-prep", "reduced-rti-motor-H20-prep", "reduced-rti2-motor-H20-prep",
+       "reduced800", "reduced800-rti2-motor-H20")
 
 
 class TimedLaw:
@@ -161,6 +162,7 @@ def main(argv=None) -> int:
                    "observer_cpu": _stats(timed.period_cpu),
                    "evaluations": float(np.mean(ctrl.law.law.stats["nfev"])),
                    "dynamic_percent_of_off": pct, "limit_percent": lim,
+                   "prepare_cpu_s": ctrl.law.law.stats.get("prepare_cpu_s"),
                    "run_wall_s": run_s, "load1_before": load0, "load1_after": load1}
             out["runs"].append(row)
             if not args.json:

@@ -172,3 +172,16 @@ def test_fast_law_commands_stay_in_the_device_range(rig, variant):
 def test_unknown_variant_is_named():
     with pytest.raises(ValueError, match="variant"):
         hf.make_controller(load_rig("nominal"), "warp-drive")
+    with pytest.raises(ValueError, match="variant"):
+        hf.receding_law("warp-drive")
+
+
+def test_receding_law_builds_the_fast_decision(rig):
+    """Mode receding's law with make=...: its controller decides with RTILaw
+    on the reduced model; the default stays today's decision."""
+    law = hf.receding_law("reduced-rti2-motor-H20")
+    law.rig, law.period_s, law.r_off = rig, 1e-3, receding.off_rms(rig)
+    law.reset()
+    assert isinstance(law.law.law, hf.RTILaw)
+    assert isinstance(law.law.law.model, hf.ReducedHorizonModel)
+    assert receding.Receding().make is receding.make_controller

@@ -8,8 +8,8 @@ interval), with three changes, each measured by ``bench/bench_receding.py``:
 
 * **Matrix-free local measure** (``FastLocalMeasure``).  ``LocalMeasure``
   builds A_loc = I - F_loc as an (n, n) matrix for every new local length
-  n (the first 0.25 s and the last H tau of a run: 90 of 200 decisions), at
-  0.3-6 s each on this machine.  Here D = T - F T is the measure's own
+  n (the first 0.25 s and the last H tau of a run: 90 of 200 decisions),
+  0.16-0.31 s each for n = 650-902 on this loaded machine.  Here D = T - F T is the measure's own
   filter (``analysis.measures.butter_lowpass_filtfilt``) applied to the
   three columns, and dJ/dT = 2 c (D - F^T D) uses the exact transpose of
   that filter, written out step by step (extension, the two passes of
@@ -19,16 +19,23 @@ interval), with three changes, each measured by ``bench/bench_receding.py``:
   modal coordinates (eq. 8; M and K diagonal) truncated to the modes at or
   below ``f_max_hz`` (Galerkin truncation: the rows and columns of the kept
   modes of M, C, K and of every input / output map), the motor and the
-  tool as in the plant.  Without the modes above 369 Hz the RK4 step is
-  limited by the 2 kHz output rows only: 0.5 ms instead of 0.1 ms, and 26
-  states instead of 38.  The motor is not reduced: its electrical
-  eigenvalues allow a 1 ms step (``Plant.stable_dt``), so it does not bind
-  the step.  The model starts from the full state with the high modes
-  dropped.
-* **Real-time iteration**: ``max_iter`` L-BFGS-B iterations (1 by default)
-  with at most ``max_fun`` objective-and-gradient evaluations per decision,
-  warm-started from the shifted previous plan; the accepted point's torques
-  are kept, so no extra forward run follows the optimisation.
+  tool as in the plant, integrated with the largest stable RK4 step that
+  divides the 2 kHz row period: 0.5 ms with the modes <= 400 Hz (5 of 11,
+  26 states instead of 38), 0.25 ms with the modes <= 800 Hz (7 of 11),
+  instead of 0.1 ms.  The motor's electrical eigenvalues allow a 1 ms step
+  (``Plant.stable_dt``), so the motor does not bind the step; it is reduced
+  in the adjoint only (``motor_adjoint=False``: its torque taken as given
+  along the forward run, which halves the adjoint sweep).  The model starts
+  from the full state with the high modes dropped.
+* **Real-time iteration** (``RTILaw``): a fixed number of warm-started
+  quasi-Newton steps per decision, each accepted only if a forward run
+  confirms it lowers J; and a first plan optimised before the switch-on
+  (``FastRecedingLaw.prepare``).  ``FastRecedingLaw`` alone keeps
+  L-BFGS-B, with ``max_iter`` and ``max_fun``.
+
+The named combinations are ``VARIANTS``; ``make_controller(rig, variant)``
+is ``receding.make_controller`` with one of them, and ``receding_law``
+mode receding's law with it (``receding.Receding(make=...)``).
 
 Units: SI; k in N m s/rad, times in s, torques in N m; measures in %.
 """
@@ -300,12 +307,14 @@ class FastRecedingLaw(_rh.RecedingLaw):
         iterations of the first horizon from the standstill state y0 (known
         before the motor is switched on), kept as the warm start of the
         first decision.  The decisions' cost does not include it."""
+        c0 = time.process_time()
         s, f = self.s, self.fast
         self.s, self.fast = replace(s, max_iter=int(iters)), replace(f, max_fun=15000)
         try:
             self.K, *_ = FastRecedingLaw.decide(self, np.asarray(y0, float), 0.0)
         finally:
             self.s, self.fast = s, f
+        self.stats["prepare_cpu_s"] = time.process_time() - c0
 
     def _problem(self, y, t0):
         """This decision's pieces: (full, run, grad, u0, lo, hi, r0) with
@@ -482,6 +491,9 @@ VARIANTS = {
                                                rti_steps=2)),
     "reduced-rti-motor-prep": ("rti", dict(),
                                FastSettings(reduced=True, motor_adjoint=False, prepare_iter=100)),
+    "reduced-rti-motor-H20-prep": ("rti", dict(horizon=20),
+                                   FastSettings(reduced=True, motor_adjoint=False,
+                                                prepare_iter=100)),
     "reduced-rti2-motor-H20-prep": ("rti", dict(horizon=20),
                                     FastSettings(reduced=True, motor_adjoint=False, rti_steps=2,
                                                  prepare_iter=100)),
