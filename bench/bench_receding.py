@@ -3,7 +3,7 @@ side by side (issue 22 item 3; docs/control.md section 9.8 "Decision speed").
 
 Run:  .venv/bin/python bench/bench_receding.py [--rig nominal,reverse]
           [--variants today,reduced-rti-motor,...]
-          [--duration 1.0] [--json] [--out FILE]
+          [--duration 1.0] [--json] [--out FILE] [--parts]
 
 For every rig and variant: one closed-loop start-up (load phase 0, the
 rig's defaults; ``plant.simulate`` at the 1 ms control period, 2 kHz rows
@@ -94,6 +94,38 @@ def _stats(x):
             "n": int(a.size)}
 
 
+def _parts(law, sample, reps: int = 20) -> dict:
+    """CPU [ms] of the pieces of one decision of ``law`` (a fast law) on its
+    last state: the horizon's forward run, the measure with its gradient,
+    the adjoint sweep, the measure alone, and the whole decision."""
+    import numpy as np
+
+    y, t0 = law.source(sample, law)
+    _, run, _, u, _, _, r0 = law._problem(y, t0)
+
+    def cpu(f, n=reps):
+        c = time.process_time()
+        for _ in range(n):
+            r = f()
+        return 1e3 * (time.process_time() - c) / n, r
+
+    fwd, (K, T, Tp) = cpu(lambda: run(u))
+    meas, (J, gf) = cpu(lambda: law.measure.value_grad(Tp, T[1:], r0))
+    gT = np.zeros_like(T)
+    gT[1:] = gf
+    adj, _ = cpu(lambda: law.model.grad_K(gT))
+    val, _ = cpu(lambda: law.measure.value(Tp, T[1:], r0))
+    K0 = law.K.copy()
+
+    def whole():
+        law.K = K0.copy()
+        return law.decide(y, t0)
+
+    dec, _ = cpu(whole, 5)
+    return {"forward_ms": fwd, "measure_grad_ms": meas, "adjoint_ms": adj,
+            "measure_ms": val, "decision_ms": dec}
+
+
 def _limit(rig):
     """The cached limit's dynamic % (None if the disk cache does not hold it)."""
     try:
@@ -111,6 +143,8 @@ def main(argv=None) -> int:
     ap.add_argument("--duration", type=float, default=1.0, help="run length [s]")
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--out", default=None, help="also write the JSON object to this file")
+    ap.add_argument("--parts", action="store_true",
+                    help="after each fast variant's run: CPU of the pieces of one decision")
     args = ap.parse_args(argv)
     pinned = None
     try:
@@ -153,6 +187,9 @@ def main(argv=None) -> int:
             run_s = time.perf_counter() - t0
             load1 = os.getloadavg()[0]
             pct, peaks = feedback_study.percent_and_peaks(rig, runner.off, tr)
+            parts = None
+            if args.parts and v != "today":
+                parts = _parts(ctrl.law.law, None)
             import numpy as np
             row = {"rig": name, "variant": v, "horizon": ctrl.law.model.H,
                    "max_iter": ctrl.law.s.max_iter,
@@ -163,6 +200,7 @@ def main(argv=None) -> int:
                    "evaluations": float(np.mean(ctrl.law.law.stats["nfev"])),
                    "dynamic_percent_of_off": pct, "limit_percent": lim,
                    "prepare_cpu_s": ctrl.law.law.stats.get("prepare_cpu_s"),
+                   "parts_cpu_ms": parts,
                    "run_wall_s": run_s, "load1_before": load0, "load1_after": load1}
             out["runs"].append(row)
             if not args.json:
@@ -175,6 +213,9 @@ def main(argv=None) -> int:
                       f"(limit {lim if lim is None else f'{lim:.2f}'}) | observer/1ms p99 "
                       f"{row['observer_cpu']['p99_ms']:.2f} ms | load {load0:.1f}"
                       f"->{load1:.1f}", flush=True)
+                if parts:
+                    print("    parts (CPU ms): " + ", ".join(
+                        f"{k[:-3]} {x:.2f}" for k, x in parts.items()), flush=True)
     if args.out:
         Path(args.out).write_text(json.dumps(out, indent=1))
     if args.json:

@@ -397,15 +397,19 @@ class RTILaw(FastRecedingLaw):
         fast = fast if fast is not None else FastSettings()
         super().__init__(rig, settings, state_source, r_off, fast, fc, line)
         self._prev = None       # (u, g) of the last step, (nfree * nd,)
-        self._mem = []          # [(s, y)] pairs, oldest first
+        self._mem = np.empty((0, 2, 0))   # (pairs, s | y, nfree * nd), oldest first
         self.du = float(fast.first_du)   # the largest step in ln K now [-]
         if not fast.matrix_free:
             raise ValueError("fast.matrix_free: RTILaw needs FastLocalMeasure's value()")
 
     def _shift(self, a):
+        """The plan's vectors (..., nfree * nd) moved on by one interval (the
+        last interval repeated)."""
         nd = self.model.nd
-        a = a.reshape(-1, nd)
-        return np.vstack([a[1:], a[-1:]]).ravel()
+        out = np.empty_like(a)
+        out[..., :-nd] = a[..., nd:]
+        out[..., -nd:] = a[..., -nd:]
+        return out
 
     def _direction(self, u, g, shifted: bool):
         f = self.fast
@@ -413,30 +417,31 @@ class RTILaw(FastRecedingLaw):
             up, gp = self._prev
             if shifted:
                 up, gp = self._shift(up), self._shift(gp)
-                self._mem = [(self._shift(a), self._shift(b)) for a, b in self._mem]
+                if len(self._mem):
+                    self._mem = self._shift(self._mem)
             sv, yv = u - up, g - gp
             if float(sv @ yv) > 1e-12 * float(np.sqrt((sv @ sv) * (yv @ yv))):
-                self._mem = (self._mem + [(sv, yv)])[-int(f.memory):]
+                pair = np.stack([sv, yv])[None]
+                self._mem = (pair if not len(self._mem) else
+                             np.concatenate([self._mem, pair])[-int(f.memory):])
         gmax = float(np.max(np.abs(g)))
         if gmax == 0.0:
             return np.zeros_like(g)
-        if not self._mem:
+        if not len(self._mem):
             return -self.du / gmax * g
+        S, Y = self._mem[:, 0], self._mem[:, 1]
+        rho = 1.0 / np.einsum("ij,ij->i", Y, S)
         q = g.copy()
-        al = []
-        for sv, yv in reversed(self._mem):
-            rho = 1.0 / float(yv @ sv)
-            a = rho * float(sv @ q)
-            q -= a * yv
-            al.append((a, rho, sv, yv))
-        sv, yv = self._mem[-1]
-        q *= float(sv @ yv) / float(yv @ yv)
-        for a, rho, sv, yv in reversed(al):
-            bta = rho * float(yv @ q)
-            q += (a - bta) * sv
+        al = np.empty(len(S))
+        for i in range(len(S) - 1, -1, -1):
+            al[i] = rho[i] * float(S[i] @ q)
+            q -= al[i] * Y[i]
+        q *= float(S[-1] @ Y[-1]) / float(Y[-1] @ Y[-1])
+        for i in range(len(S)):
+            q += (al[i] - rho[i] * float(Y[i] @ q)) * S[i]
         d = -q
         if float(d @ g) >= 0.0:          # not a descent direction: steepest descent
-            self._mem = []
+            self._mem = np.empty((0, 2, g.size))
             d = -self.du / gmax * g
         dmax = float(np.max(np.abs(d)))
         return d if dmax <= self.du else d * (self.du / dmax)
@@ -465,7 +470,7 @@ class RTILaw(FastRecedingLaw):
                     self.du = min(self.fast.max_du, 2.0 * self.du) if frac == 1.0 else self.du
                     break
                 self.du *= 0.25
-                self._mem = []
+                self._mem = np.empty((0, 2, u.size))
         K = np.clip(full(u), m.k_min, m.k_max)
         return K, T, J, nfev
 
