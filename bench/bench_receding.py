@@ -101,7 +101,7 @@ def _parts(law, sample, reps: int = 20) -> dict:
     import numpy as np
 
     y, t0 = law.source(sample, law)
-    _, run, _, u, _, _, r0 = law._problem(y, t0)
+    _, run, grad, value, u, _, _ = law._problem(y, t0)
 
     def cpu(f, n=reps):
         c = time.process_time()
@@ -109,12 +109,11 @@ def _parts(law, sample, reps: int = 20) -> dict:
             r = f()
         return 1e3 * (time.process_time() - c) / n, r
 
-    fwd, (K, T, Tp) = cpu(lambda: run(u))
-    meas, (J, gf) = cpu(lambda: law.measure.value_grad(Tp, T[1:], r0))
-    gT = np.zeros_like(T)
-    gT[1:] = gf
+    fwd, (K, T) = cpu(lambda: run(u))
+    both, _ = cpu(lambda: grad(K, T))
+    gT = np.ones_like(T)
     adj, _ = cpu(lambda: law.model.grad_K(gT))
-    val, _ = cpu(lambda: law.measure.value(Tp, T[1:], r0))
+    val, _ = cpu(lambda: value(T))
     K0 = law.K.copy()
 
     def whole():
@@ -122,7 +121,7 @@ def _parts(law, sample, reps: int = 20) -> dict:
         return law.decide(y, t0)
 
     dec, _ = cpu(whole, 5)
-    return {"forward_ms": fwd, "measure_grad_ms": meas, "adjoint_ms": adj,
+    return {"forward_ms": fwd, "measure_grad_ms": both - adj, "adjoint_ms": adj,
             "measure_ms": val, "decision_ms": dec}
 
 

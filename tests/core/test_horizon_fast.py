@@ -41,7 +41,7 @@ def test_filter_and_its_transpose_are_the_measures_operator(n):
 
 
 def test_fast_measure_equals_the_local_measure():
-    """FastLocalMeasure.value_grad (and value) = LocalMeasure.value_grad with
+    """FastLocalMeasure.value_grad (and value, and local) = LocalMeasure.value_grad with
     a past, a future and the window's end inside the future."""
     rng = np.random.default_rng(1)
     kw = dict(rate_hz=FS, fc=16.7, r_off=3.0, window_s=0.4)
@@ -52,6 +52,9 @@ def test_fast_measure_equals_the_local_measure():
         J1, g1 = fast.value_grad(Tp, Tf, r0)
         assert J1 == pytest.approx(J0, rel=1e-12)
         assert fast.value(Tp, Tf, r0) == pytest.approx(J0, rel=1e-12)
+        J2, g2 = fast.local(np.vstack([Tp, Tf]), len(Tp), r0)
+        assert J2 == pytest.approx(J0, rel=1e-12)
+        np.testing.assert_allclose(g2, g0, rtol=0, atol=1e-12 * np.max(np.abs(g0)))
         np.testing.assert_allclose(g1, g0, rtol=0, atol=1e-12 * np.max(np.abs(g0)))
     assert np.all(g1[300:] == 0.0) and np.any(g1[:300] != 0.0)
 

@@ -160,6 +160,22 @@ class FastLocalMeasure(_rh.LocalMeasure):
             self._F[n] = _Filter(n, self.rate_hz, self.fc)
         return self._F[n]
 
+    def local(self, T, n_past: int, row_past0: int, grad: bool = True):
+        """(J, dJ/dT_future or None) of the local rows T (n_past fixed rows,
+        the decision instant's last, then the predicted ones, in one array:
+        no stacking), as ``value_grad(T[:n_past], T[n_past:], row_past0)``."""
+        n = min(len(T), max(n_past, self.n_window - row_past0))
+        Tw = T[:n]
+        F = self.F(n)
+        D = Tw - F.apply(Tw)
+        c = 1e4 / (self.r_off ** 2 * D.size)
+        J = c * float(np.sum(D * D))
+        if not grad:
+            return J, None
+        gf = np.zeros((len(T) - n_past, T.shape[1]))
+        gf[:n - n_past] = (2.0 * c * (D - F.apply_T(D)))[n_past:]
+        return J, gf
+
     def value(self, T_past, T_future, row_past0: int) -> float:
         """J alone (no gradient: one filter pass instead of two)."""
         n_f = max(0, min(len(T_future), self.n_window - row_past0 - len(T_past)))
@@ -293,6 +309,7 @@ class FastRecedingLaw(_rh.RecedingLaw):
             self.measure = FastLocalMeasure(settings.output_rate_hz, fc, r_off,
                                             settings.window_s)
         self.stats["cpu_s"] = []
+        self.n_seg = int(self.model.plant.params.Sk.shape[0])
 
     def _past(self):
         """As the parent's, converting only the rows the local window keeps
@@ -317,47 +334,59 @@ class FastRecedingLaw(_rh.RecedingLaw):
         self.stats["prepare_cpu_s"] = time.process_time() - c0
 
     def _problem(self, y, t0):
-        """This decision's pieces: (full, run, grad, u0, lo, hi, r0) with
+        """This decision's pieces: (full, run, grad, value, u0, lo, hi) with
         full(u) the plan K (H, nd) of the free intervals' u = ln K (the
-        commands in flight first), run(u) = (K, T, T_past) its model run,
-        grad(K, T, T_past) = (J, dJ/du) of that run (one adjoint sweep) and
-        u0 the warm start in [lo, hi]."""
+        commands in flight first), run(u) = (K, T) its model run, grad(K, T)
+        = (J, dJ/du) of that run (the measure and one adjoint sweep),
+        value(T) = J alone, and u0 the warm start in [lo, hi]."""
         m, H, nd, nf = self.model, self.model.H, self.model.nd, self.n_fixed
         if self.K is None:
             self.K = np.tile(np.sqrt(m.k_min * m.k_max), (H, 1))
         past, r0 = self._past()
         fixed = np.asarray(self.sent, float).reshape(nf, nd)
         lo, hi = np.tile(self.lo, H - nf), np.tile(self.hi, H - nf)
+        # the local rows in one buffer: the fixed past, then each run's rows
+        # (row 0, the decision instant's, from the state the model starts from)
+        n_p = 1 if past is None else len(past)
+        n_rows = H * m.rows_per_interval + 1
+        buf = np.empty((n_p - 1 + n_rows, self.n_seg))
+        if past is not None:
+            buf[:n_p - 1] = past[:-1]
 
         def full(u):
             return np.vstack([fixed, np.exp(np.reshape(u, (H - nf, nd)))])
 
         def run(u):
             K = full(u)
-            T = m.torques(y, t0, K)
-            # the decision instant's row from the state the model starts from
-            return K, T, (T[:1] if past is None else np.vstack([past[:-1], T[:1]]))
+            return K, m.torques(y, t0, K)
 
-        def grad(K, T, Tp):
-            J, gf = self.measure.value_grad(Tp, T[1:], r0)
+        def local(T, grad):
+            buf[n_p - 1:] = T
+            return self.measure.local(buf, n_p, r0, grad)
+
+        def grad(K, T):
+            J, gf = local(T, True)
             gT = np.zeros_like(T)
             gT[1:] = gf
             return J, (m.grad_K(gT) * K)[nf:].ravel()
 
+        def value(T):
+            return local(T, False)[0]
+
         u0 = np.clip(np.log(self.K[nf:]).ravel(), lo, hi)
-        return full, run, grad, u0, lo, hi, r0
+        return full, run, grad, value, u0, lo, hi
 
     def decide(self, y, t0):
         from scipy.optimize import minimize
 
         m = self.model
-        full, run, grad, u0, lo, hi, _ = self._problem(y, t0)
+        full, run, grad, _, u0, lo, hi = self._problem(y, t0)
         seen = {}
 
         def fg(u):
-            K, T, Tp = run(u)
+            K, T = run(u)
             seen[u.tobytes()] = T
-            return grad(K, T, Tp)
+            return grad(K, T)
 
         res = minimize(fg, u0, jac=True, method="L-BFGS-B", bounds=list(zip(lo, hi)),
                        options=dict(maxiter=int(self.s.max_iter), maxfun=int(self.fast.max_fun),
@@ -448,12 +477,12 @@ class RTILaw(FastRecedingLaw):
 
     def decide(self, y, t0):
         m = self.model
-        full, run, grad, u, lo, hi, r0 = self._problem(y, t0)
-        K, T, Tp = run(u)
+        full, run, grad, value, u, lo, hi = self._problem(y, t0)
+        K, T = run(u)
         nfev = 0
-        J = float("nan") if self.fast.rti_steps else self.measure.value(Tp, T[1:], r0)
+        J = float("nan") if self.fast.rti_steps else value(T)
         for step in range(int(self.fast.rti_steps)):
-            J, g = grad(K, T, Tp)
+            J, g = grad(K, T)
             nfev += 1
             # the projected gradient (the components pushing past a bound are 0)
             g = np.where(((u <= lo) & (g > 0)) | ((u >= hi) & (g < 0)), 0.0, g)
@@ -463,10 +492,10 @@ class RTILaw(FastRecedingLaw):
             # a quarter of it, else none; the trust in ln K follows
             for frac in (1.0, 0.25):
                 u1 = np.clip(u + frac * d, lo, hi)
-                K1, T1, Tp1 = run(u1)
-                J1 = self.measure.value(Tp1, T1[1:], r0)
+                K1, T1 = run(u1)
+                J1 = value(T1)
                 if J1 < J:
-                    u, K, T, Tp, J = u1, K1, T1, Tp1, J1
+                    u, K, T, J = u1, K1, T1, J1
                     self.du = min(self.fast.max_du, 2.0 * self.du) if frac == 1.0 else self.du
                     break
                 self.du *= 0.25
