@@ -43,7 +43,8 @@ sys.path.insert(0, str(ROOT / "src/mrdrive_core"))
 PERIOD_MS = 5.0
 ALL = ("today", "matrix-free", "reduced", "reduced-lbfgs1", "rti-full", "reduced-rti",
        "reduced-rti-motor", "reduced-rti-motor-H20", "reduced-rti2-motor-H20",
-       "reduced-rti-motor-prep", "reduced-rti-motor-H20-prep", "reduced-rti2-motor-H20-prep",
+       "reduced-rti-motor-prep", "reduced-rti-motor-H20-prep", "reduced-rti-motor-H30-prep",
+       "reduced-rti2-motor-H20-prep",
        "reduced800", "reduced800-rti2-motor-H20")
 
 
@@ -164,7 +165,7 @@ def main(argv=None) -> int:
             return 2
     out = {"config": {"period_ms": PERIOD_MS, "duration_s": args.duration,
                       "pinned_cpu": pinned, "cpus": os.cpu_count(),
-                      "settings": repr(receding.DEFAULT_SETTINGS),
+                      "base_settings": repr(receding.DEFAULT_SETTINGS),
                       "observer": "model", "control_period_s": 1e-3,
                       "load_phase": "rig default (phase 0)"},
            "runs": []}
@@ -221,7 +222,7 @@ def main(argv=None) -> int:
         print(json.dumps(out))
     else:
         print(f"decision period {PERIOD_MS} ms; pinned to cpu {pinned} of {os.cpu_count()}; "
-              f"{receding.DEFAULT_SETTINGS}")
+              f"base settings {receding.DEFAULT_SETTINGS} (each row: its horizon and iterations)")
     return 0
 
 
