@@ -80,6 +80,7 @@ def _errors(rig, f_max_hz, t0=0.1, H=40, seed=0):
     return dyn, peak, full, red, y0, K
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("rig_name", ["nominal", "reverse"])
 @pytest.mark.parametrize("t0", [0.03, 0.2, 0.4, 0.7])
 def test_reduced_model_torques_match_the_full_model(rig_name, t0):
@@ -92,6 +93,7 @@ def test_reduced_model_torques_match_the_full_model(rig_name, t0):
     assert dyn < TOL and peak < TOL
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("f_max_hz, t0", [(400.0, 0.4), (100.0, 0.1)])
 def test_a_coarser_truncation_fails_the_tolerance(rig, f_max_hz, t0):
     """The tolerance discriminates: modes <= 400 Hz (5 of 11, the bench's
@@ -101,6 +103,7 @@ def test_a_coarser_truncation_fails_the_tolerance(rig, f_max_hz, t0):
     assert max(dyn, peak) > TOL
 
 
+@pytest.mark.slow
 def test_modes_up_to_400_hz_hold_the_start_up(rig):
     """... but within TOL over the first 100 ms (where the fast variants
     spend their largest dynamic torques)."""
@@ -109,6 +112,7 @@ def test_modes_up_to_400_hz_hold_the_start_up(rig):
         assert dyn < TOL and peak < TOL
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("motor_adjoint, min_cos", [(True, 0.999), (False, 0.98)])
 def test_reduced_gradient_points_where_the_full_one_does(rig, motor_adjoint, min_cos):
     """dJ/dK of the local measure through the reduced model (with the motor
@@ -126,6 +130,7 @@ def test_reduced_gradient_points_where_the_full_one_does(rig, motor_adjoint, min
     assert gf @ gr / (np.linalg.norm(gf) * np.linalg.norm(gr)) > min_cos
 
 
+@pytest.mark.slow
 def test_real_time_iteration_reaches_the_optimum_of_the_same_horizon(rig):
     """From standstill (no past): one RTILaw step lowers the local J below
     the start's, and 40 steps on the same state reach L-BFGS-B's converged
@@ -157,6 +162,7 @@ def test_real_time_iteration_reaches_the_optimum_of_the_same_horizon(rig):
     assert J_opt <= J40 <= 1.02 * J_opt
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("variant", ["reduced-lbfgs1", "reduced-rti2-motor-H20"])
 def test_fast_law_commands_stay_in_the_device_range(rig, variant):
     """Every command of a 50 ms run of the causal law with the fast decision
@@ -179,6 +185,7 @@ def test_unknown_variant_is_named():
         hf.receding_law("warp-drive")
 
 
+@pytest.mark.slow
 def test_receding_law_builds_the_fast_decision(rig):
     """Mode receding's law with make=...: its controller decides with RTILaw
     on the reduced model; the default stays today's decision."""
