@@ -120,11 +120,12 @@ class HorizonModel:
     ``torques(y0, t0, K)``: segment torques (H spi_rows + 1, n_seg) [N m]
     of the model run from the state y0 at time t0 [s] with K (H, nd); row 0
     is y0's.  ``grad_K(gT)``: dJ/dK (H, nd) for dJ/dT = gT of the last run.
+    ``plant``: the model's Plant (default: the rig's on ``line``).
     """
 
     def __init__(self, rig, horizon: int, tau: float, output_rate_hz: float = 2000.0,
-                 line=None):
-        self.plant = _plant.Plant(rig, line=line)
+                 line=None, plant=None):
+        self.plant = _plant.Plant(rig, line=line) if plant is None else plant
         self.H, self.tau = int(horizon), float(tau)
         self.sens = Sensitivity(self.plant, self.H * self.tau, output_rate_hz,
                                 control_period_s=self.tau)
@@ -634,6 +635,12 @@ class Receding:
     "measured" (default: the load-step phase from the tool's index, the
     mean load until it is seen) or "given" (the rig's own load phase, the
     batch law of docs/control.md section 9.8).  k in N m s/rad.
+
+    make : the controller factory ``make(rig, period_s=..., r_off=...) ->
+        CausalLaw`` (None: ``make_controller`` with the parameters above,
+        today's decision; e.g. ``horizon_fast.receding_law``'s faster
+        decision, which runs the given phase: its horizon model is not
+        linked to the measured one).
     """
 
     wants = "state"
@@ -642,7 +649,7 @@ class Receding:
     def __init__(self, horizon: int = DEFAULT_SETTINGS.horizon,
                  max_iter: int = DEFAULT_SETTINGS.max_iter,
                  past_s: float = DEFAULT_SETTINGS.past_s, delay_s: float = 0.0,
-                 phase: str = "measured"):
+                 phase: str = "measured", make=None):
         if isinstance(horizon, bool) or not isinstance(horizon, int) or horizon < 1:
             raise ValueError(f"law_params.horizon: must be a whole number >= 1, got {horizon!r}")
         if isinstance(max_iter, bool) or not isinstance(max_iter, int) or max_iter < 1:
@@ -656,6 +663,7 @@ class Receding:
             raise ValueError(f"law_params.phase: must be one of {PHASES}, got {phase!r}")
         self.horizon, self.max_iter, self.past_s = int(horizon), int(max_iter), float(past_s)
         self.delay_s, self.phase = float(delay_s), phase
+        self.make = make
 
     def settings(self, tau: float) -> RecedingSettings:
         """The RecedingSettings for an actuator lag ``tau`` [s]."""
@@ -678,8 +686,11 @@ class Receding:
 
     def reset(self) -> None:
         """A new run: the observer and the horizon from the switch-on."""
-        self.law = make_controller(self.rig, self.s, period_s=self.period_s, r_off=self.r_off,
-                                   phase=self.phase)
+        if self.make is None:
+            self.law = make_controller(self.rig, self.s, period_s=self.period_s,
+                                       r_off=self.r_off, phase=self.phase)
+        else:
+            self.law = self.make(self.rig, period_s=self.period_s, r_off=self.r_off)
 
     def command(self, x):
         return self.law(x)
