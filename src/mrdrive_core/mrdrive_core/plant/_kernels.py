@@ -141,6 +141,25 @@ def _jit(fn, disk_key: str | None = None, inline: str = "never"):
 
 _jit_module = _jit
 
+
+def _inlined(fn):
+    """A numba dispatcher recompiled with ``inline="always"`` (its other
+    options kept), so the kernels compile its body into theirs instead of
+    calling it: measured 5 % of the kernel (motor, power and tool torque
+    inlined into the rhs, bit-identical: the same operations in the same
+    order, no fast-math).  ``fn`` itself if it is not a numba dispatcher."""
+    py = getattr(fn, "py_func", None)
+    opts = getattr(fn, "targetoptions", None)
+    if py is None or opts is None:
+        return fn
+    opts = dict(opts, inline="always")
+    opts.pop("nopython", None)           # implied by njit (which warns on it)
+    opts.setdefault("_nrt", False)
+    try:
+        return njit(**opts)(py)
+    except (TypeError, KeyError, ValueError):  # pragma: no cover - another numba
+        return fn
+
 def entry_point(dispatcher, args):
     """The compiled code of ``dispatcher`` for the types of ``args``, as a
     plain callable (numba's ``overloads[signature].entry_point``), compiling
@@ -225,6 +244,10 @@ def build(motor_rhs, retarding_torque, motor_power):
     key = (id(motor_rhs), id(retarding_torque), id(motor_power))
     if key in _CACHE:
         return _CACHE[key]
+    # the physics compiled into the rhs (inlined), not called (the disk key
+    # below names the functions given)
+    motor_rhs_in, retarding_torque_in, motor_power_in = (
+        _inlined(f) for f in (motor_rhs, retarding_torque, motor_power))
     from . import cache as kernel_cache
     dk = kernel_cache.disk_key(motor_rhs, retarding_torque, motor_power)
 
@@ -252,10 +275,10 @@ def build(motor_rhs, retarding_torque, motor_power):
             th_m += bm[i] * y[i]
             om_m += bm[i] * y[iv + i]
         if supply:
-            Te = motor_rhs(y[ie:ie + ne], t, th_m, om_m, pm, dxe)
+            Te = motor_rhs_in(y[ie:ie + ne], t, th_m, om_m, pm, dxe)
             for i in range(ne):
                 dy[ie + i] = dxe[i]
-            motor_power(y[ie:ie + ne], t, th_m, om_m, pm, dxe)
+            motor_power_in(y[ie:ie + ne], t, th_m, om_m, pm, dxe)
             dy[iw + 4] = dxe[0]
             dy[iw + 5] = dxe[2]
         else:
@@ -273,7 +296,7 @@ def build(motor_rhs, retarding_torque, motor_power):
         if loadon:
             # freeze: a step split at a load discontinuity evaluates the
             # tool-angle dependence at one angle per sub-step (see advance)
-            Mr = retarding_torque(om_r, thf if freeze else th_r, pl)
+            Mr = retarding_torque_in(om_r, thf if freeze else th_r, pl)
         else:
             Mr = 0.0
         aux[0] = Te
@@ -440,8 +463,8 @@ def build(motor_rhs, retarding_torque, motor_power):
         th1 = th0 + om0 * dt
         if om0 <= 0.0:
             return -1.0, th0, th0, th1
-        m0 = retarding_torque(om0, th0, pl)
-        m1 = retarding_torque(om0, th1, pl)
+        m0 = retarding_torque_in(om0, th0, pl)
+        m1 = retarding_torque_in(om0, th1, pl)
         if abs(m1 - m0) <= JUMP_RTOL * max(abs(m0), abs(m1)):
             return -1.0, th0, th0, th1
         a = th0
@@ -450,7 +473,7 @@ def build(motor_rhs, retarding_torque, motor_power):
             c = 0.5 * (a + b)
             if c == a or c == b:
                 break
-            mc = retarding_torque(om0, c, pl)
+            mc = retarding_torque_in(om0, c, pl)
             if abs(mc - m0) < abs(mc - m1):
                 a = c
             else:
