@@ -397,6 +397,11 @@ class RigEnv(gymnasium.Env):
         run = self._run
         row = (run.recording.rows[run.recording.n - 1] if self._aligned
                else run.plant.sample().data)
+        if self._encoder is None and self._aligned and self._obs_slice:
+            # the recorded row is written once and never again: the kept
+            # observation (``sample``) may be a view of it, one copy returned
+            self._obs = obs = row[self._obs_slice]
+            return obs.copy()
         obs = row[self._obs_slice].copy() if self._obs_slice else row[self._obs_cols]
         if self._encoder is not None:
             obs[self._sp], obs[self._ri] = self._encoder.read(obs[self._sp], obs[self._ri])

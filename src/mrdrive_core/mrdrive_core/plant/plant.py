@@ -308,6 +308,12 @@ class Plant:
         self._y = np.zeros(self.ny)
         self._kcmd = np.zeros(3 * self.nd)   # k_cmd | i_cmd [A] | on (kernel docs)
         self._kcmd_k = self._kcmd[:self.nd]   # its k_cmd part (a view)
+        self._nd_shape = (self.nd,)
+        # the device range as floats (``_clip_fast``; the bank's arrays broadcast)
+        self._kmin_list = np.broadcast_to(np.asarray(self.bank.k_min, dtype=float),
+                                          (self.nd,)).tolist()
+        self._kmax_list = np.broadcast_to(np.asarray(self.bank.k_max, dtype=float),
+                                          (self.nd,)).tolist()
         self._bingham = self.bank.bingham
         self._any_bingham = bool(np.any(self._bingham))   # constant: decided once
         self._acts = self.bank.actuators or (None,) * self.nd
@@ -488,7 +494,8 @@ class Plant:
             self._kcmd[:] = 0.0
             self._off = True
         else:
-            self.bank.clip(k_command, out=self._kcmd_k)
+            if not self._clip_fast(k_command):
+                self.bank.clip(k_command, out=self._kcmd_k)
             self._off = False
             if self._any_bingham:
                 self._command_currents(currents)
@@ -499,6 +506,31 @@ class Plant:
         if self._any_no_lag:
             ik = 2 * self.n + self.nd
             self._y[ik:ik + self.nd][no_lag] = self._kcmd[:nd][no_lag]
+
+    def _clip_fast(self, k_command) -> bool:
+        """``bank.clip(k_command, out=...)`` in plain floats for a (nd,)
+        float64 array whose entries all lie strictly inside or strictly
+        outside the device range (there max/min are unambiguous, so the
+        held command is numpy's to the bit); False (nothing written) for
+        anything else: another type or shape, NaN, a value equal to a bound
+        (numpy's handling of signed zeros stays numpy's).  The per-call
+        cost of the two ufuncs was ~3 us of a ~100 us env step."""
+        if type(k_command) is not np.ndarray or k_command.shape != self._nd_shape \
+                or k_command.dtype != np.float64:
+            return False
+        vals = k_command.tolist()
+        out = []
+        for v, lo, hi in zip(vals, self._kmin_list, self._kmax_list):
+            if lo < v < hi:
+                out.append(v)
+            elif v < lo:
+                out.append(lo)
+            elif v > hi:
+                out.append(hi)
+            else:                 # NaN or on a bound
+                return False
+        self._kcmd_k[:] = out
+        return True
 
     def _command_currents(self, currents) -> None:
         nd = self.nd
@@ -861,8 +893,10 @@ class ClosedLoop:
             from .sensing import rig_set_points
             currents = rig_set_points(self.plant.rig, k_command, self._seen,
                                       naive=self.plant.drive == "naive")
-        self.plant.advance(nst * self.plant.dt, k_command, record=self.recording,
-                           currents=currents)
+        # = plant.advance(nst * dt, ...) (its round(nst dt / dt) is nst), without
+        # the round trip through a duration
+        self.plant.command(k_command, currents)
+        self.plant._integrate(nst, self.recording)
         self.steps += nst
 
     def run_off(self) -> None:
