@@ -257,124 +257,137 @@ def build(motor_rhs, retarding_torque, motor_power):
     def _jit_inline(fn):
         return _jit(fn, inline="always")
 
-    def rhs_body(t, y, dy, kcmd, P, f, dxe, aux, freeze, thf):
-        n, nd, ne = P.n, P.nd, P.ne
-        L, bwM, C, bwC, K, bwK = P.L, P.bwM, P.C, P.bwC, P.K, P.bwK
-        bm, bt, Bd, sp = P.bm, P.bt, P.Bd, P.sp
-        J, lag, Ty, kmax, eps = P.J, P.lag, P.Ty, P.kmax, P.eps
-        pm, pl, supply, loadon = P.pm, P.pl, P.supply, P.loadon
-        iv = n
-        ir = 2 * n
-        ik = 2 * n + nd
-        ie = 2 * n + 2 * nd
-        iw = ie + ne
-        # --- motor (eq. 11 and its voltage equations), torque on b_motor
-        th_m = 0.0
-        om_m = 0.0
-        for i in range(sp[0, 0], sp[0, 1]):
-            th_m += bm[i] * y[i]
-            om_m += bm[i] * y[iv + i]
-        if supply:
-            Te = motor_rhs_in(y[ie:ie + ne], t, th_m, om_m, pm, dxe)
-            for i in range(ne):
-                dy[ie + i] = dxe[i]
-            motor_power_in(y[ie:ie + ne], t, th_m, om_m, pm, dxe)
-            dy[iw + 4] = dxe[0]
-            dy[iw + 5] = dxe[2]
-        else:
-            dy[iw + 4] = 0.0
-            dy[iw + 5] = 0.0
-            Te = 0.0
-            for i in range(ne):
-                dy[ie + i] = 0.0
-        # --- retarding torque of the tool (eq. 12)
-        th_r = 0.0
-        om_r = 0.0
-        for i in range(sp[1, 0], sp[1, 1]):
-            th_r += bt[i] * y[i]
-            om_r += bt[i] * y[iv + i]
-        if loadon:
-            # freeze: a step split at a load discontinuity evaluates the
-            # tool-angle dependence at one angle per sub-step (see advance)
-            Mr = retarding_torque_in(om_r, thf if freeze else th_r, pl)
-        else:
-            Mr = 0.0
-        aux[0] = Te
-        aux[1] = Mr
-        # --- generalised forces, passive part: f = b_m T_e - b_t M_r - C q' - K q
-        # Column-wise (j outer): every row's sum still runs over its band in
-        # ascending j from 0.0, so each f[i] and (C q')_i is the row-wise
-        # loop's to the bit, but the n rows' sums are independent chains
-        # (the row-wise loop waited on one add per product).  (C q')_i is
-        # held in dy[iv + i] until the accelerations overwrite it.
-        for i in range(n):
-            f[i] = 0.0
-            dy[iv + i] = 0.0
-        for j in range(n):
-            vj = y[iv + j]
-            for i in range(max(0, j - bwC), min(n, j + bwC + 1)):
-                dy[iv + i] += C[i, j] * vj
-        for j in range(n):
-            qj = y[j]
-            for i in range(max(0, j - bwK), min(n, j + bwK + 1)):
-                f[i] -= K[i, j] * qj
-        pc = 0.0
-        for i in range(n):
-            cv = dy[iv + i]
-            f[i] = f[i] - cv
-            pc += y[iv + i] * cv
-        for i in range(sp[0, 0], sp[0, 1]):
-            f[i] += bm[i] * Te
-        for i in range(sp[1, 0], sp[1, 1]):
-            f[i] -= bt[i] * Mr
-        # --- MR dampers (eqs. 6-7) and the actuator lag
-        pd = 0.0
-        for d in range(nd):
-            w = 0.0
-            for i in range(sp[2 + d, 0], sp[2 + d, 1]):
-                w += Bd[i, d] * y[iv + i]
-            rel = w - y[ir + d]
-            if P.act[d] == 1:
-                # current-driven drum (model.actuator): Bingham torque of the
-                # coil current, the coil's L/R with the amplifier's limit
-                mr = P.mr
-                cur = y[ik + d]
-                on = kcmd[2 * nd + d]
-                ty = mr[d, 1] * math.tanh(mr[d, 2] * abs(cur))
-                md = -on * (mr[d, 0] * rel + ty * math.tanh(rel / mr[d, 8]))
-                ic = kcmd[nd + d]
-                vo = mr[d, 4] * ic + mr[d, 6] * (ic - cur)
-                if vo > mr[d, 7]:
-                    vo = mr[d, 7]
-                elif vo < -mr[d, 7]:
-                    vo = -mr[d, 7]
-                dy[ik + d] = (vo - mr[d, 4] * cur) / mr[d, 5]
+    def _rhs_of(full):
+        # full=False (a compile-time constant): only aux (T_e, M_r, M_D), the
+        # row's inputs, with the same expressions in the same order as the
+        # full rhs; dy and f are scratch.  The rows' rhs was ~5 % of advance.
+        def rhs_body(t, y, dy, kcmd, P, f, dxe, aux, freeze, thf):
+            n, nd, ne = P.n, P.nd, P.ne
+            L, bwM, C, bwC, K, bwK = P.L, P.bwM, P.C, P.bwC, P.K, P.bwK
+            bm, bt, Bd, sp = P.bm, P.bt, P.Bd, P.sp
+            J, lag, Ty, kmax, eps = P.J, P.lag, P.Ty, P.kmax, P.eps
+            pm, pl, supply, loadon = P.pm, P.pl, P.supply, P.loadon
+            iv = n
+            ir = 2 * n
+            ik = 2 * n + nd
+            ie = 2 * n + 2 * nd
+            iw = ie + ne
+            # --- motor (eq. 11 and its voltage equations), torque on b_motor
+            th_m = 0.0
+            om_m = 0.0
+            for i in range(sp[0, 0], sp[0, 1]):
+                th_m += bm[i] * y[i]
+                om_m += bm[i] * y[iv + i]
+            if supply:
+                Te = motor_rhs_in(y[ie:ie + ne], t, th_m, om_m, pm, dxe)
+                for i in range(ne):
+                    dy[ie + i] = dxe[i]
+                if full:
+                    motor_power_in(y[ie:ie + ne], t, th_m, om_m, pm, dxe)
+                    dy[iw + 4] = dxe[0]
+                    dy[iw + 5] = dxe[2]
             else:
-                k = y[ik + d]
-                ty = 0.0
-                if Ty[d] > 0.0 and kmax[d] > 0.0:
-                    ty = Ty[d] * k / kmax[d] * math.tanh(rel / eps)
-                md = -(k * rel + ty)
-                if lag[d] > 0.0:
-                    dy[ik + d] = (kcmd[d] - k) / lag[d]
+                dy[iw + 4] = 0.0
+                dy[iw + 5] = 0.0
+                Te = 0.0
+                for i in range(ne):
+                    dy[ie + i] = 0.0
+            # --- retarding torque of the tool (eq. 12)
+            th_r = 0.0
+            om_r = 0.0
+            for i in range(sp[1, 0], sp[1, 1]):
+                th_r += bt[i] * y[i]
+                om_r += bt[i] * y[iv + i]
+            if loadon:
+                # freeze: a step split at a load discontinuity evaluates the
+                # tool-angle dependence at one angle per sub-step (see advance)
+                Mr = retarding_torque_in(om_r, thf if freeze else th_r, pl)
+            else:
+                Mr = 0.0
+            aux[0] = Te
+            aux[1] = Mr
+            # --- generalised forces, passive part: f = b_m T_e - b_t M_r - C q' - K q
+            # Column-wise (j outer): every row's sum still runs over its band in
+            # ascending j from 0.0, so each f[i] and (C q')_i is the row-wise
+            # loop's to the bit, but the n rows' sums are independent chains
+            # (the row-wise loop waited on one add per product).  (C q')_i is
+            # held in dy[iv + i] until the accelerations overwrite it.
+            pc = 0.0
+            if full:
+                for i in range(n):
+                    f[i] = 0.0
+                    dy[iv + i] = 0.0
+                for j in range(n):
+                    vj = y[iv + j]
+                    for i in range(max(0, j - bwC), min(n, j + bwC + 1)):
+                        dy[iv + i] += C[i, j] * vj
+                for j in range(n):
+                    qj = y[j]
+                    for i in range(max(0, j - bwK), min(n, j + bwK + 1)):
+                        f[i] -= K[i, j] * qj
+                for i in range(n):
+                    cv = dy[iv + i]
+                    f[i] = f[i] - cv
+                    pc += y[iv + i] * cv
+                for i in range(sp[0, 0], sp[0, 1]):
+                    f[i] += bm[i] * Te
+                for i in range(sp[1, 0], sp[1, 1]):
+                    f[i] -= bt[i] * Mr
+            # --- MR dampers (eqs. 6-7) and the actuator lag
+            pd = 0.0
+            for d in range(nd):
+                w = 0.0
+                for i in range(sp[2 + d, 0], sp[2 + d, 1]):
+                    w += Bd[i, d] * y[iv + i]
+                rel = w - y[ir + d]
+                if P.act[d] == 1:
+                    # current-driven drum (model.actuator): Bingham torque of the
+                    # coil current, the coil's L/R with the amplifier's limit
+                    mr = P.mr
+                    cur = y[ik + d]
+                    on = kcmd[2 * nd + d]
+                    ty = mr[d, 1] * math.tanh(mr[d, 2] * abs(cur))
+                    md = -on * (mr[d, 0] * rel + ty * math.tanh(rel / mr[d, 8]))
+                    ic = kcmd[nd + d]
+                    vo = mr[d, 4] * ic + mr[d, 6] * (ic - cur)
+                    if vo > mr[d, 7]:
+                        vo = mr[d, 7]
+                    elif vo < -mr[d, 7]:
+                        vo = -mr[d, 7]
+                    dy[ik + d] = (vo - mr[d, 4] * cur) / mr[d, 5]
                 else:
-                    dy[ik + d] = 0.0
-            aux[2 + d] = md
-            dy[ir + d] = -md / J[d]
-            pd -= md * rel
-            for i in range(sp[2 + d, 0], sp[2 + d, 1]):
-                f[i] += Bd[i, d] * md
-        # --- M q'' = f, banded Cholesky M = L L^T (forward, back)
-        cholesky_solve(L, bwM, n, f)
-        for i in range(n):
-            dy[i] = y[iv + i]
-            dy[iv + i] = f[i]
-        dy[iw] = Te * om_m
-        dy[iw + 1] = Mr * om_r
-        dy[iw + 2] = pc
-        dy[iw + 3] = pd
+                    k = y[ik + d]
+                    ty = 0.0
+                    if Ty[d] > 0.0 and kmax[d] > 0.0:
+                        ty = Ty[d] * k / kmax[d] * math.tanh(rel / eps)
+                    md = -(k * rel + ty)
+                    if lag[d] > 0.0:
+                        dy[ik + d] = (kcmd[d] - k) / lag[d]
+                    else:
+                        dy[ik + d] = 0.0
+                aux[2 + d] = md
+                dy[ir + d] = -md / J[d]
+                pd -= md * rel
+                if full:
+                    for i in range(sp[2 + d, 0], sp[2 + d, 1]):
+                        f[i] += Bd[i, d] * md
+            # --- M q'' = f, banded Cholesky M = L L^T (forward, back)
+            if full:
+                cholesky_solve(L, bwM, n, f)
+                for i in range(n):
+                    dy[i] = y[iv + i]
+                    dy[iv + i] = f[i]
+            dy[iw] = Te * om_m
+            dy[iw + 1] = Mr * om_r
+            dy[iw + 2] = pc
+            dy[iw + 3] = pd
 
-    rhs = _jit(rhs_body, inline="always")
+        return rhs_body
+
+    rhs = _jit(_rhs_of(True), inline="always")
+    # in memory only: its code object is the full rhs's (the cache's index
+    # key names the code, not the closure's cells); only ever inlined
+    rhs_aux = _jit_module(_rhs_of(False), None, "always")
 
     @_jit
     def record(t, y, row, kcmd, P, aux):
@@ -418,7 +431,7 @@ def build(motor_rhs, retarding_torque, motor_power):
     @_jit
     def sample_row(t, y, row, kcmd, P, w):
         """The output row at the current state (the rhs for T_e, M_r, M_D)."""
-        rhs(t, y, w[0], kcmd, P, w[5], w[6], w[7], False, 0.0)
+        rhs_aux(t, y, w[0], kcmd, P, w[5], w[6], w[7], False, 0.0)
         record(t, y, row, kcmd, P, w[7])
 
     @_jit_inline
