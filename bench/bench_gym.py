@@ -1,22 +1,34 @@
 """Speed of the Gymnasium environment ``mrdrive/Rig-v0`` (docs/gym.md).
 
-Single-threaded: the env made by ``gymnasium.make`` (its wrappers
-included), one episode (the 1 s window, one action per 1 ms control period)
-stepped with a constant action (eq. 10's passive k), best of ``--repeat``;
-beside it, in the same run: the same loop through ``plant.simulate`` with a
-constant controller (the batch core's loop, no env; its plant built once
-and reset, as the env's), the same 1000 control periods through the
-dispatcher call of the compiled ``advance`` that the plant made before
-issue 23's speed-up (numba resolving the ~30 argument types per call: the
-old crossing, with today's kernel), the kernel alone (the 1 s in one
-``advance``: the floor of any per-period loop), and the cost of ``reset``
-with a new load phase (a plant and its uncontrolled reference run built)
-and with a phase seen before (kept).  Prints simulated seconds per wall
-second ("x real time") and per CPU second (``time.process_time``), as a
-table or one JSON object whose ``headline`` is the env's figure against
-issue 23's goal of >= 20x real time.  On a shared machine the wall figures
-depend on the load (printed: the 1-min load average at the start and the
-end): the CPU figures less.
+Single-threaded, pinned to one CPU (``os.sched_setaffinity``, ``--cpu``;
+``--cpu -1``: not pinned): the env made by ``gymnasium.make`` (its
+wrappers included, the defaults a user gets), one episode (the 1 s window,
+one action per 1 ms control period) stepped with a constant action (eq.
+10's passive k).  First one whole episode untimed (numba's compilation,
+the draw's uncontrolled reference run, scipy's import), then ``--repeat``
+episodes, each timed over its 1000 steps only (``reset`` outside the
+timed region), in simulated seconds per wall second and per CPU second
+(``time.process_time``) as "x real time": median and [min, max].  The
+env is timed first, in a fresh process, before anything else of the bench.
+
+Beside it, in the same run and after it: the same loop through
+``plant.simulate`` with a constant controller (the batch core's loop, no
+env; its plant built once and reset, as the env's), the same 1000 control
+periods through numba's dispatcher call of the compiled ``advance`` (type
+resolution per call: the crossing before issue 23's speed-up, today's
+kernel), the kernel alone (the 1 s in one ``advance``, recording the rows:
+the floor of any per-period loop; printed also as us per RK4 step), and
+the cost of ``reset`` with a phase kept and a new one.  The garbage
+collector stays on (a user's default); the collections it ran during the
+env's timed steps are printed.  The 1-min load average at the start and
+the end is printed: on a shared machine the wall figures depend on it,
+the CPU figures less (not at all only on an idle host).
+
+``--against DIR``: side by side with another source tree (e.g. ``git
+archive <commit> src | tar -x -C DIR``): the env's steps of this tree and
+of DIR timed in fresh processes, alternately, ``--rounds`` times, each
+pinned to the same CPU; prints each round's medians and the ratio
+(this / DIR) of CPU medians, and their median.
 
 ``--fast``: also the opt-in ``integration_step_s=STEP_FAST_S`` (1/6 ms, the
 default 0.1 ms): its steps' speed and its error against the default, the
@@ -24,60 +36,157 @@ dynamic RMS % of off of the baselines at ``NOMINAL_DRAW`` (each run
 against the uncontrolled reference of its own step) and the largest
 difference of the segment torques over the episode [N m].
 
-Run: ``python bench/bench_gym.py [--rig nominal] [--repeat 5] [--fast] [--json]``
+Run: ``python bench/bench_gym.py [--rig nominal] [--repeat 7] [--cpu 0] [--fast]
+[--against DIR [--rounds 3]] [--json]``
 """
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import os
+import statistics
+import subprocess
 import sys
 import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "src" / "mrdrive_core"))
 
 
-def _best(fn, repeat: int):
-    wall = cpu = float("inf")
+def _src_root(argv) -> Path:
+    """The tree whose core is timed (``--src``, internal: ``--against``'s runs)."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if "--src" in argv:
+        return Path(argv[argv.index("--src") + 1])
+    return ROOT
+
+
+def _pin(cpu: int):
+    """Pin this process to ``cpu``; the CPUs it runs on (None: not pinned)."""
+    if cpu < 0 or not hasattr(os, "sched_setaffinity"):
+        return None
+    os.sched_setaffinity(0, {cpu})
+    return sorted(os.sched_getaffinity(0))
+
+
+def _spread(wall: list, cpu: list, window_s: float, n_steps: int) -> dict:
+    """x real time (wall, CPU): median, min, max over the repeats; us per step."""
+    x = lambda ts: [window_s / t for t in ts]            # noqa: E731
+    xw, xc = x(wall), x(cpu)
+    return {"x_real_time_wall": statistics.median(xw), "x_wall_range": [min(xw), max(xw)],
+            "x_real_time_cpu": statistics.median(xc), "x_cpu_range": [min(xc), max(xc)],
+            "us_per_step_wall": 1e6 * statistics.median(wall) / n_steps,
+            "us_per_step_cpu": 1e6 * statistics.median(cpu) / n_steps}
+
+
+def _timed(fn, repeat: int, window_s: float, n_steps: int) -> dict:
+    """``fn()`` once untimed, then ``repeat`` times timed (``_spread``)."""
+    fn()
+    wall, cpu = [], []
     for _ in range(repeat):
         a, b = time.perf_counter(), time.process_time()
         fn()
-        wall, cpu = min(wall, time.perf_counter() - a), min(cpu, time.process_time() - b)
-    return wall, cpu
+        wall.append(time.perf_counter() - a)
+        cpu.append(time.process_time() - b)
+    return _spread(wall, cpu, window_s, n_steps)
 
 
 def _env_steps(env, k, window_s: float, repeat: int) -> dict:
-    """x real time (wall, CPU) and us per step of one episode of ``env``
-    stepped with ``k``, best of ``repeat``, the cost of ``reset`` taken off."""
-    env.reset(seed=0)
-    env.step(k)                           # compiled, the reference run cached
-
-    def episode():
+    """The env's steps with the constant action ``k``: one episode untimed,
+    then ``repeat`` episodes timed over their steps only (``_spread``), and
+    the garbage collections during the timed steps."""
+    n = int(round(window_s / env.unwrapped.step_s))
+    wall, cpu = [], []
+    gc0 = sum(g["collections"] for g in gc.get_stats())
+    for i in range(repeat + 1):
         env.reset(seed=0)
         done = False
+        a, b = time.perf_counter(), time.process_time()
         while not done:
             _, _, term, trunc, _ = env.step(k)
             done = term or trunc
+        if i == 0:                   # compiled, the reference run cached
+            gc0 = sum(g["collections"] for g in gc.get_stats())
+            continue
+        wall.append(time.perf_counter() - a)
+        cpu.append(time.process_time() - b)
+    out = _spread(wall, cpu, window_s, n)
+    out["gc_collections"] = sum(g["collections"] for g in gc.get_stats()) - gc0
+    return out
 
-    n = int(round(window_s / env.unwrapped.step_s))
-    wall, cpu = _best(episode, repeat)
-    reset_wall, reset_cpu = _best(lambda: env.reset(seed=0), repeat)
-    wall, cpu = wall - reset_wall, cpu - reset_cpu           # the steps only
-    return {"x_real_time_wall": window_s / wall, "x_real_time_cpu": window_s / cpu,
-            "us_per_step": 1e6 * wall / n, "reset_kept_s": reset_wall}
+
+def _env_only(a) -> dict:
+    import gymnasium
+    import numpy as np
+
+    import mrdrive_core.envs  # noqa: F401  (registers mrdrive/Rig-v0)
+    from mrdrive_core.control.controllers import control_setup
+    from mrdrive_core.envs.rig import WINDOW_S
+
+    env = gymnasium.make("mrdrive/Rig-v0", rig=a.rig, load_phase=0.0)
+    k = np.asarray(control_setup(env.unwrapped.rig).passive.k, dtype=float)
+    return _env_steps(env, k, WINDOW_S, a.repeat)
+
+
+def _against(a, pinned) -> dict:
+    """This tree's env steps and ``a.against``'s, alternately in fresh processes."""
+    rounds = []
+    for _ in range(a.rounds):
+        got = {}
+        for label, src in (("this", ROOT), ("against", Path(a.against))):
+            cmd = [sys.executable, str(Path(__file__).resolve()), "--src", str(src),
+                   "--env-only", "--json", "--rig", a.rig, "--repeat", str(a.repeat),
+                   "--cpu", str(a.cpu)]
+            res = subprocess.run(cmd, check=True, capture_output=True, text=True)
+            got[label] = json.loads(res.stdout)
+        got["ratio_cpu"] = got["this"]["x_real_time_cpu"] / got["against"]["x_real_time_cpu"]
+        got["ratio_wall"] = (got["this"]["x_real_time_wall"]
+                             / got["against"]["x_real_time_wall"])
+        rounds.append(got)
+    return {"against": str(a.against), "rounds": rounds, "cpu": pinned,
+            "median_ratio_cpu": statistics.median(r["ratio_cpu"] for r in rounds),
+            "median_ratio_wall": statistics.median(r["ratio_wall"] for r in rounds)}
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rig", default="nominal")
-    ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--repeat", type=int, default=7)
+    ap.add_argument("--cpu", type=int, default=0,
+                    help="pin to this CPU (os.sched_setaffinity); -1: not pinned")
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--fast", action="store_true",
                     help="also the opt-in integration_step_s=STEP_FAST_S: speed and error")
+    ap.add_argument("--against", metavar="DIR",
+                    help="time the env's steps side by side with the source tree DIR")
+    ap.add_argument("--rounds", type=int, default=3, help="alternations of --against")
+    ap.add_argument("--src", help=argparse.SUPPRESS)
+    ap.add_argument("--env-only", action="store_true", help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
+    sys.path.insert(0, str(_src_root(argv) / "src" / "mrdrive_core"))
+    pinned = _pin(a.cpu)
 
+    if a.env_only:
+        print(json.dumps(dict(_env_only(a), cpu=pinned)))
+        return 0
+    if a.against:
+        out = _against(a, pinned)
+        if a.json:
+            print(json.dumps(out, indent=2))
+            return 0
+        print(f"env steps, this tree / {a.against}, CPU {pinned}, median of {a.repeat} "
+              f"episodes per process, {a.rounds} rounds (x real time, CPU | wall):")
+        for r in out["rounds"]:
+            t, b = r["this"], r["against"]
+            print(f"  this {t['x_real_time_cpu']:6.1f} | {t['x_real_time_wall']:6.1f}   "
+                  f"against {b['x_real_time_cpu']:6.1f} | {b['x_real_time_wall']:6.1f}   "
+                  f"ratio {r['ratio_cpu']:.3f} | {r['ratio_wall']:.3f}")
+        print(f"  median ratio {out['median_ratio_cpu']:.3f} (CPU), "
+              f"{out['median_ratio_wall']:.3f} (wall)")
+        return 0
+
+    load0 = os.getloadavg()[0]
     import gymnasium
     import numpy as np
 
@@ -89,8 +198,15 @@ def main(argv=None) -> int:
     env = gymnasium.make("mrdrive/Rig-v0", rig=a.rig, load_phase=0.0)
     rig = env.unwrapped.rig
     k = np.asarray(control_setup(rig).passive.k, dtype=float)
+    n_steps = int(round(WINDOW_S / env.unwrapped.step_s))
+    out = {"rig": rig.name, "load": load0, "window_s": WINDOW_S, "cpu": pinned,
+           "steps_per_episode": n_steps, "repeat": a.repeat}
+    # the env first: nothing else of the bench compiled or run before it
+    out["env_steps"] = _env_steps(env, k, WINDOW_S, a.repeat)
+
     plant = pl.Plant(rig)
     dt0 = plant.dt
+    out["integration_step_s"] = dt0
 
     def batch():
         plant.reset()
@@ -101,6 +217,9 @@ def main(argv=None) -> int:
     rows = np.zeros((1, plant.schema.n_columns))
     n_ctrl = int(round(WINDOW_S / 1e-3))
     per = int(round(1e-3 / dt0))
+    n_out = int(round(WINDOW_S * 2000.0))
+    rec_every = int(round(n_ctrl * per / n_out))
+    full = np.zeros((n_out + 1, plant.schema.n_columns))
 
     def dispatcher():       # the crossing before: numba's type resolution per call
         plant.reset()
@@ -110,29 +229,32 @@ def main(argv=None) -> int:
             kern.advance(plant._y, 0.0, i * per, dt0, per, rows, 0, 0, 0, plant._kcmd,
                          plant.params, plant._work)
 
-    def kernel_alone():
+    def kernel_alone():     # the 1 s in one advance, the rows recorded (2 kHz)
         plant.reset()
         plant.command(k)
-        kern.advance(plant._y, 0.0, 0, dt0, n_ctrl * per, rows, 0, 0, 0, plant._kcmd,
-                     plant.params, plant._work)
+        kern.advance(plant._y, 0.0, 0, dt0, n_ctrl * per, full, rec_every, 0, 1,
+                     plant._kcmd, plant.params, plant._work)
+
+    out["batch_simulate"] = _timed(batch, a.repeat, WINDOW_S, n_steps)
+    out["dispatcher_calls"] = _timed(dispatcher, a.repeat, WINDOW_S, n_steps)
+    out["kernel_alone"] = _timed(kernel_alone, a.repeat, WINDOW_S, n_steps)
+    ka = out["kernel_alone"]
+    ka["us_per_rk4_step_cpu"] = 1e6 * WINDOW_S / ka["x_real_time_cpu"] / (n_ctrl * per)
+    ka["rk4_steps_per_simulated_s"] = n_ctrl * per / WINDOW_S
 
     def reset_new():
         env.reset(seed=0, options={"load_phase_rad": float(np.random.uniform(0.1, 6.2))})
 
-    batch()
-    dispatcher()
-    out = {"rig": rig.name, "load": os.getloadavg()[0], "window_s": WINDOW_S,
-           "steps_per_episode": int(round(WINDOW_S / env.unwrapped.step_s)),
-           "repeat": a.repeat, "integration_step_s": dt0}
-    out["env_steps"] = _env_steps(env, k, WINDOW_S, a.repeat)
-    out["reset_kept_s"] = out["env_steps"].pop("reset_kept_s")
-    wall, cpu = _best(batch, a.repeat)
-    out["batch_simulate"] = {"x_real_time_wall": WINDOW_S / wall,
-                             "x_real_time_cpu": WINDOW_S / cpu}
-    for name, fn in (("dispatcher_calls", dispatcher), ("kernel_alone", kernel_alone)):
-        wall, cpu = _best(fn, a.repeat)
-        out[name] = {"x_real_time_wall": WINDOW_S / wall, "x_real_time_cpu": WINDOW_S / cpu}
-    out["reset_new_phase_s"] = _best(reset_new, a.repeat)[0]
+    reset_kept = []
+    for _ in range(a.repeat):
+        t0 = time.perf_counter()
+        env.reset(seed=0)
+        reset_kept.append(time.perf_counter() - t0)
+    out["reset_kept_s"] = statistics.median(reset_kept)
+    reset_new()
+    t0 = time.perf_counter()
+    reset_new()
+    out["reset_new_phase_s"] = time.perf_counter() - t0
     if a.fast:
         out["fast"] = _fast(a, rig, k, WINDOW_S, STEP_FAST_S, NOMINAL_DRAW)
     out["load_end"] = os.getloadavg()[0]
@@ -140,17 +262,23 @@ def main(argv=None) -> int:
     out["headline"] = {"env_x_real_time_wall": e["x_real_time_wall"],
                        "env_x_real_time_cpu": e["x_real_time_cpu"], "goal": 20.0,
                        "met_wall": e["x_real_time_wall"] >= 20.0,
-                       "load": [out["load"], out["load_end"]]}
+                       "load": [out["load"], out["load_end"]], "cpu": pinned}
     if a.json:
         print(json.dumps(out, indent=2))
         return 0
-    print(f"{rig.name}: 1 s episode, {out['steps_per_episode']} steps, load "
-          f"{out['load']:.1f} .. {out['load_end']:.1f}, best of {a.repeat}")
+    print(f"{rig.name}: 1 s episode, {n_steps} steps, load {out['load']:.1f} .. "
+          f"{out['load_end']:.1f}, pinned to CPU {pinned}, median [min, max] of {a.repeat}")
     for name in ("env_steps", "batch_simulate", "dispatcher_calls", "kernel_alone"):
         r = out[name]
-        print(f"  {name:<16} {r['x_real_time_wall']:6.1f} x real time (wall), "
-              f"{r['x_real_time_cpu']:6.1f} x (CPU)")
-    print(f"  env step        {out['env_steps']['us_per_step']:.1f} us (wall)")
+        lw, hw = r["x_wall_range"]
+        lc, hc = r["x_cpu_range"]
+        print(f"  {name:<16} {r['x_real_time_wall']:6.1f} [{lw:5.1f}, {hw:5.1f}] x real time "
+              f"(wall), {r['x_real_time_cpu']:6.1f} [{lc:5.1f}, {hc:5.1f}] x (CPU)")
+    print(f"  env step        {e['us_per_step_wall']:.1f} us (wall), "
+          f"{e['us_per_step_cpu']:.1f} us (CPU); gc collections while timed: "
+          f"{e['gc_collections']}")
+    print(f"  kernel alone    {ka['us_per_rk4_step_cpu']:.2f} us (CPU) per RK4 step x "
+          f"{ka['rk4_steps_per_simulated_s']:.0f} steps per simulated s")
     print(f"  reset, phase kept {1e3 * out['reset_kept_s']:.1f} ms; new phase (plant + "
           f"uncontrolled run) {1e3 * out['reset_new_phase_s']:.1f} ms")
     if a.fast:
@@ -174,7 +302,6 @@ def _fast(a, rig, k, window_s, step_s, draw):
 
     env = gymnasium.make("mrdrive/Rig-v0", rig=rig, load_phase=0.0, integration_step_s=step_s)
     steps = _env_steps(env, k, window_s, a.repeat)
-    steps.pop("reset_kept_s")
     out = {"integration_step_s": step_s, "env_steps": steps, "error": []}
     ref = gymnasium.make("mrdrive/Rig-v0", rig=rig, load_phase=0.0)
     for name in ("random", "k_min", "passive", "semi-active", "feedback"):
