@@ -27,8 +27,14 @@ the CPU figures less (not at all only on an idle host).
 ``--against DIR``: side by side with another source tree (e.g. ``git
 archive <commit> src | tar -x -C DIR``): the env's steps of this tree and
 of DIR timed in fresh processes, alternately, ``--rounds`` times, each
-pinned to the same CPU; prints each round's medians and the ratio
-(this / DIR) of CPU medians, and their median.
+pinned to the same CPU (and in each process the kernel alone, us per RK4
+step); prints each round's medians and the ratio (this / DIR) of CPU
+medians, and their median.
+
+``--parts``: the Python of the step path layer by layer (``env.step``,
+``RigEnv.step``, ``ClosedLoop.step``, ``Plant._integrate``,
+``Plant.command``, the observation, the reward's sum), CPU us per step with
+a no-op kernel in place of the compiled ``advance``, and the real step.
 
 ``--fast``: also the opt-in ``integration_step_s=STEP_FAST_S`` (1/6 ms, the
 default 0.1 ms): its steps' speed and its error against the default, the
@@ -37,7 +43,7 @@ against the uncontrolled reference of its own step) and the largest
 difference of the segment torques over the episode [N m].
 
 Run: ``python bench/bench_gym.py [--rig nominal] [--repeat 7] [--cpu 0] [--fast]
-[--against DIR [--rounds 3]] [--json]``
+[--parts] [--against DIR [--rounds 3]] [--json]``
 """
 from __future__ import annotations
 
@@ -126,7 +132,115 @@ def _env_only(a) -> dict:
 
     env = gymnasium.make("mrdrive/Rig-v0", rig=a.rig, load_phase=0.0)
     k = np.asarray(control_setup(env.unwrapped.rig).passive.k, dtype=float)
-    return _env_steps(env, k, WINDOW_S, a.repeat)
+    out = _env_steps(env, k, WINDOW_S, a.repeat)
+    out["kernel_us_per_rk4_step_cpu"] = _kernel_alone(env.unwrapped.rig, k, a.repeat)
+    return out
+
+
+def _kernel_alone(rig, k, repeat: int) -> float:
+    """CPU us per RK4 step of the 1 s in one ``advance``, rows recorded at 2 kHz
+    (median of ``repeat`` after one untimed run)."""
+    import numpy as np
+
+    from mrdrive_core.plant import plant as pl
+
+    plant = pl.Plant(rig)
+    n = int(round(1.0 / plant.dt))
+    every = int(round(n / 2000))
+    full = np.zeros((2001, plant.schema.n_columns))
+    cpu = []
+    for i in range(repeat + 1):
+        plant.reset()
+        plant.command(k)
+        b = time.process_time()
+        plant._kern.advance(plant._y, 0.0, 0, plant.dt, n, full, every, 0, 1, plant._kcmd,
+                            plant.params, plant._work)
+        if i:
+            cpu.append(time.process_time() - b)
+    return 1e6 * statistics.median(cpu) / n
+
+
+def _parts(a) -> dict:
+    """CPU us per env step of each layer of the step path with a no-op kernel
+    in place of the compiled ``advance`` (it writes no rows and returns 2, the
+    rows of a 1 ms period): the Python around the kernel.  999 calls per
+    layer after a reset, ``--repeat`` times, median; the reset's share taken
+    off.  Also the real step, for the kernel's share."""
+    import gymnasium
+    import numpy as np
+
+    import mrdrive_core.envs  # noqa: F401
+    from mrdrive_core.control.controllers import control_setup
+
+    env = gymnasium.make("mrdrive/Rig-v0", rig=a.rig, load_phase=0.0)
+    e = env.unwrapped
+    k = np.asarray(control_setup(e.rig).passive.k, dtype=float)
+    env.reset(seed=0)
+    env.step(k)
+
+    def prep(noop=True):
+        e.reset(seed=0)
+        p = e._run.plant
+        if noop:
+            p._fast_advance = (p.params, e._run.recording.rows, lambda *args: 2)
+        return p, e._run, e._run.recording
+
+    def real():
+        prep(False)
+        for _ in range(999):
+            env.step(k)
+
+    def wrapped():
+        prep()
+        for _ in range(999):
+            env.step(k)
+
+    def unwrapped():
+        prep()
+        for _ in range(999):
+            e.step(k)
+
+    def closed_loop():
+        _, run, _ = prep()
+        for _ in range(999):
+            run.step(k, 1)
+
+    def integrate():
+        p, _, rec = prep()
+        for _ in range(999):
+            p._integrate(10, rec)
+
+    def command():
+        p, _, _ = prep()
+        for _ in range(999):
+            p.command(k)
+
+    def observe():
+        prep()
+        for _ in range(999):
+            e._observe()
+
+    def reward_sum():
+        _, _, rec = prep()
+        for _ in range(999):
+            e._squares(rec.rows, 0, 2, e._tcols, e._sos, e._z)
+
+    def reset_only():
+        prep()
+
+    fns = {"env.step (real kernel)": real, "env.step (no-op kernel)": wrapped,
+           "RigEnv.step": unwrapped, "ClosedLoop.step": closed_loop,
+           "Plant._integrate": integrate, "Plant.command": command,
+           "RigEnv._observe": observe, "reward sum": reward_sum, "reset": reset_only}
+    got = {name: [] for name in fns}
+    for _ in range(a.repeat):
+        for name, fn in fns.items():
+            b = time.process_time()
+            fn()
+            got[name].append((time.process_time() - b) / 999 * 1e6)
+    med = {name: statistics.median(v) for name, v in got.items()}
+    r = med.pop("reset")
+    return {name: v - r for name, v in med.items()}
 
 
 def _against(a, pinned) -> dict:
@@ -141,12 +255,15 @@ def _against(a, pinned) -> dict:
             res = subprocess.run(cmd, check=True, capture_output=True, text=True)
             got[label] = json.loads(res.stdout)
         got["ratio_cpu"] = got["this"]["x_real_time_cpu"] / got["against"]["x_real_time_cpu"]
+        got["kernel_ratio_cpu"] = (got["against"]["kernel_us_per_rk4_step_cpu"]
+                                   / got["this"]["kernel_us_per_rk4_step_cpu"])
         got["ratio_wall"] = (got["this"]["x_real_time_wall"]
                              / got["against"]["x_real_time_wall"])
         rounds.append(got)
     return {"against": str(a.against), "rounds": rounds, "cpu": pinned,
             "median_ratio_cpu": statistics.median(r["ratio_cpu"] for r in rounds),
-            "median_ratio_wall": statistics.median(r["ratio_wall"] for r in rounds)}
+            "median_ratio_wall": statistics.median(r["ratio_wall"] for r in rounds),
+            "median_kernel_ratio_cpu": statistics.median(r["kernel_ratio_cpu"] for r in rounds)}
 
 
 def main(argv=None) -> int:
@@ -161,6 +278,8 @@ def main(argv=None) -> int:
     ap.add_argument("--against", metavar="DIR",
                     help="time the env's steps side by side with the source tree DIR")
     ap.add_argument("--rounds", type=int, default=3, help="alternations of --against")
+    ap.add_argument("--parts", action="store_true",
+                    help="the Python of the step path, layer by layer, with a no-op kernel")
     ap.add_argument("--src", help=argparse.SUPPRESS)
     ap.add_argument("--env-only", action="store_true", help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
@@ -169,6 +288,16 @@ def main(argv=None) -> int:
 
     if a.env_only:
         print(json.dumps(dict(_env_only(a), cpu=pinned)))
+        return 0
+    if a.parts:
+        got = _parts(a)
+        if a.json:
+            print(json.dumps(dict(got, cpu=pinned), indent=2))
+            return 0
+        print(f"CPU us per env step, a no-op kernel in place (the Python around it), "
+              f"pinned to CPU {pinned}, median of {a.repeat}:")
+        for name, v in got.items():
+            print(f"  {name:<26} {v:6.2f}")
         return 0
     if a.against:
         out = _against(a, pinned)
@@ -181,9 +310,12 @@ def main(argv=None) -> int:
             t, b = r["this"], r["against"]
             print(f"  this {t['x_real_time_cpu']:6.1f} | {t['x_real_time_wall']:6.1f}   "
                   f"against {b['x_real_time_cpu']:6.1f} | {b['x_real_time_wall']:6.1f}   "
-                  f"ratio {r['ratio_cpu']:.3f} | {r['ratio_wall']:.3f}")
+                  f"ratio {r['ratio_cpu']:.3f} | {r['ratio_wall']:.3f};  kernel alone "
+                  f"{t['kernel_us_per_rk4_step_cpu']:.2f} against "
+                  f"{b['kernel_us_per_rk4_step_cpu']:.2f} us per RK4 step")
         print(f"  median ratio {out['median_ratio_cpu']:.3f} (CPU), "
-              f"{out['median_ratio_wall']:.3f} (wall)")
+              f"{out['median_ratio_wall']:.3f} (wall); the kernel alone's speed "
+              f"{out['median_kernel_ratio_cpu']:.3f}")
         return 0
 
     load0 = os.getloadavg()[0]
