@@ -402,6 +402,69 @@ def test_realtime_loop_publishes_late_states_and_skips_the_oldest():
     assert loop.statistics()["skipped_fraction"] == pytest.approx(6 / 11)
 
 
+class SlowBackend(ToyBackend):
+    """A simulated device slower than its period: each read costs ``cost``
+    periods of the (fake) wall clock."""
+
+    def __init__(self, clock, cost: float):
+        super().__init__()
+        self.clock, self.cost = clock, cost
+
+    def read(self):
+        self.clock.now += self.cost * PERIOD
+        return super().read()
+
+
+def test_a_device_slower_than_its_period_cannot_spiral_the_catch_up_is_capped():
+    """Each read costs 3 periods: without a cap each tick would find three
+    times the periods of the last one due and read them all (a tick of
+    3**n periods).  With ``tick_budget_s`` a tick stops reading once the
+    budget is spent, publishes at least one state, and drops the periods
+    still due (not read, counted skipped and dropped), so no tick lasts
+    longer than the budget plus two reads (the one that crossed it and the
+    state always published), and every due period is either
+    published or counted skipped."""
+    clock = FakeClock()
+    backend = SlowBackend(clock, cost=3.0)
+    budget = 20 * PERIOD
+    loop, out = _loop(backend, lockstep=False, clock=clock, catch_up_states=4,
+                      tick_budget_s=budget)
+    loop.motor_on()
+    loop.resume()
+    for _ in range(200):
+        clock.now += PERIOD
+        before, reads = clock.now, backend.n
+        loop.realtime_tick()
+        assert clock.now - before <= budget + 2 * 3.0 * PERIOD + 1e-12
+        assert backend.n - reads >= 1       # every tick that found a period due publishes
+    c = loop.counts
+    assert c["dropped_periods"] > 0 and c["budget_ticks"] > 0
+    # the reads are the device's periods: published or skipped after a read
+    assert backend.n == 1 + c["published"] - 1 + (c["overruns"] - c["dropped_periods"])
+    assert loop.step == backend.n - 1 and loop.statistics()["degraded"]
+    # device time is behind the wall clock by at least the dropped periods
+    assert loop.t <= (clock.now - 100.0) - c["dropped_periods"] * PERIOD + 1e-9
+    stamps = [t for _, t in out["states"]]
+    assert stamps == sorted(set(stamps))    # in order, none twice
+    level, message, values = loop.health(active=True)
+    assert level != "ok" and "dropped" in message   # (error: no command came, fail-safe)
+    assert values["dropped periods (catch-up budget) total"] == c["dropped_periods"]
+
+
+def test_within_the_budget_a_stall_is_caught_up_as_before():
+    """A device as fast as its period: a stall of 10.5 periods is read whole
+    (the budget is not reached), nothing dropped."""
+    clock = FakeClock()
+    loop, out = _loop(ToyBackend(), lockstep=False, clock=clock, catch_up_states=4,
+                      tick_budget_s=1.0)
+    loop.motor_on()
+    loop.resume()
+    clock.now += 10.5 * PERIOD
+    loop.realtime_tick()
+    assert loop.counts["dropped_periods"] == 0 and loop.counts["overruns"] == 6
+    assert [s for s, _ in out["states"]] == [0, 7, 8, 9, 10]
+
+
 def test_a_device_error_reaches_the_caller():
     loop, _ = _loop(ToyBackend(fail_at=1))
     loop.motor_on()

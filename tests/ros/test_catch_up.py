@@ -149,3 +149,46 @@ def test_the_plants_own_stall_does_not_trip_the_fail_safe(graph):
     own = _own_silence_at_trips(seen)
     # (the plant compares plant times in floating point: 1 ns of rounding)
     assert all(s > timeout_s - 1e-9 for s in own), (own, plant.counts)
+
+
+def test_a_plant_slower_than_its_period_stays_responsive(graph):
+    """A realtime plant whose every read costs three periods (a patched slow
+    step) falls behind the wall clock for good.  Without a cap each tick
+    would read three times the periods of the last one (a tick of 3**n
+    periods: the soak saw one of 249 s, and a deactivate that took 28 s to
+    act).  With the catch-up capped (``tick_budget_s``) the plant drops the
+    periods it cannot read, counts them as skipped and as dropped periods,
+    and a lifecycle deactivate takes effect.  What holds at any speed: the
+    plant's time advances at most a third as fast as the wall clock, and
+    each tick ends (the deactivate is answered within the deadline)."""
+    from mrdrive_sim.plant_node import PlantNode
+
+    from tests.ros.test_lifecycle import Lifecycle
+
+    period_s = 1e-3
+    plant = graph.add(PlantNode, rig="nominal", time_mode="realtime", control_period_s=period_s,
+                      min_subscribers=0, discovery_s=0.5, command_timeout_s=60.0,
+                      tick_budget_s=0.05)
+    backend = plant.backend
+    read = backend.read
+
+    def slow_read():
+        time.sleep(3 * period_s)     # the step costs three periods of wall time
+        return read()
+
+    backend.read = slow_read
+    probe = graph.probe()
+    graph.start()
+    lc = Lifecycle(probe, "plant")
+    wait_for(lambda: plant.counts.get("dropped_periods", 0) > 0
+             and plant.counts.get("budget_ticks", 0) >= 3, 60,
+             "a plant behind the wall clock dropping periods")
+    assert lc.set("deactivate")
+    assert lc.state() == "inactive"
+    c = dict(plant.counts)
+    assert c["overruns"] >= c["dropped_periods"] > 0, c
+    stats = plant.statistics()
+    assert stats["speed"] < 0.5 and stats["degraded"], stats
+    held = plant.step
+    assert lc.set("activate") and lc.state() == "active"
+    wait_for(lambda: plant.step > held, 60, "the plant stepping again")

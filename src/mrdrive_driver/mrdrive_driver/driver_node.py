@@ -108,6 +108,13 @@ COMMON_PARAMS = [
           "narrows back once the commands are fresh again (1.5x the oldest command of each "
           "second of plant time); <= max_command_age_periods: the limit stays fixed [1]",
           lo=0.0, hi=1e6),
+    Param("tick_budget_s", 0.1, "realtime: the wall time one tick may spend catching up "
+          "(reading and publishing the periods that fell due); the periods still due when "
+          "it is spent are dropped: not read (a simulated device's time falls behind the "
+          "wall clock), counted as skipped and as dropped_periods, reported on /diagnostics "
+          "(WARN, 'degraded'); it bounds how long the node's other callbacks (lifecycle, "
+          "parameters, shutdown) wait behind a tick of a plant that cannot keep up; one "
+          "state is published per tick whatever the budget [s]", lo=1e-4, hi=60.0),
     Param("warn_skip_fraction", 1e-3, "warn when the fraction of skipped states (realtime) "
           "over a diagnostics period exceeds this [1]", lo=0.0, hi=1.0),
     Param("warn_latency_s", 5e-3, "warn when the loop latency p99 over a diagnostics period "
@@ -144,6 +151,7 @@ _LIVE = {"lockstep_timeout_s": ("pacer", "timeout_s"),
          "slow_command_timeout_s": ("gate", "slow_command_timeout_s"),
          "max_command_age_periods": ("gate", "max_command_age_periods"),
          "widen_age_to_periods": ("gate", "widen_age_to_periods"),
+         "tick_budget_s": ("loop", "tick_budget_s"),
          "warn_skip_fraction": ("warnings", "skip_fraction"),
          "warn_latency_s": ("warnings", "latency_s")}
 
@@ -263,6 +271,7 @@ class DriverNode(ManagedNode):
         self.loop = DeviceLoop(
             backend=self.backend, info=info, gate=gate, lockstep=mode == "lockstep",
             command_every=p["command_every"], catch_up_states=p["catch_up_states"],
+            tick_budget_s=p["tick_budget_s"],
             lockstep_timeout_s=p["lockstep_timeout_s"], lockstep_resend_s=p["lockstep_resend_s"],
             duration_s=p["duration_s"], publish=self._publish, resend=self._send_again,
             on_done=self._on_done, log_info=self.get_logger().info,
@@ -303,7 +312,7 @@ class DriverNode(ManagedNode):
             where = _LIVE.get(c.name)
             if where is not None:
                 target = {"pacer": self.loop.pacer, "gate": self.loop.gate,
-                          "warnings": self.loop.warnings}[where[0]]
+                          "warnings": self.loop.warnings, "loop": self.loop}[where[0]]
                 setattr(target, where[1], float(c.value))
 
     def do_activate(self) -> None:

@@ -41,7 +41,7 @@ from .pacer import LockstepPacer, RealtimePacer, Tick
 
 #: the counts of a run (the gate adds valid, rejected, stale, failsafe_trips)
 LOOP_COUNTS = ("lockstep_timeouts", "resends", "overruns", "late_states",
-               "ignored_inactive", "published")
+               "ignored_inactive", "published", "dropped_periods", "budget_ticks")
 
 
 @dataclass
@@ -75,6 +75,7 @@ class DeviceLoop:
 
     def __init__(self, *, backend: RigBackend, info: DeviceInfo, gate: CommandGate,
                  lockstep: bool, command_every: int = 1, catch_up_states: int = 20,
+                 tick_budget_s: float = 0.1,
                  lockstep_timeout_s: float = 2.0, lockstep_resend_s: float = 1.0,
                  duration_s: float = 0.0, publish: Callable, resend: Callable[[], None],
                  on_done: Callable[[], None], log_info: Callable[[str], None],
@@ -95,6 +96,8 @@ class DeviceLoop:
                                    resend_s=lockstep_resend_s, clock=clock)
         self.grid = RealtimePacer(period_s=self.dt, catch_up_states=catch_up_states,
                                   clock=clock)
+        # realtime: the wall time one tick may spend reading [s] (the catch-up cap)
+        self.tick_budget_s = float(tick_budget_s)
         self._publish_state, self._resend, self._on_done = publish, resend, on_done
         self.info, self.warn = log_info, log_warn
         self._log_stats = log_statistics
@@ -231,7 +234,18 @@ class DeviceLoop:
         """Keep device time with the wall clock: read every period that is
         due (k held) and publish its state; after a stall the newest
         ``catch_up_states`` of them (late states), older ones skipped
-        (overruns), never time."""
+        (overruns), never time.
+
+        The catch-up is capped: a tick reads for at most ``tick_budget_s`` of
+        wall time (and always publishes one state).  The periods still due
+        when the budget is spent are dropped: not read (a simulated device's
+        time falls behind the wall clock by them), counted as skipped
+        (overruns) and as ``dropped_periods``, and the grid is laid anew from
+        the step reached.  So a device slower than its period (a starved
+        simulator) cannot spiral into ever longer ticks: a tick lasts at most
+        the budget and two reads (the one that crossed it, the state always
+        published), and the node's other callbacks (lifecycle, parameters,
+        shutdown) wait at most one tick."""
         if self.done:
             return
         if self._fifo:
@@ -244,24 +258,40 @@ class DeviceLoop:
         if tick.late > self.dt:  # a stall: when (device time [s]), how late [s]
             self.late_ticks.append((round(self.t, 4), round(tick.late, 6)))
         k = self.gate.k_in_effect(self.t)
-        if tick.due > 1:
-            # the controller could not answer states that were not published
-            # yet: the device's own stall does not count towards command_timeout_s
-            self.gate.excuse((tick.due - 1) * self.dt)
+        step0 = self.step
         # read up to the step due now (a real device's read can cover more
         # than one period: lost acquisitions)
         target = self.step + tick.due
         publish_from = target - tick.publish
+        spent = tick.at + self.tick_budget_s   # the wall time past which the tick stops
         self._device_paced = False
         while self.step < publish_from:   # too far behind: the oldest are not published
+            if self.clock() > spent:
+                break
             self._read(k)
             self.counts["overruns"] += 1
         published = 0
         while self.step < target and not self.done:
+            if published and self.clock() > spent:
+                break
             self._publish(self._read(k))
             published += 1
         self.counts["late_states"] += max(0, published - 1)
-        if self._device_paced:     # the device is behind the wall clock: it paces
+        dropped = max(0, target - self.step) if not self.done else 0
+        if self.step > step0 + 1:
+            # the controller could not answer states that were not published
+            # yet: the device's own stall does not count towards command_timeout_s
+            self.gate.excuse((self.step - step0 - 1) * self.dt)
+        if dropped:     # the budget is spent: the rest of the due periods are dropped
+            self.counts["overruns"] += dropped
+            self.counts["dropped_periods"] += dropped
+            self.counts["budget_ticks"] += 1
+            self.log_once("budget", f"{self.name}: realtime: a tick's catch-up reached "
+                          f"tick_budget_s = {self.tick_budget_s:g} s at t = {self.t:.4f} s; "
+                          f"{dropped} due period(s) dropped (device time behind the wall "
+                          "clock; counted as skipped and as dropped periods; logged once)")
+            self.grid.start(self.step)
+        elif self._device_paced:     # the device is behind the wall clock: it paces
             self.grid.start(self.step)
         self.grid.done(tick)
 
@@ -320,12 +350,19 @@ class DeviceLoop:
                 "age_limit_periods": self.gate.age_limit,
                 "age_limit_max_periods": self.gate.age_limit_max,
                 "slow_holds": c["slow_holds"],
-                "degraded": bool(c["age_limit_widened"] or c["slow_holds"])}
+                "tick_budget_s": self.tick_budget_s,
+                "degraded": bool(c["age_limit_widened"] or c["slow_holds"]
+                                 or c["dropped_periods"])}
 
     def log_statistics(self, why: str) -> None:
         self.stats_logged = True
         if self.counts["age_limit_widened"] or self.counts["slow_holds"]:
             self.warn(self.degraded_text())
+        if self.counts["dropped_periods"]:
+            self.warn(f"{self.name}: degraded: the device could not keep up with the wall "
+                      f"clock; {self.counts['dropped_periods']} due period(s) dropped in "
+                      f"{self.counts['budget_ticks']} tick(s) that spent tick_budget_s = "
+                      f"{self.tick_budget_s:g} s (device time {self.t:.3f} s)")
         self._log_stats(f"{self.name} ({why})", self.statistics())
 
     def degraded_text(self) -> str:
@@ -359,6 +396,7 @@ class DeviceLoop:
                   "skipped states total": self.counts["overruns"],
                   "late states (published after a stall)": d["late_states"],
                   "late states total": self.counts["late_states"],
+                  "dropped periods (catch-up budget) total": self.counts["dropped_periods"],
                   "loop latency p50 [s]": p50, "loop latency p99 [s]": p99,
                   "answered states": int(lat.size),
                   "fail-safe trips total": self.counts["failsafe_trips"],
@@ -375,6 +413,10 @@ class DeviceLoop:
         problems = []
         if skipped > self.warnings.skip_fraction:
             problems.append(f"{100 * skipped:.2f} % of the states skipped")
+        if d["dropped_periods"]:
+            problems.append(f"degraded: {d['dropped_periods']} due period(s) dropped in "
+                            f"{d['budget_ticks']} tick(s) (catch-up capped at tick_budget_s = "
+                            f"{self.tick_budget_s:g} s; device time behind the wall clock)")
         if lat.size and p99 > self.warnings.latency_s:
             problems.append(f"loop latency p99 {p99 * 1e3:.2f} ms")
         if d["failsafe_trips"]:
