@@ -30,6 +30,7 @@ import time
 from pathlib import Path
 
 import yaml
+from rclpy.clock import Clock as RclClock, ClockType
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from mrdrive_common import __version__, contract
@@ -48,6 +49,12 @@ PARAMS = [
           "record (mode, rates, parameters)", read_only=True),
     Param("chunk_flush_s", 0.25, "longest time a chunk stays unwritten: what a crash can lose "
           "[s]", lo=0.01, hi=10.0, read_only=True),
+    Param("resubscribe_after_s", 5.0, "the data watch: while recording, when drive_state has "
+          "publishers but none of its messages arrived for this long (wall time), the recorder "
+          "destroys and re-creates all its subscriptions (counted: resubscriptions); still "
+          "nothing after another such period: /diagnostics ERROR and one logged line; it keeps "
+          "re-subscribing every period until data arrives; 0 = off [s]", lo=0.0, hi=3600.0,
+          read_only=True),
     AUTOSTART,
 ]
 
@@ -82,6 +89,9 @@ class RecorderNode(ManagedNode):
         self._written: list[Path] = []  # the files this node wrote (never overwritten)
         self.failure: str | None = None
         self._period_counts = 0
+        self._types: dict = {}
+        self.watch = DataWatch(after_s=self.cfg["resubscribe_after_s"])
+        self._watch_timer = None
         self.health = _health_reporter(self)
         if self.cfg["autostart"]:
             self.autostart()
@@ -165,25 +175,64 @@ class RecorderNode(ManagedNode):
         self.cost = MessageCost()  # per-message cost, in the statistics at close
         self.counts = {}
         self._channels = {}
-        for topic, type_name in types.items():
+        self._types = dict(types)
+        self._create_subscriptions()
+        for (topic, type_name), sub in zip(types.items(), self._subs):
+            self._channels[topic] = self.log.add_topic(sub.topic_name, type_name,
+                                                       _qos_yaml(contract.qos_for(topic)))
+            self.counts[topic] = 0
+        self._state_topics = {t for t, ty in types.items() if ty == contract.KNOWN_TOPICS.get(
+            contract.DRIVE_STATE)}
+        self.watch.start(time.monotonic())
+        if self.watch.after_s > 0 and self._state_topics and self._watch_timer is None:
+            self._watch_timer = self.create_timer(
+                min(1.0, self.watch.after_s / 4), self._check_data,
+                clock=RclClock(clock_type=ClockType.STEADY_TIME))
+
+    def _callback(self, topic: str):
+        """The subscription callback of ``topic`` (a test replaces it with
+        one that delivers nothing)."""
+        return self.cost.wrap(lambda data, t=topic: self._on_message(t, data))
+
+    def _create_subscriptions(self) -> None:
+        for topic, type_name in self._types.items():
             # the contract's reliability and durability, a deep queue: never drop
             # while a chunk is being compressed and written
             qos = contract.qos_for(topic)
             qos = QoSProfile(depth=max(int(qos.depth), 10000), reliability=qos.reliability,
                              durability=qos.durability, history=HistoryPolicy.KEEP_LAST)
-            sub = self.create_subscription(contract.message_class(type_name), topic,
-                                           self.cost.wrap(
-                                               lambda data, t=topic: self._on_message(t, data)),
-                                           qos, raw=True)
-            self._subs.append(sub)
-            cid = self.log.add_topic(sub.topic_name, type_name,
-                                     _qos_yaml(contract.qos_for(topic)))
-            self.counts[topic] = 0
-            self._channels[topic] = cid
-        self._state_topics = {t for t, ty in types.items() if ty == contract.KNOWN_TOPICS.get(
-            contract.DRIVE_STATE)}
+            self._subs.append(self.create_subscription(contract.message_class(type_name), topic,
+                                                       self._callback(topic), qos, raw=True))
+
+    def _destroy_subscriptions(self) -> None:
+        for sub in self._subs:
+            self.destroy_subscription(sub)
+        self._subs = []
+
+    def _check_data(self) -> None:
+        """The data watch (steady-clock timer): re-subscribe when drive_state
+        has publishers but no message came for ``resubscribe_after_s``."""
+        if not self._recording or self.log is None:
+            return
+        publishers = sum(self.count_publishers(t) for t in self._state_topics)
+        act = self.watch.check(time.monotonic(), publishers=publishers)
+        if act is None:
+            return
+        self._destroy_subscriptions()   # first: no message is written twice
+        self._create_subscriptions()
+        if act == "resubscribe" and self.watch.episode == 1:
+            self.get_logger().warning(
+                f"recorder: no drive_state for {self.watch.after_s:g} s although it has "
+                f"{publishers} publisher(s); subscriptions re-created (counted: resubscriptions)")
+        elif act == "error":   # once per silent episode
+            self.get_logger().error(
+                f"recorder: still no drive_state {self.watch.silent_s(time.monotonic()):.1f} s "
+                f"after {self.watch.episode} re-subscription(s), although it has {publishers} "
+                "publisher(s): this process receives nothing (/diagnostics ERROR; restart it)")
 
     def _on_message(self, topic: str, data: bytes) -> None:
+        if topic in self._state_topics:
+            self.watch.received(time.monotonic())
         if not self._recording:
             self.dropped_inactive += 1
             return
@@ -222,23 +271,28 @@ class RecorderNode(ManagedNode):
                  "inactive (paused)" if self.log is not None else "unconfigured")
         level, message = recorder_health(state=state, failure=self.failure, got=got,
                                          missed=self.missed_states, free_bytes=free,
-                                         low_bytes=LOW_DISK_BYTES)
+                                         low_bytes=LOW_DISK_BYTES,
+                                         starved=self.watch.failed and self._recording,
+                                         starved_s=self.watch.silent_s(time.monotonic()))
         vals = {"file": str(self.log.path) if self.log is not None else
                 (str(self._written[-1]) if self._written else ""),
                 "messages_written": sum(self.counts.values()),
                 "bytes_written": self.log.bytes_written if self.log is not None else 0,
                 "dropped_while_inactive": self.dropped_inactive,
                 "states_missing": self.missed_states,
-                "disk_free_bytes": free if free is not None else "unknown"}
+                "disk_free_bytes": free if free is not None else "unknown",
+                "resubscriptions": self.watch.total,
+                "drive_state silent [s]": self.watch.silent_s(time.monotonic())}
         vals.update({f"written {t}": n for t, n in self.counts.items()})
         return level, message, vals
 
     def close(self) -> None:
         """Close the file (idempotent): the end of a run, or cleanup."""
         self._recording = False
-        for sub in self._subs:
-            self.destroy_subscription(sub)
-        self._subs = []
+        self._destroy_subscriptions()
+        if self._watch_timer is not None:
+            self.destroy_timer(self._watch_timer)
+            self._watch_timer = None
         if self.log is not None:
             try:
                 self.log.close()
@@ -278,6 +332,56 @@ class _StampGaps:
         return max(0, int(round(dt / self.step_ns)) - 1)
 
 
+class DataWatch:
+    """When to re-subscribe (ROS-free; times are wall seconds, monotonic).
+
+    ``received`` at every drive_state message; ``check`` at each watch tick
+    with the number of drive_state publishers: None (nothing to do), or
+    "resubscribe" when there are publishers and nothing came for
+    ``after_s`` since the later of the last message and the last
+    (re)subscription, or "error" when that is already the second such
+    period of one silent episode (the re-subscription did not help; later
+    periods of the episode answer "resubscribe" again, not logged).
+    Every non-None answer is one re-subscription (``total``); ``failed``
+    holds from the "error" until a message arrives; ``after_s`` <= 0: off."""
+
+    def __init__(self, *, after_s: float) -> None:
+        self.after_s = float(after_s)
+        self.total = 0          # re-subscriptions, all episodes
+        self.episode = 0        # re-subscriptions in the current silent episode
+        self.failed = False
+        self.last_rx: float | None = None
+        self._origin = 0.0      # the first subscription
+        self._since = 0.0       # the later of the last message and the last (re)subscription
+
+    def start(self, now: float) -> None:
+        """Subscribed (configure)."""
+        self._origin = self._since = now
+        self.last_rx = None
+        self.episode = 0
+        self.failed = False
+
+    def received(self, now: float) -> None:
+        self.last_rx = self._since = now
+        self.episode = 0
+        self.failed = False
+
+    def silent_s(self, now: float) -> float:
+        """Wall time since the last drive_state, or since subscribing [s]."""
+        return now - (self._origin if self.last_rx is None else self.last_rx)
+
+    def check(self, now: float, *, publishers: int) -> str | None:
+        if self.after_s <= 0 or publishers <= 0 or now - self._since < self.after_s:
+            return None
+        self._since = now
+        self.total += 1
+        self.episode += 1
+        if self.episode >= 2 and not self.failed:
+            self.failed = True
+            return "error"
+        return "resubscribe"
+
+
 def _health_reporter(node: RecorderNode):
     from mrdrive_common.diagnostics import HealthReporter
 
@@ -285,12 +389,16 @@ def _health_reporter(node: RecorderNode):
 
 
 def recorder_health(*, state: str, failure: str | None, got: int, missed: int,
-                    free_bytes: int | None, low_bytes: int) -> tuple[int, str]:
+                    free_bytes: int | None, low_bytes: int, starved: bool = False,
+                    starved_s: float = 0.0) -> tuple[int, str]:
     """The recorder's /diagnostics level and message (docs/recording.md)."""
     from diagnostic_msgs.msg import DiagnosticStatus as S
 
     if failure:
         return S.ERROR, f"recording lost its file: {failure}"
+    if starved:
+        return S.ERROR, (f"recording nothing: no drive_state for {starved_s:.1f} s although it "
+                         "has publishers, re-subscribing did not help")
     if state != "active":
         return S.WARN, f"{state}: not recording"
     if free_bytes is not None and free_bytes < low_bytes:
