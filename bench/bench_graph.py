@@ -33,7 +33,9 @@ decimation: the fixed command age limit and command rate of the graph
 before the graceful degradation (docs/nodes.md), so ``realtime:1:1:fixed``
 and ``realtime:1:1`` compare before and after side by side; ``nohold`` runs
 the plant with ``slow_command_timeout_s=0`` (a late controller trips the
-fail-safe after ``command_timeout_s`` as a silent one does).  ``--no-floor``
+fail-safe after ``command_timeout_s`` as a silent one does); ``noscale`` runs
+it with ``scale_command_timeout=false`` (the silence time-out stays
+``command_timeout_s`` at a lowered command rate).  ``--no-floor``
 skips the relay floor.
 
 Usage: source scripts/env.sh && python bench/bench_graph.py [--duration 2]
@@ -143,6 +145,8 @@ def graph_run(spec: str, duration: float, out: Path, domain: int, rig: str, mode
         est_params["max_decimation"] = every
     if "nohold" in opt:  # no hold of the fail-safe for a late controller (before it came)
         params["slow_command_timeout_s"] = 0.0
+    if "noscale" in opt:  # the silence time-out not scaled with a lowered command rate
+        params["scale_command_timeout"] = False
     running = start_hogs(hogs)
     try:
         if hogs:
@@ -173,7 +177,9 @@ def graph_run(spec: str, duration: float, out: Path, domain: int, rig: str, mode
             "stale_commands": p["stale"], "rejected_commands": p["rejected"],
             "stale_fraction": p["stale"] / max(1, p["stale"] + p["valid"]),
             "degraded": p.get("degraded"), "age_limit_widened": p.get("age_limit_widened"),
-            "slow_holds": p.get("slow_holds"), "answers_deferred": e.get("answers_deferred"),
+            "slow_holds": p.get("slow_holds"), "scaled_holds": p.get("scaled_holds"),
+            "dropped_periods": p.get("dropped_periods"),
+            "answers_deferred": e.get("answers_deferred"),
             "age_limit_max_periods": p.get("age_limit_max_periods"), "hogs": hogs,
             "decimation_max_used": e.get("decimation_max_used"),
             "decimation_raised": e.get("decimation_raised"),

@@ -83,7 +83,7 @@ def test_invalid_commands_are_rejected_and_the_last_valid_kept(names, k, what):
     assert verdict.kind == "rejected" and what in verdict.reason
     assert gate.k_in_effect(0.0).tolist() == [3.0, 4.0]
     assert gate.counts == {"valid": 1, "rejected": 1, "stale": 0, "failsafe_trips": 0,
-                           "age_limit_widened": 0, "slow_holds": 0}
+                           "age_limit_widened": 0, "slow_holds": 0, "scaled_holds": 0}
 
 
 def test_the_range_is_zero_to_k_max_and_below_k_min_is_applied_as_k_min():
@@ -216,6 +216,57 @@ def test_without_a_slow_timeout_a_late_controller_trips_at_the_command_timeout()
     trip = _late_controller(gate, until_t=1.0)
     assert 0.1 + 0.05 - 1e-9 <= trip <= 0.1 + 0.05 + PERIOD + 1e-9
     assert gate.counts["slow_holds"] == 0
+
+
+def _controller_then_silence(gate, *, every: int, until_t: float = 0.3,
+                             end_t: float = 2.0):
+    """Fresh valid commands answering every ``every``-th state from t = 0.1
+    s to ``until_t``, then nothing; the k in effect read every period.
+    Returns the device time of the trip (None: none before ``end_t``)."""
+    for i in range(round((end_t - 0.1) / PERIOD) + 1):
+        t = 0.1 + i * PERIOD
+        if t <= until_t + 1e-12 and i % every == 0:
+            assert _offer(gate, k=(1.0, 1.0), state_t=t, now_t=t).kind == "valid"
+        if gate.k_in_effect(t).tolist() == K_MIN.tolist():
+            return t
+    return None
+
+
+def test_a_lowered_command_rate_scales_the_silence_timeout_bounded_by_the_slow_one():
+    """One command per 10 periods: 50 ms are five commands, not 50; the
+    silence time-out scales to 10 x 50 ms, capped at slow_command_timeout_s
+    (0.3 s here): a silence of 60 ms is held (counted, degraded), a silent
+    controller still trips, after the scaled limit (within one period)."""
+    gate, said = _gate(command_timeout_s=0.05, slow_command_timeout_s=0.3,
+                       scale_command_timeout=True)
+    trip = _controller_then_silence(gate, every=10)
+    last = 0.1 + 20 * 10 * PERIOD                     # the last command answered t = 0.3 s
+    assert gate.command_interval_periods == pytest.approx(10.0)
+    assert gate.silence_timeout_s == pytest.approx(0.3)
+    assert last + 0.3 - 1e-9 <= trip <= last + 0.3 + PERIOD + 1e-9
+    assert gate.counts["scaled_holds"] == 1 and gate.counts["failsafe_trips"] == 1
+    assert any("scaled" in s for s in said) and any("no command at all" in s for s in said)
+
+
+def test_the_scaled_silence_timeout_is_the_command_timeout_at_the_full_rate():
+    for kw in ({"scale_command_timeout": True},
+               {"scale_command_timeout": False}):
+        gate, _ = _gate(command_timeout_s=0.05, slow_command_timeout_s=0.5, **kw)
+        trip = _controller_then_silence(gate, every=1)
+        assert 0.3 + 0.05 - 1e-9 <= trip <= 0.3 + 0.05 + PERIOD + 1e-9, kw
+        assert gate.counts["scaled_holds"] == 0
+    gate, _ = _gate(command_timeout_s=0.05, slow_command_timeout_s=0.5)   # off: not scaled
+    assert _controller_then_silence(gate, every=10) <= 0.3 + 0.05 + PERIOD + 1e-9
+    gate, _ = _gate(command_timeout_s=0.05, scale_command_timeout=True)   # no slow bound
+    assert _controller_then_silence(gate, every=10) <= 0.3 + 0.05 + PERIOD + 1e-9
+
+
+def test_a_scaled_silence_timeout_is_degraded_and_says_so():
+    gate, _ = _gate(command_timeout_s=0.05, slow_command_timeout_s=0.5,
+                    scale_command_timeout=True)
+    assert not gate.degraded
+    assert _controller_then_silence(gate, every=10, end_t=0.3) is None
+    assert gate.degraded and not gate.failsafe
 
 
 def test_a_stall_of_the_device_itself_is_excused():

@@ -98,6 +98,13 @@ COMMON_PARAMS = [
           "/diagnostics (WARN, 'degraded') and at the end of the run; a silent (killed) "
           "controller still trips after command_timeout_s; <= command_timeout_s: off [s]",
           lo=0.0, hi=1e6),
+    Param("scale_command_timeout", True, "graceful degradation: command_timeout_s is for one "
+          "command per command_every periods; when the loop sends fewer (the estimator's "
+          "max_decimation), the time-out for silence (no command at all) scales with the "
+          "command interval in effect (the median gap between the states the last 16 commands "
+          "answered), never past slow_command_timeout_s; a silence held this way is counted "
+          "(scaled_holds), reported on /diagnostics (WARN, 'degraded') and at the end of the "
+          "run; false: command_timeout_s whatever the rate"),
     Param("max_command_age_periods", 5.0, "a command answering a state older than this many "
           "control periods (plant time) is ignored and counted as stale, so that a resumed "
           "controller cannot replay a backlog [1]", lo=0.0, hi=1e6),
@@ -151,6 +158,7 @@ _LIVE = {"lockstep_timeout_s": ("pacer", "timeout_s"),
          "slow_command_timeout_s": ("gate", "slow_command_timeout_s"),
          "max_command_age_periods": ("gate", "max_command_age_periods"),
          "widen_age_to_periods": ("gate", "widen_age_to_periods"),
+         "scale_command_timeout": ("gate", "scale_command_timeout"),
          "tick_budget_s": ("loop", "tick_budget_s"),
          "warn_skip_fraction": ("warnings", "skip_fraction"),
          "warn_latency_s": ("warnings", "latency_s")}
@@ -266,6 +274,7 @@ class DriverNode(ManagedNode):
                            slow_command_timeout_s=p["slow_command_timeout_s"],
                            max_command_age_periods=p["max_command_age_periods"],
                            widen_age_to_periods=p["widen_age_to_periods"],
+                           scale_command_timeout=p["scale_command_timeout"],
                            counts=self.counts, warn=self.get_logger().warning,
                            info=self.get_logger().info)
         self.loop = DeviceLoop(
@@ -313,7 +322,7 @@ class DriverNode(ManagedNode):
             if where is not None:
                 target = {"pacer": self.loop.pacer, "gate": self.loop.gate,
                           "warnings": self.loop.warnings, "loop": self.loop}[where[0]]
-                setattr(target, where[1], float(c.value))
+                setattr(target, where[1], c.value if isinstance(c.value, bool) else float(c.value))
 
     def do_activate(self) -> None:
         self._active = True

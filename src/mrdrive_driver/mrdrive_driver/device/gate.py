@@ -38,6 +38,21 @@ What the gate guarantees (docs/rig-driver.md, docs/topic-contract.md):
   answers too late trips after ``slow_command_timeout_s``.
   ``slow_command_timeout_s`` <= ``command_timeout_s`` (default 0 here; the
   driver's parameter defaults to 0.5 s) disables the hold.
+* **a lowered command rate scales the silence time-out** (graceful
+  degradation): ``command_timeout_s`` is meant for one command per
+  ``command_every`` periods.  When the loop answers fewer states (the
+  estimator's ``max_decimation``: one command per N periods), the same
+  time holds fewer commands, and a short scheduling gap of the controller
+  (five commands at N = 10) tripped the fail-safe although nothing was
+  wrong.  With ``scale_command_timeout`` the silence time-out in effect is
+  ``command_timeout_s`` times the ratio of the command interval in effect
+  (the median gap, in periods, between the states answered by the last
+  ``RATE_WINDOW`` commands heard) to ``command_every``, never below
+  ``command_timeout_s`` and never past ``slow_command_timeout_s``.  A
+  silence that passed ``command_timeout_s`` but not the scaled limit is
+  counted (``scaled_holds``) and logged once; a silent (killed) controller
+  trips after the scaled limit.  Off with ``slow_command_timeout_s`` <=
+  ``command_timeout_s`` too.
 * **in range**: the k handed to the device is finite and clipped to
   [k_min, k_max]; mode ``off`` gives k = 0 exactly (the paper's
   uncontrolled rig, for a simulator; a real device applies its off state).
@@ -46,6 +61,7 @@ Times are the device's (the state stamps) in s, k in N*m*s/rad.
 """
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass, field
 from typing import Callable, Sequence
 
@@ -58,6 +74,9 @@ from mrdrive_core.control.registry import MODES
 #: tests/ros/test_interface.py checks they agree with the message
 MODE_OFF = "off"
 VALID_MODES = MODES
+
+#: commands heard whose answered states give the command interval in effect
+RATE_WINDOW = 16
 
 #: slack of the staleness comparison [s] (stamps are integer nanoseconds)
 _STALE_EPS_S = 1e-9
@@ -111,6 +130,8 @@ class CommandGate:
     slow_command_timeout_s: float = 0.0
     max_command_age_periods: float = 5.0
     widen_age_to_periods: float = 0.0
+    scale_command_timeout: bool = False
+    command_every: int = 1
     counts: dict = field(default_factory=dict)
     warn: Callable[[str], None] = lambda text: None
     info: Callable[[str], None] = lambda text: None
@@ -120,7 +141,7 @@ class CommandGate:
         self.k_min = np.asarray(self.k_min, dtype=float)
         self.k_max = np.asarray(self.k_max, dtype=float)
         for key in ("valid", "rejected", "stale", "failsafe_trips", "age_limit_widened",
-                    "slow_holds"):
+                    "slow_holds", "scaled_holds"):
             self.counts.setdefault(key, 0)
         self.log_once = OnceLog(self.warn)
         self.reset()
@@ -139,7 +160,30 @@ class CommandGate:
     def degraded(self) -> bool:
         """The age limit in effect is above ``max_command_age_periods``, or
         the fail-safe is held off for a late (not silent) controller."""
-        return self.age_limit > float(self.max_command_age_periods) or self.holding
+        return (self.age_limit > float(self.max_command_age_periods) or self.holding
+                or self.silence_timeout_s > float(self.command_timeout_s))
+
+    # -- the silence time-out -------------------------------------------------
+    @property
+    def command_interval_periods(self) -> float:
+        """The command interval in effect [periods]: the median gap between
+        the states answered by the last ``RATE_WINDOW`` commands heard
+        (``command_every`` until there are enough)."""
+        t = self._answered
+        gaps = sorted(b - a for a, b in zip(t, list(t)[1:]) if b > a)
+        if len(gaps) < RATE_WINDOW // 2:
+            return float(self.command_every)
+        return gaps[len(gaps) // 2] / self.period_s
+
+    @property
+    def silence_timeout_s(self) -> float:
+        """The time-out for silence (no command at all) in effect [s]:
+        ``command_timeout_s``, scaled by a lowered command rate (module doc)."""
+        base = float(self.command_timeout_s)
+        if not (self.scale_command_timeout and self._slow_limit()):
+            return base
+        ratio = self.command_interval_periods / max(1, int(self.command_every))
+        return min(max(base, base * ratio), float(self.slow_command_timeout_s))
 
     def _judge_age(self, age: float, now_t: float) -> bool:
         """True when a command ``age`` periods old is fresh enough, widening
@@ -181,6 +225,8 @@ class CommandGate:
         self.age_limit_max = float(self.max_command_age_periods)  # widest used [periods]
         self._window_t0: float | None = None  # device time the narrowing window began [s]
         self._window_max = 0.0                # oldest applied command of the window [periods]
+        self._answered: deque[float] = deque(maxlen=RATE_WINDOW)  # states answered [s]
+        self.scaled = False       # past command_timeout_s, within the scaled silence time-out
 
     # -- commands ------------------------------------------------------------
     def why_invalid(self, names: Sequence[str], k, mode: str) -> str | None:
@@ -215,6 +261,8 @@ class CommandGate:
         """Take a command answering the state of ``state_t`` [s], arriving at
         device time ``now_t`` [s]: apply it (valid), or count and log why not."""
         why = self.why_invalid(names, k, mode)
+        if why is None and (not self._answered or state_t > self._answered[-1]):
+            self._answered.append(state_t)
         if why is None and self.is_stale(state_t, now_t):
             self.counts["stale"] += 1
             self.log_once("stale", f"ignored a stale DamperCommand answering t = "
@@ -236,6 +284,7 @@ class CommandGate:
             self.info("valid commands again: fail-safe released")
         self.failsafe = False
         self.holding = False
+        self.scaled = False
         return Verdict("valid")
 
     # -- the k in effect -----------------------------------------------------
@@ -272,8 +321,22 @@ class CommandGate:
             return None
         if not self._slow_limit():
             return "command_timeout_s"
-        if now_t - max(self.last_valid_t, self.last_stale_t) > self.command_timeout_s:
-            return "command_timeout_s (no command at all)"
+        silence = now_t - max(self.last_valid_t, self.last_stale_t)
+        limit = self.silence_timeout_s
+        if silence > limit:
+            return ("command_timeout_s (no command at all)" if limit <= self.command_timeout_s
+                    else f"the scaled silence time-out {limit:.3f} s (no command at all)")
+        if silence > self.command_timeout_s:   # silent, but within the scaled limit
+            if not self.scaled:
+                self.scaled = True
+                self.counts["scaled_holds"] += 1
+                self.log_once("scaled_hold", f"no DamperCommand for {silence:.3f} s at one "
+                              f"command per {self.command_interval_periods:.1f} periods: "
+                              f"the silence time-out is scaled to {limit:.3f} s (the lowered "
+                              f"command rate; at most slow_command_timeout_s = "
+                              f"{self.slow_command_timeout_s:g} s), k = {self.k_text()} held "
+                              "(counted, reported; logged once)")
+            return None
         if without_valid > self.slow_command_timeout_s:
             return "slow_command_timeout_s (only stale commands)"
         if not self.holding:   # alive, but later than the age limit: hold, count, say so

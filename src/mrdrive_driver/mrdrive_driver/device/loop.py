@@ -88,6 +88,7 @@ class DeviceLoop:
         self.lockstep = bool(lockstep)
         self.time_mode = "lockstep" if lockstep else "realtime"
         self.command_every = int(command_every)
+        gate.command_every = self.command_every   # the command interval the time-out is for
         self.counts = gate.counts
         for key in LOOP_COUNTS:
             self.counts.setdefault(key, 0)
@@ -349,15 +350,20 @@ class DeviceLoop:
                 # graceful degradation (CommandGate): the age limit now and the widest used
                 "age_limit_periods": self.gate.age_limit,
                 "age_limit_max_periods": self.gate.age_limit_max,
-                "slow_holds": c["slow_holds"],
+                "slow_holds": c["slow_holds"], "scaled_holds": c["scaled_holds"],
                 "tick_budget_s": self.tick_budget_s,
                 "degraded": bool(c["age_limit_widened"] or c["slow_holds"]
-                                 or c["dropped_periods"])}
+                                 or c["dropped_periods"] or c["scaled_holds"])}
 
     def log_statistics(self, why: str) -> None:
         self.stats_logged = True
         if self.counts["age_limit_widened"] or self.counts["slow_holds"]:
             self.warn(self.degraded_text())
+        if self.counts["scaled_holds"]:
+            self.warn(f"{self.name}: degraded: the command rate was lowered; the silence "
+                      f"time-out was scaled with it and held the fail-safe off "
+                      f"{self.counts['scaled_holds']} time(s) (at most slow_command_timeout_s "
+                      f"= {self.gate.slow_command_timeout_s:g} s; scale_command_timeout)")
         if self.counts["dropped_periods"]:
             self.warn(f"{self.name}: degraded: the device could not keep up with the wall "
                       f"clock; {self.counts['dropped_periods']} due period(s) dropped in "
@@ -408,6 +414,9 @@ class DeviceLoop:
                   "command age limit [periods]": self.gate.age_limit,
                   "command age limit widened total": self.counts["age_limit_widened"],
                   "fail-safe held for a late controller total": self.counts["slow_holds"],
+                  "command interval [periods]": self.gate.command_interval_periods,
+                  "silence time-out in effect [s]": self.gate.silence_timeout_s,
+                  "fail-safe held at a lowered command rate total": self.counts["scaled_holds"],
                   "degraded": bool(self.gate.degraded),
                   "time mode": self.time_mode, "active": active}
         problems = []
@@ -429,6 +438,11 @@ class DeviceLoop:
         if self.gate.holding or d["slow_holds"]:
             problems.append(f"degraded: fail-safe held {d['slow_holds']} time(s) for a late "
                             "controller (only stale commands; slow_command_timeout_s)")
+        if self.gate.silence_timeout_s > self.gate.command_timeout_s or d["scaled_holds"]:
+            problems.append(f"degraded: one command per "
+                            f"{self.gate.command_interval_periods:.1f} periods; silence "
+                            f"time-out scaled to {self.gate.silence_timeout_s * 1e3:.0f} ms "
+                            f"(held {d['scaled_holds']} time(s))")
         if problems and now - self._warned_at >= 10.0:
             self._warned_at = now
             self.warn(f"{self.name} health: " + "; ".join(problems) + " in the last "
