@@ -106,3 +106,15 @@ def test_the_watch_resubscribes_only_with_publishers_and_errs_on_the_second_peri
     w.received(7.5)
     assert not w.failed and w.episode == 0
     assert DataWatch(after_s=0.0).check(100.0, publishers=3) is None      # off
+
+
+def test_a_starved_recorder_is_error_whatever_else_holds():
+    from diagnostic_msgs.msg import DiagnosticStatus as S
+
+    from mrdrive_common.recorder_node import recorder_health
+
+    ok = dict(state="active", failure=None, got=10, missed=0, free_bytes=10**10,
+              low_bytes=10**8)
+    assert recorder_health(**ok)[0] == S.OK
+    level, message = recorder_health(**ok, starved=True, starved_s=12.5)
+    assert level == S.ERROR and "12.5 s" in message
