@@ -102,7 +102,10 @@ def test_a_fixed_limit_rejects_the_slow_loop_instead(graph):
     graph.start()
     wait_for(lambda: plant.counts["stale"] >= 20, 90, "stale commands")
     assert plant.counts["valid"] == 0 and plant.counts["age_limit_widened"] == 0
-    assert not plant.statistics()["degraded"]
+    # the gate's degradations (a plant starved by the machine may drop periods at
+    # tick_budget_s, which is degraded too, but no part of this test)
+    assert not plant.loop.gate.degraded
+    assert plant.statistics()["age_limit_max_periods"] == 5.0
 
 
 def test_a_late_controller_holds_the_fail_safe_off_and_says_so_but_not_for_ever(graph):
