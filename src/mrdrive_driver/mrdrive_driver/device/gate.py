@@ -270,6 +270,7 @@ class CommandGate:
                           f"{self.age_limit:g} periods, max_command_age_periods = "
                           f"{self.max_command_age_periods}; counted, logged once)")
             self.last_stale_t = now_t
+            self.scaled = False    # heard: the silence is over
             return Verdict("stale", "stale")
         if why is not None:
             self.counts["rejected"] += 1
