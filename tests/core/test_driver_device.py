@@ -83,7 +83,7 @@ def test_invalid_commands_are_rejected_and_the_last_valid_kept(names, k, what):
     assert verdict.kind == "rejected" and what in verdict.reason
     assert gate.k_in_effect(0.0).tolist() == [3.0, 4.0]
     assert gate.counts == {"valid": 1, "rejected": 1, "stale": 0, "failsafe_trips": 0,
-                           "age_limit_widened": 0, "slow_holds": 0}
+                           "age_limit_widened": 0, "slow_holds": 0, "scaled_holds": 0}
 
 
 def test_the_range_is_zero_to_k_max_and_below_k_min_is_applied_as_k_min():
@@ -216,6 +216,57 @@ def test_without_a_slow_timeout_a_late_controller_trips_at_the_command_timeout()
     trip = _late_controller(gate, until_t=1.0)
     assert 0.1 + 0.05 - 1e-9 <= trip <= 0.1 + 0.05 + PERIOD + 1e-9
     assert gate.counts["slow_holds"] == 0
+
+
+def _controller_then_silence(gate, *, every: int, until_t: float = 0.3,
+                             end_t: float = 2.0):
+    """Fresh valid commands answering every ``every``-th state from t = 0.1
+    s to ``until_t``, then nothing; the k in effect read every period.
+    Returns the device time of the trip (None: none before ``end_t``)."""
+    for i in range(round((end_t - 0.1) / PERIOD) + 1):
+        t = 0.1 + i * PERIOD
+        if t <= until_t + 1e-12 and i % every == 0:
+            assert _offer(gate, k=(1.0, 1.0), state_t=t, now_t=t).kind == "valid"
+        if gate.k_in_effect(t).tolist() == K_MIN.tolist():
+            return t
+    return None
+
+
+def test_a_lowered_command_rate_scales_the_silence_timeout_bounded_by_the_slow_one():
+    """One command per 10 periods: 50 ms are five commands, not 50; the
+    silence time-out scales to 10 x 50 ms, capped at slow_command_timeout_s
+    (0.3 s here): a silence of 60 ms is held (counted, degraded), a silent
+    controller still trips, after the scaled limit (within one period)."""
+    gate, said = _gate(command_timeout_s=0.05, slow_command_timeout_s=0.3,
+                       scale_command_timeout=True)
+    trip = _controller_then_silence(gate, every=10)
+    last = 0.1 + 20 * 10 * PERIOD                     # the last command answered t = 0.3 s
+    assert gate.command_interval_periods == pytest.approx(10.0)
+    assert gate.silence_timeout_s == pytest.approx(0.3)
+    assert last + 0.3 - 1e-9 <= trip <= last + 0.3 + PERIOD + 1e-9
+    assert gate.counts["scaled_holds"] == 1 and gate.counts["failsafe_trips"] == 1
+    assert any("scaled" in s for s in said) and any("no command at all" in s for s in said)
+
+
+def test_the_scaled_silence_timeout_is_the_command_timeout_at_the_full_rate():
+    for kw in ({"scale_command_timeout": True},
+               {"scale_command_timeout": False}):
+        gate, _ = _gate(command_timeout_s=0.05, slow_command_timeout_s=0.5, **kw)
+        trip = _controller_then_silence(gate, every=1)
+        assert 0.3 + 0.05 - 1e-9 <= trip <= 0.3 + 0.05 + PERIOD + 1e-9, kw
+        assert gate.counts["scaled_holds"] == 0
+    gate, _ = _gate(command_timeout_s=0.05, slow_command_timeout_s=0.5)   # off: not scaled
+    assert _controller_then_silence(gate, every=10) <= 0.3 + 0.05 + PERIOD + 1e-9
+    gate, _ = _gate(command_timeout_s=0.05, scale_command_timeout=True)   # no slow bound
+    assert _controller_then_silence(gate, every=10) <= 0.3 + 0.05 + PERIOD + 1e-9
+
+
+def test_a_scaled_silence_timeout_is_degraded_and_says_so():
+    gate, _ = _gate(command_timeout_s=0.05, slow_command_timeout_s=0.5,
+                    scale_command_timeout=True)
+    assert not gate.degraded
+    assert _controller_then_silence(gate, every=10, end_t=0.3) is None
+    assert gate.degraded and not gate.failsafe
 
 
 def test_a_stall_of_the_device_itself_is_excused():
@@ -400,6 +451,69 @@ def test_realtime_loop_publishes_late_states_and_skips_the_oldest():
     assert [s for s, _ in out["states"]] == [0, 7, 8, 9, 10]
     assert backend.n == 11                     # every period read, the skipped ones too
     assert loop.statistics()["skipped_fraction"] == pytest.approx(6 / 11)
+
+
+class SlowBackend(ToyBackend):
+    """A simulated device slower than its period: each read costs ``cost``
+    periods of the (fake) wall clock."""
+
+    def __init__(self, clock, cost: float):
+        super().__init__()
+        self.clock, self.cost = clock, cost
+
+    def read(self):
+        self.clock.now += self.cost * PERIOD
+        return super().read()
+
+
+def test_a_device_slower_than_its_period_cannot_spiral_the_catch_up_is_capped():
+    """Each read costs 3 periods: without a cap each tick would find three
+    times the periods of the last one due and read them all (a tick of
+    3**n periods).  With ``tick_budget_s`` a tick stops reading once the
+    budget is spent, publishes at least one state, and drops the periods
+    still due (not read, counted skipped and dropped), so no tick lasts
+    longer than the budget plus two reads (the one that crossed it and the
+    state always published), and every due period is either
+    published or counted skipped."""
+    clock = FakeClock()
+    backend = SlowBackend(clock, cost=3.0)
+    budget = 20 * PERIOD
+    loop, out = _loop(backend, lockstep=False, clock=clock, catch_up_states=4,
+                      tick_budget_s=budget)
+    loop.motor_on()
+    loop.resume()
+    for _ in range(200):
+        clock.now += PERIOD
+        before, reads = clock.now, backend.n
+        loop.realtime_tick()
+        assert clock.now - before <= budget + 2 * 3.0 * PERIOD + 1e-12
+        assert backend.n - reads >= 1       # every tick that found a period due publishes
+    c = loop.counts
+    assert c["dropped_periods"] > 0 and c["budget_ticks"] > 0
+    # the reads are the device's periods: published or skipped after a read
+    assert backend.n == 1 + c["published"] - 1 + (c["overruns"] - c["dropped_periods"])
+    assert loop.step == backend.n - 1 and loop.statistics()["degraded"]
+    # device time is behind the wall clock by at least the dropped periods
+    assert loop.t <= (clock.now - 100.0) - c["dropped_periods"] * PERIOD + 1e-9
+    stamps = [t for _, t in out["states"]]
+    assert stamps == sorted(set(stamps))    # in order, none twice
+    level, message, values = loop.health(active=True)
+    assert level != "ok" and "dropped" in message   # (error: no command came, fail-safe)
+    assert values["dropped periods (catch-up budget) total"] == c["dropped_periods"]
+
+
+def test_within_the_budget_a_stall_is_caught_up_as_before():
+    """A device as fast as its period: a stall of 10.5 periods is read whole
+    (the budget is not reached), nothing dropped."""
+    clock = FakeClock()
+    loop, out = _loop(ToyBackend(), lockstep=False, clock=clock, catch_up_states=4,
+                      tick_budget_s=1.0)
+    loop.motor_on()
+    loop.resume()
+    clock.now += 10.5 * PERIOD
+    loop.realtime_tick()
+    assert loop.counts["dropped_periods"] == 0 and loop.counts["overruns"] == 6
+    assert [s for s, _ in out["states"]] == [0, 7, 8, 9, 10]
 
 
 def test_a_device_error_reaches_the_caller():
