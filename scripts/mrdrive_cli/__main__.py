@@ -61,6 +61,10 @@ def main(argv: list[str] | None = None) -> int:
         if rig is not None and isinstance(exc, rig.RigError):
             print(f"{prog}: {exc.one_line()}", file=sys.stderr)
             return EXIT_USAGE
+        sweep = sys.modules.get("mrdrive_core.experiments.sweep")   # --scheduler's errors
+        if sweep is not None and isinstance(exc, sweep.SchedulerError):
+            print(f"{prog}: {exc}", file=sys.stderr)
+            return EXIT_USAGE
         raise
 
 

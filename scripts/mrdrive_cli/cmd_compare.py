@@ -8,7 +8,7 @@ import sys
 
 import numpy as np
 
-from mrdrive_cli import checks
+from mrdrive_cli import checks, jobs
 from mrdrive_cli.output import emit_json, print_table
 
 HELP = ("run the uncontrolled, passive (eq. 10), semi-active (eq. 9) and feedback "
@@ -50,6 +50,7 @@ def add_arguments(p) -> None:
                    help="leave out the 8 load phases of the scoreboard (every mode again "
                         "with the tool's steps at (2j+1) pi/8, disjoint from the tuning "
                         "phases; about 8 times the run time of the modes): load phase 0 only")
+    jobs.scheduler_option(p, what="the 8 load phases and the limit's starts")
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
     p.add_argument("--plot", metavar="DIR",
                    help="write Fig. 5/9-like torque plots and the Fig. 6-like k(t)")
@@ -86,6 +87,7 @@ def run(args) -> int:
     cmp = closed_loop.compare(
         rig, duration_s=duration, model=args.model, setup=setup, modes=modes,
         limit=not args.no_limit, law=args.law or None, law_params=args.law_params,
+        limit_options=None if args.scheduler is None else {"scheduler": args.scheduler},
         **({} if args.rate == checks.SIMULATION_RATE_HZ else {"output_rate_hz": args.rate}),
         limit_log=lambda msg: print(f"compare: limit: {msg}", file=sys.stderr))
     spread = None
@@ -95,6 +97,7 @@ def run(args) -> int:
         print(f"compare: the same modes at {len(scoreboard.SCORE_PHASES)} load phases ...",
               file=sys.stderr)
         spread = scoreboard.load_phase_spread(rig, modes, duration_s=duration,
+                                              scheduler=args.scheduler,
                                               model=args.model, law=args.law or None,
                                               law_params=args.law_params,
                                               **({} if args.rate == checks.SIMULATION_RATE_HZ

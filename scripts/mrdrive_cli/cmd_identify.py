@@ -18,7 +18,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from mrdrive_cli import checks
+from mrdrive_cli import checks, jobs
 from mrdrive_cli.output import emit_json, print_table
 
 HELP = ("identify the rig's unknowns (f2, line damping, ring inertia) from the "
@@ -42,6 +42,7 @@ def add_arguments(p) -> None:
                         "rig's sensing torque meters, else every segment the log carries)")
     p.add_argument("--workers", type=checks.integer(1, 256), default=2,
                    help="worker processes of the f2 scan, 1 to 256 (default 2)")
+    jobs.scheduler_option(p, what="the f2 scan's runs (not the --from fit)")
     p.add_argument("--write", nargs="?", const=True, default=None, metavar="NEW.yaml",
                    help="write the identified values into the rig file (bundled rigs: "
                         "src/mrdrive_core/mrdrive_core/rigs/<rig>.yaml); with --from: "
@@ -83,7 +84,7 @@ def run(args) -> int:
         checks.writable_file(_rig_file(args.rig), "--write")
     print(f"identify: {rig.name}: scanning f2 with uncontrolled start-ups "
           f"({args.workers} workers) ...", file=sys.stderr)
-    out = idf.identify(rig, workers=args.workers)
+    out = idf.identify(rig, workers=args.workers, scheduler=args.scheduler)
     rows = out["unknowns"]
     in_file = idf.rig_values(rig, out["values"])
     differs = {p: (in_file[p], v) for p, v in out["values"].items()

@@ -29,6 +29,7 @@ def add_arguments(p) -> None:
     p.add_argument("--max-iter", type=checks.integer(1, 5000), default=300,
                    help="L-BFGS-B iterations per start (default 300)")
     _workers(p)
+    jobs.scheduler_option(p, what="the optimiser's starts")
     _refresh(p)
     jobs.json_option(p)
     jobs.add_jobs(p, {
@@ -57,12 +58,14 @@ def _refresh(p, job: bool = False) -> None:
 def _chart_args(p) -> None:
     p.add_argument("chart", metavar="PNG", help="the chart's PNG file")
     _workers(p, job=True)
+    jobs.scheduler_option(p, job=True, what="the limits' starts")
     _refresh(p, job=True)
     jobs.json_option(p, job=True)
 
 
 def _feedback_grid_args(p) -> None:
     _workers(p, job=True)
+    jobs.scheduler_option(p, job=True, what="the grid's runs")
     jobs.json_option(p, job=True)
 
 
@@ -78,6 +81,7 @@ def _eq10_args(p) -> None:
 def _figures_args(p) -> None:
     p.add_argument("figures", metavar="DIR", help="the folder the figures are written to")
     _workers(p, job=True)
+    jobs.scheduler_option(p, job=True, what="the limits' starts")
     jobs.json_option(p, job=True)
 
 
@@ -132,7 +136,8 @@ def _limit_with_laws(rig, lag_s, args) -> dict:
     t0 = time.perf_counter()
     cmp = closed_loop.compare(
         limit.rig_variant(rig, lag_s), limit=True, limit_log=_say,
-        limit_options=dict(lag_s=lag_s, workers=args.workers, refresh=args.refresh,
+        limit_options=dict(lag_s=lag_s, workers=args.workers, scheduler=args.scheduler,
+                           refresh=args.refresh,
                            peak_weight=args.peak_weight, max_iter=args.max_iter))
     rows = [{"mode": mode, "dynamic_percent_of_off": m.dynamic_percent_of_off,
              "total_percent_of_off": m.total_percent_of_off,
@@ -178,6 +183,7 @@ def _chart(args) -> int:
 
     checks.writable_file(args.chart, "PNG")
     out = design_chart.design_chart(_bundled_rigs(), workers=args.workers,
+                                    scheduler=args.scheduler,
                                     refresh=args.refresh, log=_say,
                                     causal=design_chart.feedback_percent)
     design_chart.chart_png(out, args.chart)
@@ -201,7 +207,8 @@ def _chart(args) -> int:
 def _feedback_grid(args) -> int:
     from mrdrive_core.experiments import design_chart
 
-    rows = design_chart.feedback_grid(_bundled_rigs(), workers=args.workers)
+    rows = design_chart.feedback_grid(_bundled_rigs(), workers=args.workers,
+                                      scheduler=args.scheduler)
     if args.json:
         emit_json({"rows": rows})
         return 0
@@ -218,7 +225,8 @@ def _figures(args) -> int:
 
     checks.writable_dir(args.figures, "DIR")
     rigs = _bundled_rigs()
-    res = {rig.name: limit_runs.limit_for(rig, workers=args.workers, log=_say).as_dict()
+    res = {rig.name: limit_runs.limit_for(rig, workers=args.workers, log=_say,
+                                          scheduler=args.scheduler).as_dict()
            for rig in rigs}
     _say("gradient check (adjoint vs central differences, 0.4 s nominal run) ...")
     paths, chk = limit_figures.write_all(args.figures, rigs[0], results=res)

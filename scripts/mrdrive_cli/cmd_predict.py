@@ -12,7 +12,7 @@ import json
 import sys
 from pathlib import Path
 
-from mrdrive_cli import checks
+from mrdrive_cli import checks, jobs
 from mrdrive_cli.output import emit_json, print_table
 
 HELP = ("the prediction on the identified rigs against the paper; --chart "
@@ -30,6 +30,7 @@ def add_arguments(p) -> None:
                    "go to PNG.json")
     p.add_argument("--workers", type=checks.integer(1, 256), default=2,
                    help="worker processes, 1 to 256 (default 2)")
+    jobs.scheduler_option(p, what="the chart's and the tornado's runs")
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
 
 
@@ -79,7 +80,7 @@ def run(args) -> int:
     if args.chart:
         _err(f"chart: {len(prediction.CHART_RINGS) * len(prediction.CHART_ZETA1) * 2} points "
              f"on {args.workers} workers ...")
-        data = prediction.chart(_bundled(), workers=args.workers)
+        data = prediction.chart(_bundled(), workers=args.workers, scheduler=args.scheduler)
         figures.reduction_chart(data, args.chart,
                                 identified=prediction.identified_point(_bundled()[0]))
         Path(str(args.chart) + ".json").write_text(json.dumps(data, indent=1, default=float))
@@ -87,8 +88,10 @@ def run(args) -> int:
     if args.tornado:
         _err(f"tornado on {args.workers} workers ...")
         nominal = _bundled()[0]
-        f2_id, f2_free = prediction.f2_pair(nominal, workers=args.workers)
-        data = prediction.tornado(_bundled(), nominal, f2_id, f2_free, workers=args.workers)
+        f2_id, f2_free = prediction.f2_pair(nominal, workers=args.workers,
+                                            scheduler=args.scheduler)
+        data = prediction.tornado(_bundled(), nominal, f2_id, f2_free, workers=args.workers,
+                                  scheduler=args.scheduler)
         figures.tornado_chart(data, args.tornado)
         Path(str(args.tornado) + ".json").write_text(json.dumps(data, indent=1, default=float))
         result["tornado"] = data

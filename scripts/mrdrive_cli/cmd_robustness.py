@@ -20,6 +20,9 @@ def add_arguments(p) -> None:
     p.add_argument("--counts", type=checks.integer(16, 1 << 24), default=2048,
                    help="encoder counts per revolution (default 2048: a 2048-line "
                         "encoder read without quadrature; 8192 with x4 decoding)")
+    p.add_argument("--workers", type=checks.integer(1, 256), default=2,
+                   help="worker processes of the cases, 1 to 256 (default 2)")
+    jobs.scheduler_option(p, what="the cases")
     jobs.json_option(p)
     jobs.add_jobs(p, {
         "tuning": ("the gains of the rig's feedback law over its grid on the tuning runs "
@@ -55,7 +58,8 @@ def run(args) -> int:
     rig = _feedback_rig(args)
     print(f"robustness: {rig.name}: passive and {len(feedback_study.ROBUSTNESS_CASES)} "
           "feedback runs of 1 s ...", file=sys.stderr)
-    out = feedback_study.robustness(rig, counts_per_rev=args.counts)
+    out = feedback_study.robustness(rig, counts_per_rev=args.counts, workers=args.workers,
+                                    scheduler=args.scheduler)
     if args.json:
         emit_json(out)
         return 0

@@ -5,7 +5,7 @@ import sys
 
 import numpy as np
 
-from mrdrive_cli import checks
+from mrdrive_cli import checks, jobs
 from mrdrive_cli.output import emit_json, print_table
 
 HELP = ("sensitivity of the start-up response to the damper coefficients: "
@@ -33,8 +33,7 @@ def add_arguments(p) -> None:
                    help="plant model (default hybrid)")
     p.add_argument("--workers", type=checks.integer(1, 256), default=None,
                    help="local worker processes, 1 to 256 (default: all cores)")
-    p.add_argument("--scheduler", metavar="ADDRESS", default=None,
-                   help="Dask scheduler address (tcp://host:8786): run there instead")
+    jobs.scheduler_option(p, what="the grid's runs")
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
     p.add_argument("--plot", metavar="DIR", help="write the RMS map figure")
 

@@ -36,6 +36,16 @@ def rig_option(p, job: bool = False) -> None:
     p.add_argument("--rig", default=default("nominal", job), help="nominal | reverse | YAML path")
 
 
+def scheduler_option(p, job: bool = False, what: str = "the runs") -> None:
+    """``--scheduler ADDRESS`` of a subcommand (``job`` False) or of its job:
+    a study that fans out sends ``what`` to that Dask cluster instead of
+    local processes (``experiments.sweep.map_parallel``, as ``sweep``)."""
+    p.add_argument("--scheduler", metavar="ADDRESS", default=default(None, job),
+                   help=f"Dask scheduler address (tcp://host:8786): run {what} on that "
+                        "cluster instead of local processes (--workers is then ignored; "
+                        "the workers need mrdrive_core and the pinned dask/distributed)")
+
+
 def json_option(p, job: bool = False) -> None:
     """``--json`` of a subcommand (``job`` False) or of its job."""
     p.add_argument("--json", action="store_true", default=default(False, job),

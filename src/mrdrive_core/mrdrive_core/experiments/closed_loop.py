@@ -365,7 +365,7 @@ def compare(rig, *, duration_s: float | None = None, model: str = "hybrid",
     same plant; its optimisation facts are ``Comparison.limit``.
     ``limit="cached"``: only if it is in the cache (nothing computed).
     ``limit_options``: keywords of ``limit_for`` / ``cached_limit`` (e.g.
-    ``workers``, ``refresh``, ``peak_weight``, ``max_iter``).
+    ``workers``, ``scheduler``, ``refresh``, ``peak_weight``, ``max_iter``).
     ``sim_kw``: ``plant.simulate`` / ``Plant`` keywords of every run
     (checked before anything runs).
 
@@ -401,6 +401,7 @@ def compare(rig, *, duration_s: float | None = None, model: str = "hybrid",
         lo = dict(limit_options or {})
         if limit == "cached":
             lo.pop("workers", None)
+            lo.pop("scheduler", None)
             lo.pop("refresh", None)
             best = limit_runs.cached_limit(rig, **lo)
         else:

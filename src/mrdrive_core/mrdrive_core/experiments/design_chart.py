@@ -54,25 +54,28 @@ def _feedback_case(case) -> dict:
 
 
 def feedback_grid(rigs, lags_s=LAGS_S, inertias_kgm2=INERTIAS_KGM2,
-                  workers: int = 2) -> list[dict]:
+                  workers: int = 2, scheduler: str | None = None) -> list[dict]:
     """The feedback law over the chart's grid of the Rigs ``rigs`` (no limit
     computed): rows {rig, lag_s, ring_inertia_kgm2, feedback_percent},
-    through ``sweep.map_parallel`` (the Rigs travel to the workers pickled)."""
+    through ``sweep.map_parallel`` (``workers`` processes or the Dask cluster
+    of ``scheduler``; the Rigs travel to the workers pickled)."""
     from .sweep import map_parallel
 
     cases = [(r, lag, J) for r in rigs for J in inertias_kgm2 for lag in lags_s]
-    return map_parallel(_feedback_case, cases, workers, label="feedback grid runs")
+    return map_parallel(_feedback_case, cases, workers, label="feedback grid runs",
+                        scheduler=scheduler)
 
 
 def design_chart(rigs, lags_s=LAGS_S, inertias_kgm2=INERTIAS_KGM2,
                  causal: Optional[Callable] = None, workers: int = 2,
                  refresh: bool = False, log=None, max_iter: int = 300,
-                 starts=CHART_STARTS) -> dict:
+                 starts=CHART_STARTS, scheduler: str | None = None) -> dict:
     """The chart of the Rigs ``rigs``: rows [{rig, ring_inertia_kgm2, lag_s, limit_percent,
     laws_percent, laws_mode, reference_percent, gap_points (below the rig's
     laws), gap_same_rings_points (below the laws with the same rings),
     causal_percent, peaks_over_mn}] and the verdict lines (all limits
-    cached, ``limits_for``)."""
+    cached, ``limits_for``: computed on ``workers`` processes or the Dask
+    cluster of ``scheduler``)."""
     say = log or (lambda msg: None)
     cases, keys = [], []
     for rig in rigs:
@@ -81,7 +84,8 @@ def design_chart(rigs, lags_s=LAGS_S, inertias_kgm2=INERTIAS_KGM2,
                 cases.append((rig, LimitSettings(lag_s=lag, ring_inertia_kgm2=J,
                                                  max_iter=max_iter, starts=tuple(starts))))
                 keys.append((rig, J, lag))
-    lims = limits_for(cases, workers=workers, refresh=refresh, log=say)
+    lims = limits_for(cases, workers=workers, refresh=refresh, log=say,
+                      scheduler=scheduler)
     laws = {}
     rows = []
     for (rig, J, lag), lim in zip(keys, lims):

@@ -29,7 +29,6 @@ from ..control import feedback as _fb
 from ..control.controllers import Controller, control_setup
 from ..model.hybrid import modal_line
 from ..plant import plant as _plant
-from . import progress
 from .closed_loop import summarise
 from .phases import TUNING_PHASES, load_phase_rig   # TUNING_PHASES: the tuning runs' [rad]
 
@@ -263,9 +262,29 @@ def bounded(res, factor: float = 10.0) -> bool:
                 and np.max(np.abs(sp)) < lim and np.max(np.abs(ri)) < lim)
 
 
+def _robustness_case(task) -> dict:
+    """One case of ``robustness`` (the task tuple travels to the worker)."""
+    r, p_peaks, p_pct, gains, case, counts_per_rev, noise, period_s, controller = task
+    name, fk, fc, enc, delay = case
+    line = perturbed_line(r.line, fk, fc)
+    law = (r.feedback(gains, line=line) if controller is None
+           else controller(r.rig, line, delay))
+    ctrl = Degraded(law,
+                    Encoder(counts_per_rev, noise, period_s) if enc else None,
+                    int(round(delay / period_s)), k0=np.asarray(r.setup.k_min))
+    pct, peaks, res = r.run(ctrl)
+    ok = bounded(res)
+    ratio = max(peaks[n] / p_peaks[n] for n in peaks)
+    return {"name": name, "stiffness": fk, "damping": fc, "encoder": bool(enc),
+            "delay_s": delay, "stable": ok, "dynamic_percent_of_off": pct, "peaks": peaks,
+            "peak_ratio_to_passive": ratio,
+            "not_worse_than_passive": bool(ok and pct <= p_pct),
+            "peaks_not_higher": bool(ratio <= 1.0)}
+
+
 def robustness(rig, gains=None, cases=ROBUSTNESS_CASES, duration_s: float = WINDOW_S,
                counts_per_rev: int = 2048, noise: float = 1e-3, period_s: float = 1e-3,
-               controller=None):
+               controller=None, workers: int = 1, scheduler: str | None = None):
     """Each case of ``cases`` against the true plant, and passive (eq. 10).
 
     Returns {"rig", "passive": {"dynamic_percent_of_off", "peaks"}, "cases":
@@ -277,31 +296,19 @@ def robustness(rig, gains=None, cases=ROBUSTNESS_CASES, duration_s: float = WIND
     over passive's same segment peak.  ``controller(rig, line, delay_s)``:
     the law under test built on the (perturbed) hybrid ``line``, told the
     case's extra delay [s] (it may ignore it; default: the feedback law of
-    ``gains``, which does).
+    ``gains``, which does).  The cases run through ``sweep.map_parallel``:
+    ``workers`` processes (default 1: in this process, so ``controller``
+    may be any callable; more, or a Dask ``scheduler``: it must pickle).
     """
     r = Runner(rig, duration_s)
     setup = r.setup
     kp = setup.passive.k.copy()
     p_pct, p_peaks, _ = r.run(lambda s: kp)
-    out = {"rig": r.rig.name, "passive": {"dynamic_percent_of_off": p_pct, "peaks": p_peaks},
-           "cases": []}
-    steps = progress.Steps("robustness runs", len(cases))
-    for name, fk, fc, enc, delay in cases:
-        line = perturbed_line(r.line, fk, fc)
-        law = (r.feedback(gains, line=line) if controller is None
-               else controller(r.rig, line, delay))
-        ctrl = Degraded(law,
-                        Encoder(counts_per_rev, noise, period_s) if enc else None,
-                        int(round(delay / period_s)), k0=np.asarray(setup.k_min))
-        pct, peaks, res = r.run(ctrl)
-        ok = bounded(res)
-        ratio = max(peaks[n] / p_peaks[n] for n in peaks)
-        out["cases"].append({
-            "name": name, "stiffness": fk, "damping": fc, "encoder": bool(enc),
-            "delay_s": delay, "stable": ok, "dynamic_percent_of_off": pct, "peaks": peaks,
-            "peak_ratio_to_passive": ratio,
-            "not_worse_than_passive": bool(ok and pct <= p_pct),
-            "peaks_not_higher": bool(ratio <= 1.0)})
-        steps.advance()
-    steps.close()
-    return out
+    _ = r.line          # the observer's line built once, then pickled with the Runner
+    from .sweep import map_parallel
+    tasks = [(r, p_peaks, p_pct, gains, tuple(c), counts_per_rev, noise, period_s,
+              controller) for c in cases]
+    rows = map_parallel(_robustness_case, tasks, workers, label="robustness runs",
+                        scheduler=scheduler)
+    return {"rig": r.rig.name, "passive": {"dynamic_percent_of_off": p_pct, "peaks": p_peaks},
+            "cases": rows}

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import os
+import threading
 import time
 from pathlib import Path
 
@@ -33,9 +34,12 @@ _PROBLEMS: dict = {}
 
 
 def _problem(rig, settings) -> LimitProblem:
-    """A per-process LimitProblem (the compiled plant and adjoint reused;
-    worker processes forked after the first build inherit the compiled code)."""
-    key = (json.dumps(rig.data, sort_keys=True, default=str), settings)
+    """A per-process, per-thread LimitProblem (the compiled plant and adjoint
+    reused; worker processes forked after the first build inherit the
+    compiled code; a problem's work arrays are never shared between the
+    threads of a Dask worker)."""
+    key = (json.dumps(rig.data, sort_keys=True, default=str), settings,
+           threading.get_ident())
     if key not in _PROBLEMS:
         if len(_PROBLEMS) > 4:
             _PROBLEMS.clear()
@@ -86,10 +90,10 @@ def _optimise_fresh(rig, settings, name, K0):
     return out
 
 
-def compute_limits(cases, workers: int = 2, log=None) -> list:
+def compute_limits(cases, workers: int = 2, log=None, scheduler: str | None = None) -> list:
     """The limits of ``cases`` [(rig, LimitSettings)]: every (case, start)
-    pair is one L-BFGS-B task over at most ``workers`` processes
-    (``sweep.map_parallel``); each case's best schedule is re-run through
+    pair is one L-BFGS-B task over at most ``workers`` processes, or over
+    the Dask cluster of ``scheduler`` (``sweep.map_parallel``); each case's best schedule is re-run through
     ``plant.simulate`` and summarised as ``compare`` does.  Returns a
     LimitResult per case."""
     t0 = time.perf_counter()
@@ -104,7 +108,7 @@ def compute_limits(cases, workers: int = 2, log=None) -> list:
         for name, K0 in starting_points(prob, settings.starts).items():
             tasks.append((len(probs) - 1, (base, settings, name, K0)))
     outs = map_parallel(_optimise_task, [t for _, t in tasks], workers,
-                        label="limit optimisations")
+                        label="limit optimisations", scheduler=scheduler)
     results = []
     for c, (base, prob) in enumerate(probs):
         mine = [o for (ci, _), o in zip(tasks, outs) if ci == c]
@@ -132,9 +136,9 @@ def compute_limits(cases, workers: int = 2, log=None) -> list:
 
 
 def compute_limit(rig, settings: LimitSettings = LimitSettings(), workers: int = 2,
-                  log=None) -> "LimitResult":
+                  log=None, scheduler: str | None = None) -> "LimitResult":
     """The limit of one rig (``compute_limits`` of one case)."""
-    return compute_limits([(rig, settings)], workers, log)[0]
+    return compute_limits([(rig, settings)], workers, log, scheduler)[0]
 
 
 # ---------------------------------------------------------------------------
@@ -180,9 +184,12 @@ def _read_cached(path: Path | None):
         return None
 
 
-def limits_for(cases, workers: int = 2, refresh: bool = False, log=None) -> list:
+def limits_for(cases, workers: int = 2, refresh: bool = False, log=None,
+               scheduler: str | None = None) -> list:
     """Cached ``compute_limits``: cases [(rig, LimitSettings)] found under
-    ``cache_dir()`` are read back, the others computed (together) and stored."""
+    ``cache_dir()`` are read back, the others computed (together, on
+    ``workers`` processes or the Dask cluster of ``scheduler``) and stored
+    here (a Dask worker keeps its finished tasks under its own cache_dir())."""
     cases = list(cases)
     paths = [_cache_path(r, s) for r, s in cases]
     out = [None if refresh else _read_cached(p) for p in paths]
@@ -197,7 +204,8 @@ def limits_for(cases, workers: int = 2, refresh: bool = False, log=None) -> list
             for f in task_files(i):
                 f.unlink(missing_ok=True)
     if todo:
-        for i, res in zip(todo, compute_limits([cases[i] for i in todo], workers, log)):
+        for i, res in zip(todo, compute_limits([cases[i] for i in todo], workers, log,
+                                                   scheduler)):
             out[i] = res
             if paths[i] is None:
                 continue
@@ -213,7 +221,8 @@ def limits_for(cases, workers: int = 2, refresh: bool = False, log=None) -> list
 
 def limit_for(rig, lag_s: float | None = None, duration_s: float = WINDOW_S,
               ring_inertia_kgm2: float | None = None, workers: int = 2,
-              refresh: bool = False, log=None, **settings_kw) -> LimitResult:
+              refresh: bool = False, log=None, scheduler: str | None = None,
+              **settings_kw) -> LimitResult:
     """The cached limit of a rig (``compute_limit``): the first call computes
     and stores it under ``cache_dir()/limit-<key>.json`` (key: the code of
     CACHE_STAGES, the rig's content, the settings, LIMIT_VERSION); later calls
@@ -221,7 +230,7 @@ def limit_for(rig, lag_s: float | None = None, duration_s: float = WINDOW_S,
     further ``LimitSettings`` fields."""
     settings = LimitSettings(lag_s=lag_s, duration_s=duration_s,
                              ring_inertia_kgm2=ring_inertia_kgm2, **settings_kw)
-    return limits_for([(rig, settings)], workers, refresh, log)[0]
+    return limits_for([(rig, settings)], workers, refresh, log, scheduler)[0]
 
 
 def cached_limit(rig, lag_s: float | None = None, duration_s: float = WINDOW_S,

@@ -181,14 +181,16 @@ def _chart_point(args):
 
 
 def chart(rigs, rings=CHART_RINGS, zeta1=CHART_ZETA1, t_end: float = ms.WINDOW_S,
-          workers: int = 2) -> dict:
+          workers: int = 2, scheduler: str | None = None) -> dict:
     """The four dynamic reductions of the Rigs ``rigs`` (the bundled nominal
     and reverse) over (ring inertia, mode-1 damping), the other unknowns at
     their identified values; with the passive run-up retardation and the
     damper torque asked at every point (the Rigs travel to the workers
-    pickled).  Returns {"rows": [...], "rings", "zeta1", "paper"}."""
+    pickled; ``workers`` processes or the Dask cluster of ``scheduler``).
+    Returns {"rows": [...], "rings", "zeta1", "paper"}."""
     tasks = [(r, float(J), float(z), t_end) for r in rigs for J in rings for z in zeta1]
-    rows = map_parallel(_chart_point, tasks, workers, label="chart points")
+    rows = map_parallel(_chart_point, tasks, workers, label="chart points",
+                        scheduler=scheduler)
     return {"rows": rows, "rings": list(rings), "zeta1": list(zeta1), "paper": PAPER,
             "t_end": t_end,
             "ring_cap_kgm2": idf.RING_CAP_KGM2, "zeta_bounds": list(idf.ZETA_BOUNDS),
@@ -225,7 +227,7 @@ def _tornado_point(args):
 
 
 def tornado(rigs, f2_base, f2_identified: float, f2_peaks_only: float,
-            workers: int = 2) -> dict:
+            workers: int = 2, scheduler: str | None = None) -> dict:
     """Each unknown moved to the ends of its bound (the others at their
     identified values) on the Rigs ``rigs`` (f2 refitted on the line of
     ``f2_base``, the bundled nominal): the change [points] of each of the
@@ -239,7 +241,8 @@ def tornado(rigs, f2_base, f2_identified: float, f2_peaks_only: float,
         if kw not in uniq:
             uniq.append(kw)
     tasks = [(r, f2_base, kw) for kw in uniq for r in rigs]
-    rows = map_parallel(_tornado_point, tasks, workers, label="tornado runs")
+    rows = map_parallel(_tornado_point, tasks, workers, label="tornado runs",
+                        scheduler=scheduler)
     by = {(repr(kw), row["rig"]): row for (_, _, kw), row in zip(tasks, rows)}
     base = {n: by[(repr({}), n)]["reduction"] for n in names}
     out = []
@@ -258,7 +261,7 @@ def identified_point(r) -> tuple[float, float]:
     return r.dampers[0].ring_inertia_kgm2, float(idf.modal_damping(hybrid.modal_line(r))[0])
 
 
-def f2_pair(r, workers: int = 2) -> tuple[float, float]:
+def f2_pair(r, workers: int = 2, scheduler: str | None = None) -> tuple[float, float]:
     """(f2 of the rig, the peaks-only f2) [Hz]: the rig's second natural
     frequency and the f2 that fits the peak datum alone (the FFT constraint
     dropped), from ``identification.unknowns.identify_f2`` on a grid around it
@@ -266,5 +269,5 @@ def f2_pair(r, workers: int = 2) -> tuple[float, float]:
     from ..model.natural_frequencies import natural_frequencies_hz
     f2 = float(natural_frequencies_hz(r, 2)[1])
     grid = np.arange(math.floor(f2) - 1.0, math.floor(f2) + 6.5, 1.0)
-    res = idf.identify_f2(r, grid_hz=grid, workers=workers)
+    res = idf.identify_f2(r, grid_hz=grid, workers=workers, scheduler=scheduler)
     return f2, float(res["peaks_only"]["f2_hz"])

@@ -15,7 +15,8 @@ The offline limit is not in the spread: it is one optimisation per run
 (1.5-3 min per rig and phase on 2 cores, ``experiments.limit_runs``), so
 its 8 phases would cost 12-24 min per rig; it stays at phase 0.
 
-The phases fan out over ``sweep.map_parallel`` (``workers`` processes).
+The phases fan out over ``sweep.map_parallel`` (``workers`` processes, or
+the Dask cluster of ``scheduler``).
 Units: phases in rad; measures in %.
 """
 from __future__ import annotations
@@ -44,6 +45,7 @@ def _phase_task(task) -> dict:
 
 
 def load_phase_spread(rig, modes, *, phases=SCORE_PHASES, workers: int = 2,
+                      scheduler: str | None = None,
                       duration_s: float | None = None, model: str = "hybrid",
                       window_s: float = WINDOW_S, law: str | None = None,
                       law_params=None, **sim_kw) -> dict:
@@ -58,7 +60,7 @@ def load_phase_spread(rig, modes, *, phases=SCORE_PHASES, workers: int = 2,
     kw = dict(duration_s=duration_s, model=model, window_s=window_s, law=law,
               law_params=law_params, **sim_kw)
     outs = map_parallel(_phase_task, [(rig, p, tuple(modes), kw) for p in phases],
-                        workers, label="load phases")
+                        workers, label="load phases", scheduler=scheduler)
     table = {}
     for mode in outs[0]:
         v = np.array([o[mode] for o in outs], dtype=float)

@@ -2,10 +2,13 @@
 method): the RMS elastic torque of each named segment during a start-up
 with constant damping coefficients, over a (k1, k2) grid.
 
-Each grid point is one independent plant run, so the grid is spread over
-worker processes (``concurrent.futures.ProcessPoolExecutor``, default: all
-the machine's cores) or over a Dask cluster when a scheduler address is
-given (``dask.distributed``, pinned in requirements.lock, imported lazily).
+Each grid point is one independent plant run, so the grid is spread by
+``map_parallel``, the one runner of every study that fans out (the limit's
+starts, the load phases, the design chart, ``predict``, ``robustness``,
+``identify``): over worker processes (``concurrent.futures.
+ProcessPoolExecutor``, default: all the machine's cores) or over a Dask
+cluster when a scheduler address is given (``dask.distributed``, pinned in
+requirements.lock, imported lazily).
 
 Units: k in N m s/rad, torques in N m, RMS reported over Mn [-].
 """
@@ -102,13 +105,21 @@ def default_grid(rig, n: int = 7) -> tuple[np.ndarray, np.ndarray]:
     return ax[0], ax[1]
 
 
-def map_parallel(fn, tasks, workers: int | None = None, label: str = "runs") -> list:
-    """``[fn(t) for t in tasks]`` over ``workers`` local processes (default
-    os.cpu_count(); 1: in this process).  ``fn`` and the tasks must be
-    picklable (module-level functions); the order of the results is the
-    order of the tasks.  Each finished task advances the ``progress`` steps
-    ``label`` (``experiments.progress``; nothing when nobody listens)."""
+def map_parallel(fn, tasks, workers: int | None = None, label: str = "runs",
+                 scheduler: str | None = None) -> list:
+    """``[fn(t) for t in tasks]``: the one runner of every study that fans out.
+
+    Over ``workers`` local processes (default os.cpu_count(); 1: in this
+    process), or, when ``scheduler`` is a Dask scheduler address
+    (tcp://host:8786), over that cluster (``workers`` is then ignored; the
+    workers need mrdrive_core importable and the same pinned
+    dask/distributed).  ``fn`` and the tasks must be picklable
+    (module-level functions); the order of the results is the order of the
+    tasks.  Each finished task advances the ``progress`` steps ``label``
+    (``experiments.progress``; nothing when nobody listens)."""
     tasks = list(tasks)
+    if scheduler:
+        return _map_dask(fn, tasks, scheduler, label)
     workers = min(int(workers or os.cpu_count() or 1), max(len(tasks), 1))
     with progress.Steps(label, len(tasks)) as steps:
         if workers <= 1:
@@ -124,21 +135,32 @@ def map_parallel(fn, tasks, workers: int | None = None, label: str = "runs") -> 
             return [f.result() for f in futures]
 
 
-def _map_local(tasks, workers):
-    return map_parallel(_run_point_task, tasks, workers, label="sweep runs")
+class SchedulerError(RuntimeError):
+    """``--scheduler``: dask.distributed missing or the scheduler unreachable
+    (one line, the CLI's exit code 2)."""
 
 
-def _map_dask(tasks, address: str):
+def _map_dask(fn, tasks, address: str, label: str = "runs") -> list:
+    """``map_parallel`` on the Dask cluster of the scheduler at ``address``."""
     try:
-        from dask.distributed import Client
+        from dask.distributed import Client, as_completed as dask_completed
     except ImportError as exc:  # pragma: no cover - depends on environment
-        raise RuntimeError(
+        raise SchedulerError(
             "--scheduler needs dask.distributed, which is not installed "
             "(pip install 'distributed==2026.11.0' on the client and the "
             "workers; the workers also need mrdrive_core "
             "importable)") from exc
-    with Client(address) as client:
-        futs = client.map(_run_point_task, tasks, pure=False)
+    if not tasks:
+        return []
+    try:
+        client = Client(address, timeout="30s")
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise SchedulerError(f"--scheduler {address}: cannot reach the Dask scheduler "
+                           f"({type(exc).__name__}: {exc})") from None
+    with client, progress.Steps(label, len(tasks)) as steps:
+        futs = client.map(fn, tasks, pure=False)
+        for _ in dask_completed(futs):
+            steps.advance()
         return client.gather(futs)
 
 
@@ -155,7 +177,8 @@ def sweep(rig, k1, k2, duration_s: float = 1.0, model: str = "hybrid",
     k2 = np.asarray(k2, dtype=float)
     tasks = [(rig, None, duration_s, model, sim_kw)]
     tasks += [(rig, (a, b), duration_s, model, sim_kw) for a in k1 for b in k2]
-    out = _map_dask(tasks, scheduler) if scheduler else _map_local(tasks, workers)
+    out = map_parallel(_run_point_task, tasks, workers, label="sweep runs",
+                       scheduler=scheduler)
     off, pts = out[0], out[1:]
     ns = len(off["rms"])
     rms = np.array([p["rms"] for p in pts]).reshape(k1.size, k2.size, ns)

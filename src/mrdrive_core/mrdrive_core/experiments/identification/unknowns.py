@@ -347,14 +347,14 @@ def _f2_point_star(args):
     return f2_point(*args)
 
 
-def _scan(base, grid, eta, tau, workers):
+def _scan(base, grid, eta, tau, workers, scheduler=None):
     from ..sweep import map_parallel
     pts = map_parallel(_f2_point_star, [(base, float(f), eta, tau) for f in grid], workers,
-                       label="f2 scan runs")
+                       label="f2 scan runs", scheduler=scheduler)
     return [p for p in pts if p is not None]
 
 
-def _refined(base, scan, key, eta, tau, step, workers):
+def _refined(base, scan, key, eta, tau, step, workers, scheduler=None):
     """Best point of ``scan`` by ``key`` refined on a ``step`` grid between
     its neighbours."""
     cand = [s for s in scan if key(s) is not None]
@@ -362,30 +362,33 @@ def _refined(base, scan, key, eta, tau, step, workers):
     fs = [s["f2_hz"] for s in scan]
     i = fs.index(best["f2_hz"])
     lo, hi = fs[max(i - 1, 0)], fs[min(i + 1, len(fs) - 1)]
-    fine = _scan(base, np.round(np.arange(lo, hi + 1e-9, step), 9), eta, tau, workers)
+    fine = _scan(base, np.round(np.arange(lo, hi + 1e-9, step), 9), eta, tau, workers,
+                 scheduler)
     cand = [s for s in fine if key(s) is not None] or [best]
     return min(cand, key=key), fine
 
 
 def identify_f2(base: Rig, grid_hz=F2_SCAN_HZ, eta: float = ETA_COUPLING_PRIOR,
                 tau: float = TAU_STEEL_S, refine_hz: float = 0.1,
-                workers: int = 2) -> dict:
+                workers: int = 2, scheduler: str | None = None) -> dict:
     """f2 [Hz]: log least squares of the nominal uncontrolled dynamic peaks
     of ``PEAK_SEGMENTS`` against the paper's 15-20 Mn, among the f2 whose
     start-up torque between the dampers is mode-2 dominated (share >= 0.5,
     the hard constraint of the FFT remark).  Also the peaks-only optimum
     (the constraint dropped).  Scans ``grid_hz``, then refines each optimum
-    on a ``refine_hz`` grid between its scan neighbours.
+    on a ``refine_hz`` grid between its scan neighbours (the runs on
+    ``workers`` processes or the Dask cluster of ``scheduler``).
 
     Returns {"f2_hz", "best", "peaks_only": {"f2_hz", "best"}, "scan",
     "fine"}; raises ValueError if no scanned f2 is feasible.
     """
-    scan = _scan(base, grid_hz, eta, tau, workers)
+    scan = _scan(base, grid_hz, eta, tau, workers, scheduler)
     if not any(s["feasible"] for s in scan):
         raise ValueError("no f2 on the grid gives a mode-2 dominated start-up")
     best, fine = _refined(base, scan, lambda s: s["cost"] if s["feasible"] else None,
-                          eta, tau, refine_hz, workers)
-    free, fine2 = _refined(base, scan, lambda s: s["cost"], eta, tau, refine_hz, workers)
+                          eta, tau, refine_hz, workers, scheduler)
+    free, fine2 = _refined(base, scan, lambda s: s["cost"], eta, tau, refine_hz, workers,
+                           scheduler)
     return {"f2_hz": best["f2_hz"], "best": best,
             "peaks_only": {"f2_hz": free["f2_hz"], "best": free},
             "scan": scan, "fine": fine + fine2}
@@ -635,13 +638,14 @@ def _damping_bound(S: dict, key: str, mode: int, rest: float) -> tuple:
     return (max(lo, 0.0), hi)
 
 
-def identify(base: Rig, workers: int = 2, f2_result: dict | None = None) -> dict:
+def identify(base: Rig, workers: int = 2, f2_result: dict | None = None,
+             scheduler: str | None = None) -> dict:
     """Identify every unknown of the rig from uncontrolled runs only.
 
     base : the rig whose line is refitted (the nominal rig: the paper's peak
         datum is of the nominal rig; the reverse rig shares the line).
     f2_result : a previous ``identify_f2`` result to reuse (else scanned,
-        about 2 min on 2 workers).
+        about 2 min on 2 workers; or on the Dask cluster of ``scheduler``).
 
     Returns {"unknowns": [Unknown...], "values": {rig path: value} (what
     goes into the rig file), "f2": the identify_f2 result, "features": of
@@ -649,7 +653,8 @@ def identify(base: Rig, workers: int = 2, f2_result: dict | None = None) -> dict
     "drum": the design drum (MrDrum fields), "geometry_fit": max relative
     error of f1, f3, J}.
     """
-    f2r = f2_result if f2_result is not None else identify_f2(base, workers=workers)
+    f2r = f2_result if f2_result is not None else identify_f2(base, workers=workers,
+                                                                   scheduler=scheduler)
     f2 = float(f2r["f2_hz"])
     fit = with_f2(base, f2)
     geo = fit.path_values()
