@@ -40,12 +40,13 @@ def add_arguments(p) -> None:
     p.add_argument("--law-params", metavar="JSON", default="",
                    help="the law's own parameters: one JSON/YAML mapping passed as keyword "
                         "arguments to its class (e.g. '{\"c\": 2.0}')")
-    p.add_argument("--rate", type=checks.number(2000.0, 100000.0, unit="Hz"),
-                   default=checks.SIMULATION_RATE_HZ,
-                   help="recording rate of the runs [Hz], 2000 to 100000 (default 2000). The "
-                        "peaks are read from the recorded rows: at 2 kHz they under-read "
-                        "the brake input's by up to 5.2 %% (docs/results.md); take peaks "
-                        "at --rate 10000 (the RMS figures move by < 0.01 point)")
+    p.add_argument("--rate", type=checks.number(2000.0, 100000.0, unit="Hz"), default=None,
+                   help="recording rate of the runs [Hz], 2000 to 100000 (default 10000: "
+                        "every step of the plant's integrator). The peaks are read from "
+                        "every recorded row, the RMS figures from the rows at 2 kHz when "
+                        "the rate is a multiple of 2 kHz; --rate 2000 reads the peaks at "
+                        "2 kHz too, which under-reads the brake input's by up to 5.2 %% "
+                        "(docs/results.md)")
     p.add_argument("--no-phases", action="store_true",
                    help="leave out the 8 load phases of the scoreboard (every mode again "
                         "with the tool's steps at (2j+1) pi/8, disjoint from the tuning "
@@ -65,7 +66,8 @@ def run(args) -> int:
     rig = checks.load_rig(args.rig)
     checks.need_dampers(rig, "compare (passive and semi-active runs)")
     duration = args.duration or CONTROL.get(rig.control, "duration_s")
-    checks.check_history(rig, duration, args.rate, rate_option="--rate")
+    from mrdrive_core.analysis.measures import PEAK_RATE_HZ
+    checks.check_history(rig, duration, args.rate or PEAK_RATE_HZ, rate_option="--rate")
     if args.plot:
         checks.writable_dir(args.plot, "--plot")
     print(f"compare: {rig.name}, plant {args.model}: building FRF tables ...",
@@ -88,7 +90,7 @@ def run(args) -> int:
         rig, duration_s=duration, model=args.model, setup=setup, modes=modes,
         limit=not args.no_limit, law=args.law or None, law_params=args.law_params,
         limit_options=None if args.scheduler is None else {"scheduler": args.scheduler},
-        **({} if args.rate == checks.SIMULATION_RATE_HZ else {"output_rate_hz": args.rate}),
+        **({} if args.rate is None else {"output_rate_hz": args.rate}),
         limit_log=lambda msg: print(f"compare: limit: {msg}", file=sys.stderr))
     spread = None
     if not args.no_phases:
@@ -100,7 +102,7 @@ def run(args) -> int:
                                               scheduler=args.scheduler,
                                               model=args.model, law=args.law or None,
                                               law_params=args.law_params,
-                                              **({} if args.rate == checks.SIMULATION_RATE_HZ
+                                              **({} if args.rate is None
                                                  else {"output_rate_hz": args.rate}))
     if args.plot:
         figures.compare_figures(args.plot, rig,

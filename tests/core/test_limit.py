@@ -133,11 +133,42 @@ def test_optimise_never_worse_than_its_start_and_within_bounds(problem):
     assert np.all(K >= problem.k_min - 1e-12) and np.all(K <= problem.k_max + 1e-12)
 
 
+def test_early_stop_ends_a_start_once_it_gains_less_than_the_tolerance(problem):
+    """stop_points larger than any gain: the run ends after stop_window
+    iterations (the history: the start and those); 0 (the default of
+    ``optimise``): it runs on."""
+    K0 = np.full((problem.n_int, 2), 1.0)
+    out = limit.optimise(problem, K0, max_iter=8, stop_points=1e9, stop_window=2)
+    assert len(out["history"]) == 3 and out["iterations"] == 2
+    assert out["objective"] <= out["start_objective"]
+    full = limit.optimise(problem, K0, max_iter=8)
+    assert len(full["history"]) > 3
+
+
+@pytest.mark.slow
+def test_a_cache_miss_starts_from_the_earlier_schedule(rig, tmp_path, monkeypatch):
+    """An earlier limit of the same problem (here: other solver settings, as
+    after a code change) is the one start of the next computation, and the
+    optimiser starts at that schedule's objective; --refresh starts cold."""
+    monkeypatch.setenv("MRDRIVE_CACHE", str(tmp_path))
+    s = dict(duration_s=0.1, window_s=0.1, interval_s=0.01, starts=("k_max",))
+    first = limit_runs.limit_for(rig, max_iter=3, workers=1, **s)
+    assert limit_runs.previous_schedule(rig, limit.LimitSettings(**s))[0].shape == \
+        np.asarray(first.k).shape
+    second = limit_runs.limit_for(rig, max_iter=4, workers=1, **s)
+    assert list(second.starts) == ["cached"]
+    assert second.starts["cached"]["start_objective"] == pytest.approx(first.objective,
+                                                                       rel=1e-9)
+    assert second.objective <= first.objective + 1e-9
+    cold = limit_runs.limit_for(rig, max_iter=4, workers=1, refresh=True, **s)
+    assert list(cold.starts) == ["k_max"]
+
+
 def test_limit_for_reads_the_cache_the_second_time(rig, tmp_path, monkeypatch):
     monkeypatch.setenv("MRDRIVE_CACHE", str(tmp_path))
     calls = []
 
-    def fake(cases, workers=2, log=None):
+    def fake(cases, *args, **kw):
         calls.append(len(cases))
         return [limit.LimitResult(rig=r.name, times=[0.0], k=[[1.0, 1.0]], interval_s=0.005,
                                   lag_s=0.005, ring_inertia_kgm2=[0.02, 0.02],

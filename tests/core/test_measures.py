@@ -117,3 +117,44 @@ def test_dynamic_in_window_refuses_non_uniform_times():
     t = np.array([0.0, 1e-3, 1e-3, 2e-3, 3e-3])
     with pytest.raises(ValueError, match="not uniform"):
         ms.dynamic_in_window(t, np.ones(5), 10.0, 1.0)
+
+
+def test_measure_every_reads_integer_multiples_of_the_measure_rate():
+    def tr(rate):
+        return SimpleNamespace(t=np.arange(50) / rate)
+
+    assert ms.measure_every(tr(ms.PEAK_RATE_HZ)) == 5
+    assert ms.measure_every(tr(ms.MEASURE_RATE_HZ)) == 1
+    assert ms.measure_every(tr(3000.0)) == 1          # not a multiple: every row
+    assert ms.measure_every(tr(20000.0)) == 10
+
+
+@pytest.mark.slow
+def test_peaks_from_every_integrator_step_rms_from_the_2_khz_rows():
+    """A run recorded at 10 kHz (every step of the 0.1 ms integrator) and the
+    same run at 2 kHz: the RMS figures are those of its rows at 2 kHz, bit
+    for bit; the peaks are the maxima over every row, so never below the
+    2 kHz reading and equal to max |T| over the 10 kHz window."""
+    from mrdrive_core.experiments import closed_loop
+    from mrdrive_core.model.rig import load_rig
+    from mrdrive_core.plant import plant
+
+    rig = load_rig("nominal")
+    runs = {}
+    for rate in (ms.MEASURE_RATE_HZ, ms.PEAK_RATE_HZ):
+        runs[rate] = {"off": plant.simulate(rig, duration_s=0.3, output_rate_hz=rate),
+                      "k": plant.simulate(rig, duration_s=0.3, output_rate_hz=rate,
+                                          controller=lambda s: np.array([2.0, 2.0]))}
+    fine, coarse = runs[ms.PEAK_RATE_HZ], runs[ms.MEASURE_RATE_HZ]
+    np.testing.assert_array_equal(fine["k"].segment_torques[::5], coarse["k"].segment_torques)
+    a = closed_loop.summarise(rig, fine, t_end=0.3).modes["k"]
+    b = closed_loop.summarise(rig, coarse, t_end=0.3).modes["k"]
+    assert a.dynamic_percent_of_off == b.dynamic_percent_of_off
+    assert a.total_percent_of_off == b.total_percent_of_off
+    T = np.abs(np.asarray(fine["k"].segment_torques))[np.asarray(fine["k"].t) <= 0.3 + 1e-9]
+    mn = float(rig.rated_torque_nm)
+    for i, (name, s) in enumerate(a.segments.items()):
+        assert s.dynamic_percent_of_off == b.segments[name].dynamic_percent_of_off
+        assert s.peak_over_mn == pytest.approx(T[:, i].max() / mn, rel=1e-12)
+        assert s.peak_over_mn >= b.segments[name].peak_over_mn
+    assert any(s.peak_over_mn > b.segments[n].peak_over_mn for n, s in a.segments.items())

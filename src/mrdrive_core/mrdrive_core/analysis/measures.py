@@ -43,6 +43,14 @@ STARTUP_S = 0.5
 WINDOW_S = 1.0
 #: quasi-static cut-off as a fraction of the first elastic natural frequency
 QS_FRACTION_OF_F1 = 0.25
+#: the rate the measure's RMS figures are read at [Hz]: a run recorded at an
+#: integer multiple of it is read every that-many rows for them
+#: (``measure_parts``), so they do not move with the recording rate
+MEASURE_RATE_HZ = 2000.0
+#: the rate ``compare`` records its runs at by default [Hz]: every step of
+#: the plant's integrator (dt = 0.1 ms), where the peaks are read; at 2 kHz
+#: they under-read the brake input's by up to 5.2 % (docs/results.md)
+PEAK_RATE_HZ = 10000.0
 
 
 def rms(x: np.ndarray, axis=None) -> float | np.ndarray:
@@ -232,8 +240,10 @@ def uniform_samples(t: np.ndarray, x: np.ndarray):
     return tu, xu, n_dropped, int(n - tk.size)
 
 
-def paper_parts(trace, t_end: float = WINDOW_S, line=None) -> dict:
+def paper_parts(trace, t_end: float = WINDOW_S, line=None, every: int = 1) -> dict:
     """The window's segment torques of a trace and their parts [N m].
+
+    ``every``: read every that-many rows of the uniform record (from t = 0).
 
     Returns {"t": (N_w,), "total": (N_w, n_seg) T, "dynamic": T - T_qs (the
     paper's dynamic torque, ``dynamic_in_window`` at the trace's
@@ -245,6 +255,8 @@ def paper_parts(trace, t_end: float = WINDOW_S, line=None) -> dict:
     if line is not None:
         T = np.column_stack([T, T - static_response(line, trace)])
     t, T, n_dropped, n_filled = uniform_samples(trace.t, T)
+    if every > 1:
+        t, T = t[::every], T[::every]
     t_end = min(float(t_end), float(t[-1]))
     sel = window_mask(t, t_end)
     n_seg = np.asarray(trace.segment_torques).shape[1]
@@ -256,13 +268,34 @@ def paper_parts(trace, t_end: float = WINDOW_S, line=None) -> dict:
             "dropped": n_dropped, "filled": n_filled}
 
 
+def measure_every(trace) -> int:
+    """How many rows of a trace make one row at MEASURE_RATE_HZ: its rate
+    over MEASURE_RATE_HZ if that is an integer > 1 (to 1e-6), else 1."""
+    t = np.asarray(trace.t, dtype=float)
+    if t.size < 3:
+        return 1
+    m = 1.0 / (float(np.median(np.diff(t))) * MEASURE_RATE_HZ)
+    return int(round(m)) if round(m) > 1 and abs(m - round(m)) < 1e-6 * m else 1
+
+
+def measure_parts(trace, t_end: float = WINDOW_S, line=None) -> tuple[dict, dict | None]:
+    """(parts for the RMS figures, parts for the peaks) of a trace
+    (``paper_parts``): recorded at an integer multiple of MEASURE_RATE_HZ, the
+    RMS parts are its rows at MEASURE_RATE_HZ and the peak parts every row
+    (e.g. every integrator step at PEAK_RATE_HZ); else the same parts, and
+    None for the peaks."""
+    every = measure_every(trace)
+    parts = paper_parts(trace, t_end, line, every)
+    return parts, (paper_parts(trace, t_end, line) if every > 1 else None)
+
+
 def peaks_over(x: np.ndarray, scale: float = 1.0) -> np.ndarray:
     """Per column max |x| / scale (e.g. peaks of segment torques over Mn)."""
     return np.max(np.abs(np.asarray(x, dtype=float)), axis=0) / float(scale)
 
 
 def paper_summary(parts: dict, parts_off: dict, names, mn: float,
-                  startup_s: float = STARTUP_S) -> dict:
+                  startup_s: float = STARTUP_S, peak_parts: dict | None = None) -> dict:
     """The paper's reduction of a run against the uncontrolled run.
 
     ``parts``, ``parts_off`` from ``paper_parts`` (same window and rate);
@@ -272,8 +305,10 @@ def paper_summary(parts: dict, parts_off: dict, names, mn: float,
     ``resonant_percent_of_off`` (None without a line), the dynamic
     reduction of the start-up (t < startup_s) and of the rest of the window;
     per segment the same three percentages, the peaks of |T| and |D| over
-    Mn and the dynamic RMS over Mn.
+    Mn and the dynamic RMS over Mn.  ``peak_parts``: the same run's parts
+    at a finer rate (``measure_parts``) the peaks are read from instead.
     """
+    pk = parts if peak_parts is None else peak_parts
     n = min(len(parts["t"]), len(parts_off["t"]))
     cut = {k: (v[:n] if isinstance(v, np.ndarray) else v) for k, v in parts.items()}
     off = {k: (v[:n] if isinstance(v, np.ndarray) else v) for k, v in parts_off.items()}
@@ -290,8 +325,8 @@ def paper_summary(parts: dict, parts_off: dict, names, mn: float,
             "dynamic_percent_of_off": pct("dynamic", i),
             "total_percent_of_off": pct("total", i),
             "resonant_percent_of_off": pct("resonant", i),
-            "peak_over_mn": float(peaks_over(cut["total"][:, i], mn)),
-            "peak_dynamic_over_mn": float(peaks_over(cut["dynamic"][:, i], mn)),
+            "peak_over_mn": float(peaks_over(pk["total"][:, i], mn)),
+            "peak_dynamic_over_mn": float(peaks_over(pk["dynamic"][:, i], mn)),
             "rms_dynamic_over_mn": float(rms(cut["dynamic"][:, i]) / mn),
         }
     return {"dynamic_percent_of_off": pct("dynamic"),

@@ -33,7 +33,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from ..analysis.measures import STARTUP_S, WINDOW_S, paper_parts, paper_summary
+from ..analysis.measures import (PEAK_RATE_HZ, STARTUP_S, WINDOW_S, measure_every,
+                                 measure_parts, paper_summary)
 from ..analysis.measures import static_response  # noqa: F401  (re-exported)
 from ..control.controllers import ControlSetup, control_setup, make_controller
 from ..control.registry import DEFAULT_LAWS, LAWS, MODES, PAPER_MODES, PLUGIN  # noqa: F401
@@ -292,6 +293,25 @@ def resonant_computable(trace, line) -> bool:
             and not absent(trace, "motor_torque") and not absent(trace, "retarding_torque"))
 
 
+_LINES: dict = {}
+
+
+def line_of(rig, model: str = "hybrid"):
+    """``build_line(rig, model)``, kept per process for the rig's content
+    (``io.diskcache.rig_fingerprint``): a study summarises many runs of one
+    rig variant (a deep copy is returned, so no caller shares arrays)."""
+    import copy
+
+    from ..io.diskcache import rig_fingerprint
+
+    key = (rig_fingerprint(rig), model)
+    if key not in _LINES:
+        if len(_LINES) > 8:
+            _LINES.clear()
+        _LINES[key] = build_line(rig, model)
+    return copy.deepcopy(_LINES[key])
+
+
 def summarise(rig, results: dict, setup: ControlSetup | None = None, *,
               t_end: float = WINDOW_S, plant_model: str | None = None) -> Comparison:
     """The Comparison of runs ``{mode: Trace}`` (needs "off") of a Rig.
@@ -302,7 +322,11 @@ def summarise(rig, results: dict, setup: ControlSetup | None = None, *,
     headline, ``dynamic_percent_of_off``), the total and the resonant RMS
     over the same window, the dynamic reduction of the start-up (t <
     STARTUP_S) and of the rest of the window, per segment the same and the
-    peaks |T|/Mn, |T - T_qs|/Mn over the window.
+    peaks |T|/Mn, |T - T_qs|/Mn over the window.  A run recorded at an
+    integer multiple of ``measures.MEASURE_RATE_HZ`` (2 kHz) gives its RMS
+    figures from its rows at 2 kHz and its peaks from every row
+    (``measures.measure_parts``; ``compare`` records at PEAK_RATE_HZ, every
+    integrator step).
     """
     mn = float(rig.rated_torque_nm)
     lines = {}
@@ -310,27 +334,27 @@ def summarise(rig, results: dict, setup: ControlSetup | None = None, *,
     def _parts(res):
         model = res.settings.get("model", "hybrid")
         if model not in lines:
-            lines[model] = build_line(rig, model)
+            lines[model] = line_of(rig, model)
         line = lines[model]
         if not resonant_computable(res, line):
             line = None     # a rig's log: no static response (resonant "-")
-        return paper_parts(res, t_end, line)
+        return measure_parts(res, t_end, line)
 
     off = results["off"]
-    p0 = _parts(off)
+    p0, _ = _parts(off)
     paper = PAPER_PERCENT.get(getattr(rig, "layout", rig.name), {})
     names = list(off.segment_names)
     modes = {}
     for mode, res in results.items():
-        parts = _parts(res)
+        parts, peak_parts = _parts(res)
         n = min(len(parts["t"]), len(p0["t"]))
         if not np.allclose(parts["t"][:n], p0["t"][:n], rtol=0.0, atol=1e-6):
             raise ValueError(f"run {mode!r} and the uncontrolled run are sampled at "
                              "different times (same output rate needed)")
-        ke = np.asarray(res.k_effective)
+        ke = np.asarray(res.k_effective)[::measure_every(res)]   # at 2 kHz, as the RMS
         ke = ke[:, ~np.isnan(ke).all(axis=0)] if ke.ndim == 2 and ke.size else ke
         modes[mode] = ModeSummary.of(
-            paper_summary(parts, p0, names, mn),
+            paper_summary(parts, p0, names, mn, peak_parts=peak_parts),
             paper.get(mode, 100.0 if mode == "off" else None),
             ke.mean(axis=0).tolist() if ke.size else [])
     ks = {} if setup is None else {"k_passive": tuple(setup.passive.k.tolist()),
@@ -367,7 +391,9 @@ def compare(rig, *, duration_s: float | None = None, model: str = "hybrid",
     ``limit_options``: keywords of ``limit_for`` / ``cached_limit`` (e.g.
     ``workers``, ``scheduler``, ``refresh``, ``peak_weight``, ``max_iter``).
     ``sim_kw``: ``plant.simulate`` / ``Plant`` keywords of every run
-    (checked before anything runs).
+    (checked before anything runs); ``output_rate_hz`` defaults to
+    ``measures.PEAK_RATE_HZ`` (10 kHz, every integrator step: the peaks are
+    read there, the RMS figures at 2 kHz, ``summarise``).
 
     A rig with real sensing (``sensing: {model: rig}``, ``model.sensing``):
     the controllers see the measured states, the measure is the plant's
@@ -380,6 +406,7 @@ def compare(rig, *, duration_s: float | None = None, model: str = "hybrid",
     it has no limit (``actuator_facts``).
     """
     _plant.check_options(sim_kw, _plant.SIMULATE_OPTIONS, "compare")
+    sim_kw.setdefault("output_rate_hz", PEAK_RATE_HZ)
     bingham = any(getattr(d, "model", "viscous") == "bingham" for d in rig.dampers)
     sensed = getattr(getattr(rig, "sensing", None), "real", False)
     if bingham or sensed:

@@ -83,17 +83,48 @@ def _optimise_fresh(rig, settings, name, K0):
         bc = best_constant(prob)
         K0 = np.ones((prob.n_int, prob.nd)) * np.asarray(bc["k"])
     with progress.Steps("optimiser iterations (at most)", int(settings.max_iter)) as steps:
-        out = optimise(prob, K0, settings.max_iter, on_iteration=steps.advance)
+        out = optimise(prob, K0, settings.max_iter, on_iteration=steps.advance,
+                       stop_points=settings.stop_points, stop_window=settings.stop_window)
     out["name"] = name
     out["best_constant"] = None if bc is None else {"k": bc["k"], "objective": bc["objective"]}
     out["elapsed_s"] = time.perf_counter() - t0
     return out
 
 
-def compute_limits(cases, workers: int = 2, log=None, scheduler: str | None = None) -> list:
+#: settings that do not change the problem, only how far it is solved: an
+#: earlier schedule differing in these (or in the code) is a warm start
+_SOLVER_FIELDS = ("max_iter", "starts", "stop_points", "stop_window")
+
+
+def previous_schedule(rig, settings) -> tuple | None:
+    """(K (n_int, nd), file name) of the newest earlier limit in
+    ``cache_dir()`` of a rig of the same name and the same problem settings
+    (any code version, any solver settings), or None: a warm start (the
+    optimiser still runs on the current code, from there)."""
+    d = cache_dir()
+    if d is None or not d.is_dir():
+        return None
+    want = {k: v for k, v in settings_dict(settings).items() if k not in _SOLVER_FIELDS}
+    files = [f for f in d.glob("limit-*.json") if not f.name.startswith("limit-task-")]
+    for f in sorted(files, key=lambda f: f.stat().st_mtime, reverse=True):
+        try:
+            r = json.loads(f.read_text())
+            s = {k: v for k, v in r["settings"].items() if k not in _SOLVER_FIELDS}
+            if r["rig"] == rig.name and s == want:
+                return np.asarray(r["k"], dtype=float), f.name
+        except (OSError, ValueError, KeyError, TypeError):
+            continue
+    return None
+
+
+def compute_limits(cases, workers: int = 2, log=None, scheduler: str | None = None,
+                   warm: bool = True) -> list:
     """The limits of ``cases`` [(rig, LimitSettings)]: every (case, start)
     pair is one L-BFGS-B task over at most ``workers`` processes, or over
-    the Dask cluster of ``scheduler`` (``sweep.map_parallel``); each case's best schedule is re-run through
+    the Dask cluster of ``scheduler`` (``sweep.map_parallel``).  ``warm``:
+    a case with an earlier schedule in the cache (``previous_schedule``: an
+    older code version) is optimised from that schedule alone (start
+    "cached"), else from ``settings.starts``; each case's best schedule is re-run through
     ``plant.simulate`` and summarised as ``compare`` does.  Returns a
     LimitResult per case."""
     t0 = time.perf_counter()
@@ -105,7 +136,13 @@ def compute_limits(cases, workers: int = 2, log=None, scheduler: str | None = No
         say(f"limit {base.name}: {prob.n_int} intervals of {prob.tau * 1e3:g} ms x "
             f"{prob.nd} dampers, rings {prob.plant.bank.ring_inertia.tolist()} kg m^2; "
             f"starts {', '.join(settings.starts)}")
-        for name, K0 in starting_points(prob, settings.starts).items():
+        prev = previous_schedule(base, settings) if warm else None
+        if prev is not None and prev[0].shape == (prob.n_int, prob.nd):
+            say(f"limit {base.name}: warm start from the earlier schedule {prev[1]}")
+            starts = {"cached": np.clip(prev[0], prob.k_min, prob.k_max)}
+        else:
+            starts = starting_points(prob, settings.starts)
+        for name, K0 in starts.items():
             tasks.append((len(probs) - 1, (base, settings, name, K0)))
     outs = map_parallel(_optimise_task, [t for _, t in tasks], workers,
                         label="limit optimisations", scheduler=scheduler)
@@ -136,9 +173,9 @@ def compute_limits(cases, workers: int = 2, log=None, scheduler: str | None = No
 
 
 def compute_limit(rig, settings: LimitSettings = LimitSettings(), workers: int = 2,
-                  log=None, scheduler: str | None = None) -> "LimitResult":
+                  log=None, scheduler: str | None = None, warm: bool = True) -> "LimitResult":
     """The limit of one rig (``compute_limits`` of one case)."""
-    return compute_limits([(rig, settings)], workers, log, scheduler)[0]
+    return compute_limits([(rig, settings)], workers, log, scheduler, warm)[0]
 
 
 # ---------------------------------------------------------------------------
@@ -185,12 +222,14 @@ def _read_cached(path: Path | None):
 
 
 def limits_for(cases, workers: int = 2, refresh: bool = False, log=None,
-               scheduler: str | None = None) -> list:
+               scheduler: str | None = None, warm: bool = True) -> list:
     """Cached ``compute_limits``: cases [(rig, LimitSettings)] found under
-    ``cache_dir()`` are read back, the others computed (together, on
+    ``cache_dir()`` are read back (``refresh``: none, and no warm start),
+    the others computed (together, on
     ``workers`` processes or the Dask cluster of ``scheduler``) and stored
     here (a Dask worker keeps its finished tasks under its own cache_dir())."""
     cases = list(cases)
+    warm = warm and not refresh        # --refresh: from scratch, no earlier schedule
     paths = [_cache_path(r, s) for r, s in cases]
     out = [None if refresh else _read_cached(p) for p in paths]
     todo = [i for i, r in enumerate(out) if r is None]
@@ -205,7 +244,7 @@ def limits_for(cases, workers: int = 2, refresh: bool = False, log=None,
                 f.unlink(missing_ok=True)
     if todo:
         for i, res in zip(todo, compute_limits([cases[i] for i in todo], workers, log,
-                                                   scheduler)):
+                                                   scheduler, warm)):
             out[i] = res
             if paths[i] is None:
                 continue
@@ -222,7 +261,7 @@ def limits_for(cases, workers: int = 2, refresh: bool = False, log=None,
 def limit_for(rig, lag_s: float | None = None, duration_s: float = WINDOW_S,
               ring_inertia_kgm2: float | None = None, workers: int = 2,
               refresh: bool = False, log=None, scheduler: str | None = None,
-              **settings_kw) -> LimitResult:
+              warm: bool = True, **settings_kw) -> LimitResult:
     """The cached limit of a rig (``compute_limit``): the first call computes
     and stores it under ``cache_dir()/limit-<key>.json`` (key: the code of
     CACHE_STAGES, the rig's content, the settings, LIMIT_VERSION); later calls
@@ -230,7 +269,7 @@ def limit_for(rig, lag_s: float | None = None, duration_s: float = WINDOW_S,
     further ``LimitSettings`` fields."""
     settings = LimitSettings(lag_s=lag_s, duration_s=duration_s,
                              ring_inertia_kgm2=ring_inertia_kgm2, **settings_kw)
-    return limits_for([(rig, settings)], workers, refresh, log, scheduler)[0]
+    return limits_for([(rig, settings)], workers, refresh, log, scheduler, warm)[0]
 
 
 def cached_limit(rig, lag_s: float | None = None, duration_s: float = WINDOW_S,
@@ -243,4 +282,4 @@ def cached_limit(rig, lag_s: float | None = None, duration_s: float = WINDOW_S,
 
 
 __all__ = ["CACHE_STAGES", "cache_dir", "cache_key", "cached_limit", "compute_limit",
-           "compute_limits", "limit_for", "limits_for"]
+           "compute_limits", "limit_for", "limits_for", "previous_schedule"]

@@ -55,13 +55,14 @@ def damper_demand(res) -> dict:
             "slip_max_rad_s": slip}
 
 
-def evaluate(rig, t_end: float = ms.WINDOW_S, setup=None) -> dict:
+def evaluate(rig, t_end: float = ms.WINDOW_S, setup=None, **sim_kw) -> dict:
     """``closed_loop.compare`` over [0, t_end] (the paper's measure) plus
     the damper demand of each controlled run and the passive optimum's
     tie-break flag.  Returns the compare JSON (``Comparison.to_json``) with
-    "demand" per controlled mode."""
+    "demand" per controlled mode; ``sim_kw``: compare's (e.g.
+    ``output_rate_hz``: the chart's runs at 2 kHz, its figures are RMS)."""
     setup = setup or control_setup(rig)
-    cmp = closed_loop.compare(rig, duration_s=t_end, setup=setup, window_s=t_end)
+    cmp = closed_loop.compare(rig, duration_s=t_end, setup=setup, window_s=t_end, **sim_kw)
     summary = cmp.to_json()
     summary["passive_tie_break"] = bool(setup.passive.tie_break)
     for m in CONTROLLED:
@@ -170,10 +171,10 @@ def _chart_point(args):
     name = rig.name
     r = variant(rig, ring=ring, k_max=chart_k_max(ring), zeta={1: z1})
     setup = control_setup(r)
-    ev = evaluate(r, t_end, setup)
+    ev = evaluate(r, t_end, setup, output_rate_hz=ms.MEASURE_RATE_HZ)
     ret = passive_retardation(r, setup)
     return {"rig": name, "ring_kgm2": ring, "zeta1_target": z1,
-            "zeta": idf.modal_damping(hybrid.modal_line(r)).tolist(),
+            "zeta": idf.modal_damping(closed_loop.line_of(r)).tolist(),
             "reduction": _reductions(ev), "retardation": ret["retardation"],
             "k_passive": ev["k_passive"],
             "torque_max_nm": {m: max(ev["modes"][m]["demand"]["torque_max_nm"])

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..analysis.measures import WINDOW_S
+from ..analysis.measures import MEASURE_RATE_HZ, WINDOW_S
 from .phases import SCORE_PHASES, TUNING_PHASES, load_phase_rig
 from .sweep import map_parallel
 
@@ -57,6 +57,7 @@ def load_phase_spread(rig, modes, *, phases=SCORE_PHASES, workers: int = 2,
     ``compare``'s (mode "plugin" with a law).
     """
     phases = [float(p) for p in phases]
+    sim_kw.setdefault("output_rate_hz", MEASURE_RATE_HZ)   # RMS figures only: no peaks
     kw = dict(duration_s=duration_s, model=model, window_s=window_s, law=law,
               law_params=law_params, **sim_kw)
     outs = map_parallel(_phase_task, [(rig, p, tuple(modes), kw) for p in phases],

@@ -31,6 +31,7 @@ coordinate), torques in N m per unit modal coordinate, gamma^2 in kg m^2.
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -284,7 +285,7 @@ class HybridModel:
     def _gauss(self, link, n_modes_max_w):
         k = n_modes_max_w * link.wave_number_factor() * link.length_m
         npts = int(12 + 3 * k)
-        g, wts = np.polynomial.legendre.leggauss(npts)
+        g, wts = _leggauss(npts)
         xi = 0.5 * link.length_m * (g + 1.0)
         return link.x_start_m + xi, 0.5 * link.length_m * wts
 
@@ -395,6 +396,16 @@ class HybridModel:
 def build(rig: Rig) -> HybridModel:
     """Hybrid model of ``rig``."""
     return HybridModel(rig, build_chain(rig))
+
+
+@functools.lru_cache(maxsize=64)
+def _leggauss(npts: int):
+    """Gauss-Legendre nodes and weights on [-1, 1] (kept: the projections
+    ask for the same few point counts thousands of times)."""
+    g, w = np.polynomial.legendre.leggauss(npts)
+    g.setflags(write=False)
+    w.setflags(write=False)
+    return g, w
 
 
 def modal_line(rig: Rig, n_modes: int | None = None,

@@ -35,18 +35,24 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from ..analysis.measures import WINDOW_S, butter_lowpass_filtfilt, paper_parts, paper_summary
+from ..analysis.measures import (PEAK_RATE_HZ, WINDOW_S, butter_lowpass_filtfilt,
+                                 measure_parts, paper_summary)
 from ..model.lines import build_line, first_elastic_hz
 from ..model.rig import with_parameters
 from ..plant import plant as _plant
 from ..plant.adjoint import Sensitivity
 
 #: bump when the computation changes (invalidates the disk cache)
-LIMIT_VERSION = 1
+LIMIT_VERSION = 2
 #: p of the smooth peak (p-norm over the window's samples)
 PEAK_P = 16.0
-#: the starts of the multi-start optimisation
-STARTS = ("passive", "k_max", "semi-active", "best-constant")
+#: every start the multi-start optimisation knows
+ALL_STARTS = ("passive", "k_max", "semi-active", "best-constant")
+#: the default starts: one per core of a 2-core machine.  Of the four, these
+#: two won on the bundled rigs (nominal: semi-active 64.433 %, best-constant
+#: 64.436 %; reverse: best-constant 51.124 %, the others 51.235-51.275 %, 300
+#: iterations each, LIMIT_VERSION 1); passive and k_max stay available by name
+STARTS = ("semi-active", "best-constant")
 
 
 @dataclass(frozen=True)
@@ -60,8 +66,13 @@ class LimitSettings:
     window_s : end of the measure's window [s].
     output_rate_hz : row rate of the run [Hz] (as ``compare``).
     peak_weight : weight of the smooth-peak objective (0: dynamic RMS only).
-    max_iter : L-BFGS-B iterations per start.
-    starts : names of the starts (``STARTS``).
+    max_iter : L-BFGS-B iterations per start (at most).
+    starts : names of the starts (``STARTS``; any of ``ALL_STARTS``).
+    stop_points, stop_window : early stop: a start ends once its objective
+        fell by less than ``stop_points`` [points of %] over the last
+        ``stop_window`` iterations (0: run to max_iter or L-BFGS-B's own
+        convergence).  On the bundled rigs' histories of 300 iterations the
+        default (0.01 over 20) ends 0.01-0.02 points above the full run.
     """
 
     lag_s: float | None = None
@@ -73,6 +84,8 @@ class LimitSettings:
     peak_weight: float = 0.0
     max_iter: int = 300
     starts: tuple = STARTS
+    stop_points: float = 0.01
+    stop_window: int = 20
 
 
 def rig_variant(rig, lag_s: float | None = None, ring_inertia_kgm2: float | None = None):
@@ -211,9 +224,12 @@ class LimitProblem:
 # ---------------------------------------------------------------------------
 # Optimisation
 # ---------------------------------------------------------------------------
-def optimise(problem: LimitProblem, K0, max_iter: int = 300, on_iteration=None) -> dict:
+def optimise(problem: LimitProblem, K0, max_iter: int = 300, on_iteration=None,
+             stop_points: float = 0.0, stop_window: int = 20) -> dict:
     """L-BFGS-B from the schedule K0 (n_int, nd) or a constant (nd,);
-    ``on_iteration()`` is called after each iteration (progress).
+    ``on_iteration()`` is called after each iteration (progress).  Early
+    stop (``stop_points`` > 0): once the objective fell by less than
+    ``stop_points`` [points] over the last ``stop_window`` iterations.
 
     Returns {"K": (n_int, nd), "objective", "start_objective", "iterations",
     "evaluations", "history" (objective per iteration, the start first)}."""
@@ -233,6 +249,9 @@ def optimise(problem: LimitProblem, K0, max_iter: int = 300, on_iteration=None) 
         hist.append(float(last["J"]))
         if on_iteration is not None:
             on_iteration()
+        if (stop_points > 0 and len(hist) > stop_window
+                and hist[-1 - stop_window] - hist[-1] < stop_points):
+            raise StopIteration     # scipy >= 1.11: ends the run at this iterate
 
     e0 = problem.n_evals
     res = minimize(fun, u0, jac=True, method="L-BFGS-B", bounds=problem.bounds(),
@@ -306,7 +325,7 @@ def starting_points(problem: LimitProblem, names=STARTS, setup=None) -> dict:
         elif name == "best-constant":
             out[name] = None
         else:
-            raise ValueError(f"unknown start {name!r}; one of {STARTS}")
+            raise ValueError(f"unknown start {name!r}; one of {ALL_STARTS}")
     return out
 
 
@@ -374,12 +393,16 @@ def evaluate_schedule(rig, times, K, duration_s: float = WINDOW_S,
                       window_s: float = WINDOW_S) -> dict:
     """The paper's summary (``paper_summary``) of an open-loop schedule run
     through ``plant.simulate`` (control period = the interval), against the
-    uncontrolled run: the same path as ``compare``'s modes."""
-    tr = run_schedule(rig, times, K, duration_s)
-    off = _plant.simulate(rig, duration_s=duration_s)
+    uncontrolled run: the same path as ``compare``'s modes (recorded at
+    PEAK_RATE_HZ: the RMS figures from the rows at 2 kHz, the peaks from
+    every integrator step, ``measures.measure_parts``)."""
+    tr = run_schedule(rig, times, K, duration_s, output_rate_hz=PEAK_RATE_HZ)
+    off = _plant.simulate(rig, duration_s=duration_s, output_rate_hz=PEAK_RATE_HZ)
     line = build_line(rig, "hybrid")
-    return paper_summary(paper_parts(tr, window_s, line), paper_parts(off, window_s, line),
-                         list(tr.segment_names), float(rig.rated_torque_nm))
+    parts, peaks = measure_parts(tr, window_s, line)
+    return paper_summary(parts, measure_parts(off, window_s, line)[0],
+                         list(tr.segment_names), float(rig.rated_torque_nm),
+                         peak_parts=peaks)
 
 
 def settings_dict(s: LimitSettings) -> dict:
@@ -389,6 +412,6 @@ def settings_dict(s: LimitSettings) -> dict:
     return d
 
 
-__all__ = ["LIMIT_VERSION", "LimitSettings", "LimitProblem", "LimitResult", "Schedule",
+__all__ = ["ALL_STARTS", "LIMIT_VERSION", "LimitSettings", "LimitProblem", "LimitResult", "Schedule",
            "best_constant", "limit_trace", "run_schedule", "evaluate_schedule",
            "filter_operator", "optimise", "rig_variant", "settings_dict", "starting_points"]

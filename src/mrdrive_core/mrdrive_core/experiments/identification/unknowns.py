@@ -162,10 +162,34 @@ def modal_damping(line, n: int = 3) -> np.ndarray:
     return np.array(out)
 
 
+#: what ``_kept`` keeps: per process, by (kind, the rig's content); a chart
+#: moves one rig's mode-1 damping to many values, all from the same
+#: sensitivity and the same current damping
+_KEPT: dict = {}
+
+
+def _kept(kind, rig: Rig, build):
+    """``build()`` of ``rig``, computed once per process for the rig's content
+    (``io.diskcache.rig_fingerprint``); arrays are returned as copies."""
+    from ...io.diskcache import rig_fingerprint
+
+    key = (kind, rig_fingerprint(rig))
+    if key not in _KEPT:
+        if len(_KEPT) > 32:
+            _KEPT.clear()
+        _KEPT[key] = build()
+    v = _KEPT[key]
+    return {k: a.copy() for k, a in v.items()} if isinstance(v, dict) else v.copy()
+
+
 def damping_sensitivity(rig: Rig, n: int = 3) -> dict:
     """d zeta_m / d p for each line-damping unknown p [1/unit of p]: zeta is
     linear in them; from the modal line's diagonal, zeta_m = C_mm / (2
-    omega_m M_mm) (light damping).  {name: (n,) array}."""
+    omega_m M_mm) (light damping).  {name: (n,) array} (``_kept``)."""
+    return _kept(("sensitivity", int(n)), rig, lambda: _damping_sensitivity(rig, n))
+
+
+def _damping_sensitivity(rig: Rig, n: int) -> dict:
     zero = {k: 0.0 for k in DAMPING_PATHS}
     out = {}
     for k in DAMPING_PATHS:
@@ -222,7 +246,8 @@ def with_mode_damping(rig: Rig, mode: int, zeta: float) -> Rig:
     ratio is ``zeta`` [-] (the other dashpots kept; clipped at 0)."""
     key = next(k for k, (_, m) in COUPLING_MODES.items() if m == mode)
     S = damping_sensitivity(rig)[key][mode - 1]
-    z_now = modal_damping(hybrid.modal_line(rig))[mode - 1]
+    z_now = _kept("zeta", rig, lambda: np.asarray(modal_damping(hybrid.modal_line(rig)),
+                                                dtype=float))[mode - 1]
     d = line_damping(rig)[key] + (zeta - z_now) / S
     return with_line_damping(rig, **{key: max(d, 0.0)})
 
