@@ -29,7 +29,8 @@ def add_arguments(p) -> None:
     p.add_argument("--no-limit", action="store_true",
                    help="leave out the offline limit (the best open-loop k(t), "
                         "`mrdrive limit`; read from the disk cache, else computed: "
-                        "1.5-3 min per rig on 2 cores the first time)")
+                        "1-1.5 min of CPU per rig the first time, less from an earlier "
+                        "schedule in the cache, docs/limit.md)")
     p.add_argument("--receding", action="store_true",
                    help="add mode receding: the receding-horizon law on the plant's model "
                         "(docs/control.md section 9.8; batch only, about 30 s per rig)")

@@ -77,8 +77,8 @@ def add_arguments(p) -> None:
                         "another mrdrive process on this machine holds it")
     p.add_argument("--limit", action="store_true",
                    help="compute the offline limit (the best open-loop k(t), `mrdrive "
-                        "limit`) for the report if it is not in the cache: 1.5-3 min "
-                        "per rig on 2 cores the first time (default: shown when cached)")
+                        "limit`) for the report if it is not in the cache: 1-1.5 min "
+                        "of CPU per rig the first time (default: shown when cached)")
     p.add_argument("--jobs", type=checks.integer(1, 8), default=2,
                    help="graphs running at the same time, each on a ROS domain of its own "
                         "(default 2; 1 with --domain)")

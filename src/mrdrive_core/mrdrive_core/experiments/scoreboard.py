@@ -12,8 +12,9 @@ know the rig, not the run); mode ``receding`` is given the phase of each
 run (its model is the rig run at that phase, docs/control.md section 9.8).
 
 The offline limit is not in the spread: it is one optimisation per run
-(1.5-3 min per rig and phase on 2 cores, ``experiments.limit_runs``), so
-its 8 phases would cost 12-24 min per rig; it stays at phase 0.
+(1-1.5 min of CPU per rig and phase from a cold cache, its two starts on 2
+cores, ``experiments.limit_runs``), so its 8 phases would cost 8-12 min of
+CPU per rig; it stays at phase 0.
 
 The phases fan out over ``sweep.map_parallel`` (``workers`` processes, or
 the Dask cluster of ``scheduler``).
@@ -28,8 +29,8 @@ from .phases import SCORE_PHASES, TUNING_PHASES, load_phase_rig
 from .sweep import map_parallel
 
 #: why the limit has no phase-averaged figure (the JSON's ``limit_note``)
-LIMIT_NOTE = ("the limit is at phase 0 only: one optimisation per run costs 1.5-3 min "
-              "per rig and phase on 2 cores, 12-24 min for the 8 phases")
+LIMIT_NOTE = ("the limit is at phase 0 only: one optimisation per run costs 1-1.5 min of "
+              "CPU per rig and phase on 2 cores, 8-12 min for the 8 phases")
 
 
 def _phase_task(task) -> dict:
