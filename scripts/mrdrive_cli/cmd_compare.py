@@ -8,7 +8,7 @@ import sys
 
 import numpy as np
 
-from mrdrive_cli import checks
+from mrdrive_cli import checks, jobs
 from mrdrive_cli.output import emit_json, print_table
 
 HELP = ("run the uncontrolled, passive (eq. 10), semi-active (eq. 9) and feedback "
@@ -29,7 +29,8 @@ def add_arguments(p) -> None:
     p.add_argument("--no-limit", action="store_true",
                    help="leave out the offline limit (the best open-loop k(t), "
                         "`mrdrive limit`; read from the disk cache, else computed: "
-                        "1.5-3 min per rig on 2 cores the first time)")
+                        "1-1.5 min of CPU per rig the first time, less from an earlier "
+                        "schedule in the cache, docs/limit.md)")
     p.add_argument("--receding", action="store_true",
                    help="add mode receding: the receding-horizon law on the plant's model "
                         "(docs/control.md section 9.8; batch only, about 30 s per rig)")
@@ -40,16 +41,18 @@ def add_arguments(p) -> None:
     p.add_argument("--law-params", metavar="JSON", default="",
                    help="the law's own parameters: one JSON/YAML mapping passed as keyword "
                         "arguments to its class (e.g. '{\"c\": 2.0}')")
-    p.add_argument("--rate", type=checks.number(2000.0, 100000.0, unit="Hz"),
-                   default=checks.SIMULATION_RATE_HZ,
-                   help="recording rate of the runs [Hz], 2000 to 100000 (default 2000). The "
-                        "peaks are read from the recorded rows: at 2 kHz they under-read "
-                        "the brake input's by up to 5.2 %% (docs/results.md); take peaks "
-                        "at --rate 10000 (the RMS figures move by < 0.01 point)")
+    p.add_argument("--rate", type=checks.number(2000.0, 100000.0, unit="Hz"), default=None,
+                   help="recording rate of the runs [Hz], 2000 to 100000 (default 10000: "
+                        "every step of the plant's integrator). The peaks are read from "
+                        "every recorded row, the RMS figures from the rows at 2 kHz when "
+                        "the rate is a multiple of 2 kHz; --rate 2000 reads the peaks at "
+                        "2 kHz too, which under-reads the brake input's by up to 5.2 %% "
+                        "(docs/results.md)")
     p.add_argument("--no-phases", action="store_true",
                    help="leave out the 8 load phases of the scoreboard (every mode again "
                         "with the tool's steps at (2j+1) pi/8, disjoint from the tuning "
                         "phases; about 8 times the run time of the modes): load phase 0 only")
+    jobs.scheduler_option(p, what="the 8 load phases and the limit's starts")
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
     p.add_argument("--plot", metavar="DIR",
                    help="write Fig. 5/9-like torque plots and the Fig. 6-like k(t)")
@@ -64,7 +67,8 @@ def run(args) -> int:
     rig = checks.load_rig(args.rig)
     checks.need_dampers(rig, "compare (passive and semi-active runs)")
     duration = args.duration or CONTROL.get(rig.control, "duration_s")
-    checks.check_history(rig, duration, args.rate, rate_option="--rate")
+    from mrdrive_core.analysis.measures import PEAK_RATE_HZ
+    checks.check_history(rig, duration, args.rate or PEAK_RATE_HZ, rate_option="--rate")
     if args.plot:
         checks.writable_dir(args.plot, "--plot")
     print(f"compare: {rig.name}, plant {args.model}: building FRF tables ...",
@@ -86,7 +90,8 @@ def run(args) -> int:
     cmp = closed_loop.compare(
         rig, duration_s=duration, model=args.model, setup=setup, modes=modes,
         limit=not args.no_limit, law=args.law or None, law_params=args.law_params,
-        **({} if args.rate == checks.SIMULATION_RATE_HZ else {"output_rate_hz": args.rate}),
+        limit_options=None if args.scheduler is None else {"scheduler": args.scheduler},
+        **({} if args.rate is None else {"output_rate_hz": args.rate}),
         limit_log=lambda msg: print(f"compare: limit: {msg}", file=sys.stderr))
     spread = None
     if not args.no_phases:
@@ -95,9 +100,10 @@ def run(args) -> int:
         print(f"compare: the same modes at {len(scoreboard.SCORE_PHASES)} load phases ...",
               file=sys.stderr)
         spread = scoreboard.load_phase_spread(rig, modes, duration_s=duration,
+                                              scheduler=args.scheduler,
                                               model=args.model, law=args.law or None,
                                               law_params=args.law_params,
-                                              **({} if args.rate == checks.SIMULATION_RATE_HZ
+                                              **({} if args.rate is None
                                                  else {"output_rate_hz": args.rate}))
     if args.plot:
         figures.compare_figures(args.plot, rig,

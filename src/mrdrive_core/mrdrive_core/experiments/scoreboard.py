@@ -12,23 +12,25 @@ know the rig, not the run); mode ``receding`` is given the phase of each
 run (its model is the rig run at that phase, docs/control.md section 9.8).
 
 The offline limit is not in the spread: it is one optimisation per run
-(1.5-3 min per rig and phase on 2 cores, ``experiments.limit_runs``), so
-its 8 phases would cost 12-24 min per rig; it stays at phase 0.
+(1-1.5 min of CPU per rig and phase from a cold cache, its two starts on 2
+cores, ``experiments.limit_runs``), so its 8 phases would cost 8-12 min of
+CPU per rig; it stays at phase 0.
 
-The phases fan out over ``sweep.map_parallel`` (``workers`` processes).
+The phases fan out over ``sweep.map_parallel`` (``workers`` processes, or
+the Dask cluster of ``scheduler``).
 Units: phases in rad; measures in %.
 """
 from __future__ import annotations
 
 import numpy as np
 
-from ..analysis.measures import WINDOW_S
+from ..analysis.measures import MEASURE_RATE_HZ, WINDOW_S
 from .phases import SCORE_PHASES, TUNING_PHASES, load_phase_rig
 from .sweep import map_parallel
 
 #: why the limit has no phase-averaged figure (the JSON's ``limit_note``)
-LIMIT_NOTE = ("the limit is at phase 0 only: one optimisation per run costs 1.5-3 min "
-              "per rig and phase on 2 cores, 12-24 min for the 8 phases")
+LIMIT_NOTE = ("the limit is at phase 0 only: one optimisation per run costs 1-1.5 min of "
+              "CPU per rig and phase on 2 cores, 8-12 min for the 8 phases")
 
 
 def _phase_task(task) -> dict:
@@ -44,6 +46,7 @@ def _phase_task(task) -> dict:
 
 
 def load_phase_spread(rig, modes, *, phases=SCORE_PHASES, workers: int = 2,
+                      scheduler: str | None = None,
                       duration_s: float | None = None, model: str = "hybrid",
                       window_s: float = WINDOW_S, law: str | None = None,
                       law_params=None, **sim_kw) -> dict:
@@ -55,10 +58,11 @@ def load_phase_spread(rig, modes, *, phases=SCORE_PHASES, workers: int = 2,
     ``compare``'s (mode "plugin" with a law).
     """
     phases = [float(p) for p in phases]
+    sim_kw.setdefault("output_rate_hz", MEASURE_RATE_HZ)   # RMS figures only: no peaks
     kw = dict(duration_s=duration_s, model=model, window_s=window_s, law=law,
               law_params=law_params, **sim_kw)
     outs = map_parallel(_phase_task, [(rig, p, tuple(modes), kw) for p in phases],
-                        workers, label="load phases")
+                        workers, label="load phases", scheduler=scheduler)
     table = {}
     for mode in outs[0]:
         v = np.array([o[mode] for o in outs], dtype=float)
