@@ -37,9 +37,10 @@ def add_arguments(p) -> None:
                    help="fit a recorded uncontrolled (off) or passive start-up of the rig: "
                         "encoder speeds and torque meters only; give it twice (an off and a "
                         "passive start-up) to fit them together (docs/identification.md §9)")
-    p.add_argument("--meters", metavar="SEG[,SEG]",
-                   help="with --from: the segments that are torque meters (default: the "
-                        "rig's sensing torque meters, else every segment the log carries)")
+    p.add_argument("--meters", metavar="NAME[,NAME]",
+                   help="with --from: the torque meters, named segments or couplings with "
+                        "a built-in meter (default: the rig's sensing torque meters, else "
+                        "every segment the log carries)")
     p.add_argument("--workers", type=checks.integer(1, 256), default=2,
                    help="worker processes of the f2 scan, 1 to 256 (default 2)")
     p.add_argument("--write", nargs="?", const=True, default=None, metavar="NEW.yaml",

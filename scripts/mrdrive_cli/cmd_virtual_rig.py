@@ -24,26 +24,28 @@ def add_arguments(parser) -> None:
                         "default 47800)")
     parser.add_argument("--period", type=POSITIVE_S, default=1e-3,
                         help="acquisition period [s] (default 0.001)")
-    parser.add_argument("--lines", type=LINES, default=2048,
+    src = "default: the rig file's sensing section, docs/sensing.md; an ideal rig: "
+    parser.add_argument("--encoders", default=None,
+                        help="comma-separated cross-sections (rig sensors) with a shaft "
+                        f"encoder ({src}every sensor)")
+    parser.add_argument("--lines", type=LINES, default=None,
                         help="lines per revolution of the shaft encoders (x4 counts; "
-                        "default 2048)")
-    parser.add_argument("--ring-lines", type=LINES, default=2048, dest="ring_lines",
-                        help="lines per revolution of the ring encoders (default 2048)")
-    parser.add_argument("--torque-meters", default="coupling_1,coupling_2",
-                        dest="torque_meters",
+                        f"{src}2048)")
+    parser.add_argument("--ring-lines", type=LINES, default=None, dest="ring_lines",
+                        help=f"lines per revolution of the ring encoders ({src}2048)")
+    parser.add_argument("--torque-meters", default=None, dest="torque_meters",
                         help="comma-separated couplings with a torque meter "
-                        "(default coupling_1,coupling_2)")
+                        f"({src}coupling_1,coupling_2)")
     parser.add_argument("--torque-bandwidth", type=checks.number(0.0, lo_open=True,
                                                                  unit="Hz"),
-                        default=1000.0, dest="torque_bandwidth",
-                        help="first-order bandwidth of the torque meters [Hz] "
-                        "(default 1000)")
+                        default=None, dest="torque_bandwidth",
+                        help=f"first-order bandwidth of the torque meters [Hz] ({src}1000)")
     parser.add_argument("--torque-noise", type=checks.number(0.0, unit="N m"),
-                        default=0.05, dest="torque_noise",
+                        default=None, dest="torque_noise",
                         help="white noise of the torque meters [N m, 1 sigma] "
-                        "(default 0.05)")
-    parser.add_argument("--seed", type=checks.integer(0), default=0,
-                        help="seed of the torque meters' noise (default 0)")
+                        f"({src}0.05)")
+    parser.add_argument("--seed", type=checks.integer(0), default=None,
+                        help=f"seed of the torque meters' noise ({src}0)")
     parser.add_argument("--i-max", type=checks.number(0.0, 100.0, lo_open=True, unit="A"),
                         default=2.0, dest="i_max",
                         help="largest coil current [A]: k_max there, k_min at 0 A "
@@ -65,8 +67,17 @@ def run(args) -> int:
     except ValueError as exc:
         raise checks.UsageError(f"--host: {exc}") from None
     rig = checks.load_rig(args.rig)
-    meters = tuple(m.strip() for m in args.torque_meters.split(",") if m.strip())
-    for m in meters:
+    def names(v):
+        return None if v is None else tuple(m.strip() for m in v.split(",") if m.strip())
+
+    meters = names(args.torque_meters)
+    encoders = names(args.encoders)
+    sensors = {s.name for s in rig.sensors}
+    for e in encoders or ():
+        if e not in sensors:
+            raise checks.UsageError(f"--encoders: rig {rig.name} has no sensor {e!r} "
+                                    f"(have: {', '.join(sorted(sensors))})")
+    for m in meters or ():
         try:
             kind = rig.element(m).kind
         except KeyError:
@@ -76,7 +87,8 @@ def run(args) -> int:
             raise checks.UsageError(f"--torque-meters: {m!r} is a {kind}, not a coupling")
     config = vr.RigConfig(
         rig=args.rig, model=args.model, host=args.host, port=args.port,
-        period_s=args.period, encoder_lines=args.lines, ring_encoder_lines=args.ring_lines,
+        period_s=args.period, encoders=encoders, encoder_lines=args.lines,
+        ring_encoder_lines=args.ring_lines,
         torque_meters=meters, torque_bandwidth_hz=args.torque_bandwidth,
         torque_noise_nm=args.torque_noise, seed=args.seed, i_max_a=args.i_max,
         watchdog_s=args.watchdog, drop_burst=args.drop_burst)

@@ -29,6 +29,7 @@ import pytest
 from mrdrive_core.experiments.identification import from_log
 from mrdrive_core.experiments.identification import unknowns
 from mrdrive_core.io import runlog
+from mrdrive_core.model import sensing
 from mrdrive_core.model.rig import load_rig
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -76,22 +77,25 @@ def cli(*args, timeout=600):
 
 def encoder_speeds(t_fine, w_fine, period_s, lines=ENCODER_LINES):
     """Speeds [rad/s] an incremental encoder of ``lines`` lines (x4 decoding)
-    gives every ``period_s``: the angle (trapezoid of the fine speeds)
-    quantised to counts, speed = count difference over the period."""
+    gives every ``period_s``: the angle (trapezoid of the fine speeds) as
+    counts (``model.sensing.encoder_count``), speed = count difference over
+    the period (``model.sensing.count_speed``; 0 at t = 0)."""
     dt = t_fine[1] - t_fine[0]
     theta = np.concatenate([np.zeros((1, w_fine.shape[1])),
                             np.cumsum(0.5 * (w_fine[1:] + w_fine[:-1]) * dt, axis=0)])
     step = int(round(period_s / dt))
-    res = 2 * math.pi / (4 * lines)
-    counts = np.floor(theta[::step] / res + 1e-9)
-    speed = np.zeros_like(counts)
-    speed[1:] = np.diff(counts, axis=0) * res / period_s
+    counts = sensing.encoder_count(theta[::step], lines)
+    speed = np.zeros(counts.shape)
+    speed[1:] = sensing.count_speed(counts[1:], counts[:-1], lines, period_s)
     return speed
 
 
-def meter_torques(T, sigma_nm, seed):
-    """Torque-meter readings: the elastic torque plus Gaussian noise [N m]."""
-    return T + np.random.default_rng(seed).normal(0.0, sigma_nm, T.shape)
+def meter_torques(T, sigma_nm, seed, period_s=PERIOD_S, bandwidth_hz=math.inf):
+    """Torque-meter readings [N m] of the torques T (n, n_m), one row per
+    period: ``model.sensing.TorqueMeters`` (its first-order low-pass of
+    ``bandwidth_hz``, none by default, plus Gaussian noise of ``sigma_nm``)."""
+    meters = sensing.TorqueMeters(T.shape[1], bandwidth_hz, sigma_nm, seed, period_s)
+    return np.array([meters.update(row) for row in T])
 
 
 def hidden_rig(model):
@@ -179,18 +183,35 @@ def test_record_reads_only_what_a_rig_measures(tmp_path):
 
 @pytest.mark.slow
 def test_identify_from_recording_of_hidden_rig(tmp_path):
-    (off, passive), model, hidden = write_hidden_recording(tmp_path)
-    new = tmp_path / "updated.yaml"
-    out = cli("identify", "--from", off, "--from", passive, "--write", new, "--json",
-              timeout=3000)
+    paths, model, hidden = write_hidden_recording(tmp_path)
+    identify_and_check(paths, tmp_path / "updated.yaml", model, hidden)
+
+
+def identify_and_check(paths, new: Path, model, hidden, timeout: float = 3000) -> None:
+    """`identify --from P1 --from P2 --write NEW --json`, then
+    ``assert_identified`` on its answer."""
+    args = [a for p in paths for a in ("--from", p)]
+    out = cli("identify", *args, "--write", new, "--json", timeout=timeout)
     assert out.returncode == 0, out.stderr
-    res = json.loads(out.stdout)
+    assert "updated from the recording" in new.read_text()
+    assert_identified(json.loads(out.stdout), model, hidden, load_rig(new))
+
+
+def assert_identified(res: dict, model, hidden, updated) -> None:
+    """Issue 21's acceptance of the fit ``res`` (``identify --from --json``)
+    of recordings of ``hidden`` started from ``model``: f1-f3 within 1 %,
+    zeta1 within 20 %, the ring inertia within 10 %, the updated rig file
+    ``updated`` holding it, and the semi-active and feedback reductions
+    within 2 points of the hidden rig's.  Each check is one the model rig
+    alone fails, so every assertion can fail."""
     fitted = {f["name"]: f for f in res["fitted"]}
+    assert all(len(f["bound_2sigma"]) == 2 for f in res["fitted"])
+    assert res["residual"]["rms_relative"] < res["initial_residual"]["rms_relative"]
     truth = from_log.modal_figures(hidden)
     prior = from_log.modal_figures(model)
     for k in ("f1_hz", "f2_hz", "f3_hz"):
         # the start is off by more than the tolerance, so the test can fail
-        assert abs(prior[k] / truth[k] - 1) > 0.01 or k == "f2_hz"
+        assert abs(prior[k] / truth[k] - 1) > 0.01
         assert abs(fitted[k]["value"] / truth[k] - 1) < 0.01, (k, fitted[k], truth[k])
     assert abs(prior["zeta1"] / truth["zeta1"] - 1) > 0.2
     assert abs(fitted["zeta1"]["value"] / truth["zeta1"] - 1) < 0.20
@@ -198,8 +219,6 @@ def test_identify_from_recording_of_hidden_rig(tmp_path):
     assert abs(from_log.ring_inertia(model) / J_true - 1) > 0.1
     assert abs(fitted["ring_inertia"]["value"] / J_true - 1) < 0.10
     # the written file is a valid rig file holding the fitted values
-    updated = load_rig(new)
-    assert "updated from the recording" in new.read_text()
     assert abs(from_log.ring_inertia(updated) - fitted["ring_inertia"]["value"]) < 1e-9
     # the prediction: the controlled reductions of the hidden rig, on the
     # paper's three segments (the bundled nominal rig's)
@@ -228,6 +247,15 @@ def predicted_reductions(values: dict | None, hidden: bool = False) -> dict:
     return {m: float(v.dynamic_percent_of_off) for m, v in c.modes.items()}
 
 
+def print_recordings(mcaps, model, hidden) -> None:
+    """The recordings written and the hidden and model rigs' values, as JSON."""
+    print(json.dumps({"recordings": [str(m) for m in mcaps],
+                      "hidden": from_log.modal_figures(hidden),
+                      "hidden_ring_inertia_kgm2": from_log.ring_inertia(hidden),
+                      "model": from_log.modal_figures(model),
+                      "model_ring_inertia_kgm2": from_log.ring_inertia(model)}, indent=1))
+
+
 if __name__ == "__main__":
     # python tests/core/test_identify_from_log.py DIR: write the hidden rig's
     # recordings (DIR/hidden_off.mcap, DIR/hidden_passive.mcap) and the model
@@ -242,9 +270,4 @@ if __name__ == "__main__":
                           "hidden": predicted_reductions(None, hidden=True),
                           "model": predicted_reductions(None)}, indent=1))
         sys.exit(0)
-    mcaps, model_rig, hidden_rig_ = write_hidden_recording(out_dir)
-    print(json.dumps({"recordings": [str(m) for m in mcaps],
-                      "hidden": from_log.modal_figures(hidden_rig_),
-                      "hidden_ring_inertia_kgm2": from_log.ring_inertia(hidden_rig_),
-                      "model": from_log.modal_figures(model_rig),
-                      "model_ring_inertia_kgm2": from_log.ring_inertia(model_rig)}, indent=1))
+    print_recordings(*write_hidden_recording(out_dir))

@@ -5,8 +5,13 @@ ROS-free (no rclpy; ``scripts/mrdrive virtual-rig`` starts it).  It runs
 talks the UDP protocol of ``mrdrive_driver.device.protocol`` (version 1,
 docs/rig-protocol.md) on loopback, as a microcontroller or DAQ would:
 
-* **encoders**: one quadrature counter per measured cross-section of the
-  rig (the rig's ``sensors``) and per damper ring; ``lines`` per revolution
+* the instruments are the rig file's ``sensing`` section (docs/sensing.md:
+  its encoders, lines, torque meters, their bandwidth, noise and seed; an
+  ideal rig: ``SensingSpec``'s defaults, every measured cross-section an
+  encoder); ``RigConfig``'s fields (``virtual-rig --lines`` etc.) override
+  each of them explicitly;
+* **encoders**: one quadrature counter per encoder cross-section of the
+  rig and per damper ring; ``lines`` per revolution
   (x4 counts, ``protocol.QUADRATURE``), counter = floor(theta * 4 lines /
   2 pi) as a wrapping u32, theta the absolute angle since the rig started
   [rad]; an index pulse once per revolution at ``index_angle_rad`` latches
@@ -15,7 +20,8 @@ docs/rig-protocol.md) on loopback, as a microcontroller or DAQ would:
   over each period.
 * **torque meters** built into the couplings (default ``coupling_1`` and
   ``coupling_2``): the coupling's torque k_c (theta_b - theta_a) + d_c
-  (omega_b - omega_a) [N m] between its two hubs (the sign of the segment
+  (omega_b - omega_a) [N m] between its two hubs (``model.sensing.
+  coupling_torque``) (the sign of the segment
   torques, G J dtheta/dx), through a first-order low-pass of
   ``torque_bandwidth_hz`` (exact discretisation for a torque held over the
   period) plus white Gaussian noise of ``torque_noise_nm`` [N m, 1 sigma]
@@ -52,13 +58,13 @@ import socket
 import sys
 import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from mrdrive_core.model.rig import Rig, load_rig, probe_rig
 from mrdrive_core.model.sensing import (PROBE_OFFSET_M, TorqueMeters,  # noqa: F401 (public)
-                                        encoder_count)
+                                        SensingSpec, coupling_torque, encoder_count)
 from mrdrive_core.plant.plant import Plant
 from mrdrive_driver.device import protocol as pr
 from mrdrive_driver.device.actuator import CurrentMap
@@ -74,13 +80,23 @@ class RigConfig:
     rig, model : rig file (name or path) and plant model ("hybrid" | "fem").
     host, port : the UDP address it binds (loopback only; port 0: any free).
     period_s : acquisition period (one MEASUREMENT per period) [s].
+    The instruments come from the rig file's ``sensing`` section
+    (``model.sensing.SensingSpec``; an ideal rig's: its defaults, every
+    measured cross-section an encoder); each of these, when not None,
+    overrides it (``scripts/mrdrive virtual-rig --lines`` etc.):
+    encoders : the cross-sections (rig sensors) with a shaft encoder
+        (``sensing.encoders``; an ideal rig: every rig sensor).
     encoder_lines, ring_encoder_lines : lines per revolution of the shaft and
-        ring encoders (counts per revolution = 4 x lines).
+        ring encoders (counts per revolution = 4 x lines;
+        ``sensing.encoder_lines`` both).
     index_angle_rad : angle of the index mark [rad] (same for every encoder).
-    torque_meters : names of the coupling elements carrying a torque meter.
-    torque_bandwidth_hz : first-order bandwidth of the torque meters [Hz].
-    torque_noise_nm : white noise of the torque meters [N m, 1 sigma].
-    seed : seed of the noise.
+    torque_meters : names of the coupling elements carrying a torque meter
+        (``sensing.torque_meters``).
+    torque_bandwidth_hz : first-order bandwidth of the torque meters [Hz]
+        (``sensing.torque_bandwidth_hz``).
+    torque_noise_nm : white noise of the torque meters [N m, 1 sigma]
+        (``sensing.torque_noise_nm``).
+    seed : seed of the noise (``sensing.seed``).
     i_max_a : largest coil current of every damper [A].
     watchdog_s : hardware watchdog time [s].
     max_lag_s : the loop, when behind real time by more than this, gives up
@@ -93,13 +109,35 @@ class RigConfig:
     host: str = "127.0.0.1"
     port: int = DEFAULT_PORT
     period_s: float = 1e-3
-    encoder_lines: int = 2048
-    ring_encoder_lines: int = 2048
+    encoders: tuple[str, ...] | None = None
+    encoder_lines: int | None = None
+    ring_encoder_lines: int | None = None
     index_angle_rad: float = 0.0
-    torque_meters: tuple[str, ...] = ("coupling_1", "coupling_2")
-    torque_bandwidth_hz: float = 1000.0
-    torque_noise_nm: float = 0.05
-    seed: int = 0
+    torque_meters: tuple[str, ...] | None = None
+    torque_bandwidth_hz: float | None = None
+    torque_noise_nm: float | None = None
+    seed: int | None = None
+
+    def resolved(self, rig: Rig) -> "RigConfig":
+        """This config with every instrument left None taken from ``rig``'s
+        ``sensing`` section (``SensingSpec``; an ideal rig: the spec's
+        defaults and an encoder at every rig sensor)."""
+        spec = rig.sensing if isinstance(getattr(rig, "sensing", None), SensingSpec) \
+            else SensingSpec()
+        encoders = spec.encoders if spec.real else tuple(s.name for s in rig.sensors)
+
+        def pick(v, default):
+            return default if v is None else v
+
+        return replace(
+            self, encoders=tuple(pick(self.encoders, encoders)),
+            encoder_lines=int(pick(self.encoder_lines, spec.encoder_lines)),
+            ring_encoder_lines=int(pick(self.ring_encoder_lines, spec.encoder_lines)),
+            torque_meters=tuple(pick(self.torque_meters, spec.torque_meters)),
+            torque_bandwidth_hz=float(pick(self.torque_bandwidth_hz,
+                                           spec.torque_bandwidth_hz)),
+            torque_noise_nm=float(pick(self.torque_noise_nm, spec.torque_noise_nm)),
+            seed=int(pick(self.seed, spec.seed)))
     i_max_a: float = 2.0
     watchdog_s: float = 0.05
     max_lag_s: float = 0.1
@@ -179,11 +217,17 @@ class VirtualRig:
     """
 
     def __init__(self, config: RigConfig):
-        self.config = c = config
-        host = pr.check_loopback(c.host)
-        base = load_rig(c.rig)
+        host = pr.check_loopback(config.host)
+        base = load_rig(config.rig)
         if not base.dampers:
             raise ValueError(f"rig {base.name!r} has no dampers")
+        self.config = c = config.resolved(base)
+        shaft = {s.name: s for s in base.sensors}
+        for name in c.encoders:
+            if name not in shaft:
+                raise ValueError(f"encoders: rig {base.name!r} has no sensor {name!r} "
+                                 f"(have: {', '.join(shaft)})")
+        encoders = [shaft[n] for n in c.encoders]
         rig, self._probes = instrumented_rig(base, c.torque_meters)
         self.rig = base
         self.plant = Plant(rig, model=c.model)
@@ -191,7 +235,7 @@ class VirtualRig:
         self.plant.dt = c.period_s / steps
         self.plant.warm_up()
         sn = self.plant.schema.sensor_names
-        self._shaft_rows = np.array([sn.index(s.name) for s in base.sensors], dtype=int)
+        self._shaft_rows = np.array([sn.index(s.name) for s in encoders], dtype=int)
         self._probe_a = np.array([sn.index(a) for a, _ in self._probes], dtype=int)
         self._probe_b = np.array([sn.index(b) for _, b in self._probes], dtype=int)
         cpl = [rig.element(n) for n in c.torque_meters]
@@ -215,9 +259,9 @@ class VirtualRig:
         self.info = pr.Info(
             rig_name=base.name, period_ns=int(round(c.period_s * 1e9)),
             watchdog_ns=int(round(c.watchdog_s * 1e9)),
-            encoder_names=tuple(s.name for s in base.sensors) + self.damper_names,
-            encoder_kinds=(pr.KIND_SHAFT,) * len(base.sensors) + (pr.KIND_RING,) * nd,
-            encoder_lines=(c.encoder_lines,) * len(base.sensors)
+            encoder_names=tuple(s.name for s in encoders) + self.damper_names,
+            encoder_kinds=(pr.KIND_SHAFT,) * len(encoders) + (pr.KIND_RING,) * nd,
+            encoder_lines=(c.encoder_lines,) * len(encoders)
             + (c.ring_encoder_lines,) * nd,
             torque_meter_names=tuple(c.torque_meters), damper_names=self.damper_names,
             i_max_a=tuple(self.i_max.tolist()), k_at_zero=tuple(self.k_min),
@@ -333,7 +377,7 @@ class VirtualRig:
                                                       self._ring_angle]))
         omega = Cs @ v
         ia, ib = self._probe_a, self._probe_b
-        torque = self._kc * (theta[ib] - theta[ia]) + self._dc * (omega[ib] - omega[ia])
+        torque = coupling_torque(self._kc, self._dc, theta[ia], theta[ib], omega[ia], omega[ib])
         status = ((pr.STATUS_WATCHDOG if tripped else 0)
                   | (pr.STATUS_RUNNING if self.running else 0)
                   | (pr.STATUS_CLIPPED if self._clipped and not tripped else 0)

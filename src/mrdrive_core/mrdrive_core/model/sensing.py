@@ -187,6 +187,18 @@ def count_speed(counts, counts_before, lines, period_s):
     return 2.0 * math.pi * dc / (QUADRATURE * np.asarray(lines, dtype=float) * float(period_s))
 
 
+def coupling_torque(k_c, d_c, theta_a, theta_b, omega_a, omega_b):
+    """Torque [N m] a meter built into a coupling reads (before its filter and
+    noise): k_c (theta_b - theta_a) + d_c (omega_b - omega_a), the coupling's
+    spring k_c [N m/rad] and dashpot d_c [N m s/rad] across its two hubs'
+    angles theta [rad] and speeds omega [rad/s] (a: the motor-side hub, b:
+    the far hub; the sign of the segment torques, G J dtheta/dx).  Used by
+    ``plant.sensing.Sensors``, the virtual rig and the fit of ``identify
+    --from`` alike."""
+    return (np.asarray(k_c) * (np.asarray(theta_b) - np.asarray(theta_a))
+            + np.asarray(d_c) * (np.asarray(omega_b) - np.asarray(omega_a)))
+
+
 def count_angle(counts, lines):
     """The quantised angle [rad] of a count: 2 pi c / (4 lines)."""
     return 2.0 * math.pi * np.asarray(counts, dtype=float) / (QUADRATURE

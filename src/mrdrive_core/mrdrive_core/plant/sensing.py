@@ -17,7 +17,7 @@ import numpy as np
 from ..io.channels import Sample, Schema
 from ..model.rig import probe_rig
 from ..model.sensing import SensingSpec, TorqueMeters, count_angle, count_speed, \
-    encoder_count
+    coupling_torque, encoder_count
 
 
 class Sensors:
@@ -119,8 +119,8 @@ class Sensors:
         self._before = counts
         speeds = count_speed(counts, before, self._lines, T)
         ne = len(self._enc)
-        torque = (self._kc * (self._pb @ q - self._pa @ q)
-                  + self._dc * (self._pb @ v - self._pa @ v))
+        torque = coupling_torque(self._kc, self._dc, self._pa @ q, self._pb @ q,
+                                 self._pa @ v, self._pb @ v)
         sc = self.schema
         row = np.full(sc.n_columns, np.nan)
         row[0] = plant.t

@@ -9,7 +9,10 @@ read (``RigRecord``):
   carries (an encoder's speed is its count difference over the control
   period: the mean speed over the period, modelled by the trapezoid of the
   simulated speeds at the period's two ends);
-* the torque meters: the ``segment_torques`` [N m] of the metered segments;
+* the torque meters: the ``segment_torques`` [N m] of the meters, each a
+  named shaft segment (its elastic torque) or a coupling with a built-in
+  meter (a ``sensing: model: rig`` log and the virtual rig's: the coupling's
+  torque across its hubs through the meter's bandwidth, ``model.sensing``);
 * the damper commands the rig sent (``DamperCommand.k``), for the held k;
 * the damper coil currents ``coil_currents`` [A], when the log carries them
   (reported; the viscous dampers of the fit do not need them).
@@ -30,7 +33,11 @@ model rig's values (``PRIOR_WEIGHT``), continued over growing windows [0, w] (``
 the stiffnesses alone on short windows first, so that the frequency-like
 parameters start in the basin of the true minimum, as
 ``unknowns.fit_uncontrolled_run``; then the damping, then the run-up's
-ring and motor).  The line of the fit keeps ``FIT_MODES`` modes.
+ring and motor).  The line of the fit keeps ``FIT_MODES`` modes
+(``FIT_MODES_COUPLING`` with a coupling's meter).  A record may start up to
+``MAX_START_S`` after the switch-on (the rig's stamps count from it); a
+passive record's k applies from the state its first command answers
+(``RigRecord.k_from_s``).
 
 Bounds: every scale is searched within ``GROUPS``' box; each fitted value
 and each derived quantity (f1-f3, zeta1-3, the ring inertia) is reported
@@ -61,7 +68,7 @@ import yaml
 from ...model import hybrid
 from ...model.lines import build_line
 from ...model.natural_frequencies import natural_frequencies_hz
-from ...model.rig import Rig, get_path, rig_from_dict
+from ...model.rig import Rig, get_path, probe_rig, rig_from_dict
 from ...plant import motor as _motor
 from . import unknowns
 
@@ -152,10 +159,23 @@ PRIOR_WEIGHT = 0.05
 #: log; each further mode costs model-building time and adds nothing a
 #: 1 kHz log resolves)
 FIT_MODES = 6
+#: modal coordinates of the fit's line when a meter is built into a coupling
+#: (None: every mode to 1500 Hz, 11 on the bundled rigs).  The twist across
+#: a stiff coupling holds the quasi-static share of the modes above the log's
+#: Nyquist frequency: measured on a noise-free virtual-rig recording of the
+#: sensed model rig (tests/core/test_identify_virtual_rig.py), coupling 1's
+#: modelled meter missed the recorded one by 2.1 % of its RMS with 6 modes,
+#: 0.58 % with 8 and 0.011 % with every mode, at about the same simulation
+#: time (the step is set by the motor and the dampers, not the line)
+FIT_MODES_COUPLING = None
 #: weight of an encoder's residual against a meter's [-]
 SPEED_WEIGHT = 1.0
 #: the held k of a passive run may vary by this much [relative]
 HELD_K_RTOL = 1e-9
+#: a record may start this long after the switch-on [s] (its stamps are the
+#: rig's time since the switch-on; the driver's first state comes a few
+#: periods after it: the reference frame and the first speed window)
+MAX_START_S = 0.02
 
 
 @dataclass(frozen=True)
@@ -167,7 +187,9 @@ class RigRecord:
     meter_names, torques : torque meters and their torques (n, n_m) [N m];
     k_held : (n_d,) held damper coefficient [N m s/rad] (0: mode off);
     mode : "off" or "passive"; coil_currents : (n, n_d) [A] or None;
-    source : the file.
+    source : the file; k_from_s : the time from which the held k applies [s]
+    (the state the first command answers: before it the rig's coils carry
+    no set-point, 0 A, k = k_min; 0: from the switch-on).
     """
 
     t: np.ndarray
@@ -180,6 +202,7 @@ class RigRecord:
     mode: str
     coil_currents: np.ndarray | None = None
     source: str = ""
+    k_from_s: float = 0.0
 
 
 class RecordError(ValueError):
@@ -203,9 +226,13 @@ def record_from_log(log, rig: Rig, meters=None, sensors=None) -> RigRecord:
     if period <= 0 or np.max(np.abs(dt - period)) > 0.01 * period:
         raise RecordError(f"{src}: drive_state.header.stamp: not evenly spaced "
                           "(states lost or resent); refit a complete recording")
-    if t[0] > period * 1.01:
+    if t[0] > MAX_START_S + 0.01 * period:
         raise RecordError(f"{src}: drive_state.header.stamp: the record starts at "
-                          f"{t[0]:.4g} s; the fit needs the start-up from the switch-on (t = 0)")
+                          f"{t[0]:.4g} s; the fit needs the start-up from the switch-on "
+                          f"(t = 0, at most {MAX_START_S:g} s later)")
+    if np.max(np.abs(t / period - np.round(t / period))) > 0.01:
+        raise RecordError(f"{src}: drive_state.header.stamp: the states are not on the "
+                          "control period's grid from the switch-on (t = 0)")
     seg_names = tuple(log.segment_names)
     if meters is None:
         sensing = rig.data.get("sensing") or {}
@@ -217,11 +244,10 @@ def record_from_log(log, rig: Rig, meters=None, sensors=None) -> RigRecord:
         if m not in seg_names:
             raise RecordError(f"{src}: segment_torques: no torque meter {m!r} in the log "
                               f"(it has {list(seg_names)})")
-        if m not in {s.name for s in rig.segments}:
-            raise RecordError(f"{src}: segment_names: meter {m!r} is not a segment of rig "
-                              f"{rig.name} (the fit models a meter as a named segment; a "
-                              "coupling's meter of a `sensing: model: rig` log is not "
-                              "modelled yet: give --rig a rig with a segment at the meter)")
+        if meter_kind(rig, m) is None:
+            raise RecordError(f"{src}: segment_names: meter {m!r} is neither a segment nor "
+                              f"a coupling element of rig {rig.name} (give --rig the rig "
+                              "the recording was made on, or --meters)")
     sen_names = tuple(log.sensor_names)
     sensors = tuple(sensors) if sensors is not None else sen_names
     rig_sensors = {s.name for s in rig.sensors}
@@ -254,6 +280,12 @@ def record_from_log(log, rig: Rig, meters=None, sensors=None) -> RigRecord:
             raise RecordError(f"{src}: DamperCommand.k: the commands vary; identify fits "
                               "a start-up with k held constant (off or passive)")
         mode = "passive"
+    k_from = 0.0
+    if mode == "passive":
+        ct = np.asarray(getattr(log, "command_state_t", ()), dtype=float)
+        ct = ct[np.isfinite(ct)]
+        k_from = float(ct.min()) if ct.size else float(t[0])
+        k_from = period * round(k_from / period) if k_from > 0.5 * period else 0.0
     coil = None
     try:
         c = np.asarray(log.coil_currents, dtype=float)
@@ -263,7 +295,7 @@ def record_from_log(log, rig: Rig, meters=None, sensors=None) -> RigRecord:
         coil = None        # the log carries no coil currents
     return RigRecord(t=t, period_s=period, sensor_names=sensors, speeds=W,
                      meter_names=meters, torques=T, k_held=k, mode=mode,
-                     coil_currents=coil, source=str(src))
+                     coil_currents=coil, source=str(src), k_from_s=k_from)
 
 
 # ---------------------------------------------------------------------------
@@ -308,24 +340,108 @@ def apply_values(rig: Rig, values: dict) -> Rig:
     return rig_from_dict(data, source=rig.source + " (identified)")
 
 
+def meter_kind(rig: Rig, name: str) -> str | None:
+    """What a torque meter ``name`` of a log is on ``rig``: "segment" (a
+    named shaft segment: its elastic torque G J dtheta/dx), "coupling" (a
+    meter built into that coupling element, ``model.sensing``: k_c dtheta +
+    d_c domega across it) or None."""
+    if name in {s.name for s in rig.segments}:
+        return "segment"
+    try:
+        return "coupling" if rig.element(name).kind == "coupling" else None
+    except KeyError:
+        return None
+
+
+def fit_rig(rig: Rig, meter_names) -> Rig:
+    """The rig the fit simulates: ``rig`` with the angle probes of its
+    coupling meters among ``meter_names`` (``model.rig.probe_rig``), or
+    ``rig`` itself if none is a coupling's."""
+    couplings = [m for m in meter_names if meter_kind(rig, m) == "coupling"]
+    return probe_rig(rig, couplings)[0] if couplings else rig
+
+
+def fit_line(rig: Rig, meter_names, n_modes: int | None | str = "auto"):
+    """The line ``simulate_record`` integrates: ``fit_rig``'s hybrid line of
+    ``n_modes`` modal coordinates (None: every mode to 1500 Hz; "auto":
+    ``FIT_MODES_COUPLING`` if a meter is a coupling's, else ``FIT_MODES``)."""
+    if n_modes == "auto":
+        n_modes = (FIT_MODES_COUPLING if any(meter_kind(rig, m) == "coupling"
+                                             for m in meter_names) else FIT_MODES)
+    return build_line(fit_rig(rig, meter_names), "hybrid", n_modes=n_modes)
+
+
 def simulate_record(rig: Rig, rec: RigRecord, t_end: float | None = None,
-                    n_modes: int | None = FIT_MODES, line=None) -> tuple:
+                    n_modes: int | None | str = "auto", line=None) -> tuple:
     """The model's meter torques (n, n_m) [N m] and encoder speeds (n, n_s)
-    [rad/s] of ``rec``'s start-up at its control period up to ``t_end``
-    (default the record's end); the encoder speeds are the mean over each
-    period (trapezoid).  ``n_modes``: modal coordinates of the line (None:
-    every mode to 1500 Hz); ``line``: the rig's line if already built."""
+    [rad/s] at ``rec``'s states up to ``t_end`` (default the record's end),
+    the plant started at t = 0 with the dampers held at ``rec.k_held`` from
+    ``rec.k_from_s`` on (k = 0 commanded before it, the rig's k_min) and
+    read once per control period as the rig's instruments read it
+    (``model.sensing``):
+
+    * an encoder's speed is its count difference over the period, i.e. the
+      angle difference C_s (q_k - q_{k-1}) / T without the count's
+      quantisation (0 at t = 0);
+    * a segment meter reads the segment's elastic torque G J dtheta/dx;
+    * a coupling's meter reads ``model.sensing.coupling_torque`` of the
+      coupling's k_c and d_c across its two probes (``model.rig.probe_rig``)
+      through the meter's first-order low-pass (``TorqueMeters`` without
+      noise) when the rig's ``sensing`` is ``model: rig``.
+
+    ``n_modes``: modal coordinates of the line (``fit_line``); ``line``:
+    ``fit_line(rig, rec.meter_names, n_modes)`` if already built."""
+    from ...model.sensing import TorqueMeters, coupling_torque
+    from ...plant.plant import Plant
+
     t_end = float(rec.t[-1] if t_end is None else t_end)
-    tr = unknowns.held_k_run(rig, rec.k_held, t_end, output_rate_hz=1.0 / rec.period_s,
-                             line=line if line is not None
-                             else build_line(rig, "hybrid", n_modes=n_modes))
-    segs = list(tr.segment_names)
-    sens = list(tr.sensor_names)
-    T = np.asarray(tr.segment_torques)[:, [segs.index(m) for m in rec.meter_names]]
-    w = np.asarray(tr.sensor_speeds)[:, [sens.index(s) for s in rec.sensor_names]]
-    W = w.copy()
-    W[1:] = 0.5 * (w[1:] + w[:-1])
-    return T, W
+    T = float(rec.period_s)
+    kinds = [meter_kind(rig, m) for m in rec.meter_names]
+    cpl = [m for m, k in zip(rec.meter_names, kinds) if k == "coupling"]
+    # the probes are sensors of the line only: the plant of the rig itself on
+    # the probed rig's line (the same elements, dampers, motor and load)
+    p = Plant(rig, line=line if line is not None
+              else fit_line(rig, rec.meter_names, n_modes))
+    p.dt = T / math.ceil(T / p.dt - 1e-9)
+    kk = np.broadcast_to(np.asarray(rec.k_held, dtype=float), (p.nd,)).copy()
+    sn = list(p.schema.sensor_names)
+    segs = list(p.schema.segment_names)
+    Cs = np.asarray(p.params.Cs)
+    C_enc = Cs[[sn.index(s) for s in rec.sensor_names]]
+    C_a = Cs[[sn.index(f"{m}@a") for m in cpl]]
+    C_b = Cs[[sn.index(f"{m}@b") for m in cpl]]
+    kc = np.array([rig.element(m).stiffness_nm_rad for m in cpl], dtype=float)
+    dc = np.array([rig.element(m).damping_nms_rad for m in cpl], dtype=float)
+    seg_cols = [segs.index(m) for m, k in zip(rec.meter_names, kinds) if k == "segment"]
+    seg_out = [i for i, k in enumerate(kinds) if k == "segment"]
+    cpl_out = [i for i, k in enumerate(kinds) if k == "coupling"]
+    spec = getattr(rig, "sensing", None)
+    filt = (TorqueMeters(len(cpl), spec.torque_bandwidth_hz, 0.0, 0, T)
+            if cpl and spec is not None and spec.real else None)
+    n_per = int(round(t_end / T))
+    n = p.n
+    Tm = np.zeros((n_per + 1, len(kinds)))
+    W = np.zeros((n_per + 1, len(rec.sensor_names)))
+    k_before = np.zeros_like(kk)          # 0 A before the first set-point: k_min
+    n_on = int(round(float(rec.k_from_s) / T))
+    p.command(kk if n_on == 0 else k_before)
+    theta_before = None
+    for k in range(n_per + 1):
+        if k:
+            p.advance(T, kk if k - 1 >= n_on else k_before)
+        y = p.state
+        q, v = y[:n], y[n:2 * n]
+        theta = C_enc @ q
+        if theta_before is not None:
+            W[k] = (theta - theta_before) / T
+        theta_before = theta
+        if cpl:
+            tq = coupling_torque(kc, dc, C_a @ q, C_b @ q, C_a @ v, C_b @ v)
+            Tm[k, cpl_out] = filt.update(tq) if filt is not None else tq
+        if seg_cols:
+            Tm[k, seg_out] = np.asarray(p.sample().segment_torques)[seg_cols]
+    idx = np.round(rec.t[rec.t <= t_end + 1e-9 * T] / T).astype(int)
+    return Tm[idx], W[idx]
 
 
 # ---------------------------------------------------------------------------
@@ -463,23 +579,23 @@ def fit_record(rig: Rig, rec, groups=None, stages=STAGES,
     def model(xx):
         return apply_values(rig, scaled_values(rig, groups, np.exp(xx)))
 
-    def line_of(xx, r):
-        key = tuple(np.round(xx[line_paths], 12))
+    def line_of(xx, r, meter_names):
+        key = (tuple(np.round(xx[line_paths], 12)), tuple(meter_names))
         if key not in lines:
             if len(lines) > 64:
                 lines.clear()
-            lines[key] = build_line(r, "hybrid", n_modes=FIT_MODES)
+            lines[key] = fit_line(r, meter_names)
         return lines[key]
 
     from scipy.signal import butter, sosfiltfilt
 
     def data_resid(xx, w, lowpass_hz=None):
         r = model(xx)
-        line = line_of(xx, r)
         out = []
         for j, rc in enumerate(recs):
             n = int(np.sum(rc.t <= min(w, float(rc.t[-1])) + 1e-12))
-            T, W = simulate_record(r, rc, float(rc.t[n - 1]), line=line)
+            T, W = simulate_record(r, rc, float(rc.t[n - 1]),
+                                   line=line_of(xx, r, rc.meter_names))
             m = min(n, len(T))
             dT = (T[:m] - rc.torques[:m]) / sT[j]
             dW = SPEED_WEIGHT * (W[:m] - rc.speeds[:m]) / sW[j]
