@@ -27,6 +27,7 @@ the unfitted model rig fails.
 """
 from __future__ import annotations
 
+import json
 import sys
 import threading
 from pathlib import Path
@@ -221,6 +222,16 @@ def test_identify_from_virtual_rig_recordings(tmp_path):
 if __name__ == "__main__":
     # python tests/core/test_identify_virtual_rig.py DIR: write the model rig
     # file, the hidden rig file and the virtual rig's two recordings
-    # (DIR/virtual_off.mcap, DIR/virtual_passive.mcap); print the hidden values
+    # (DIR/virtual_off.mcap, DIR/virtual_passive.mcap); print the hidden values;
+    # ... DIR --check FIT.json NEW.yaml: the slow test's assertions
+    # (``assert_identified``) on `identify --from ... --write NEW.yaml --json`'s
+    # answer FIT.json for the rig files in DIR (docs/identification.md §9.2)
     out_dir = Path(sys.argv[1] if len(sys.argv) > 1 else "virtual_hidden")
+    if len(sys.argv) > 4 and sys.argv[2] == "--check":
+        from tests.core.test_identify_from_log import assert_identified
+        assert_identified(json.loads(Path(sys.argv[3]).read_text()),
+                          load_rig(out_dir / "lab_sensed.yaml"),
+                          load_rig(out_dir / "hidden.yaml"), load_rig(sys.argv[4]))
+        print("the acceptance holds")
+        sys.exit(0)
     print_recordings(*write_virtual_recordings(out_dir))
