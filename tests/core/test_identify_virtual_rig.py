@@ -153,6 +153,35 @@ def write_virtual_recordings(directory: Path) -> tuple[list, object, object]:
     return paths, model, hidden
 
 
+def test_a_sensed_log_is_accepted_with_its_coupling_meters(tmp_path):
+    """A `sensing: model: rig` log names its meters after the couplings: the
+    record takes them as coupling meters; a meter that is neither a segment
+    nor a coupling is refused in one line naming it; a passive record's k
+    applies from the state its first command answers."""
+    rig = load_rig("nominal_sensed")
+    n = 60
+    t = (np.arange(n) + 4) * 1e-3          # the driver's first state 4 ms in
+    enc = rig.sensing.encoders
+    common = dict(t=t, sensor_names=enc, sensor_speeds=np.ones((n, len(enc))),
+                  segment_torques=np.ones((n, 2)),
+                  damper_names=[d.name for d in rig.dampers], k_held=HELD_K, mode="passive")
+    path = write_rig_run(tmp_path / "s.mcap", segment_names=("coupling_1", "coupling_2"),
+                         **common)
+    rec = from_log.record_from_log(runlog.read_run(path), rig)
+    assert rec.meter_names == ("coupling_1", "coupling_2")
+    assert [from_log.meter_kind(rig, m) for m in rec.meter_names] == ["coupling"] * 2
+    assert rec.sensor_names == enc and abs(rec.k_from_s - 0.004) < 1e-12
+    bad = write_rig_run(tmp_path / "b.mcap", segment_names=("coupling_1", "shaft_a1"),
+                        **common)
+    with pytest.raises(from_log.RecordError, match="'shaft_a1' is neither a segment nor"):
+        from_log.record_from_log(runlog.read_run(bad), rig, meters=("coupling_1", "shaft_a1"))
+    late = write_rig_run(tmp_path / "l.mcap", segment_names=("coupling_1", "coupling_2"),
+                         **{**common, "t": t + 0.05})
+    with pytest.raises(from_log.RecordError, match="starts at 0.054"):
+        from_log.record_from_log(runlog.read_run(late), rig)
+
+
+@pytest.mark.slow
 def test_virtual_rig_takes_its_instruments_from_the_rig_file(tmp_path):
     """The virtual rig's encoders, lines, meters, noise and seed are the rig
     file's sensing section; an explicit RigConfig value overrides one."""
@@ -184,6 +213,7 @@ def test_virtual_rig_takes_its_instruments_from_the_rig_file(tmp_path):
         r.close()
 
 
+@pytest.mark.slow
 def test_fit_model_of_a_virtual_rig_recording(tmp_path):
     """The fit's re-simulation of the coupling meters and encoders (at the
     virtual rig's own values) matches a noise-free, finely quantised
