@@ -219,7 +219,9 @@ class Soak:
         self.n["recorder"] += 1
         path = self.out / f"rec_{i}.mcap"
         self._start("recorder", f"recorder_{i}", "mrdrive_common", "recorder",
-                    ["-p", f"output:={path}", "-p", "rig:=nominal"])
+                    ["-p", f"output:={path}", "-p", "rig:=nominal"]
+                    # a restart joins a running graph: the data watch (docs/recording.md)
+                    + (["-p", "resubscribe_after_s:=5.0"] if i > 0 else []))
         self.recordings.append({"file": str(path), "started": time.time(), "killed": None,
                                 "recovered": None, "said": None, "said_how": None})
 

@@ -63,8 +63,12 @@ def env(rig):
 @pytest.fixture(scope="module")
 def comparison(rig, setup):
     """``compare``'s runs of the laws (computed here by the core)."""
+    from mrdrive_core.envs.rig import OUTPUT_RATE_HZ
     from mrdrive_core.experiments.closed_loop import compare
-    return compare(rig, modes=("off", "passive", "semi-active", "feedback"), setup=setup)
+    # at the episode's row rate (compare's default rows are every integrator
+    # step, for the peaks; its RMS figures come from 2 kHz rows either way)
+    return compare(rig, modes=("off", "passive", "semi-active", "feedback"), setup=setup,
+                   output_rate_hz=OUTPUT_RATE_HZ)
 
 
 # ---------------------------------------------------------------------------

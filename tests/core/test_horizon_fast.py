@@ -194,4 +194,4 @@ def test_receding_law_builds_the_fast_decision(rig):
     law.reset()
     assert isinstance(law.law.law, hf.RTILaw)
     assert isinstance(law.law.law.model, hf.ReducedHorizonModel)
-    assert receding.Receding().make is receding.make_controller
+    assert receding.Receding().make is None   # None: make_controller, today's decision

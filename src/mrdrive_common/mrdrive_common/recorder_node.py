@@ -49,11 +49,14 @@ PARAMS = [
           "record (mode, rates, parameters)", read_only=True),
     Param("chunk_flush_s", 0.25, "longest time a chunk stays unwritten: what a crash can lose "
           "[s]", lo=0.01, hi=10.0, read_only=True),
-    Param("resubscribe_after_s", 5.0, "the data watch: while recording, when drive_state has "
-          "publishers but none of its messages arrived for this long (wall time), the recorder "
-          "destroys and re-creates all its subscriptions (counted: resubscriptions); still "
-          "nothing after another such period: /diagnostics ERROR and one logged line; it keeps "
-          "re-subscribing every period until data arrives; 0 = off [s]", lo=0.0, hi=3600.0,
+    Param("resubscribe_after_s", 0.0, "the data watch, for a recorder (re)started into a "
+          "running graph: while recording, when drive_state has publishers but none of its "
+          "messages arrived for this long (wall time), the recorder destroys and re-creates all "
+          "its subscriptions (counted: resubscriptions); still nothing after another such "
+          "period: /diagnostics ERROR and one logged line; it keeps re-subscribing every period "
+          "until data arrives; 0 = off, the default (a recorder started with its graph: a "
+          "re-subscription before t = 0 can count twice among the plant's min_subscribers and "
+          "start the run before its last peer) [s]", lo=0.0, hi=3600.0,
           read_only=True),
     AUTOSTART,
 ]

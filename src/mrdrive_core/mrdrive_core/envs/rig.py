@@ -69,7 +69,8 @@ from ..plant import plant as _plant
 from ..plant.cache import cached_line
 from ..plant.load import LoadParams
 
-#: row rate of the episode's record [Hz] (``compare``'s, the measure's samples)
+#: row rate of the episode's record [Hz] (the measure's samples: compare's RMS
+#: rows; compare's default rows are every integrator step, for the peaks)
 OUTPUT_RATE_HZ = 2000.0
 #: the keys ``reset(options=...)`` takes
 RESET_OPTIONS = ("load_phase_rad", "stiffness", "damping", "delay_steps", "encoder_seed")
