@@ -36,11 +36,30 @@ the plant with ``slow_command_timeout_s=0`` (a late controller trips the
 fail-safe after ``command_timeout_s`` as a silent one does); ``noscale`` runs
 it with ``scale_command_timeout=false`` (the silence time-out stays
 ``command_timeout_s`` at a lowered command rate).  ``--no-floor``
-skips the relay floor.
+skips the relay floor.  ``old`` runs the graph with the defaults before
+issue 24's change (``MRDRIVE_SCHED_FIFO=off``, ``joint_states_every`` and
+``clock_every`` 1), so ``realtime:1:1:old,realtime:1:1`` compares old and new
+defaults side by side; ``nofifo`` only turns the default SCHED_FIFO off; ``plantfifo`` leaves it on
+for the plant and the recorder only (estimator and controller SCHED_OTHER);
+``fifoequal`` puts every node of the loop at the plant's priority 20;
+``reclow`` puts the recorder below the loop (priority 10, the loop's nodes
+at 20), ``plantup`` the plant above it (21, the others at 20), ``tiered``
+both (plant 21, estimator and controller 20, recorder 10).
+
+``--mode receding`` (or any mode) with ``--law-params JSON`` (the
+controller's ``law_params``) and ``--score``: each graph run's dynamic RMS
+as % of the batch core's uncontrolled run over the paper's window (the
+recorded states; skipped ones interpolated), beside the batch core's run of
+the same mode and law parameters; the controller's decision cost (its CPU
+per command) is in ``cpu_per_state_s`` and ``controller_cpu_per_command_s``.
+A receding controller can take over a minute to build on a loaded machine;
+the plant starts anyway after ``start_timeout_s`` (60 s), so give it
+``--plant-param start_timeout_s=900.0``.
 
 Usage: source scripts/env.sh && python bench/bench_graph.py [--duration 2]
            [--runs realtime:1:1,lockstep:1:10] [--floor-loops 2000] [--timer-floor 30] [--json]
            [--plant-param joint_states_every=10 ...] [--no-batch] [--hogs 1,3] [--no-floor]
+           [--mode receding --law-params '{"horizon": 20}' --score] [--rig FILE]
 (DDS stays on loopback; domains 150-159.)
 """
 from __future__ import annotations
@@ -75,8 +94,16 @@ def load1() -> float:
     return round(os.getloadavg()[0], 2)
 
 
-def floor(domain: int, loops: int, executor: str = "single") -> dict:
-    """The relay floor: loop latency p50/p99 [s], loops per s, CPU per loop."""
+def floor(loops: int, executor: str = "single") -> dict:
+    """The relay floor: loop latency p50/p99 [s], loops per s, CPU per loop
+    (on a free domain of `mrdrive run`'s range, held while it runs)."""
+    from mrdrive_launch.domains import claim_domain, run_range
+
+    with claim_domain(*run_range()) as claim:
+        return _floor(claim.domain_id, loops, executor)
+
+
+def _floor(domain: int, loops: int, executor: str) -> dict:
     from mrdrive_launch.supervisor import loopback_env
 
     env = loopback_env(domain)
@@ -132,14 +159,37 @@ def stop_hogs(hogs: list[subprocess.Popen]) -> None:
         h.wait()
 
 
+#: ``old``: the defaults before issue 24's change (SCHED_FIFO off, the
+#: JointState mirror and /clock with every state)
+OLD_PLANT_DEFAULTS = {"joint_states_every": 1, "clock_every": 1}
+SCHED_ENV = "MRDRIVE_SCHED_FIFO"
+#: run options that set MRDRIVE_SCHED_FIFO for one graph (module doc)
+SCHED_OPTIONS = {
+    "old": "off",
+    "nofifo": "off",
+    "plantfifo": "plant=20,recorder=20",   # estimator and controller SCHED_OTHER
+    "fifoequal": "plant=20,estimator=20,controller=20,recorder=20",
+    "reclow": "plant=20,estimator=20,controller=20,recorder=10",
+    "plantup": "plant=21,estimator=20,controller=20,recorder=20",
+    "tiered": "plant=21,estimator=20,controller=20,recorder=10",
+}
+
+
 def graph_run(spec: str, duration: float, out: Path, domain: int, rig: str, mode: str,
-              plant_params: dict, hogs: int = 0) -> dict:
+              plant_params: dict, hogs: int = 0, controller_params: dict | None = None,
+              timeout_s: float | None = None, repeat: int = 0) -> dict:
     from mrdrive_launch.graph import run_graph
 
     tm, period_ms, every, *opt = spec.split(":")
     period, every = float(period_ms) * 1e-3, int(every)
     params = dict(plant_params)
     est_params = {}
+    sched_before = os.environ.get(SCHED_ENV)
+    if "old" in opt:
+        params = {**OLD_PLANT_DEFAULTS, **params}
+    for name, table in SCHED_OPTIONS.items():
+        if name in opt:
+            os.environ[SCHED_ENV] = table
     if "fixed" in opt:   # the graph before the graceful degradation: fixed age limit and rate
         params["widen_age_to_periods"] = 0.0
         est_params["max_decimation"] = every
@@ -153,18 +203,30 @@ def graph_run(spec: str, duration: float, out: Path, domain: int, rig: str, mode
             time.sleep(5.0)
         load = load1()
         r = run_graph(rig, mode, duration, out, time_mode=tm, domain_id=domain,
-                      name=f"{spec.replace(':', '_')}_hogs{hogs}", control_period_s=period,
+                      name=f"{spec.replace(':', '_')}_hogs{hogs}" + (f"_{repeat}" if repeat else ""), control_period_s=period,
                       command_every=every, plant_params=params, combined="c" in opt,
-                      estimator_params=est_params)
+                      estimator_params=est_params, controller_params=controller_params,
+                      timeout_s=timeout_s)
         load_after = load1()
     finally:
         stop_hogs(running)
+        if sched_before is None:
+            os.environ.pop(SCHED_ENV, None)
+        else:
+            os.environ[SCHED_ENV] = sched_before
     st = statistics(r.log_dir)
     p = st["plant"]
     states = max(1, p["published"])
     cpu = {n: (s.get("cpu_s", 0.0) / states) for n, s in st.items()}
     e = st.get("estimator") or st.get("estimator_controller") or {}
-    return {"run": spec, "time_mode": tm, "period_s": period, "command_every": every,
+    c = st.get("controller") or {}
+    return {"run": spec, "mcap": str(r.mcap), "sched_fifo": _fifo_lines(r.log_dir),
+            "recorded_states": _recorded_states(r.mcap),
+            "controller_cpu_per_command_s": c.get("cpu_per_message_s"),
+            "controller_backlog_dropped": c.get("backlog_dropped"),
+            "controller_commands": c.get("messages"),
+            "valid_commands": p.get("valid"),
+            "planned_delay_commands": p.get("planned_delay_commands"), "time_mode": tm, "period_s": period, "command_every": every,
             "duration_s": duration, "latency_p50_s": p["latency_p50_s"],
             "latency_p99_s": p["latency_p99_s"], "answered": p["latency_n"],
             "states": p["published"], "skipped_states": p["overruns"],
@@ -186,6 +248,89 @@ def graph_run(spec: str, duration: float, out: Path, domain: int, rig: str, mode
             "lockstep_timeouts": p["lockstep_timeouts"], "sim_s_per_wall_s": p["speed"],
             "states_per_wall_s": p["published"] / p["wall_s"] if p["wall_s"] else None,
             "cpu_per_state_s": cpu, "load1_before": load, "load1_after": load_after}
+
+
+def _fifo_lines(log_dir: Path) -> dict:
+    """{log name: its scheduling line} (SCHED_FIFO set, or refused)."""
+    out = {}
+    for f in sorted(log_dir.glob("*.log")):
+        found = re.findall(r"scheduling: (.*)", f.read_text(errors="replace"))
+        if found:
+            out[f.stem] = found[0].strip()
+    return out
+
+
+def _recorded_states(mcap: Path) -> int | None:
+    """How many distinct states the run's recording holds (None: unreadable)."""
+    from mrdrive_core.io.runlog import read_run
+
+    try:
+        return int(len(read_run(mcap).data))
+    except (OSError, ValueError):
+        return None
+
+
+def _uniform(trace, period_s: float):
+    """A recorded trace on its uniform grid of ``period_s`` from its first
+    state: the skipped states linearly interpolated (their count returned)."""
+    import numpy as np
+
+    from mrdrive_core.io.channels import Trace
+
+    data = np.asarray(trace.data, dtype=float)
+    t = data[:, 0]
+    n = int(round((t[-1] - t[0]) / period_s)) + 1
+    grid = t[0] + period_s * np.arange(n)
+    if n == len(t) and np.allclose(t, grid, rtol=0.0, atol=1e-9):
+        return trace, 0
+    out = np.empty((n, data.shape[1]))
+    out[:, 0] = grid
+    for j in range(1, data.shape[1]):
+        out[:, j] = np.interp(grid, t, data[:, j])
+    return Trace(trace.schema, out, trace.settings), n - len(t)
+
+
+def score_runs(rig_name: str, mode: str, runs: list, law_params: str | None,
+               period_s: float = 1e-3) -> dict:
+    """The paper's measure (dynamic RMS % of the batch core's uncontrolled
+    run over the window) of each graph run's recording, and of the batch
+    core's run of the same mode and law parameters; both recorded at the
+    graph's 1 kHz."""
+    from mrdrive_core.analysis.measures import WINDOW_S
+    from mrdrive_core.experiments import closed_loop
+    from mrdrive_core.experiments.report import run_trace
+    from mrdrive_core.io.runlog import read_run
+    from mrdrive_core.model.rig import load_rig
+
+    rig = load_rig(rig_name)
+    rate = 1.0 / period_s
+    off, _ = closed_loop.run_mode(rig, "off", duration_s=WINDOW_S, output_rate_hz=rate)
+    t0 = time.process_time()
+    try:   # what the instruments read, as the graph publishes it (a sensed rig)
+        batch, _ = closed_loop.run_mode(rig, mode, duration_s=WINDOW_S, output_rate_hz=rate,
+                                        measured=True, law_params=law_params)
+    except ValueError:   # ideal sensing: the plant's own outputs
+        batch, _ = closed_loop.run_mode(rig, mode, duration_s=WINDOW_S, output_rate_hz=rate,
+                                        law_params=law_params)
+    batch_cpu = time.process_time() - t0
+    results = {"batch": closed_loop.summarise(rig, {"off": off, mode: batch}).to_json()}
+    out = {"batch_percent_of_off": results["batch"]["modes"][mode]["dynamic_percent_of_off"],
+           "batch_cpu_s": batch_cpu, "runs": []}
+    for r in runs:
+        if abs(r["period_s"] - period_s) > 1e-12:
+            out["runs"].append(None)
+            continue
+        try:
+            trace, filled = _uniform(run_trace(read_run(r["mcap"]), rig), period_s)
+        except ValueError as exc:   # e.g. a recording with no DriveState: one line, no score
+            print(f"bench_graph: {r['run']}: not scored: {exc}", file=sys.stderr)
+            out["runs"].append({"run": r["run"], "hogs": r["hogs"], "percent_of_off": None,
+                                "not_scored": str(exc)})
+            continue
+        summary = closed_loop.summarise(rig, {"off": off, mode: trace}).to_json()
+        out["runs"].append({"run": r["run"], "hogs": r["hogs"], "interpolated_states": filled,
+                            "percent_of_off": summary["modes"][mode]["dynamic_percent_of_off"]})
+    return out
 
 
 def batch_speed(rig: str, mode: str, duration: float, every: int = 1,
@@ -251,7 +396,17 @@ def print_table(result: dict) -> None:
               f"{r['failsafe_trips']:>6}{100 * r.get('stale_fraction', 0):>7.2f}%{widened:>9}"
               f"{r['sim_s_per_wall_s']:>9.3f}"
               f"{r['states_per_s_x_floor'] or 0:>10.2f}  {cpu:<32}"
-              f"{r['load1_before']}->{r['load1_after']}")
+              f"{r['load1_before']}->{r['load1_after']}  recorded {r.get('recorded_states')}")
+    sc = result.get("score")
+    if sc:
+        print(f"dynamic RMS % of off over the window, mode {result['mode']}: batch core "
+              f"{sc['batch_percent_of_off']:.2f}")
+        for r in (x for x in sc["runs"] if x):
+            if r["percent_of_off"] is None:
+                print(f"  {r['run']} hogs {r['hogs']}: not scored ({r['not_scored']})")
+                continue
+            print(f"  {r['run']} hogs {r['hogs']}: {r['percent_of_off']:.2f} "
+                  f"({r['interpolated_states']} skipped states interpolated)")
     if result.get("batch_sim_s_per_wall_s"):
         print(f"batch core (plant + estimator + eq. 9 every 1 ms): "
               f"{result['batch_sim_s_per_wall_s']:.2f} sim s per wall s")
@@ -266,8 +421,16 @@ def print_table(result: dict) -> None:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=2.0, help="simulated time per run [s]")
-    ap.add_argument("--mode", default="semi-active", choices=("off", "passive", "semi-active"))
-    ap.add_argument("--rig", default="nominal")
+    ap.add_argument("--mode", default="semi-active",
+                    choices=("off", "passive", "semi-active", "feedback", "receding"))
+    ap.add_argument("--rig", default="nominal", help="bundled rig name or rig file")
+    ap.add_argument("--law-params", default=None, metavar="JSON",
+                    help="the controller's law_params (mode receding: horizon, max_iter, "
+                    "past_s, delay_s, phase, ...)")
+    ap.add_argument("--score", action="store_true",
+                    help="each graph run's dynamic RMS %% of off against the batch core's "
+                    "run of the same mode (default with --mode receding)")
+    ap.add_argument("--no-score", action="store_true", help="no --score, also in mode receding")
     ap.add_argument("--runs", default=DEFAULT_RUNS,
                     help="comma-separated time_mode:period_ms:command_every[:c] (c: estimator "
                     "and controller in one process)")
@@ -282,18 +445,27 @@ def main() -> int:
     ap.add_argument("--hogs", default="0", help="comma-separated numbers of CPU hogs; "
                     "every run once per entry (e.g. 1,3)")
     ap.add_argument("--no-floor", action="store_true", help="skip the relay floor")
+    ap.add_argument("--timeout", type=float, default=None, metavar="S",
+                    help="wall time a graph run may take, start-up included (default "
+                    "run_graph's 120 s + 40 s per simulated s)")
     ap.add_argument("--json", action="store_true", help="print one JSON object only")
     args = ap.parse_args()
 
     plant_params = dict(kv.split("=", 1) for kv in args.plant_param)
+    if args.law_params is not None:
+        try:
+            json.loads(args.law_params)
+        except ValueError as exc:
+            ap.error(f"--law-params: not JSON ({exc})")
+    ctl_params = {"law_params": args.law_params} if args.law_params else None
     out = Path(tempfile.mkdtemp(prefix="mrdrive-bench-"))
     result = {"rig": args.rig, "mode": args.mode, "duration_s": args.duration,
               "plant_params": plant_params, "cpus": os.cpu_count(),
               "executor": _executor(),
-              "floor": (None if args.no_floor else floor(150, args.floor_loops)), "runs": [],
+              "floor": (None if args.no_floor else floor(args.floor_loops)), "runs": [],
               "load1_start": load1()}
     if args.floor_events:
-        result["floor_events_executor"] = floor(150, args.floor_loops, "events")
+        result["floor_events_executor"] = floor(args.floor_loops, "events")
     if args.timer_floor > 0:
         res = subprocess.run([sys.executable, str(HERE / "bench_timer_floor.py"), "--json",
                               "--duration", str(args.timer_floor), "--fifo", "20"],
@@ -302,15 +474,25 @@ def main() -> int:
     fl = result["floor"] or {}
     hogs = [int(h) for h in args.hogs.split(",") if h.strip()]
     specs = [s for s in args.runs.split(",") if s]
+    from mrdrive_launch.domains import claim_domain, run_range
+
+    seen: dict = {}
     for i, (n_hogs, spec) in enumerate((h, s) for h in hogs for s in specs):
-        r = graph_run(spec, args.duration, out, 151 + i % 9, args.rig, args.mode, plant_params,
-                      hogs=n_hogs)
+        seen[(n_hogs, spec)] = seen.get((n_hogs, spec), -1) + 1   # a repeated run: own file
+        # a free domain of `mrdrive run`'s range, held for the run: not a test's
+        # (100-199), nor another bench's or run's
+        with claim_domain(*run_range()) as claim:
+            r = graph_run(spec, args.duration, out, claim.domain_id, args.rig, args.mode,
+                          plant_params, hogs=n_hogs, controller_params=ctl_params,
+                          timeout_s=args.timeout, repeat=seen[(n_hogs, spec)])
         r["p50_x_floor"] = _ratio(r["latency_p50_s"], fl.get("latency_p50_s"))
         r["p99_x_floor"] = _ratio(r["latency_p99_s"], fl.get("latency_p99_s"))
         r["states_per_s_x_floor"] = _ratio(r["states_per_wall_s"], fl.get("loops_per_s"))
         result["runs"].append(r)
     if not args.no_batch:
         result["batch_sim_s_per_wall_s"] = batch_speed(args.rig, args.mode, args.duration)
+    if (args.score or args.mode == "receding") and not args.no_score:
+        result["score"] = score_runs(args.rig, args.mode, result["runs"], args.law_params)
     result["logs"] = str(out)
     if args.json:
         print(json.dumps(result))

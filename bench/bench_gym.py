@@ -27,8 +27,8 @@ the CPU figures less (not at all only on an idle host).
 ``--against DIR``: side by side with another source tree (e.g. ``git
 archive <commit> src | tar -x -C DIR``): the env's steps of this tree and
 of DIR timed in fresh processes, alternately, ``--rounds`` times, each
-pinned to the same CPU (and in each process the kernel alone, us per RK4
-step); prints each round's medians and the ratio (this / DIR) of CPU
+pinned to the same CPU (and in each process the kernel alone of the env's
+own plant, us per RK4 step); prints each round's medians and the ratio (this / DIR) of CPU
 medians, and their median.
 
 ``--parts``: the Python of the step path layer by layer (``env.step``,
@@ -133,18 +133,18 @@ def _env_only(a) -> dict:
     env = gymnasium.make("mrdrive/Rig-v0", rig=a.rig, load_phase=0.0)
     k = np.asarray(control_setup(env.unwrapped.rig).passive.k, dtype=float)
     out = _env_steps(env, k, WINDOW_S, a.repeat)
-    out["kernel_us_per_rk4_step_cpu"] = _kernel_alone(env.unwrapped.rig, k, a.repeat)
+    # the env's own plant: its kernels (specialised to its structure since
+    # issue 23's third pass; the generic ones before)
+    out["kernel_us_per_rk4_step_cpu"] = _kernel_alone(env.unwrapped._run.plant, k, a.repeat)
     return out
 
 
-def _kernel_alone(rig, k, repeat: int) -> float:
-    """CPU us per RK4 step of the 1 s in one ``advance``, rows recorded at 2 kHz
-    (median of ``repeat`` after one untimed run)."""
+def _kernel_alone(plant, k, repeat: int) -> float:
+    """CPU us per RK4 step of the 1 s in one ``advance`` of ``plant``'s
+    compiled kernels, rows recorded at 2 kHz (median of ``repeat`` after one
+    untimed run); the plant is reset."""
     import numpy as np
 
-    from mrdrive_core.plant import plant as pl
-
-    plant = pl.Plant(rig)
     n = int(round(1.0 / plant.dt))
     every = int(round(n / 2000))
     full = np.zeros((2001, plant.schema.n_columns))
@@ -373,6 +373,10 @@ def main(argv=None) -> int:
     ka = out["kernel_alone"]
     ka["us_per_rk4_step_cpu"] = 1e6 * WINDOW_S / ka["x_real_time_cpu"] / (n_ctrl * per)
     ka["rk4_steps_per_simulated_s"] = n_ctrl * per / WINDOW_S
+    # the env's plant's kernels (specialised to its structure, Plant(specialize=True))
+    env.reset(seed=0)
+    out["env_kernel_us_per_rk4_step_cpu"] = _kernel_alone(env.unwrapped._run.plant, k,
+                                                          a.repeat)
 
     def reset_new():
         env.reset(seed=0, options={"load_phase_rad": float(np.random.uniform(0.1, 6.2))})
@@ -410,7 +414,8 @@ def main(argv=None) -> int:
           f"{e['us_per_step_cpu']:.1f} us (CPU); gc collections while timed: "
           f"{e['gc_collections']}")
     print(f"  kernel alone    {ka['us_per_rk4_step_cpu']:.2f} us (CPU) per RK4 step x "
-          f"{ka['rk4_steps_per_simulated_s']:.0f} steps per simulated s")
+          f"{ka['rk4_steps_per_simulated_s']:.0f} steps per simulated s (generic kernels); "
+          f"the env's plant's: {out['env_kernel_us_per_rk4_step_cpu']:.2f} us")
     print(f"  reset, phase kept {1e3 * out['reset_kept_s']:.1f} ms; new phase (plant + "
           f"uncontrolled run) {1e3 * out['reset_new_phase_s']:.1f} ms")
     if a.fast:

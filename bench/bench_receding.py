@@ -45,7 +45,9 @@ ALL = ("today", "matrix-free", "reduced", "reduced-lbfgs1", "rti-full", "reduced
        "reduced-rti-motor", "reduced-rti-motor-H20", "reduced-rti2-motor-H20",
        "reduced-rti-motor-prep", "reduced-rti-motor-H20-prep", "reduced-rti-motor-H30-prep",
        "reduced-rti2-motor-H20-prep",
-       "reduced800", "reduced800-rti2-motor-H20")
+       "reduced800", "reduced800-rti2-motor-H20",
+       "compiled-rti-motor-prep", "compiled-rti-prep", "compiled-rti-motor-H30-prep",
+       "compiled-rti-motor-H20-prep")
 
 
 class TimedLaw:

@@ -17,12 +17,15 @@ plant_pause        ``plant/change_state`` deactivate, 1 s held, activate.
 
 Each fault's reaction and recovery are timed from the nodes' own log lines
 (wall-time stamps of the ROS log): a fail-safe trip (``no valid
-DamperCommand ...``), its release (``fail-safe released``), the plant's
+DamperCommand for T s (> limit)``; not the hold of a late controller, ``...
+but stale ones keep arriving``), its release (``fail-safe released``), the plant's
 ``deactivated`` / ``activated again``, the recorder's ``recording ->``; the
 rejections from the plant's ``/diagnostics`` counts (1 s resolution).
 
 The report: the 1-minute load (``os.getloadavg``) over the run; per process
-RSS at the start (after the warm-up) and the end, and its growth; the plant's
+RSS at the start (``RSS_SETTLE_S`` = 10 s after the process's first log line:
+its node is up; a node restarted under load imports for longer than that) and
+the end, and its growth; the plant's
 published, skipped, late, stale and rejected counts and fail-safe trips (from
 its statistics line at stop), trips outside every fault's window
 (spontaneous); every fault with its reaction and recovery [s]; and the
@@ -67,6 +70,11 @@ RSS_BOUND_BYTES, RSS_BOUND_SHARE = 30e6, 0.10
 #: the recorder's default topics, as named in its files
 RECORDED = ("/drive_state", "/excitation_spectrum", "/damper_command", "/clock")
 LOG_LINE = re.compile(r"^\[(\w+)\] \[(\d+\.\d+)\] \[([^\]]+)\]: (.*)$")
+#: the plant's fail-safe trip (device/gate.py), not its "late, not silent" hold
+#: ("no valid DamperCommand for 0.050 s, but stale ones keep arriving: ... held")
+TRIP_LINE = r"no valid DamperCommand for [0-9.]+ s \(> "
+#: a process's start RSS is read this long after its node is up (its first log line) [s]
+RSS_SETTLE_S = 10.0
 
 
 def rss_bytes(pid: int) -> int | None:
@@ -91,11 +99,45 @@ def log_events(path: Path, pattern: str) -> list[float]:
     return out
 
 
+def first_log_time(path) -> float | None:
+    """Wall time [s, unix] of the first ROS log line of ``path`` (the node is
+    up: its imports and set-up are done), or None before it."""
+    try:
+        with open(path, errors="replace") as f:
+            for line in f:
+                m = LOG_LINE.match(line.rstrip("\n"))
+                if m:
+                    return float(m.group(2))
+    except OSError:
+        pass
+    return None
+
+
 def first_after(times: list[float], t0: float, before: float | None = None) -> float | None:
     for t in sorted(times):
         if t >= t0 and (before is None or t < before):
             return t
     return None
+
+
+def _like_the_loop():
+    """A ``preexec_fn`` giving a child the highest SCHED_FIFO priority the
+    loop's nodes ask for (mrdrive_common.scheduling's table), or None where
+    none is asked for.  Decided here, in the parent: a forked child must not
+    import."""
+    from mrdrive_common.scheduling import priorities
+
+    table, _default = priorities()
+    if not table:
+        return None
+    prio = max(table.values())
+
+    def preexec() -> None:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio))
+        except OSError:
+            pass   # not permitted: the normal policy
+    return preexec
 
 
 class Probe:
@@ -210,8 +252,8 @@ class Soak:
         m = self.sup.start(name, pkg, exe, ros_args=ros_args)
         self.procs[role] = m
         self.instances.append({"name": name, "role": role, "pid": m.proc.pid,
-                               "started": time.time(), "rss_start": None, "rss_end": None,
-                               "rss_max": 0, "m": m})
+                               "started": time.time(), "up": None, "rss_start": None,
+                               "rss_end": None, "rss_max": 0, "m": m})
         return m
 
     def start_recorder(self):
@@ -241,8 +283,12 @@ class Soak:
                 rss = rss_bytes(inst["pid"])
                 if rss is None:
                     continue
-                if inst["rss_start"] is None and time.time() - inst["started"] > 10.0:
-                    inst["rss_start"] = rss
+                if inst["rss_start"] is None:
+                    if inst["up"] is None:
+                        inst["up"] = first_log_time(inst["m"].log_path)
+                    if inst["up"] is not None and time.time() - max(
+                            inst["started"], inst["up"]) > RSS_SETTLE_S:
+                        inst["rss_start"] = rss
                 inst["rss_max"] = max(inst["rss_max"], rss)
                 inst["rss_end"] = rss
 
@@ -296,8 +342,17 @@ class Soak:
             time.sleep(self.args.recorder_restart_delay)
         self.start_recorder()
         # recover the cut file
-        res = subprocess.run([str(ROOT / "scripts" / "mrdrive"), "recover", rec["file"]],
-                             capture_output=True, text=True, env=self.env, timeout=300)
+        # at the loop's priority: a SCHED_OTHER process beside a SCHED_FIFO graph that
+        # needs more than the cores gets ~5 % of a core (docs/nodes.md), and a recover
+        # at load 36 did not finish in 300 s
+        try:
+            res = subprocess.run([str(ROOT / "scripts" / "mrdrive"), "recover", rec["file"]],
+                                 capture_output=True, text=True, env=self.env, timeout=600,
+                                 preexec_fn=_like_the_loop())
+        except subprocess.TimeoutExpired:
+            rec["recover_rc"], rec["recover_said"] = None, "timed out after 600 s"
+            rec["recovered"] = None
+            return {"t0": t0, "restarted": self.recordings[-1]["started"]}
         rec["recover_rc"] = res.returncode
         rec["recover_said"] = (res.stderr.strip().splitlines() or [""])[-1][:300]
         lines = res.stdout.strip().splitlines()
@@ -330,7 +385,7 @@ class Soak:
     def judge(self, f: dict, next_t0: float | None) -> None:
         """Reaction and recovery [s] of fault ``f`` from the log lines."""
         plant_log = self.logs / "plant.log"
-        trips = log_events(plant_log, r"no valid DamperCommand for")
+        trips = log_events(plant_log, TRIP_LINE)
         releases = log_events(plant_log, r"fail-safe released")
         t0, kind = f["t0"], f["fault"]
         end = next_t0
@@ -435,7 +490,7 @@ class Soak:
         plant_text = (self.logs / "plant.log").read_text(errors="replace")
         found = re.findall(r"\]: \w+ \([^)]*\) statistics: (\{.*\})", plant_text)
         st = json.loads(found[-1]) if found else {}
-        trips = log_events(self.logs / "plant.log", r"no valid DamperCommand for")
+        trips = log_events(self.logs / "plant.log", TRIP_LINE)
         windows = [(f["t0"], f["t0"] + (f.get("recover_s") or 0.0) + 2.0 + 1.0)
                    for f in self.faults]
         spont = [t for t in trips if not any(lo <= t <= hi for lo, hi in windows)]

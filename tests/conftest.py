@@ -16,6 +16,13 @@ for sub in ("src/mrdrive_core", "src/mrdrive_common", "src/mrdrive_sim",
 # DDS stays on loopback, always (also for tests that never touch ROS).
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.setdefault("MPLBACKEND", "Agg")
+# The nodes a test starts run SCHED_OTHER, like the test's own in-process
+# probes: at their default SCHED_FIFO (docs/nodes.md) a graph that needs more
+# than the 2 cores leaves every SCHED_OTHER process about 5 % of a core, and a
+# probe then misses what the nodes did (the loaded CI pass: a restarted
+# recorder's /diagnostics never reached test_recorder_restart in 1 400 s).
+# tests/ros/test_scheduling.py tests the default itself; a test may set it.
+os.environ.setdefault("MRDRIVE_SCHED_FIFO", "off")
 
 ROS_TESTS = ROOT / "tests" / "ros"
 

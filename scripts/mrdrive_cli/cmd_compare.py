@@ -32,15 +32,19 @@ def add_arguments(p) -> None:
                         "1-1.5 min of CPU per rig the first time, less from an earlier "
                         "schedule in the cache, docs/limit.md)")
     p.add_argument("--receding", action="store_true",
-                   help="add mode receding: the receding-horizon law on the plant's model "
-                        "(docs/control.md section 9.8; batch only, about 30 s per rig)")
+                   help="run mode receding (the default; kept for old command lines)")
+    p.add_argument("--no-receding", action="store_true",
+                   help="leave out mode receding: the receding-horizon law from what the rig "
+                        "measures, its default decision (docs/control.md section 9.8; "
+                        "batch only, 5-10 s of CPU per run and load phase)")
     p.add_argument("--law", metavar="PACKAGE.MODULE:CLASS",
                    help="add mode plugin: a control law of the plug-in protocol "
                         "(docs/control.md, 'Bring your own law'), loaded as the controller "
                         "node loads it (e.g. mrdrive_core.examples.skyhook:ClippedSkyhook)")
     p.add_argument("--law-params", metavar="JSON", default="",
                    help="the law's own parameters: one JSON/YAML mapping passed as keyword "
-                        "arguments to its class (e.g. '{\"c\": 2.0}')")
+                        "arguments to its class (e.g. '{\"c\": 2.0}'): the --law's, else "
+                        "mode receding's (e.g. '{\"decision\": \"full\"}')")
     p.add_argument("--rate", type=checks.number(2000.0, 100000.0, unit="Hz"), default=None,
                    help="recording rate of the runs [Hz], 2000 to 100000 (default 10000: "
                         "every step of the plant's integrator). The peaks are read from "
@@ -74,8 +78,25 @@ def run(args) -> int:
     print(f"compare: {rig.name}, plant {args.model}: building FRF tables ...",
           file=sys.stderr)
     setup = control_setup(rig)
-    if args.law_params and not args.law:
-        raise checks.UsageError("--law-params: given without --law")
+    if args.receding and args.no_receding:
+        raise checks.UsageError("--no-receding: given with --receding")
+    receding = not args.no_receding
+    if args.law_params and not args.law and not receding:
+        raise checks.UsageError("--law-params: given without --law and with --no-receding")
+    receding_params = None if args.law else (args.law_params or None)
+    if receding and receding_params:   # a bad receding parameter fails at once
+        try:
+            checks.control_registry()
+            from mrdrive_core.control import plugin as _pl
+            from mrdrive_core.control.registry import law_spec
+            _pl.load_law_class(law_spec("receding", None))(
+                **_pl.parse_law_params(receding_params))
+        except ValueError as exc:
+            field, _, reason = str(exc).partition(": ")
+            raise checks.UsageError(f"--{field.replace('_', '-')}: {reason}") from None
+        except TypeError as exc:
+            raise checks.UsageError(f"--law-params: mode receding does not take them "
+                                    f"({exc})") from None
     if args.law:   # load and start it once before the runs: a bad law fails at once
         try:
             make_controller(rig, "plugin", setup=setup, law=args.law,
@@ -83,13 +104,14 @@ def run(args) -> int:
         except ValueError as exc:
             field, _, reason = str(exc).partition(": ")
             raise checks.UsageError(f"--{field.replace('_', '-')}: {reason}") from None
-    modes = tuple(LAWS) + (("receding",) if args.receding else ())
+    modes = tuple(LAWS) + (("receding",) if receding else ())
     print(f"compare: passive k0 = {setup.passive.k.round(4).tolist()} N m s/rad; "
           f"running {', '.join(modes + ((f'plugin ({args.law})',) if args.law else ()))} ...",
           file=sys.stderr)
     cmp = closed_loop.compare(
         rig, duration_s=duration, model=args.model, setup=setup, modes=modes,
-        limit=not args.no_limit, law=args.law or None, law_params=args.law_params,
+        limit=not args.no_limit, law=args.law or None,
+        law_params=args.law_params if args.law else None, receding_params=receding_params,
         limit_options=None if args.scheduler is None else {"scheduler": args.scheduler},
         **({} if args.rate is None else {"output_rate_hz": args.rate}),
         limit_log=lambda msg: print(f"compare: limit: {msg}", file=sys.stderr))
@@ -102,7 +124,8 @@ def run(args) -> int:
         spread = scoreboard.load_phase_spread(rig, modes, duration_s=duration,
                                               scheduler=args.scheduler,
                                               model=args.model, law=args.law or None,
-                                              law_params=args.law_params,
+                                              law_params=args.law_params if args.law
+                                              else None, receding_params=receding_params,
                                               **({} if args.rate is None
                                                  else {"output_rate_hz": args.rate}))
     if args.plot:
@@ -112,6 +135,13 @@ def run(args) -> int:
     if args.json:
         out = cmp.to_json()
         out["passive_tie_break"] = bool(setup.passive.tie_break)
+        rc = cmp.controllers.get("receding")
+        if rc is not None:       # the law mode receding ran (receding_mode.Receding)
+            law = rc.law
+            out["receding"] = {"decision": law.decision, "horizon": law.horizon,
+                               "phase": law.phase, "delay_s": law.delay_s,
+                               "index": bool(rig.sensing.tool_index),
+                               "phase_read_rad": law.law.est.phase_rad}
         if spread is not None:
             out["load_phases"] = spread
         emit_json(out)

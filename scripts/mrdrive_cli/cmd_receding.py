@@ -1,6 +1,7 @@
 """`mrdrive receding`: the receding-horizon (model-predictive) semi-active law,
-on the true state (oracle) and on causal estimates, per horizon; its job
-`robustness`: the robustness cases of the causal law."""
+on the true state (oracle) and on causal estimates, per horizon; its jobs
+`robustness`: the robustness cases of the causal law; `measured`: mode
+receding, from what a rig measures, per robustness case (issue 22, item 7)."""
 from __future__ import annotations
 
 import sys
@@ -20,7 +21,14 @@ def add_arguments(p) -> None:
                    help="on the tuning runs (other tool-step phases) instead")
     jobs.add_jobs(p, {"robustness": (
         "the robustness cases of `mrdrive robustness` for the causal law (--source "
-        "kalman|model, the first --horizon)", _robustness_args, _robustness_job)})
+        "kalman|model, the first --horizon)", _robustness_args, _robustness_job),
+        "measured": (
+        "mode receding as the controller node runs it (the load phase measured from "
+        "the tool's index) per robustness case: index +-10 deg or none, 2048-line "
+        "encoders, the delay not told / told / told -50 % / +50 %, the model's "
+        "stiffness and damping, the Bingham actuator (docs/control.md section 9.8); "
+        "dynamic RMS % of off against passive and the no-fault case",
+        _measured_args, _measured_job)})
 
 
 def _law_options(p, job: bool = False) -> None:
@@ -103,4 +111,75 @@ def _robustness(rig, args, source, receding) -> int:
                 title=f"{rig.name}: receding law ({source}, H={s.horizon}"
                       f"{', delay known' if args.known_delay else ''}) robustness; "
                       f"passive {out['passive']['dynamic_percent_of_off']:.2f} %")
+    return 0
+
+
+def _measured_args(p) -> None:
+    jobs.rig_option(p, job=True)
+    p.add_argument("--case", action="append", metavar="NAME",
+                   help="a case (repeatable; default: all), of "
+                        "experiments.receding_study.MEASURED_CASES")
+    p.add_argument("--law-params", metavar="JSON", default="",
+                   help="mode receding's parameters for every case, e.g. "
+                        "'{\"horizon\": 40, \"max_iter\": 5}' (each case adds its own)")
+    p.add_argument("--load-phase", type=checks.number(), default=0.0, metavar="RAD",
+                   help="the tool's load-step phase [rad] (default 0, the paper's run)")
+    p.add_argument("--duration", type=checks.number(0.0, 10.0, lo_open=True), default=1.0,
+                   metavar="S", help="run length [s] (default 1, the measure's window)")
+    p.add_argument("--workers", type=checks.integer(1, 256), default=2,
+                   help="worker processes of the cases, 1 to 256 (default 2)")
+    jobs.scheduler_option(p, job=True, what="the cases")
+    jobs.json_option(p, job=True)
+
+
+def _measured_job(args) -> int:
+    from mrdrive_core.control.plugin import parse_law_params
+    from mrdrive_core.experiments import receding_study as rs
+
+    rig = checks.load_rig(args.rig)
+    checks.need_dampers(rig, "receding measured")
+    cases = tuple(args.case or rs.MEASURED_CASES)
+    bad = [c for c in cases if c not in rs.MEASURED_CASES]
+    if bad:
+        raise checks.UsageError(f"--case: unknown case {bad[0]!r}; of "
+                                f"{'; '.join(rs.MEASURED_CASES)}")
+    try:
+        params = parse_law_params(args.law_params)
+    except ValueError as exc:
+        raise checks.UsageError(f"--law-params: {exc}") from None
+    print(f"receding measured: {rig.name}: {len(cases)} case(s) of {args.duration:g} s, "
+          f"load phase {args.load_phase:g} rad ...", file=sys.stderr)
+    out = rs.measured_cases(rig, cases, args.load_phase, params, args.duration,
+                            log=lambda m: print(f"receding measured: {m}", file=sys.stderr),
+                            workers=args.workers, scheduler=getattr(args, "scheduler", None))
+    ref = next((r["dynamic_percent_of_off"] for r in out["runs"] if r["case"] == "measured"),
+               None)
+    for r in out["runs"]:
+        r["minus_no_fault"] = (None if ref is None
+                               else r["dynamic_percent_of_off"] - ref)
+    if getattr(args, "json", False):
+        emit_json(out)
+        return 0
+
+    def fmt(v, f="{:.3g}"):
+        return "-" if v is None else f.format(v)
+
+    rows = []
+    for r in out["runs"]:
+        f = r["facts"]
+        rows.append([r["case"], r["kind"], "yes" if r["stable"] else "NO",
+                     r["dynamic_percent_of_off"], fmt(r["minus_no_fault"], "{:+.2f}"),
+                     r["passive_percent_of_off"],
+                     " / ".join(f"{v:.2f}" for v in r["peaks"].values()),
+                     f"{1e3 * f['plant_delay_s']:g} / {1e3 * f['law_delay_s']:g}",
+                     f"{f['model_stiffness']:.3g} / {f['model_damping']:.3g}",
+                     fmt(r["measured_phase_rad"], "{:.4f}"), fmt(r["index_t_s"], "{:.3f}"),
+                     fmt(r["decision_ms"], "{:.1f}"), r["cpu_s"]])
+    print_table(["case", "kind", "stable", "dynamic RMS % of off", "vs measured",
+                 "passive %", "dyn. peaks / Mn", "delay ms plant / law",
+                 "model K / C x", "phase read rad", "index at s", "ms per decision",
+                 "run CPU s"], rows,
+                title=f"{rig.name}: mode receding per robustness case, load phase "
+                      f"{args.load_phase:g} rad, law_params {out['law_params']} "
+                      f"(window 0-{args.duration:g} s)")
     return 0

@@ -12,10 +12,11 @@ DRIVE_STATE = "mrdrive_msgs/msg/DriveState"
 
 
 def write_states(path, n_states: int, period_s: float = 1e-3, *, declared_s: float | None,
-                 resend_every: int = 0, cut_fraction: float | None = None,
+                 resend_every: int = 0, resend: tuple = (), cut_fraction: float | None = None,
                  drop: range | tuple = (), meta: dict | None = None) -> Path:
     """Write ``n_states`` DriveStates at t = i * period_s (``resend_every``: each
-    such state published twice, as the lockstep plant resends); metadata
+    such state published twice, as the lockstep plant resends; ``resend``:
+    indices of further states published twice, t = 0 included); metadata
     duration_s = ``declared_s``.  ``cut_fraction``: keep only that fraction
     of the file's bytes afterwards, as a crash leaves it (no footer).  ``drop``:
     indices of states not written (lost on the way to the recorder).  ``meta``:
@@ -35,7 +36,8 @@ def write_states(path, n_states: int, period_s: float = 1e-3, *, declared_s: flo
             msg = {"header": {"stamp": {"sec": ns // 10**9, "nanosec": ns % 10**9}},
                    "sensor_names": ["motor", "tool"], "sensor_speeds": [0.1 * i, 0.1 * i],
                    "motor_torque": 1.0}
-            for _ in range(2 if resend_every and i and i % resend_every == 0 else 1):
+            twice = i in resend or (resend_every and i and i % resend_every == 0)
+            for _ in range(2 if twice else 1):
                 log.write(cid, enc(msg), t0 + ns)
     if cut_fraction is not None:
         data = path.read_bytes()

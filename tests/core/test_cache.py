@@ -273,6 +273,29 @@ def test_screenings_equal_the_full_exact_pass(reference):
     assert decided >= 0.5 * n, (decided, n)
 
 
+def test_lowrank_basis_is_the_svd_subspace(reference):
+    """``laws.leading_basis`` (Gram matrix, no SVD of the table) spans the
+    leading left singular subspace of the SVD: orthonormal, the same
+    projection, and the residual of At's rank-r approximation is the norm of
+    the discarded singular values (Eckart-Young); with those factors the
+    screened eq. 9 solves equal the full exact pass (as above)."""
+    At = reference.law.kernel_args[0]
+    r = laws.LOWRANK_RANK
+    B = laws.leading_basis(At, r)
+    U, S, _ = np.linalg.svd(At, full_matrices=False)
+    np.testing.assert_allclose(B.T @ B, np.eye(r), atol=1e-12)
+    np.testing.assert_allclose(B @ (B.T @ At), U[:, :r] @ (U[:, :r].T @ At),
+                               atol=1e-9 * S[0])
+    res = np.linalg.norm(At - B @ (B.T @ At))
+    assert res == pytest.approx(np.sqrt(np.sum(S[r:] ** 2)), rel=1e-9)
+    Bt, C, E, block, _ = reference.law.lowrank_args
+    np.testing.assert_array_equal(Bt, B.T)
+    R = np.zeros((E.shape[0] * block, At.shape[1]))
+    R[:At.shape[0]] = At - Bt.T @ C
+    norms = np.sqrt(np.sum(R.reshape(E.shape[0], block, -1) ** 2, axis=1))
+    assert np.all(norms <= E)
+
+
 def test_compiled_eq9_mismatched_grid_falls_back(reference):
     law, cfg = reference.law, reference.estimator
     got = laws.solve_eq9_lines(law, cfg.freq_hz[:-1], cfg.line_width_hz,

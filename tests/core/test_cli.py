@@ -45,7 +45,7 @@ def test_run_help_states_the_domain_range_of_the_launch_library():
 
 
 JOBS = {"limit": ("chart", "feedback-grid", "eq10", "figures"),
-        "robustness": ("tuning", "candidates"), "receding": ("robustness",)}
+        "robustness": ("tuning", "candidates"), "receding": ("robustness", "measured")}
 
 
 @pytest.mark.parametrize("name,job", [(n, j) for n, js in sorted(JOBS.items()) for j in js])

@@ -32,7 +32,8 @@ def cli(*args, cwd=None, env=None, timeout=120):
 
 
 #: the jobs of subcommands (mrdrive_cli.jobs): named in their messages
-JOBS = {"chart", "feedback-grid", "eq10", "figures", "tuning", "candidates", "robustness"}
+JOBS = {"chart", "feedback-grid", "eq10", "figures", "tuning", "candidates", "robustness",
+        "measured"}
 
 
 @pytest.fixture
@@ -145,6 +146,9 @@ OPTION_CASES = [
     (["receding", "--horizon", "10,,20"], "argument --horizon: '' is not a whole number"),
     (["receding", "--source", "oracel"], "--source: unknown source(s) ['oracel']"),
     (["receding", "robustness"], "needs a causal --source"),
+    (["receding", "measured", "--case", "nope"], "--case: unknown case 'nope'"),
+    (["receding", "measured", "--law-params", "[1"], "--law-params: law_params: not JSON"),
+    (["receding", "measured", "--duration", "0"], "argument --duration"),
     (["limit", "--lag-ms", "0"], "argument --lag-ms"),
     (["limit", "--workers", "3"], "argument --workers"),
     (["limit", "eq10", "--damping-scale", "0"], "argument --damping-scale"),

@@ -18,6 +18,18 @@ def test_whole_run_has_no_warning(tmp_path):
     assert c.n_messages == 501 + len(range(7, 501, 7))   # resends counted once as states
 
 
+def test_a_resent_first_state_is_one_state_and_one_row(tmp_path):
+    """The state at t = 0 published twice (the plant's lockstep resend of its
+    first state, stamp 0) is one state of the coverage and one row of the
+    run, as a resend at any later time is."""
+    f = write_states(tmp_path / "first.mcap", 301, declared_s=0.3, resend=(0, 150))
+    c = cv.coverage(f)
+    assert c.n_messages == 303 and c.n_states == 301 and c.expected_states == 301
+    log = read_run(f)
+    assert len(log.t) == 301 and len(set(log.t)) == 301
+    assert log.t[0] == 0.0
+
+
 def test_short_complete_run_is_reported_against_its_declared_duration(tmp_path):
     f = write_states(tmp_path / "short.mcap", 201, declared_s=0.5)
     w = cv.coverage(f).warning()

@@ -83,7 +83,8 @@ def test_invalid_commands_are_rejected_and_the_last_valid_kept(names, k, what):
     assert verdict.kind == "rejected" and what in verdict.reason
     assert gate.k_in_effect(0.0).tolist() == [3.0, 4.0]
     assert gate.counts == {"valid": 1, "rejected": 1, "stale": 0, "failsafe_trips": 0,
-                           "age_limit_widened": 0, "slow_holds": 0, "scaled_holds": 0}
+                           "age_limit_widened": 0, "slow_holds": 0, "scaled_holds": 0,
+                           "planned_delay_commands": 0, "planned_delay_capped": 0}
 
 
 def test_the_range_is_zero_to_k_max_and_below_k_min_is_applied_as_k_min():
@@ -138,6 +139,57 @@ def test_a_late_loop_widens_the_age_limit_within_its_bound_and_it_narrows_back()
         t += 10 * PERIOD
     assert not gate.degraded and gate.age_limit == 5.0
     assert gate.age_limit_max >= 10.0       # the widest used is kept for the run's report
+
+
+def test_a_declared_planned_delay_widens_that_commands_age_limit_and_no_further():
+    """A law that plans its k for 5 ms after the state it answers
+    (``planned_delay_s``): with the base limit of 5 periods, a command 10
+    periods old is applied, one 11 periods old is stale; without the
+    declaration the 10-period one is stale; the limit in effect itself is not
+    widened (the next undeclared command is judged by the base)."""
+    gate, said = _gate(max_command_age_periods=5.0, max_planned_delay_s=0.010)
+    _offer(gate, state_t=0.0, now_t=0.0)
+
+    def offer(age, delay):
+        now = 1.0
+        return gate.offer(names=NAMES, k=[2.0, 2.0], mode="receding",
+                          state_t=now - age * PERIOD, now_t=now, planned_delay_s=delay)
+
+    assert offer(10, 0.005).kind == "valid"
+    assert offer(11, 0.005).kind == "stale"
+    assert offer(10, 0.0).kind == "stale"
+    assert offer(6, 0.0).kind == "stale" and gate.age_limit == 5.0
+    assert gate.counts["planned_delay_commands"] == 2 and gate.counts["planned_delay_capped"] == 0
+    assert not gate.degraded
+
+
+def test_a_planned_delay_counts_only_up_to_the_devices_bound():
+    """A declaration past ``max_planned_delay_s`` is capped (counted, logged
+    once): a really stale command stays stale whatever it declares; with the
+    bound 0 no declaration counts."""
+    gate, said = _gate(max_command_age_periods=5.0, max_planned_delay_s=0.010)
+    _offer(gate, state_t=0.0, now_t=0.0)
+    for _ in range(2):   # 1 s declared, 16 periods old: 5 + 10 counted, stale
+        assert gate.offer(names=NAMES, k=[2.0, 2.0], mode="receding", state_t=1.0 - 0.016,
+                          now_t=1.0, planned_delay_s=1.0).kind == "stale"
+    assert gate.offer(names=NAMES, k=[2.0, 2.0], mode="receding", state_t=1.0 - 0.015,
+                      now_t=1.0, planned_delay_s=1.0).kind == "valid"
+    assert gate.counts["planned_delay_capped"] == 3
+    assert sum("more than max_planned_delay_s" in s for s in said) == 1
+    off, _ = _gate(max_command_age_periods=5.0)   # the bound 0: declarations ignored
+    _offer(off, state_t=0.0, now_t=0.0)
+    assert off.offer(names=NAMES, k=[2.0, 2.0], mode="receding", state_t=1.0 - 0.006,
+                     now_t=1.0, planned_delay_s=0.005).kind == "stale"
+
+
+@pytest.mark.parametrize("delay", [-1e-3, float("nan"), float("inf")])
+def test_a_planned_delay_that_is_not_a_delay_makes_the_command_invalid(delay):
+    gate, said = _gate(max_planned_delay_s=0.010)
+    _offer(gate, k=(1.0, 1.0), state_t=0.0, now_t=0.0)
+    v = gate.offer(names=NAMES, k=[2.0, 2.0], mode="receding", state_t=0.001, now_t=0.001,
+                   planned_delay_s=delay)
+    assert v.kind == "rejected" and "planned_delay_s" in v.reason
+    assert gate.k_in_effect(0.001).tolist() == [1.0, 1.0]
 
 
 def test_widening_is_bounded_and_off_when_the_bound_is_the_base():

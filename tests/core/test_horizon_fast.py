@@ -12,7 +12,7 @@ import pytest
 
 from mrdrive_core.model.rig import load_rig
 from mrdrive_core.optimal import horizon_fast as hf
-from mrdrive_core.optimal import limit, receding
+from mrdrive_core.optimal import limit, receding, receding_mode
 from mrdrive_core.plant import plant as P
 
 TAU = 0.005
@@ -181,17 +181,226 @@ def test_fast_law_commands_stay_in_the_device_range(rig, variant):
 def test_unknown_variant_is_named():
     with pytest.raises(ValueError, match="variant"):
         hf.make_controller(load_rig("nominal"), "warp-drive")
-    with pytest.raises(ValueError, match="variant"):
-        hf.receding_law("warp-drive")
+    with pytest.raises(ValueError, match="law_params.decision"):
+        receding_mode.Receding(decision="warp-drive")
 
 
 @pytest.mark.slow
 def test_receding_law_builds_the_fast_decision(rig):
-    """Mode receding's law with make=...: its controller decides with RTILaw
-    on the reduced model; the default stays today's decision."""
-    law = hf.receding_law("reduced-rti2-motor-H20")
+    """Mode receding's law with law parameter decision = a variant: its
+    controller decides with RTILaw on the reduced model, on the variant's
+    horizon unless law_params name one; "full" is today's decision."""
+    law = receding_mode.Receding(decision="reduced-rti2-motor-H20")
+    assert law.horizon == 20
     law.rig, law.period_s, law.r_off = rig, 1e-3, receding.off_rms(rig)
+    law.s = law.settings(0.005)
     law.reset()
     assert isinstance(law.law.law, hf.RTILaw)
     assert isinstance(law.law.law.model, hf.ReducedHorizonModel)
-    assert receding.Receding().make is None   # None: make_controller, today's decision
+    assert law.law.law.model.H == 20
+    assert receding_mode.Receding(decision="reduced-rti2-motor-H20", horizon=7).horizon == 7
+    full = receding_mode.Receding(decision="full")
+    assert full.make is None and full.horizon == receding.DEFAULT_SETTINGS.horizon
+
+
+# ---------------------------------------------------------------------------
+# The compiled horizon kernel (optimal._horizon_kernel) against the generic one
+# ---------------------------------------------------------------------------
+#: torques: both kernels do the same operations, in nearly the same order
+TOL_T = 1e-12
+#: dJ/dK: both adjoints take the tool's dM_r/domega_r by central differences
+#: (step 1e-6 rad/s), which turn the stages' round-off differences into
+#: up to ~1e-9 of max |dJ/dK| (measured 1.5e-11 to 1.4e-9, worst in the
+#: start-up, where the tool is slow)
+TOL_G = 1e-8
+#: with the motor in the adjoint the generic one also takes the motor's
+#: products by central differences (step 1e-5 of ~1 Wb fluxes, ~300 V
+#: slopes), the compiled one writes them out (measured 5.9e-11 to 1.6e-10
+#: from running states)
+TOL_G_MOTOR = 1e-8
+
+
+def _pair(rig, motor_adjoint, H=40):
+    red = hf.ReducedHorizonModel(rig, H, TAU, motor_adjoint=motor_adjoint)
+    comp = hf.CompiledHorizonModel(rig, H, TAU, motor_adjoint=motor_adjoint)
+    return red, comp
+
+
+def _case(rig, t0, H=40, seed=0):
+    y0 = _mid_run(rig, t0, 1e-4)
+    K = np.exp(np.random.default_rng(seed).uniform(np.log(0.02), np.log(10.0), (H, 2)))
+    return y0, K
+
+
+def _jumps(model, y0, t0, K):
+    """Steps of the model's run in which eq. 12's torque jumps (split steps)."""
+    from mrdrive_core.optimal import _horizon_kernel as hk
+    model.torques(y0, t0, K)
+    P = model._P0
+    return sum(hk.load_switch(y, model.sens.dt, model.plant.n, P.bt, P.pl)[0] >= 0.0
+               for y in model.sens.Y[:-1])
+
+
+def _rel(a, b):
+    return float(np.max(np.abs(a - b)) / np.max(np.abs(b)))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("rig_name", ["nominal", "reverse"])
+@pytest.mark.parametrize("motor_adjoint", [False, True])
+@pytest.mark.parametrize("t0", [0.03, 0.3])
+def test_compiled_kernel_equals_the_reduced_model(rig_name, motor_adjoint, t0):
+    """CompiledHorizonModel's torques and dJ/dK (random dJ/dT) equal
+    ReducedHorizonModel's over 200 ms of random commands, from the start-up
+    and from a running state, with the motor in the adjoint and reduced;
+    the running horizon crosses eq. 12's load jumps (split steps)."""
+    r = load_rig(rig_name)
+    red, comp = _pair(r, motor_adjoint)
+    y0, K = _case(r, t0)
+    if t0 > 0.1:
+        assert _jumps(red, y0, t0, K) > 0
+    T0, T1 = red.torques(y0, t0, K), comp.torques(y0, t0, K)
+    assert T1.shape == T0.shape and _rel(T1, T0) < TOL_T
+    gT = np.random.default_rng(1).standard_normal(T0.shape)
+    g0, g1 = red.grad_K(gT), comp.grad_K(gT)
+    assert g1.shape == g0.shape == (40, 2)
+    assert _rel(g1, g0) < (TOL_G_MOTOR if motor_adjoint else TOL_G)
+
+
+@pytest.mark.slow
+def test_compiled_kernel_reads_the_load_array_in_place(rig):
+    """The observer switches the horizon's load phase in place (``_P0.pl``);
+    the compiled kernel reads it at every call, as the generic one does."""
+    red, comp = _pair(rig, False)
+    y0, K = _case(rig, 0.3)
+    T_before = comp.torques(y0, 0.3, K)
+    for m in (red, comp):
+        m._P0.pl[6] += 0.7
+    T0, T1 = red.torques(y0, 0.3, K), comp.torques(y0, 0.3, K)
+    assert _rel(T1, T0) < TOL_T
+    assert _rel(T1, T_before) > 1e-3
+
+
+def _fd_check(model, rig, t0=0.3, H=10, seed=2):
+    """Largest error of dJ/dK (J = sum(w T), w random) against central
+    differences in K over every command, as a fraction of max |dJ/dK|."""
+    y0, K = _case(rig, t0, H, seed)
+    w = np.random.default_rng(seed).standard_normal(model.torques(y0, t0, K).shape)
+    model.torques(y0, t0, K)
+    g = model.grad_K(w)
+    fd = np.zeros_like(g)
+    for i in range(H):
+        for d in range(2):
+            h = 1e-6 * K[i, d]
+            Kp, Km = K.copy(), K.copy()
+            Kp[i, d] += h
+            Km[i, d] -= h
+            fd[i, d] = (np.sum(w * model.torques(y0, t0, Kp))
+                        - np.sum(w * model.torques(y0, t0, Km))) / (2 * h)
+    return _rel(g, fd)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("rig_name", ["nominal", "reverse"])
+def test_compiled_gradient_against_finite_differences(rig_name):
+    """With the motor in the adjoint, the compiled dJ/dK is the derivative
+    of the compiled torques: central differences over all 20 commands of a
+    50 ms horizon across load jumps, within 1e-5 of max |dJ/dK|."""
+    r = load_rig(rig_name)
+    comp = hf.CompiledHorizonModel(r, 10, TAU, motor_adjoint=True)
+    assert _jumps(comp, *_case(r, 0.3, 10, 2)[:1], 0.3, _case(r, 0.3, 10, 2)[1]) > 0
+    assert _fd_check(comp, r) < 1e-5
+
+
+@pytest.mark.slow
+def test_a_wrong_kernel_fails_the_checks(rig):
+    """The checks discriminate: a kernel with one actuator lag 1 % off
+    misses TOL_T on the torques, and the reduced motor's gradient (not the
+    derivative: the motor's sensitivity dropped) misses the finite
+    differences' 1e-5."""
+    red, comp = _pair(rig, False)
+    y0, K = _case(rig, 0.3)
+    T0 = red.torques(y0, 0.3, K)
+    dp = comp._mech[8]
+    dp[1, 0] *= 1.01
+    try:
+        assert _rel(comp.torques(y0, 0.3, K), T0) > 1e3 * TOL_T
+    finally:
+        dp[1, 0] /= 1.01
+    reduced_motor = hf.CompiledHorizonModel(rig, 10, TAU, motor_adjoint=False)
+    assert _fd_check(reduced_motor, rig) > 1e-3
+
+
+@pytest.mark.slow
+def test_compiled_variant_decides_on_the_compiled_model(rig):
+    """The "compiled-..." variants decide with RTILaw on CompiledHorizonModel."""
+    law = receding_mode.Receding(decision="compiled-rti-motor-prep")
+    law.rig, law.period_s, law.r_off = rig, 1e-3, receding.off_rms(rig)
+    law.s = law.settings(0.005)
+    law.reset()
+    assert isinstance(law.law.law, hf.RTILaw)
+    assert isinstance(law.law.law.model, hf.CompiledHorizonModel)
+
+
+def _rti_stub(nd=2, memory=10):
+    """An RTILaw with only what ``_direction`` reads (the model's nd, the
+    settings, the trust), and an empty memory."""
+    from types import SimpleNamespace
+    law = hf.RTILaw.__new__(hf.RTILaw)
+    law.model = SimpleNamespace(nd=nd)
+    law.fast = hf.FastSettings(memory=memory)
+    law.du = 0.5
+    law._prev = None
+    law._mem = np.empty((0, 2, 0))
+    return law
+
+
+def test_rti_shift_drops_pairs_without_curvature_and_does_not_warn():
+    """A stored (s, y) pair that lives on the first interval only has s . y
+    = 0 after the plan's shift by one interval; the two-loop recursion then
+    divided by it (``RuntimeWarning: divide by zero``, seen on the reverse
+    rig).  Such a pair is dropped: no warning, and the direction is the
+    a finite descent direction from the pairs that are left."""
+    import warnings
+    law = _rti_stub()
+    nd, H = 2, 3
+    u0 = np.zeros(nd * H)
+    g0 = np.zeros(nd * H)
+    g0[:nd] = 1.0
+    law._direction(u0, g0, shifted=False)          # steepest descent, no memory
+    law._prev = (u0, g0)
+    u1 = u0.copy()
+    u1[:nd] = 1.0                                  # s = y on interval 0 only
+    g1 = g0.copy()
+    g1[:nd] = 2.0
+    law._direction(u1, g1, shifted=False)
+    assert law._mem.shape[0] == 1                 # the pair is stored (s . y = 2)
+    law._prev = (u1, g1)
+    g2 = np.arange(1.0, nd * H + 1.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        d = law._direction(u1, g2, shifted=True)
+    assert np.all(np.isfinite(d)) and float(d @ g2) < 0.0
+    # only the new pair (this decision's step) is left
+    assert law._mem.shape[0] == 1
+    assert np.array_equal(law._mem[0, 0], u1 - law._shift(u1))
+
+
+def test_rti_shift_keeps_pairs_with_curvature():
+    """The filter is not a reset: a pair whose s . y stays positive after
+    the shift is kept and used (the direction is not steepest descent)."""
+    law = _rti_stub()
+    nd, H = 2, 3
+    rng = np.random.default_rng(3)
+    u0, g0 = np.zeros(nd * H), rng.standard_normal(nd * H)
+    law._prev = (u0, g0)
+    s = np.ones(nd * H)
+    u1, g1 = u0 + s, g0 + np.arange(1.0, nd * H + 1.0) * s   # s . y > 0 on every interval
+    law._direction(u1, g1, shifted=False)
+    assert law._mem.shape[0] == 1
+    law._prev = (u1, g1)
+    g2 = rng.standard_normal(nd * H)
+    d = law._direction(u1 + 0.1, g2, shifted=True)
+    assert law._mem.shape[0] >= 1
+    sd = -law.du / np.max(np.abs(g2)) * g2
+    assert not np.allclose(d, sd) and float(d @ g2) < 0.0

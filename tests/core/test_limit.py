@@ -99,6 +99,54 @@ def test_gradient_matches_finite_differences(short):
         assert G[i, d] == pytest.approx(fd, rel=1e-4, abs=1e-6 * np.abs(G).max())
 
 
+def test_motor_vjp_matches_central_differences():
+    """The motor's closed-form vector-Jacobian product (``motor_rhs_vjp``,
+    compiled and plain) against central differences of its equations
+    (``motor_rhs_py``) at several states, speeds and supply times."""
+    from mrdrive_core.plant import motor as mm
+
+    p = mm.MotorParams(L_lr1=0.01, L_lr2=0.03, L_lr12=0.004, R_r1=1.5, R_r2=0.4).as_array()
+    rng = np.random.default_rng(11)
+    for _ in range(6):
+        x = rng.normal(size=6) * rng.uniform(0.1, 3.0)
+        t, th, om = rng.uniform(0, 1), rng.uniform(-5, 5), rng.uniform(-20, 200)
+        xb, teb = rng.normal(size=6), float(rng.normal())
+        g, gpy = np.zeros(8), np.zeros(8)
+        mm.motor_rhs_vjp(x, t, th, om, p, xb, teb, g)
+        mm.motor_rhs_vjp_py(x, t, th, om, p, xb, teb, gpy)
+        z = np.r_[x, th, om]
+
+        def f(z):
+            dx = np.zeros(6)
+            te = mm.motor_rhs_py(z[:6], t, z[6], z[7], p, dx)
+            return teb * te + xb @ dx
+
+        fd = np.zeros(8)
+        for c in range(8):
+            h = 1e-6 * max(1.0, abs(z[c]))
+            zp, zm = z.copy(), z.copy()
+            zp[c] += h
+            zm[c] -= h
+            fd[c] = (f(zp) - f(zm)) / (2 * h)
+        np.testing.assert_allclose(g, fd, rtol=1e-6, atol=1e-6 * np.abs(fd).max())
+        np.testing.assert_array_equal(g, gpy)
+
+
+@pytest.mark.slow
+def test_closed_form_motor_adjoint_equals_central_differences(rig, short):
+    """The whole adjoint with the motor's closed form (the default) and with
+    its central differences (the reference): the same gradient to rounding."""
+    sens, K = short
+    ref = Sensitivity(P.Plant(rig), 0.25, control_period_s=0.005, motor_jacobian="central")
+    w = np.random.default_rng(7).normal(size=(sens.n_rows, sens.P.Sk.shape[0]))
+    kc = _per_step(sens, K)
+    np.testing.assert_array_equal(sens.torques(kc), ref.torques(kc))
+    g, gref = sens.gradient(w), ref.gradient(w)
+    assert np.max(np.abs(g - gref)) <= 1e-8 * np.max(np.abs(gref))
+    with pytest.raises(ValueError, match="motor_jacobian"):
+        Sensitivity(P.Plant(rig), 0.25, control_period_s=0.005, motor_jacobian="exact")
+
+
 def test_filter_operator_is_the_measure():
     """A x equals the measure's dynamic part of x (dynamic_in_window)."""
     fs, n = 2000.0, 801
@@ -122,6 +170,24 @@ def test_objective_is_the_paper_measure(problem):
     s = limit.evaluate_schedule(problem.rig, problem.times, K, 0.2, 0.2)
     assert problem.value(problem.to_u(K)) == pytest.approx(s["dynamic_percent_of_off"],
                                                             rel=1e-9)
+
+
+def test_limit_gradient_matches_finite_differences_of_the_cost(problem):
+    """dJ/du of the limit's objective (the paper's measure of the run, u =
+    ln K; the adjoint with the motor's closed form) against central
+    differences of the objective itself."""
+    K = np.full((problem.n_int, 2), 1.5)
+    K[::3, 0] = 6.0
+    K[1::4, 1] = 0.3
+    u = problem.to_u(K)
+    _, g = problem.value_grad(u)
+    for i in (3, 8, 21, 30, 37):
+        h = 1e-5
+        up, um = u.copy(), u.copy()
+        up[i] += h
+        um[i] -= h
+        fd = (problem.value(up) - problem.value(um)) / (2 * h)
+        assert g[i] == pytest.approx(fd, rel=1e-4, abs=1e-6 * np.abs(g).max())
 
 
 def test_optimise_never_worse_than_its_start_and_within_bounds(problem):

@@ -147,10 +147,12 @@ def test_free_vibration_conserves_energy(nominal, lines, model):
     assert e1["passive_dissipated"] == 0.0 and e1["damper_dissipated"] == 0.0
 
 
-def test_energy_balance_with_supply(nominal, lines):
+@pytest.mark.parametrize("specialize", [False, True])
+def test_energy_balance_with_supply(nominal, lines, specialize):
     # electrical input = magnetic energy + copper losses + motor work, and
-    # motor work - load work = stored mechanical + dissipated (passive, MR)
-    p = Plant(nominal, line=lines["hybrid"])
+    # motor work - load work = stored mechanical + dissipated (passive, MR);
+    # specialize: the kernels compiled for this plant's structure
+    p = Plant(nominal, line=lines["hybrid"], specialize=specialize)
     p.advance(0.3, None)
     p.advance(0.3, [2.0, 2.0])
     e = p.energy()

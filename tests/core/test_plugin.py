@@ -253,7 +253,8 @@ def test_the_docs_show_the_example_module():
 @pytest.mark.slow
 def test_compare_with_a_plug_in_law_keeps_the_schema(main_cli):
     rc, out, err = main_cli("compare", "--rig", "nominal", "--duration", "0.2", "--no-limit",
-                            "--law", SKYHOOK, "--law-params", '{"c": 2.0}', "--json")
+                            "--no-receding", "--law", SKYHOOK, "--law-params", '{"c": 2.0}',
+                            "--json")
     assert rc == 0, err
     data = json.loads(out)
     assert list(data["modes"]) == [*registry.DEFAULT_LAWS, "plugin"] and data["law"] == SKYHOOK
@@ -272,10 +273,27 @@ def test_compare_with_a_plug_in_law_keeps_the_schema(main_cli):
     assert max(ph["modes"]["passive"]["percent"]) - min(ph["modes"]["passive"]["percent"]) > 0.01
 
 
+@pytest.mark.slow
+def test_compare_runs_mode_receding_with_its_law_params(main_cli):
+    """compare runs mode receding by default; --law-params without --law
+    reach its law (decision, horizon), and the JSON says which it ran."""
+    rc, out, err = main_cli("compare", "--rig", "nominal", "--duration", "0.05", "--no-limit",
+                            "--no-phases", "--law-params",
+                            '{"decision": "full", "horizon": 2, "max_iter": 1}', "--json")
+    assert rc == 0, err
+    data = json.loads(out)
+    assert list(data["modes"]) == [*registry.DEFAULT_LAWS, "receding"]
+    assert data["receding"]["decision"] == "full" and data["receding"]["horizon"] == 2
+    assert np.isfinite(data["modes"]["receding"]["dynamic_percent_of_off"])
+
+
 @pytest.mark.parametrize("args,needle", [
+    (["--law-params", "{decision: warp-drive}"], "mrdrive compare: --law-params.decision: "),
+    (["--law-params", "{c: 1}", "--no-receding"],
+     "mrdrive compare: --law-params: given without --law and with --no-receding"),
     (["--law", "no_such_module_xyz:Law"], "mrdrive compare: --law: cannot import"),
     (["--law", SKYHOOK, "--law-params", "{bogus: 1}"], "mrdrive compare: --law-params: "),
-    (["--law-params", "{c: 1}"], "mrdrive compare: --law-params: given without --law"),
+    (["--law-params", "{c: 1}"], "mrdrive compare: --law-params: mode receding does not take"),
 ])
 def test_compare_refuses_a_bad_law_in_one_line(main_cli, args, needle):
     rc, out, err = main_cli("compare", "--rig", "nominal", "--no-limit", *args)

@@ -65,3 +65,44 @@ def test_variant_moves_the_rings_and_keeps_the_rest():
     assert [d.k_max for d in r.dampers] == [15.0, 15.0]
     assert [e.name for e in r.elements] == [e.name for e in base.elements]
     assert prediction.variant(nominal, load_reading="literal").load["reading"] == "literal"
+
+
+
+@pytest.mark.slow
+def test_a_chart_point_builds_its_variants_line_once(monkeypatch):
+    """The set-up (FRF tables), the runs' Plants and the summary all take
+    the variant's line from the one built at the point's start (a variant
+    no cache has seen, the set-up cache bypassed: as on a first chart run),
+    and the row equals the one computed with the set-up and the summary
+    building their own line."""
+    import random
+
+    from mrdrive_core.control import cache as control_cache
+    from mrdrive_core.control import controllers
+    from mrdrive_core.experiments import closed_loop
+    from mrdrive_core.model import hybrid
+
+    from mrdrive_core.io.diskcache import rig_fingerprint
+
+    rig = load_rig("nominal")
+    z1 = 0.004 * (1.0 + 1e-6 * random.random())        # a line in no cache yet
+    mine = rig_fingerprint(prediction.variant(rig, ring=0.03, k_max=prediction.chart_k_max(0.03),
+                                              zeta={1: z1}))
+    built = []
+    real = hybrid.modal_line
+
+    def counting(r, *a, **k):
+        if rig_fingerprint(r) == mine:
+            built.append(r.name)
+        return real(r, *a, **k)
+
+    monkeypatch.setattr(control_cache, "cached_setup", lambda r, build: build(r))
+    monkeypatch.setattr(hybrid, "modal_line", counting)
+    row = prediction._chart_point((rig, 0.03, z1, 0.3))
+    assert len(built) == 1
+    monkeypatch.setattr(closed_loop, "line_of", lambda r, model="hybrid": counting(r))
+    monkeypatch.setattr(prediction, "control_setup",
+                        lambda r, rig_line=None: controllers.control_setup(r, cache=False))
+    ref = prediction._chart_point((rig, 0.03, z1, 0.3))
+    assert len(built) >= 3          # the set-up's, the point's and the summary's own
+    assert row == ref

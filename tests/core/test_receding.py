@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mrdrive_core.optimal import limit, receding
+from mrdrive_core.optimal import limit, receding, receding_mode
 from mrdrive_core.model.rig import load_rig
 from mrdrive_core.plant import plant as P
 
@@ -112,9 +112,9 @@ def test_mode_receding_runs_through_run_mode(rig):
     from mrdrive_core.experiments import closed_loop
 
     tr, ctrl = closed_loop.run_mode(rig, "receding", duration_s=0.02)
-    assert registry.LAWS["receding"] == "mrdrive_core.optimal.receding:Receding"
+    assert registry.LAWS["receding"] == "mrdrive_core.optimal.receding_mode:Receding"
     assert isinstance(ctrl, plugin.LawController) and ctrl.runner.trusted
-    assert isinstance(ctrl.law, receding.Receding)
+    assert isinstance(ctrl.law, receding_mode.Receding)
     assert isinstance(ctrl.law.law, receding.CausalLaw)
     assert ctrl.law.law.law.model.H == receding.DEFAULT_SETTINGS.horizon
     k = np.asarray(tr.k_command)[1:]

@@ -86,3 +86,38 @@ def test_robustness_cases_through_dask_match_local(scheduler):
     local = fs.robustness(rig, cases=cases, duration_s=0.1, workers=1)
     assert remote == local
     assert [c["name"] for c in remote["cases"]] == ["stiffness x0.8", "all"]
+
+
+def _blas_threads(_task):
+    from threadpoolctl import threadpool_info
+    return sorted({i["num_threads"] for i in threadpool_info()})
+
+
+def test_local_workers_run_blas_on_their_thread_budget():
+    """Two local workers do not oversubscribe 2 cores with a BLAS pool each:
+    every worker's BLAS runs ``WORKER_BLAS_THREADS`` thread(s), whatever
+    the parent's pool."""
+    from threadpoolctl import threadpool_limits
+
+    from mrdrive_core.experiments import sweep
+
+    with threadpool_limits(limits=2):          # the parent's pool: 2 threads
+        out = sweep.map_parallel(_blas_threads, range(4), workers=2)
+    assert out == [[sweep.WORKER_BLAS_THREADS]] * 4
+
+
+@pytest.mark.slow
+def test_the_limit_starts_on_two_local_workers_match_one(monkeypatch):
+    """Two forked workers (the adjoint warmed in the parent before the fork,
+    BLAS on one thread) give the one-process result bit for bit."""
+    from mrdrive_core.experiments import limit_runs
+    from mrdrive_core.optimal.limit import LimitSettings
+
+    monkeypatch.setattr(limit_runs, "_task_path", lambda *a: None)   # nothing resumed
+    rig = load_rig("nominal")
+    s = LimitSettings(duration_s=0.1, window_s=0.1, max_iter=3, starts=("k_max", "passive"))
+    two = limit_runs.compute_limit(rig, s, workers=2)
+    one = limit_runs.compute_limit(rig, s, workers=1)
+    np.testing.assert_array_equal(two.k, one.k)
+    assert {n: v["objective"] for n, v in two.starts.items()} == \
+        {n: v["objective"] for n, v in one.starts.items()}

@@ -12,7 +12,7 @@ from tests.ros.conftest import wait_for
 
 PERIOD_S = 5e-3
 STALL_S = 0.06       # 12 periods
-CATCH_UP = 20        # the default catch_up_states
+CATCH_UP = 20        # catch_up_states, given explicitly (the default is 100)
 
 
 def _run_with_a_stall(graph, catch_up: int, answer: bool = False, timeout_s: float = 60.0,
@@ -62,7 +62,7 @@ def _gaps(stamps) -> list[int]:
 
 
 def test_states_of_a_stall_are_published_late_not_skipped(graph):
-    """The stall's states are published late, up to catch_up_states (20) of
+    """The stall's states are published late, up to catch_up_states (20 here) of
     them in the tick after it, and only beyond that skipped.  On a quiet
     machine nothing is skipped; on a loaded one the load adds stalls of its
     own, so what is asserted per tick holds at any speed: a tick that found

@@ -41,14 +41,17 @@ def minimal_driver(supervisor, *more_args: str):
 
 def udp_driver(request, supervisor):
     """The generic driver with backend:=udp next to the virtual rig
-    (docs/rig-protocol.md), the rig stopped at the test's end."""
+    (docs/rig-protocol.md), the rig stopped at the test's end.  The link
+    time-out is wide (30 s): this test checks the contract, not the link
+    (tests/ros/test_udp_driver.py does), and a rig process starved by a
+    busy machine must not end the driver's run before it is checked."""
     from tests.core.test_virtual_rig import Rig
 
     rig = Rig(request.getfixturevalue("tmp_path"))
     request.addfinalizer(rig.stop)
     return supervisor.start("driver", "mrdrive_driver", "driver", ros_args=[
         "-p", "backend:=udp", "-p", f"backend.port:={rig.port}",
-        "-p", "backend.link_timeout_s:=5.0", "-p", "backend.connect_timeout_s:=60.0"])
+        "-p", "backend.link_timeout_s:=30.0", "-p", "backend.connect_timeout_s:=60.0"])
 
 
 @pytest.fixture(params=["sim", "minimal", "udp"])
@@ -103,7 +106,8 @@ def test_driver_honours_the_topic_contract(driver_under_test, rclpy_node):
     node.create_subscription(Clock, contract.CLOCK, clocks.append, contract.CLOCK_QOS)
     node.create_subscription(DiagnosticArray, contract.DIAGNOSTICS, diags.append,
                              contract.DIAGNOSTICS_QOS)
-    spin_until(node, lambda: len(states) >= 200, 120, "200 DriveState messages")
+    spin_until(node, lambda: len(states) >= 200 or not proc.alive(), 120,
+               "200 DriveState messages")
     assert proc.alive(), proc.log_tail()
 
     # names, types and QoS on the graph: what every driver publishes and takes

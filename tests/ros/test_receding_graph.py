@@ -5,7 +5,10 @@ run bit for bit.  A short run and a short horizon (4 intervals, one
 iteration per decision) keep it fast on a loaded machine; the tool's index
 mark is put 0.3 rad ahead of the start (``sensing.tool_index_error_rad``)
 so that the run passes it and the law measures the phase and replays its
-observer inside the run."""
+observer inside the run.  Twice: with today's decision (the full model,
+L-BFGS-B) and with a fast one (``horizon_fast``'s reduced model and
+real-time iteration, law parameter ``decision``), whose reduced horizon
+model switches to the measured phase too."""
 from __future__ import annotations
 
 import numpy as np
@@ -14,7 +17,9 @@ import pytest
 from tests.ros.conftest import assert_recording_equals_batch
 
 DURATION = 0.3  # s of simulated start-up (as test_sensing_graph: its state count matches)
-LAW_PARAMS = '{"horizon": 4, "max_iter": 1}'
+#: the decisions: today's (full) and a fast one, each on a 4-interval horizon
+LAW_PARAMS = {"full": '{"decision": "full", "horizon": 4, "max_iter": 1}',
+              "fast": '{"decision": "reduced-rti-motor-prep", "horizon": 4}'}
 RIG_TEXT = """extends: nominal
 name: nominal_index_test
 sensing: {tool_index: true, tool_index_error_rad: 0.3}
@@ -28,23 +33,27 @@ def rig_file(tmp_path_factory):
     return path
 
 
-@pytest.fixture(scope="module")
-def recorded_receding(rig_file, tmp_path_factory):
+@pytest.fixture(scope="module", params=sorted(LAW_PARAMS))
+def recorded_receding(request, rig_file, tmp_path_factory):
     """A lockstep run of the installed graph in mode receding (own domain)."""
     from mrdrive_launch.graph import run_graph
 
     from tests.ros.conftest import claim_test_domain
 
     with claim_test_domain() as claim:
-        return run_graph(str(rig_file), "receding", DURATION,
-                         tmp_path_factory.mktemp("receding"), domain_id=claim.domain_id,
-                         controller_params={"law_params": LAW_PARAMS},
-                         # a decision (the first one compiles the horizon's
-                         # adjoint) may take longer than the default 2 s wait
-                         # on a loaded machine: wait, do not step on or resend
-                         plant_params={"lockstep_timeout_s": 600.0,
-                                       "lockstep_resend_s": 300.0},
-                         timeout_s=1800.0)  # a loaded machine
+        run = run_graph(str(rig_file), "receding", DURATION,
+                        tmp_path_factory.mktemp("receding"), domain_id=claim.domain_id,
+                        controller_params={"law_params": LAW_PARAMS[request.param]},
+                        # one recording per decision (the default name is the
+                        # rig file's path, the same for both)
+                        name=f"receding_{request.param}",
+                        # a decision (the first one compiles the horizon's
+                        # adjoint) may take longer than the default 2 s wait
+                        # on a loaded machine: wait, do not step on or resend
+                        plant_params={"lockstep_timeout_s": 600.0,
+                                      "lockstep_resend_s": 300.0},
+                        timeout_s=1800.0)  # a loaded machine
+    return request.param, run
 
 
 def test_receding_lockstep_graph_equals_the_batch_run(rig_file, recorded_receding):
@@ -56,11 +65,14 @@ def test_receding_lockstep_graph_equals_the_batch_run(rig_file, recorded_recedin
     from mrdrive_core.experiments import closed_loop
     from mrdrive_core.io.runlog import read_run
     from mrdrive_core.model.rig import load_rig
+    from mrdrive_core.optimal import horizon_fast
 
-    log = read_run(recorded_receding.mcap)
+    decision, run = recorded_receding
+    log = read_run(run.mcap)
     batch, ctrl = closed_loop.run_mode(load_rig(str(rig_file)), "receding",
                                        duration_s=DURATION, output_rate_hz=1000.0,
-                                       measured=True, law_params=LAW_PARAMS)
+                                       measured=True, law_params=LAW_PARAMS[decision])
+    assert isinstance(ctrl.law.law.law, horizon_fast.RTILaw) == (decision == "fast")
     assert set(log.command_modes) == {"receding"}
     assert_recording_equals_batch(log, batch, ctrl)
     est = ctrl.law.law.est

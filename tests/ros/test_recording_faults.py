@@ -230,3 +230,37 @@ def test_replayer_start_up_parameters_are_refused_after_the_start(graph, tmp_pat
         res = params.set(name, value)
         assert not res.successful and name in res.reason and "started" in res.reason, res
     assert rep.cfg["min_subscribers"] == 0
+
+
+def test_replayer_counts_subscribing_nodes_not_subscriptions(graph, tmp_path):
+    """min_subscribers = 2: one node with two subscriptions to the first
+    topic is one node, and the replay waits; a second node starts it."""
+    from rclpy.serialization import serialize_message
+
+    from mrdrive_common import contract
+    from mrdrive_common.replayer_node import ReplayerNode
+    from mrdrive_core.io import mcaplog
+    from mrdrive_msgs.msg import DriveState
+    from tests.ros.test_shutdown import _state
+
+    path = tmp_path / "short.mcap"
+    with mcaplog.McapLog(path, {}, background_flush=False) as log:
+        cid = log.add_topic("/drive_state", contract.KNOWN_TOPICS[contract.DRIVE_STATE])
+        for i in range(10):
+            log.write(cid, serialize_message(_state(i)), i * 1_000_000)
+    rep = graph.add(ReplayerNode, input=str(path), min_subscribers=2, settle_s=0.0,
+                    start_timeout_s=3600.0)
+    one = graph.probe("one")
+    for _ in range(2):
+        one.create_subscription(DriveState, "/drive_state", lambda m: None,
+                                contract.STATE_SUB_QOS)
+    graph.start()
+    infos = lambda: rep.get_subscriptions_info_by_topic("/drive_state")   # noqa: E731
+    wait_for(lambda: sum(i.node_name.startswith("one") for i in infos()) == 2, 60,
+             "the replayer to see both subscriptions of one node")
+    assert not rep.subscribers_ready()
+    assert rep._t0_wall is None
+    two = graph.probe("two")
+    two.create_subscription(DriveState, "/drive_state", lambda m: None,
+                            contract.STATE_SUB_QOS)
+    wait_for(lambda: rep._t0_wall is not None, 120, "the replay to start with two nodes")

@@ -204,7 +204,11 @@ def test_every_node_stops_cleanly_under_load(warm_starter, tmp_path):
                 "-p", f"input:={tmp_path / f'replay_{i}.mcap'}", "-p", "settle_s:=0.0",
                 # replay once the probe's subscription is matched: a replay that ends
                 # before discovery (seconds under this load) counts nothing
-                "-p", "min_subscribers:=1"], 200),
+                "-p", "min_subscribers:=1",
+                # at a quarter speed the 30 s file lasts 120 s (25 Hz): at load 16
+                # the probe saw fewer than 200 of 3000 states at full speed, and the
+                # replay ended before the test's SIGINT; 50 go through in 2 s here
+                "-p", "rate:=0.25"], 50),
         }
         results, errors, timeline = [], [], []
 
@@ -214,7 +218,13 @@ def test_every_node_stops_cleanly_under_load(warm_starter, tmp_path):
             t_start = time.monotonic()
             proc = warm_starter.start(node, ["-r", f"__ns:={ns}", *extra(ns, i)],
                                       tmp_path / f"{label.replace(' ', '_')}_{i}.log",
-                                      env={"ROS_DOMAIN_ID": str(claims[d].domain_id)},
+                                      # SCHED_OTHER like the probes: at their default
+                                      # SCHED_FIFO (docs/nodes.md) a dozen overlapping
+                                      # nodes starved the test's own in-process probes on
+                                      # 2 cores (fewer than 200 of a replay's 3000 states
+                                      # seen in 30 s, at load 1.3)
+                                      env={"ROS_DOMAIN_ID": str(claims[d].domain_id),
+                                           "MRDRIVE_SCHED_FIFO": "off"},
                                       sigint_ignored=i % 2 == 0)
             if node == "recorder":  # what went through it: what its file holds so far
                 out = tmp_path / f"rec_{i}.mcap"

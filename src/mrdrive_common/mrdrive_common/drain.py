@@ -8,6 +8,20 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.subscription import Subscription
 
 
+def take_waiting(sub):
+    """Yield what waits on the subscription ``sub``, taken one by one
+    ((message, info) tuples) until nothing is left or it is destroyed."""
+    while True:
+        try:
+            with sub.handle:
+                taken = sub.handle.take_message(sub.msg_type, sub.raw)
+        except _rclpy.InvalidHandle:   # destroyed meanwhile
+            return
+        if taken is None:
+            return
+        yield taken
+
+
 class LostEventDrain:
     """Messages whose "new message" event the EventsExecutor lost, taken
     and handled by polling the subscriptions.
@@ -40,14 +54,7 @@ class LostEventDrain:
                 self._drain(node, sub, idle)
 
     def _drain(self, node, sub, idle: bool) -> None:
-        while True:
-            try:
-                with sub.handle:
-                    taken = sub.handle.take_message(sub.msg_type, sub.raw)
-            except _rclpy.InvalidHandle:   # destroyed meanwhile
-                return
-            if taken is None:
-                return
+        for taken in take_waiting(sub):
             if idle:
                 self.recovered += 1
                 if self.recovered == 1:

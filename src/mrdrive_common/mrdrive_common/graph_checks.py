@@ -5,6 +5,8 @@ or a second ``mrdrive run``) is not an error DDS reports: both are
 ``/plant``, ``/clock`` alternates between them and each accepts commands
 computed from the other's states.  :func:`duplicate_clock_source` names
 such a conflict so that the plant can refuse to start.
+:func:`subscribing_nodes` counts the nodes (not the subscriptions) behind a
+topic's subscriptions, for the plant's ``min_subscribers``.
 """
 from __future__ import annotations
 
@@ -16,6 +18,20 @@ def _full_name(name: str, namespace: str) -> str:
 #: what rmw reports for an endpoint whose node is not known yet (its
 #: participant's entity info has not arrived)
 UNKNOWN_NODE = "_NODE_NAME_UNKNOWN_"
+
+
+def subscribing_nodes(infos) -> int:
+    """How many distinct nodes the subscriptions ``infos`` belong to.
+
+    ``infos``: the endpoints of ``get_subscriptions_info_by_topic`` (anything
+    with ``node_name`` and ``node_namespace``).  A node with two
+    subscriptions counts once, and so does a node that re-created its
+    subscription while discovery still lists the old one.  A subscription
+    whose node is not identified yet (:data:`UNKNOWN_NODE`, discovery in
+    progress) is not counted: its node counts once discovery names it.
+    """
+    return len({_full_name(i.node_name, i.node_namespace) for i in infos
+                if i.node_name != UNKNOWN_NODE})
 
 
 def duplicate_clock_source(node, clock_topic: str = "/clock",

@@ -59,7 +59,13 @@ class JointAngles:
     def update(self, msg) -> list[float]:
         """The angles after ``msg`` (one per joint of the mirror, in its order)."""
         t_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-        speeds = list(msg.sensor_speeds) + ring_speeds(msg)
+        return self.update_speeds(t_ns, list(msg.sensor_speeds) + ring_speeds(msg),
+                                  len(msg.segment_names))
+
+    def update_speeds(self, t_ns: int, speeds: list[float], n_segments: int) -> list[float]:
+        """``update`` of a state given by its stamp [ns], its sensor then ring
+        speeds [rad/s] (as ``update`` reads them from a message) and its
+        number of segments."""
         if self.t_ns is None or len(speeds) != len(self.speeds) or t_ns < self.t_ns:
             self.angles = [0.0] * len(speeds)
         elif t_ns > self.t_ns:
@@ -67,17 +73,22 @@ class JointAngles:
             self.angles = [a + h * (w0 + w1) for a, w0, w1 in
                            zip(self.angles, self.speeds, speeds)]
         else:   # the same state again
-            return self.angles + [math.nan] * len(msg.segment_names)
+            return self.angles + [math.nan] * n_segments
         self.t_ns, self.speeds = t_ns, speeds
-        return self.angles + [math.nan] * len(msg.segment_names)
+        return self.angles + [math.nan] * n_segments
 
 
 def ring_speeds(msg) -> list[float]:
     """The ring speeds [rad/s] of ``msg``, one per damper: NaN each when the
     driver measures none (an empty array: not measured, docs/topic-contract.md)."""
-    if len(msg.ring_speeds) == len(msg.damper_names):
-        return list(msg.ring_speeds)
-    return [math.nan] * len(msg.damper_names)
+    return ring_speeds_of(msg.ring_speeds, len(msg.damper_names))
+
+
+def ring_speeds_of(values, n_dampers: int) -> list[float]:
+    """``ring_speeds`` of a message's ring_speeds values and its number of dampers."""
+    if len(values) == n_dampers:
+        return list(values)
+    return [math.nan] * n_dampers
 
 
 def joint_state_mirror(msg, position: list[float] | None = None) -> JointState:

@@ -21,7 +21,11 @@ from mrdrive_msgs.msg import DamperCommand, DriveState, ExcitationSpectrum
 
 def time_msg(t: float) -> TimeMsg:
     """A time [s] as a builtin_interfaces/Time (integer nanoseconds)."""
-    ns = stamp_ns(t)
+    return stamp_msg(stamp_ns(t))
+
+
+def stamp_msg(ns: int) -> TimeMsg:
+    """A stamp [ns] as a builtin_interfaces/Time."""
     return TimeMsg(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
 
@@ -90,9 +94,10 @@ def lines_from_message(msg: ExcitationSpectrum):
 
 
 def command_message(stamp, state_stamp, damper_names, k, mode: str,
-                    frame_id: str = "") -> DamperCommand:
+                    frame_id: str = "", planned_delay_s: float = 0.0) -> DamperCommand:
     """DamperCommand answering the state of ``state_stamp`` (k [N*m*s/rad]);
-    ``mode`` one of DamperCommand.MODE_*."""
+    ``mode`` one of DamperCommand.MODE_*; ``planned_delay_s`` [s]: the delay
+    after that state the law planned k for (0: none declared)."""
     out = DamperCommand()
     out.header.stamp = stamp
     out.header.frame_id = frame_id
@@ -100,4 +105,5 @@ def command_message(stamp, state_stamp, damper_names, k, mode: str,
     out.damper_names = list(damper_names)
     out.k = [float(v) for v in k]
     out.mode = mode
+    out.planned_delay_s = float(planned_delay_s)
     return out

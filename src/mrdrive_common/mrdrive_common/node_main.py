@@ -21,10 +21,11 @@ dead context):
 """
 from __future__ import annotations
 
+import os
 import signal
 import sys
 import time
-from typing import Callable
+from typing import Callable, NoReturn
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
@@ -111,6 +112,28 @@ def run_node(factory: Callable[[], Node], args=None, *more: Callable[[], Node]) 
         stop.restore()
 
 
+def exit_process(code: int) -> NoReturn:
+    """End a node process with ``code`` once :func:`run_node` has returned
+    (the node closed, destroyed, rclpy and its logging shut down).
+
+    What a normal interpreter exit would still print (warnings of objects
+    collected now) is printed and stdio flushed; then the process ends at
+    once (``os._exit``).  The interpreter's own finalization (module
+    teardown: numba, LLVM, the DDS library's threads) took 1.5-3.5 s on a
+    loaded 2-core machine, so an interrupted ``mrdrive run`` kept its node
+    processes, and the domain lock they inherit, that long after every node
+    had stopped (issue 24: no node left within 2 s of a SIGHUP)."""
+    import gc
+
+    gc.collect()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):   # a closed or broken stream: nothing to keep
+            pass
+    os._exit(code)
+
+
 def _exit_code(nodes) -> int | None:
     """The ``exit_code`` of the first node that finished its job, or None."""
     return next((n.exit_code for n in nodes if getattr(n, "exit_code", None) is not None), None)
@@ -127,8 +150,7 @@ def _build_and_spin(factories, stop: StopRequest) -> int:
                 nodes.append(factory())
                 executor.add_node(nodes[-1])
             settle_garbage_collector()
-            for node in nodes:
-                apply_scheduling(node)
+            apply_scheduling(nodes)   # SCHED_FIFO by default for the loop's nodes
             stop.spinning = True
             # a node that finished its job sets ``exit_code`` (raising
             # SystemExit in a callback works with rclpy's own executor only)

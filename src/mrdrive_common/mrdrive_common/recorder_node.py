@@ -4,7 +4,10 @@ Subscribes to each topic in its serialized (CDR) form and hands the bytes to
 the ROS-free :class:`mrdrive_core.io.mcaplog.McapLog` (ros2 profile,
 ros2msg schemas, QoS and type-hash channel metadata, chunks flushed at least
 every ``chunk_flush_s``).  SIGINT closes the file cleanly; after a SIGKILL
-the file is readable up to the last flushed chunk.
+the file is readable up to the last flushed chunk.  A state received
+again byte for byte (a lockstep resend: the plant publishes the same
+message once more) is written once; the repeat is counted
+(``repeats_dropped``), so that a recording holds one message per state.
 
 A managed (lifecycle) node: configure = validate the parameters, open the
 file and subscribe; activate = record; deactivate = pause (messages
@@ -25,7 +28,6 @@ from __future__ import annotations
 import json
 import shutil
 import struct
-import sys
 import time
 from pathlib import Path
 
@@ -36,7 +38,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from mrdrive_common import __version__, contract
 from mrdrive_common.managed import AUTOSTART, ManagedNode
 from mrdrive_common.config_errors import ConfigError, reports_config_errors
-from mrdrive_common.node_main import run_node
+from mrdrive_common.node_main import exit_process, run_node
 from mrdrive_common.params import Param, declare_all, load_rig_param
 
 PARAMS = [
@@ -54,9 +56,9 @@ PARAMS = [
           "messages arrived for this long (wall time), the recorder destroys and re-creates all "
           "its subscriptions (counted: resubscriptions); still nothing after another such "
           "period: /diagnostics ERROR and one logged line; it keeps re-subscribing every period "
-          "until data arrives; 0 = off, the default (a recorder started with its graph: a "
-          "re-subscription before t = 0 can count twice among the plant's min_subscribers and "
-          "start the run before its last peer) [s]", lo=0.0, hi=3600.0,
+          "until data arrives; 0 = off, the default (a recorder started with its graph sees "
+          "drive_state's publisher before t = 0, when nothing is published yet, and would "
+          "re-subscribe for nothing) [s]", lo=0.0, hi=3600.0,
           read_only=True),
     AUTOSTART,
 ]
@@ -88,6 +90,8 @@ class RecorderNode(ManagedNode):
         self.counts = {}
         self.dropped_inactive = 0
         self.missed_states = 0          # drive_state stamps missing from the grid
+        self.repeats_dropped = 0        # states received again (lockstep resends), not written
+        self._last_state: dict[str, bytes] = {}   # per state topic: the last state written
         self._gaps = _StampGaps()
         self._written: list[Path] = []  # the files this node wrote (never overwritten)
         self.failure: str | None = None
@@ -177,6 +181,7 @@ class RecorderNode(ManagedNode):
 
         self.cost = MessageCost()  # per-message cost, in the statistics at close
         self.counts = {}
+        self._last_state = {}
         self._channels = {}
         self._types = dict(types)
         self._create_subscriptions()
@@ -241,6 +246,13 @@ class RecorderNode(ManagedNode):
             return
         if self.log is None:
             return
+        if topic in self._state_topics:
+            if self._last_state.get(topic) == data:
+                # the same state once more (a lockstep resend publishes the very
+                # message again, byte for byte): written once, nothing is lost
+                self.repeats_dropped += 1
+                return
+            self._last_state[topic] = bytes(data)
         now = time.time_ns()
         try:
             self.log.write(self._channels[topic], data, now, now)
@@ -283,6 +295,7 @@ class RecorderNode(ManagedNode):
                 "bytes_written": self.log.bytes_written if self.log is not None else 0,
                 "dropped_while_inactive": self.dropped_inactive,
                 "states_missing": self.missed_states,
+                "repeats_dropped": self.repeats_dropped,
                 "disk_free_bytes": free if free is not None else "unknown",
                 "resubscriptions": self.watch.total,
                 "drive_state silent [s]": self.watch.silent_s(time.monotonic())}
@@ -414,4 +427,4 @@ def recorder_health(*, state: str, failure: str | None, got: int, missed: int,
 
 
 def main(args=None):
-    sys.exit(run_node(RecorderNode, args))
+    exit_process(run_node(RecorderNode, args))

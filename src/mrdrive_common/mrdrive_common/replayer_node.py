@@ -11,14 +11,14 @@ set until the replay starts and are refused, with the reason, after it.
 """
 from __future__ import annotations
 
-import sys
 import time
 
 from rclpy.node import Node
 
 from mrdrive_common import contract
 from mrdrive_common.config_errors import ConfigError, reports_config_errors
-from mrdrive_common.node_main import run_node
+from mrdrive_common.graph_checks import subscribing_nodes
+from mrdrive_common.node_main import exit_process, run_node
 from mrdrive_common.params import Param, declare_all, refuse_after_start
 
 PARAMS = [
@@ -27,8 +27,9 @@ PARAMS = [
           read_only=True),
     Param("topics", [""], "topics to publish (recorded names, e.g. /drive_state); "
           "[''] = all recorded topics", read_only=True),
-    Param("min_subscribers", 0, "wait until the first replayed topic has this many "
-          "subscribers before starting [1]", lo=0, hi=100),
+    Param("min_subscribers", 0, "wait until this many nodes subscribe to the first replayed "
+          "topic before starting (nodes, not subscriptions: a node with two counts once) [1]",
+          lo=0, hi=100),
     Param("settle_s", 1.0, "after the subscribers are there, wait this long for the rest of "
           "the graph to finish discovery [s]", lo=0.0, hi=60.0),
     Param("start_timeout_s", 30.0, "longest wait for those subscribers [s]", lo=0.0, hi=3600.0),
@@ -72,10 +73,15 @@ class ReplayerNode(Node):
                            lambda: self._t0_wall is not None, "the replay has started")
         self.create_timer(0.0005, self._tick)
 
+    def subscribers_ready(self) -> bool:
+        """Whether ``min_subscribers`` nodes subscribe to the first replayed topic."""
+        first = next(iter(self.pubs), None)
+        return first is None or subscribing_nodes(
+            self.get_subscriptions_info_by_topic(first)) >= self.cfg["min_subscribers"]
+
     def _tick(self) -> None:
         if self._t0_wall is None:
-            first = next(iter(self.pubs.values()), None)
-            ready = first is None or first.get_subscription_count() >= self.cfg["min_subscribers"]
+            ready = self.subscribers_ready()
             now = time.monotonic()
             if not ready and now - self._wait0 < self.cfg["start_timeout_s"]:
                 return
@@ -102,4 +108,4 @@ class ReplayerNode(Node):
 
 
 def main(args=None):
-    sys.exit(run_node(ReplayerNode, args))
+    exit_process(run_node(ReplayerNode, args))

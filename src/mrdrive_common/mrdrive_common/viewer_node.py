@@ -17,7 +17,6 @@ time from the first to the last message), read by bench/bench_viewer.py.
 """
 from __future__ import annotations
 
-import sys
 import time
 
 from rclpy.node import Node
@@ -25,7 +24,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile
 
 from mrdrive_common import contract
 from mrdrive_common.config_errors import ConfigError, reports_config_errors
-from mrdrive_common.node_main import run_node
+from mrdrive_common.node_main import exit_process, run_node
 from mrdrive_common.params import Param, declare_all
 
 #: what the live view serves by default: the whole graph's output
@@ -118,4 +117,4 @@ class ViewerNode(Node):
 
 
 def main(args=None):
-    sys.exit(run_node(ViewerNode, args))
+    exit_process(run_node(ViewerNode, args))

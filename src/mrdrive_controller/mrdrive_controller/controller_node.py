@@ -16,6 +16,11 @@ last valid command kept; passive after ``law_max_failures`` in a row), the
 same code the batch core runs.  A law that wants spectra answers each
 ExcitationSpectrum; one that wants states answers each ``drive_state``
 (subscribed once such a mode is first used, :mod:`.state_feedback`).
+A state law that takes the time between states from their stamps
+(``answers_newest``: mode receding) is answered on the newest state only:
+the states that queued up behind a slow answer are dropped and counted on
+/diagnostics; its command carries the delay the law planned it for
+(``planned_delay_s``, docs/topic-contract.md).
 Each mode's needs (the cross-sections whose speeds it reads,
 :mod:`mrdrive_controller.needs`) are checked against the first
 ``drive_state``: at start-up a mode whose needs are not met is refused with
@@ -26,17 +31,17 @@ start-up by the ROS-free core (:func:`mrdrive_core.control.controllers.control_s
 """
 from __future__ import annotations
 
-import sys
-
 import numpy as np
 from rclpy.node import Node
 
 from mrdrive_common import contract
+from mrdrive_common.drain import take_waiting
+from mrdrive_common.scheduling import apply_scheduling
 from mrdrive_common.diagnostics import MAX_ANSWER_AGE, AnswerHealth, log_statistics
-from mrdrive_common.messages import command_message, lines_from_message, time_s
+from mrdrive_common.messages import command_message, lines_from_message, time_ns, time_s
 from mrdrive_common.params import Param, as_choice, declare_all, load_rig_param
 from mrdrive_common.config_errors import ConfigError, log_config_error, reports_config_errors
-from mrdrive_common.node_main import run_node
+from mrdrive_common.node_main import exit_process, run_node
 from mrdrive_core.control import plugin as _plugin
 from mrdrive_core.control.controllers import control_setup, law_context
 from mrdrive_core.control.registry import COMPILED, LAWS, MODES, PLUGIN, law_spec
@@ -89,7 +94,7 @@ class ControllerNode(Node):
         self.mode = p["mode"]
         self.law = p["law"] or None
         self.k_last = self.setup.passive.k.copy()
-        self.counts = {"malformed": 0}
+        self.counts = {"malformed": 0, "backlog_dropped": 0, "backlog_answers": 0}
         self.exit_code = None      # set (2) when the mode is refused at start-up
         self.offer = None          # what the first drive_state offers (needs.Offer)
         self._runners = {}         # mode -> LawRunner, started when first needed
@@ -121,6 +126,12 @@ class ControllerNode(Node):
         self._sub_state = None
         if self.runner(self.mode).wants == "state":
             self._start_state_law(self.mode)
+        # the plant starts once it sees this subscription, and its loop then
+        # takes the CPU: a controller still SCHED_OTHER then finished its
+        # start-up (executor, garbage collector) 10 s late on the loaded
+        # machine, after a 10 s realtime run had ended; so it asks for its
+        # realtime priority first (run_node asks again, a no-op)
+        apply_scheduling(self)
         self._subscribe_states()
         self.get_logger().info(
             f"controller: rig '{rig.name}', mode {self.mode}"
@@ -149,7 +160,10 @@ class ControllerNode(Node):
 
     def problems(self) -> dict:
         """The node's counters on /diagnostics (description -> total)."""
-        out = {"malformed spectra": self.counts["malformed"]}
+        out = {"malformed spectra": self.counts["malformed"],
+               "states dropped behind a slow answer (the newest answered)":
+                   self.counts["backlog_dropped"],
+               "answers that dropped a backlog": self.counts["backlog_answers"]}
         r = self._runners.get(PLUGIN)
         if r is not None:
             out.update({f"law failures ({cause})": n for cause, n in r.counts.items()})
@@ -254,20 +268,46 @@ class ControllerNode(Node):
                 self._unsubscribe_states()
             return
         with self.cost:
+            law = self.runner(mode).law
+            if getattr(law, "answers_newest", False):
+                msg = self._newest(msg)
             self._answer_state(msg, mode)
+
+    def _newest(self, msg: DriveState) -> DriveState:
+        """The newest state waiting on drive_state behind ``msg`` (``msg`` if
+        none): for a law that takes the time between states from their
+        stamps (``answers_newest``, control.plugin), the states that queued
+        up while it computed are dropped, counted on /diagnostics, and only
+        the newest is answered, so that no answer is later than one answer's
+        cost.  (The messages are taken from the subscription, as
+        mrdrive_common.drain does: an event the executor still holds for one
+        then finds nothing.)"""
+        newest, dropped = msg, 0
+        for taken in (take_waiting(self._sub_state) if self._sub_state is not None else ()):
+            if time_ns(taken[0].header.stamp) != time_ns(newest.header.stamp):
+                dropped += 1         # a resend of the same state is no loss
+            newest = taken[0]        # one publisher: arrival order is time order
+        if dropped:
+            self.counts["backlog_dropped"] += dropped
+            self.counts["backlog_answers"] += 1
+        return newest
 
     def _answer_state(self, msg: DriveState, mode: str) -> None:
         k = self.answers.answer(msg)
         if k is None:
             return
-        self._publish(msg.header.stamp, k, mode)
+        self._publish(msg.header.stamp, k, mode,
+                      planned_delay_s=_planned_delay(self.runner(mode).law))
 
-    def _publish(self, state_stamp, k, mode: str) -> None:
-        """The one DamperCommand of an answer (k None: mode off, zeros)."""
+    def _publish(self, state_stamp, k, mode: str, planned_delay_s: float = 0.0) -> None:
+        """The one DamperCommand of an answer (k None: mode off, zeros);
+        ``planned_delay_s`` [s]: the delay after the state that the law
+        planned k for (control.plugin)."""
         k = np.zeros(len(self.names)) if k is None else k
         self.k_last = k
         self.pub.publish(command_message(self.get_clock().now().to_msg(), state_stamp,
-                                         self.names, k, mode, frame_id=self.rig_name))
+                                         self.names, k, mode, frame_id=self.rig_name,
+                                         planned_delay_s=planned_delay_s))
         self.cost.answered(state_stamp)
 
     def compute_k(self, msg: ExcitationSpectrum, mode: str):
@@ -298,9 +338,23 @@ class ControllerNode(Node):
             except Exception as exc:   # a law's close must not hide the statistics
                 self.get_logger().error(f"controller: {r.name}: close raised "
                                         f"{type(exc).__name__}: {exc}")
+        counts = getattr(self, "counts", {})
         log_statistics(self, "controller (" + getattr(self, "stop_reason", "stopped") + ")",
-                       self.cost.totals())
+                       {**self.cost.totals(),
+                        "backlog_dropped": counts.get("backlog_dropped", 0),
+                        "backlog_answers": counts.get("backlog_answers", 0)})
+
+
+def _planned_delay(law) -> float:
+    """A state law's ``planned_delay_s`` [s] after its last command (0 when
+    it declares none, or something that is not a finite delay >= 0: the
+    device then judges the command by its age alone)."""
+    try:
+        d = float(getattr(law, "planned_delay_s", 0.0))
+    except (TypeError, ValueError):
+        return 0.0
+    return d if np.isfinite(d) and d >= 0.0 else 0.0
 
 
 def main(args=None):
-    sys.exit(run_node(ControllerNode, args))
+    exit_process(run_node(ControllerNode, args))

@@ -11,12 +11,10 @@ estimator, ``mode`` the controller).
 """
 from __future__ import annotations
 
-import sys
-
-from mrdrive_common.node_main import run_node
+from mrdrive_common.node_main import exit_process, run_node
 from mrdrive_controller.controller_node import ControllerNode
 from mrdrive_controller.estimator_node import EstimatorNode
 
 
 def main(args=None):
-    sys.exit(run_node(EstimatorNode, args, ControllerNode))
+    exit_process(run_node(EstimatorNode, args, ControllerNode))

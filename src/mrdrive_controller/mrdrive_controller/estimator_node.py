@@ -9,18 +9,21 @@ Its configuration is the rig's nameplate and load law only (no FRF tables).
 """
 from __future__ import annotations
 
-import sys
 import time
+from typing import NamedTuple
 
+from builtin_interfaces.msg import Time as TimeMsg
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
 
 from mrdrive_common import contract
 from mrdrive_common.diagnostics import MAX_ANSWER_AGE, AnswerHealth, log_statistics
 from mrdrive_common.messages import spectrum_message, time_s
 from mrdrive_common.params import Param, declare_all, load_rig_param
 from mrdrive_common.config_errors import reports_config_errors
-from mrdrive_common.node_main import run_node
+from mrdrive_common.node_main import exit_process, run_node
 from mrdrive_common.rate_governor import RateGovernor
+from mrdrive_common.state_wire import StateHead
 from mrdrive_core.control import estimator as est
 from mrdrive_core.control.controllers import estimator_config
 from mrdrive_msgs.msg import DriveState, ExcitationSpectrum
@@ -40,6 +43,19 @@ PARAMS = [
           lo=1, hi=1000, read_only=True),
     MAX_ANSWER_AGE,
 ]
+
+class _Header(NamedTuple):
+    """A DriveState's header as ``on_state`` reads it."""
+    stamp: TimeMsg
+    frame_id: str
+
+
+class _Head(NamedTuple):
+    """The fields of a DriveState ``on_state`` reads (``StateHead``)."""
+    header: _Header
+    sensor_names: tuple
+    sensor_speeds: tuple
+
 
 #: a jump back in state time is logged at most once per this wall time [s];
 #: the ones in between are counted and summarised in the next line
@@ -84,13 +100,29 @@ class EstimatorNode(Node):
                                  degraded=self._degraded)
         self.pub = self.create_publisher(ExcitationSpectrum, contract.EXCITATION_SPECTRUM,
                                          contract.SPECTRUM_QOS)
-        self.create_subscription(DriveState, contract.DRIVE_STATE, self.cost.wrap(self.on_state),
-                                 contract.STATE_SUB_QOS)
+        # the serialised states (raw): only their head is read (StateHead), not the
+        # whole message deserialised (docs/performance.md, issue 24)
+        self._head = StateHead()
+        self.create_subscription(DriveState, contract.DRIVE_STATE,
+                                 self.cost.wrap(self.on_state_bytes), contract.STATE_SUB_QOS,
+                                 raw=True)
         self.get_logger().info(
             f"estimator: rig '{rig.name}', supply {self.cfg.supply_hz} Hz, p = "
             f"{self.cfg.pole_pairs}, Mn = {self.cfg.rated_torque_nm} N*m, one spectrum per "
             f"{self.decimation} state(s), use_sim_time = "
             f"{self.get_parameter('use_sim_time').value}")
+
+    def on_state_bytes(self, data: bytes) -> None:
+        """A serialised DriveState: its head read directly, or (a message the
+        reader cannot walk) the whole message deserialised; then ``on_state``."""
+        head = self._head.read(data)
+        if head is None:
+            self.on_state(deserialize_message(data, DriveState))
+            return
+        sec, nsec, frame_id, names, speeds = head
+        self.on_state(_Head(header=_Header(stamp=TimeMsg(sec=sec, nanosec=nsec),
+                                           frame_id=frame_id),
+                            sensor_names=names, sensor_speeds=speeds))
 
     def on_state(self, msg: DriveState) -> None:
         stamp = (msg.header.stamp.sec, msg.header.stamp.nanosec)
@@ -201,4 +233,4 @@ class EstimatorNode(Node):
 
 
 def main(args=None):
-    sys.exit(run_node(EstimatorNode, args))
+    exit_process(run_node(EstimatorNode, args))

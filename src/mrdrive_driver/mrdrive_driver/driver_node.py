@@ -22,20 +22,20 @@ docs/topic-contract.md.
 """
 from __future__ import annotations
 
-import sys
 import time
 
 import numpy as np
 
 from mrdrive_common import contract
 from mrdrive_common.diagnostics import ERROR, OK, WARN, HealthReporter, log_statistics
-from mrdrive_common.graph_checks import duplicate_clock_source
-from mrdrive_common.joint_states import JointAngles, joint_state_mirror
+from mrdrive_common.graph_checks import duplicate_clock_source, subscribing_nodes
+from mrdrive_common.joint_states import JointAngles, joint_state_mirror, ring_speeds_of
 from mrdrive_common.managed import AUTOSTART, ManagedNode
-from mrdrive_common.messages import state_message, time_ns
+from mrdrive_common.messages import stamp_msg, time_ns
 from mrdrive_common.params import Param, declare_all, refuse_after_start, refuse_sim_time
+from mrdrive_common.state_wire import StateWire
 from mrdrive_common.config_errors import ConfigError, reports_config_errors
-from mrdrive_common.node_main import run_node
+from mrdrive_common.node_main import exit_process, run_node
 from mrdrive_msgs.msg import DamperCommand, DriveState
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock as RclClock, ClockType
@@ -45,6 +45,7 @@ from sensor_msgs.msg import JointState
 from .device.backend import DeviceError, check_info, make_backend
 from .device.gate import CommandGate
 from .device.loop import DeviceLoop
+from .device.pacer import CATCH_UP_STATES
 
 #: the task of the driver's DiagnosticStatus (``<node>: rig``, e.g. ``plant: rig``)
 HEALTH_TASK = "rig"
@@ -67,15 +68,18 @@ COMMON_PARAMS = [
           "(0 = run until stopped)", lo=0.0, hi=1e6, read_only=True),
     Param("publish_joint_states", True, "also publish the sensor_msgs/JointState mirror",
           read_only=True),
-    Param("joint_states_every", 1, "publish the JointState mirror with every N-th state only "
-          "(1 = every state) [1]", lo=1, hi=100_000, read_only=True),
-    Param("clock_every", 1, "publish /clock with every N-th state only (1 = every state; "
-          "the nodes on sim time then see time advance in steps of N periods) [1]",
+    Param("joint_states_every", 10, "publish the JointState mirror with every N-th state only "
+          "(1 = every state; 10 = 100 Hz at 1 ms, more than a display shows) [1]",
           lo=1, hi=100_000, read_only=True),
-    Param("catch_up_states", 20, "realtime: after a stall the plant publishes each state "
+    Param("clock_every", 10, "publish /clock with every N-th state only (1 = every state; "
+          "the nodes on sim time then see time advance in steps of N periods: their "
+          "command stamps and the estimator's age of a state lag by up to N - 1 "
+          "periods) [1]", lo=1, hi=100_000, read_only=True),
+    Param("catch_up_states", CATCH_UP_STATES, "realtime: after a stall the plant publishes each state "
           "that fell due meanwhile, up to this many (the newest; older ones are skipped and "
-          "counted), as a rig's driver delivers the samples it buffered; 1: only the newest "
-          "[1]", lo=1, hi=10000, read_only=True),
+          "counted), as a rig's driver delivers the samples it buffered; 1: only the newest; "
+          "the default covers the 35-112 ms stalls measured on a 2-core VM at 1 ms "
+          "(docs/performance.md) [1]", lo=1, hi=10000, read_only=True),
     Param("command_every", 1, "one command per N states: lockstep waits only for the answer "
           "to every N-th state (t = 0, N*period, ...), the states between are published "
           "without waiting and the last k is held; the estimator's decimation must be N "
@@ -115,6 +119,12 @@ COMMON_PARAMS = [
           "narrows back once the commands are fresh again (1.5x the oldest command of each "
           "second of plant time); <= max_command_age_periods: the limit stays fixed [1]",
           lo=0.0, hi=1e6),
+    Param("max_planned_delay_s", 0.01, "a command whose law planned its k for a time after "
+          "the state it answers (DamperCommand planned_delay_s, docs/topic-contract.md) has "
+          "its age counted from that time: its age limit is widened by the declared delay, "
+          "counted up to this bound (a larger declaration is capped here, counted "
+          "planned_delay_capped, logged once); a command older than the limit plus the "
+          "counted delay is stale as before; 0: declarations ignored [s]", lo=0.0, hi=10.0),
     Param("tick_budget_s", 0.1, "realtime: the wall time one tick may spend catching up "
           "(reading and publishing the periods that fell due); the periods still due when "
           "it is spent are dropped: not read (a simulated device's time falls behind the "
@@ -129,8 +139,11 @@ COMMON_PARAMS = [
     Param("exit_when_done", True, "exit the process (code 0) once duration_s is reached; "
           "false: stay up, publishing nothing more"),
     # changeable until the motor start (t = 0), refused after it
-    Param("min_subscribers", 1, "the start-up (t = 0) waits until drive_state has this many "
-          "subscribers and damper_command a publisher [1]", lo=0, hi=100),
+    Param("min_subscribers", 1, "the start-up (t = 0) waits until this many nodes subscribe "
+          "to drive_state (nodes, not subscriptions: a node with two subscriptions, or one "
+          "that re-subscribed while discovery still lists the old one, counts once; one not "
+          "identified by discovery yet does not count) and damper_command has a publisher "
+          "[1]", lo=0, hi=100),
     Param("start_timeout_s", 60.0, "wall time to wait for those peers before starting "
           "anyway [s]", lo=0.0, hi=3600.0),
     Param("discovery_s", 1.5, "the motor is not switched on before the node is this old, so "
@@ -158,6 +171,7 @@ _LIVE = {"lockstep_timeout_s": ("pacer", "timeout_s"),
          "slow_command_timeout_s": ("gate", "slow_command_timeout_s"),
          "max_command_age_periods": ("gate", "max_command_age_periods"),
          "widen_age_to_periods": ("gate", "widen_age_to_periods"),
+         "max_planned_delay_s": ("gate", "max_planned_delay_s"),
          "scale_command_timeout": ("gate", "scale_command_timeout"),
          "tick_budget_s": ("loop", "tick_budget_s"),
          "warn_skip_fraction": ("warnings", "skip_fraction"),
@@ -208,6 +222,12 @@ class DriverNode(ManagedNode):
     def backend_spec(self) -> tuple[str, dict]:
         """(backend spec, its parameters)."""
         return self.cfg["backend"], self._backend_params
+
+    @property
+    def wants_realtime_scheduling(self) -> bool:
+        """Whether the default SCHED_FIFO priority applies (mrdrive_common.scheduling):
+        not in time mode lockstep, which has no deadline and runs flat out."""
+        return self.loop is None or not self.loop.lockstep
 
     @property
     def k_cmd(self):
@@ -274,6 +294,7 @@ class DriverNode(ManagedNode):
                            slow_command_timeout_s=p["slow_command_timeout_s"],
                            max_command_age_periods=p["max_command_age_periods"],
                            widen_age_to_periods=p["widen_age_to_periods"],
+                           max_planned_delay_s=p["max_planned_delay_s"],
                            scale_command_timeout=p["scale_command_timeout"],
                            counts=self.counts, warn=self.get_logger().warning,
                            info=self.get_logger().info)
@@ -288,7 +309,8 @@ class DriverNode(ManagedNode):
             log_statistics=lambda what, st: log_statistics(self, what, st))
         self.loop.warnings.skip_fraction = p["warn_skip_fraction"]
         self.loop.warnings.latency_s = p["warn_latency_s"]
-        self._last_state = None
+        self._last_state = None   # (serialised DriveState, stamp [ns]) published last
+        self._wire = StateWire(frame_id=info.rig_name)
         self._angles = JointAngles()
         self.pub_state = self.create_lifecycle_publisher(DriveState, contract.DRIVE_STATE,
                                                          contract.STATE_QOS)
@@ -422,6 +444,10 @@ class DriverNode(ManagedNode):
             raise exc
         self.trigger_deactivate()  # managed: back to inactive
 
+    def subscribing_nodes(self) -> int:
+        """The nodes subscribing to drive_state (``min_subscribers`` counts these)."""
+        return subscribing_nodes(self.get_subscriptions_info_by_topic(contract.DRIVE_STATE))
+
     def _try_start(self) -> None:
         """Switch the motor on (t = 0) once the loop's peers are discovered
         and no other clock (a second plant) is on the domain."""
@@ -431,7 +457,7 @@ class DriverNode(ManagedNode):
             self._refuse_to_run(why)
             return
         now = time.monotonic()
-        ready = (self.count_subscribers(contract.DRIVE_STATE) >= self.cfg["min_subscribers"]
+        ready = (self.subscribing_nodes() >= self.cfg["min_subscribers"]
                  and (self.cfg["min_subscribers"] == 0
                       or self.count_publishers(contract.DAMPER_COMMAND) >= 1))
         if ready and self._peers_seen is None:
@@ -476,33 +502,40 @@ class DriverNode(ManagedNode):
             return
         try:
             self.loop.on_command(names=msg.damper_names, k=msg.k, mode=msg.mode,
-                                 state_ns=time_ns(msg.state_stamp), active=self._active)
+                                 state_ns=time_ns(msg.state_stamp), active=self._active,
+                                 planned_delay_s=msg.planned_delay_s)
         except DeviceError as exc:
             self._device_failed(exc)
 
     def _publish(self, sample, step: int) -> int:
         """Publish one state (and its mirror, and /clock for a simulated
-        device); return its stamp [ns]."""
-        msg = state_message(sample, frame_id=self.device.rig_name)
-        stamp = msg.header.stamp
+        device); return its stamp [ns].  The DriveState goes as the bytes of
+        its serialised message (``StateWire``: the same message as
+        ``state_message`` gives, without building it)."""
+        data, ns = self._wire.pack(sample)
         if self.pub_clock is not None and step % self.cfg["clock_every"] == 0:
-            self.pub_clock.publish(Clock(clock=stamp))
-        self.pub_state.publish(msg)
-        self._last_state = msg
+            self.pub_clock.publish(Clock(clock=stamp_msg(ns)))
+        self.pub_state.publish(data)
+        self._last_state = (data, ns)
         if self.pub_joint is not None:
-            angles = self._angles.update(msg)   # every state, for the integral
+            wire = self._wire   # the angles integrate every state
+            angles = self._angles.update_speeds(
+                ns, wire.values("sensor_speeds") + ring_speeds_of(
+                    wire.values("ring_speeds"), len(wire.names("damper_names"))),
+                len(wire.names("segment_names")))
             if step % self.cfg["joint_states_every"] == 0:
-                self.pub_joint.publish(joint_state_mirror(msg, angles))
-        return time_ns(stamp)
+                self.pub_joint.publish(joint_state_mirror(wire.view(), angles))
+        return ns
 
     def _send_again(self) -> None:
         """The pending state once more (consumers drop a stamp they have
         already seen; the estimator answers it with its previous spectrum)."""
         if self._last_state is None:
             return
+        data, ns = self._last_state
         if self.pub_clock is not None:
-            self.pub_clock.publish(Clock(clock=self._last_state.header.stamp))
-        self.pub_state.publish(self._last_state)
+            self.pub_clock.publish(Clock(clock=stamp_msg(ns)))
+        self.pub_state.publish(data)
 
     def _on_done(self) -> None:
         if self.cfg["exit_when_done"]:
@@ -533,4 +566,4 @@ class DriverNode(ManagedNode):
 
 
 def main(args=None):
-    sys.exit(run_node(DriverNode, args))
+    exit_process(run_node(DriverNode, args))

@@ -66,11 +66,17 @@ def run_graph(rig: str, mode: str, duration_s: float, out_dir: Path, *,
     ``progress(fraction)`` is called while the plant runs, with the fraction
     of the simulated duration done (read from the plant's progress lines).
     """
-    name = name or f"{rig}_{mode}"
+    # a rig file's stem, not its path: out_dir / "<absolute path>.mcap" would be
+    # that absolute path, outside out_dir (two runs of one rig file then met there)
+    name = name or f"{Path(rig).stem if Path(rig).suffix in ('.yaml', '.yml') else rig}_{mode}"
     out_dir = Path(out_dir)
     log_dir = out_dir / "logs" / name
     mcap = out_dir / f"{name}.mcap"
     env = loopback_env(domain_id)
+    if time_mode == "lockstep":
+        # no deadline to keep: the graph's nodes stay SCHED_OTHER (the
+        # default SCHED_FIFO is for realtime runs; mrdrive_common.scheduling)
+        env.setdefault("MRDRIVE_SCHED_FIFO", "off")
     sim = ["-p", "use_sim_time:=true"]
     config = {"rig_name": rig_name or rig, "mode": mode, "time_mode": time_mode, "duration_s": duration_s,
               "model": model, "control_period_s": control_period_s, "ros_domain_id": domain_id,

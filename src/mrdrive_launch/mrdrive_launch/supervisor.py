@@ -114,24 +114,33 @@ class Supervisor:
 
     def stop(self, m: Managed, timeout: float = 10.0) -> int:
         """SIGINT, then SIGTERM, then SIGKILL the process group; return its exit code."""
-        for sig, wait in ((signal.SIGINT, timeout), (signal.SIGTERM, 3.0), (signal.SIGKILL, 3.0)):
-            if m.proc.poll() is not None:
-                break
-            try:
-                os.killpg(m.proc.pid, sig)
-            except ProcessLookupError:
-                break
-            try:
-                m.proc.wait(wait)
-            except subprocess.TimeoutExpired:
-                continue
-        return m.proc.wait()
+        return self._stop_together([m], timeout)[m.name]
 
     def stop_all(self, timeout: float = 10.0) -> dict[str, int]:
-        codes = {}
-        for m in reversed(self.procs):
-            codes[m.name] = self.stop(m, timeout)
-        return codes
+        """Stop every process at once (an interrupted run: each node shuts down
+        beside the others, not after them); return their exit codes."""
+        return self._stop_together(list(reversed(self.procs)), timeout)
+
+    @staticmethod
+    def _stop_together(procs: list[Managed], timeout: float) -> dict[str, int]:
+        """SIGINT to every process group still running, wait up to ``timeout``
+        for all of them, then SIGTERM (3 s) and SIGKILL (3 s) to the rest."""
+        for sig, wait in ((signal.SIGINT, timeout), (signal.SIGTERM, 3.0), (signal.SIGKILL, 3.0)):
+            running = [m for m in procs if m.proc.poll() is None]
+            if not running:
+                break
+            for m in running:
+                try:
+                    os.killpg(m.proc.pid, sig)
+                except ProcessLookupError:
+                    pass
+            deadline = time.monotonic() + wait
+            for m in running:
+                try:
+                    m.proc.wait(max(0.0, deadline - time.monotonic()))
+                except subprocess.TimeoutExpired:
+                    pass
+        return {m.name: m.proc.wait() for m in procs}
 
     def __enter__(self) -> "Supervisor":
         return self

@@ -18,11 +18,9 @@ realtime : the plant is paced to the wall clock, as the rig is.
 """
 from __future__ import annotations
 
-import sys
-
 from mrdrive_common import contract
 from mrdrive_common.joint_states import joint_state_mirror  # noqa: F401 (public here too)
-from mrdrive_common.node_main import run_node
+from mrdrive_common.node_main import exit_process, run_node
 from mrdrive_common.params import Param
 from mrdrive_driver.driver_node import COMMON_PARAMS, DriverNode, time_mode_param
 
@@ -64,4 +62,4 @@ class PlantNode(DriverNode):
 
 
 def main(args=None):
-    sys.exit(run_node(PlantNode, args))
+    exit_process(run_node(PlantNode, args))

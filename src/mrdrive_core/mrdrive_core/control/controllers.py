@@ -65,11 +65,15 @@ def estimator_config(rig) -> _est.EstimatorConfig:
     return _est.config_from_rig(rig, _frf.rig_frequency_grid(rig))
 
 
-def control_setup(rig, line=None, cache: bool = True) -> ControlSetup:
+def control_setup(rig, line=None, cache: bool = True, rig_line=None) -> ControlSetup:
     """Build FRF tables, the passive optimum and the eq. 9 law for a rig
     (its hybrid line unless ``line`` is given).  With ``cache`` and no
     ``line`` the result is kept on disk, keyed by the rig's data and the
     code (``control.cache``; ``MRDRIVE_CACHE=off`` disables it).
+    ``rig_line``: the rig's own hybrid line (``model.lines.build_line(rig)``)
+    when the caller has built it already: a set-up built on a cache miss
+    uses it instead of building it again (the cache stays keyed by the
+    rig, so it must be that line; ``line`` is for another one).
 
     Raises ValueError for a rig without MR dampers (nothing to control).
     """
@@ -79,7 +83,7 @@ def control_setup(rig, line=None, cache: bool = True) -> ControlSetup:
                          "(an undamped line runs in mode off only)")
     if cache and line is None:
         from .cache import cached_setup
-        setup = cached_setup(rig, _build_setup)
+        setup = cached_setup(rig, lambda r: _build_setup(r, rig_line))
     else:
         setup = _build_setup(rig, line)
     _laws.warm_up(setup.law, setup.estimator.freq_hz)   # not in the first control period
@@ -95,7 +99,7 @@ def _build_setup(rig, line=None) -> ControlSetup:
     kmax = np.array([d.k_max for d in rig.dampers], dtype=float)
     passive = _laws.passive_optimum(model, table, kmin, kmax)
     law = _laws.semi_active_law(table, kmin, kmax, k_fallback=passive.k)
-    law.kernel_law   # its SVD (0.5 s) computed once, kept with the set-up in the cache
+    law.kernel_law   # its low-rank factors computed once, kept with the set-up in the cache
     cfg = _est.config_from_rig(rig, model.freq_hz)
     return ControlSetup(model=model, table=table, passive=passive, law=law,
                         estimator=cfg, k_min=kmin, k_max=kmax,
@@ -298,7 +302,7 @@ def make_controller(rig, mode: str, line=None, setup: ControlSetup | None = None
     law, law_params : mode plugin: ``package.module:Class`` and its own
         parameters (a mapping or a JSON/YAML text); ``plugin.start_law``.
         ``law_params`` also of a built-in law without a compiled form
-        (mode receding: ``optimal.receding.Receding``'s parameters).
+        (mode receding: ``optimal.receding_mode.Receding``'s parameters).
     budget_s, max_failures, log : mode plugin: the guard's wall-clock budget
         per call [s] (None: not checked, the batch default), failures in a
         row before the passive optimum, and its log sink

@@ -73,8 +73,8 @@ class SemiActiveLaw:
     @cached_property
     def lowrank_args(self) -> tuple:
         """(B^T, C, E, block, work size) of the compiled path's low-rank
-        bound: At = B C + R with the ``LOWRANK_RANK`` leading singular
-        triplets, E
+        bound: At = B C + R with B the basis of the ``LOWRANK_RANK`` leading
+        left singular vectors (``leading_basis``), C = B^T At, E
         the 2-norms of R over blocks of ``LOWRANK_BLOCK`` rows, inflated
         for their rounding (``_eq9_kernel._lowrank_screened``).  B^T has no
         rows (no bound) when At is not finite or negative somewhere."""
@@ -85,9 +85,8 @@ class SemiActiveLaw:
         if not (np.all(np.isfinite(At)) and np.all(At >= 0)) or r == 0:
             return (np.zeros((0, At.shape[0])), np.zeros((0, At.shape[1])),
                     np.zeros((nb, At.shape[1])), block, nb + At.shape[1])
-        U, S, Vt = np.linalg.svd(At, full_matrices=False)
-        B = np.ascontiguousarray(U[:, :r])
-        C = np.ascontiguousarray(S[:r, None] * Vt[:r])
+        B = np.ascontiguousarray(leading_basis(At, r))
+        C = np.ascontiguousarray(B.T @ At)
         R = np.zeros((nb * block, At.shape[1]))
         R[:At.shape[0]] = At - B @ C
         E = np.sqrt(np.einsum("bip,bip->bp", *(2 * [R.reshape(nb, block, -1)])))
@@ -120,6 +119,20 @@ class SemiActiveLaw:
                        cost=np.empty(n_pts), lowrank=np.empty(self.lowrank_args[4]),
                        lowrank_index=np.empty(LOWRANK_MAX_CANDIDATES + 2 * len(self.axes),
                                               dtype=np.int64))
+
+
+def leading_basis(At: np.ndarray, r: int) -> np.ndarray:
+    """(n_rows, r) orthonormal basis of the span of At's ``r`` leading left
+    singular vectors, from the eigenvectors of the small Gram matrix At^T At
+    (n_p x n_p) instead of an SVD of At: one matrix product and a 256 x 256
+    eigen-decomposition, ~5x less CPU single-threaded and far less with
+    threaded BLAS on a loaded machine (docs/control.md section 6).  The
+    columns are At V_r orthonormalised (QR), so B B^T At is At's best rank-r
+    approximation up to rounding; ``lowrank_args`` computes its residual
+    exactly, so the screening bound holds whatever the rounding."""
+    _, V = np.linalg.eigh(At.T @ At)
+    Q, _ = np.linalg.qr(At @ V[:, ::-1][:, :r])
+    return Q
 
 
 def semi_active_law(table: _frf.FrfTable, k_min, k_max,

@@ -27,7 +27,16 @@ Optional: ``reset()`` (a new run: the state time jumped back), ``close()``
 (the run is over), ``needs_sensors`` (the cross-sections whose finite speeds
 the law reads; default ``("motor", "tool")`` for spectra laws, none for
 state laws) and ``needs_ring_speeds`` (bool, default False): the controller
-checks them against its first drive_state.
+checks them against its first drive_state.  Two more for a state law in a
+realtime graph (the controller node reads them after ``start``):
+``planned_delay_s`` [s] (default 0), the delay after the answered state
+that the law plans its k for (it plans for its own latency): the
+controller puts it in each DamperCommand and the device widens that
+command's age limit by it (docs/topic-contract.md); and ``answers_newest``
+(bool, default False): the law takes the time between two states from their
+``t`` (it tolerates states left out), so the controller may answer only
+the newest of the states that queued up while it computed, and drop the
+rest (counted on /diagnostics).  The batch core ignores both.
 
 **Failures.**  ``LawRunner`` calls the law and checks what comes back.  A
 call that raises, returns something that is not numbers, the wrong number of

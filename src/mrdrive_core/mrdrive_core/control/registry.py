@@ -10,7 +10,7 @@ built-in laws are listed here by that name and loaded by the same loader
 ``passive``    the constant eq. 10 optimum
 ``semi-active`` eq. 9 solved for every spectrum
 ``feedback``   the state feedback of ``control.feedback`` (every state's speeds)
-``receding``   the receding-horizon law of ``optimal.receding`` (every state's
+``receding``   the receding-horizon law of ``optimal.receding_mode`` (every state's
                speeds and the tool's angle from its index mark; a horizon
                optimised every actuator lag on the plant's model)
 =============  ================================================================
@@ -34,7 +34,7 @@ LAWS = {
     "passive": "mrdrive_core.control.builtin:Passive",
     "semi-active": "mrdrive_core.control.builtin:SemiActive",
     "feedback": "mrdrive_core.control.builtin:Feedback",
-    "receding": "mrdrive_core.optimal.receding:Receding",
+    "receding": "mrdrive_core.optimal.receding_mode:Receding",
 }
 
 #: the built-in laws with a compiled batch form (``controllers.Controller``,

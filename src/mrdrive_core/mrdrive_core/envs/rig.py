@@ -268,7 +268,8 @@ class RigEnv(gymnasium.Env):
         if phase != 0.0:
             lp = replace(LoadParams.from_rig(self.rig), phase_rad=float(phase))
             load = replace(load, params=np.ascontiguousarray(lp.as_array(), dtype=float))
-        plant = _plant.Plant(self.rig, model=self.model, line=line, load=load)
+        plant = _plant.Plant(self.rig, model=self.model, line=line, load=load,
+                             specialize=True)
         got = (plant, plant.dt)
         self._plants[key] = got
         if len(self._plants) > PLANTS_KEPT:

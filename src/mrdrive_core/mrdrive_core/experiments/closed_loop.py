@@ -38,7 +38,6 @@ from ..analysis.measures import (PEAK_RATE_HZ, STARTUP_S, WINDOW_S, measure_ever
 from ..analysis.measures import static_response  # noqa: F401  (re-exported)
 from ..control.controllers import ControlSetup, control_setup, make_controller
 from ..control.registry import COMPILED, DEFAULT_LAWS, LAWS, MODES, PAPER_MODES, PLUGIN  # noqa: F401
-from ..model.lines import build_line
 from ..model.sections import CONTROL
 from ..plant import plant as _plant
 
@@ -264,7 +263,8 @@ def run_mode(rig, mode: str, *, duration_s: float = WINDOW_S, model: str = "hybr
     own parameters ``law_params`` (a mapping or JSON/YAML text), loaded and
     guarded as the controller node does (``control.plugin``; no wall-clock
     budget in a batch run).  ``law_params`` also of mode ``"receding"``
-    (``optimal.receding.Receding``: horizon, max_iter, past_s, delay_s, phase).
+    (``optimal.receding_mode.Receding``: decision, horizon, max_iter, past_s,
+    delay_s, phase).
 
     ``command_every`` N: one new command per N control periods, the
     estimator fed every period (the graph's plant ``command_every``).
@@ -301,16 +301,21 @@ _LINES: dict = {}
 def line_of(rig, model: str = "hybrid"):
     """``build_line(rig, model)``, kept per process for the rig's content
     (``io.diskcache.rig_fingerprint``): a study summarises many runs of one
-    rig variant (a deep copy is returned, so no caller shares arrays)."""
+    rig variant (a deep copy is returned, so no caller shares arrays).  Built
+    through the plant's disk cache of lines (``plant.cache.cached_line``, the
+    same object ``build_line`` returns), so the Plant of a run of the same
+    rig loads it instead of building it again (the hybrid line's
+    eigen-analysis, about 1 s)."""
     import copy
 
     from ..io.diskcache import rig_fingerprint
+    from ..plant.cache import cached_line
 
     key = (rig_fingerprint(rig), model)
     if key not in _LINES:
         if len(_LINES) > 8:
             _LINES.clear()
-        _LINES[key] = build_line(rig, model)
+        _LINES[key] = cached_line(rig, model, None, 74)    # build_line's defaults
     return copy.deepcopy(_LINES[key])
 
 
@@ -373,14 +378,15 @@ def compare(rig, *, duration_s: float | None = None, model: str = "hybrid",
             modes=PAPER_MODES, setup: ControlSetup | None = None,
             window_s: float = WINDOW_S, limit: bool | str = False, limit_log=None,
             limit_options: dict | None = None, law: str | None = None, law_params=None,
-            naive_map: bool = True,
+            naive_map: bool = True, receding_params=None,
             **sim_kw) -> Comparison:
     """Run ``modes`` (must include "off") for one Rig; returns the Comparison
     (its ``traces``, ``controllers`` and ``setup`` filled).
 
     ``law``: a plug-in law ``package.module:Class`` (``law_params`` its
     own parameters) run as mode "plugin" after ``modes``; the Comparison's
-    ``law`` names it.
+    ``law`` names it.  ``receding_params``: mode receding's law parameters
+    (``optimal.receding_mode.Receding``, e.g. ``{"decision": "full"}``).
 
     ``duration_s`` defaults to the rig's ``control.duration_s`` (default the
     measure's window, 1.0 s); the summary's window is [0, min(duration,
@@ -419,9 +425,12 @@ def compare(rig, *, duration_s: float | None = None, model: str = "hybrid",
     if law is not None:
         modes = tuple(m for m in modes if m != PLUGIN) + (PLUGIN,)
     results, ctrls = {}, {}
+    def params(mode):
+        return receding_params if mode == "receding" else law_params
+
     for mode in modes:
         results[mode], ctrls[mode] = run_mode(rig, mode, duration_s=duration_s, model=model,
-                                              setup=setup, law=law, law_params=law_params,
+                                              setup=setup, law=law, law_params=params(mode),
                                               **sim_kw)
     best = None
     if limit:
@@ -449,7 +458,7 @@ def compare(rig, *, duration_s: float | None = None, model: str = "hybrid",
             for mode in modes:
                 if mode != "off":
                     naive[mode], _ = run_mode(rig, mode, duration_s=duration_s, model=model,
-                                              setup=setup, law=law, law_params=law_params,
+                                              setup=setup, law=law, law_params=params(mode),
                                               drive="naive", **sim_kw)
             extra["naive_modes"] = dict(summarise(rig, naive, setup, t_end=window_s).modes)
             results.update({f"{m}@naive": tr for m, tr in naive.items() if m != "off"})

@@ -144,6 +144,9 @@ def compute_limits(cases, workers: int = 2, log=None, scheduler: str | None = No
             starts = starting_points(prob, settings.starts)
         for name, K0 in starts.items():
             tasks.append((len(probs) - 1, (base, settings, name, K0)))
+    if scheduler is None and min(int(workers or 1), len(tasks)) > 1:
+        for _, prob in probs:   # the adjoint compiled (or loaded) once, before the fork:
+            prob.value_grad(prob.to_u(prob.k_max))   # the workers inherit it
     outs = map_parallel(_optimise_task, [t for _, t in tasks], workers,
                         label="limit optimisations", scheduler=scheduler)
     results = []

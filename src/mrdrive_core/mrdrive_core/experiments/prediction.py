@@ -170,11 +170,12 @@ def _chart_point(args):
     rig, ring, z1, t_end = args
     name = rig.name
     r = variant(rig, ring=ring, k_max=chart_k_max(ring), zeta={1: z1})
-    setup = control_setup(r)
+    line = closed_loop.line_of(r)       # built once: the set-up's, the runs' (disk), the summary's
+    setup = control_setup(r, rig_line=line)
     ev = evaluate(r, t_end, setup, output_rate_hz=ms.MEASURE_RATE_HZ)
     ret = passive_retardation(r, setup)
     return {"rig": name, "ring_kgm2": ring, "zeta1_target": z1,
-            "zeta": idf.modal_damping(closed_loop.line_of(r)).tolist(),
+            "zeta": idf.modal_damping(line).tolist(),
             "reduction": _reductions(ev), "retardation": ret["retardation"],
             "k_passive": ev["k_passive"],
             "torque_max_nm": {m: max(ev["modes"][m]["demand"]["torque_max_nm"])
@@ -190,6 +191,8 @@ def chart(rigs, rings=CHART_RINGS, zeta1=CHART_ZETA1, t_end: float = ms.WINDOW_S
     pickled; ``workers`` processes or the Dask cluster of ``scheduler``).
     Returns {"rows": [...], "rings", "zeta1", "paper"}."""
     tasks = [(r, float(J), float(z), t_end) for r in rigs for J in rings for z in zeta1]
+    for r in rigs:      # each rig's damping sensitivities (6 lines) once, before the fork
+        variant(r, zeta={1: float(zeta1[0])})
     rows = map_parallel(_chart_point, tasks, workers, label="chart points",
                         scheduler=scheduler)
     return {"rows": rows, "rings": list(rings), "zeta1": list(zeta1), "paper": PAPER,

@@ -10,7 +10,7 @@ Units: SI; k in N m s/rad, times in s; measures in %.
 from __future__ import annotations
 
 import time
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -72,28 +72,85 @@ def robustness(rig, observer: str = "model", settings: RecedingSettings = DEFAUL
 
 
 # ---------------------------------------------------------------------------
-# From what a rig measures (issue 22, item 2; docs/control.md section 9.8)
+# From what a rig measures (issue 22, items 2 and 7; docs/control.md section 9.8)
 # ---------------------------------------------------------------------------
-#: the cases of ``measured_cases``: name -> (law_params of mode receding, the
-#: tool index's misalignment [rad], encoder lines (None: ideal speeds), the
-#: plant's extra command delay [s])
+#: what a case varies, for the "binds" column of the docs' table
+KINDS = ("reference", "observer", "encoder", "delay", "model", "actuator")
+
+
+@dataclass(frozen=True)
+class MeasuredCase:
+    """One robustness case of mode receding (``measured_cases``).
+
+    law_params : the law's own parameters for the case (added to the run's),
+        e.g. ``delay_s`` [s] (what the law is told) or ``phase``.
+    index_error_rad : the tool index's misalignment [rad of tool angle]
+        (``sensing.tool_index_error_rad``, the plant's and the law's rig
+        alike: the law cannot know it); None: no index at all.
+    encoder_lines : the rig's real sensing with encoders of that many lines
+        on the motor, the dampers, the tool and the rings (model.sensing);
+        None: ideal speeds.
+    delay_s : the plant's extra command delay beyond the actuator's lag [s]
+        (the commands held delay / 1 ms control periods longer,
+        ``feedback_study.Degraded``, k_min before the first).
+    stiffness, damping : factors of the law's model's stiffnesses and of
+        its damping matrix [-] (its natural frequencies times
+        sqrt(stiffness)); the plant keeps the rig's (docs/control.md
+        section 9.6's model cases, ``model_rig``).
+    actuator : the plant's dampers: "viscous" (the rig's) or "bingham" (the
+        rig's ``<name>_bingham`` twin, the current-driven drum of
+        docs/actuator.md, driven by its inverse model); the law's model stays
+        viscous with the drum's k range (``viscous_twin``: the adjoint of the
+        Bingham plant is not derived).
+    kind : what it varies (KINDS).
+    """
+
+    law_params: tuple = ()
+    index_error_rad: float | None = 0.0
+    encoder_lines: int | None = None
+    delay_s: float = 0.0
+    stiffness: float = 1.0
+    damping: float = 1.0
+    actuator: str = "viscous"
+    kind: str = "reference"
+
+
+def _told(delay_s):
+    return (("delay_s", float(delay_s)),)
+
+
+#: the cases of ``measured_cases`` by name (docs/control.md section 9.8,
+#: "Robustness"): the references, the tool index, the encoders, the delay
+#: (not told, told exactly, told -50 % / +50 %), section 9.6's model cases
+#: and the Bingham actuator
 MEASURED_CASES = {
-    "given phase": ({"phase": "given"}, None, None, 0.0),
-    "measured": ({}, 0.0, None, 0.0),
-    "no index": ({}, None, None, 0.0),
-    "index +10 deg": ({}, float(np.radians(10.0)), None, 0.0),
-    "index -10 deg": ({}, float(np.radians(-10.0)), None, 0.0),
-    "encoder 2048": ({}, 0.0, 2048, 0.0),
-    "delay 10 ms, unknown": ({}, 0.0, None, 0.010),
-    "delay 10 ms, known": ({"delay_s": 0.010}, 0.0, None, 0.010),
-    "delay 10 ms, told 5 ms (-50 %)": ({"delay_s": 0.005}, 0.0, None, 0.010),
-    "delay 10 ms, told 15 ms (+50 %)": ({"delay_s": 0.015}, 0.0, None, 0.010),
+    "given phase": MeasuredCase((("phase", "given"),), None),
+    "measured": MeasuredCase(),
+    "no index": MeasuredCase(index_error_rad=None, kind="observer"),
+    "index +10 deg": MeasuredCase(index_error_rad=float(np.radians(10.0)), kind="observer"),
+    "index -10 deg": MeasuredCase(index_error_rad=float(np.radians(-10.0)), kind="observer"),
+    "encoder 2048": MeasuredCase(encoder_lines=2048, kind="encoder"),
+    "delay 5 ms, not told": MeasuredCase(delay_s=0.005, kind="delay"),
+    "delay 5 ms, told": MeasuredCase(_told(0.005), delay_s=0.005, kind="delay"),
+    "delay 10 ms, not told": MeasuredCase(delay_s=0.010, kind="delay"),
+    "delay 10 ms, told": MeasuredCase(_told(0.010), delay_s=0.010, kind="delay"),
+    "delay 10 ms, told 5 ms (-50 %)": MeasuredCase(_told(0.005), delay_s=0.010, kind="delay"),
+    "delay 10 ms, told 15 ms (+50 %)": MeasuredCase(_told(0.015), delay_s=0.010,
+                                                    kind="delay"),
+    "stiffness x0.8": MeasuredCase(stiffness=0.8, kind="model"),
+    "stiffness x1.2": MeasuredCase(stiffness=1.2, kind="model"),
+    "damping x0.3": MeasuredCase(damping=0.3, kind="model"),
+    "damping x3": MeasuredCase(damping=3.0, kind="model"),
+    "all: x0.8, x0.3, encoder 2048, 5 ms not told": MeasuredCase(
+        encoder_lines=2048, delay_s=0.005, stiffness=0.8, damping=0.3, kind="model"),
+    "bingham actuator": MeasuredCase(actuator="bingham", kind="actuator"),
 }
 
 
 def measured_rig(rig, index_error_rad=0.0, encoder_lines=None):
     """``rig`` with an index on the tool's encoder (``sensing.tool_index``,
-    misaligned by ``index_error_rad`` [rad]; None: no index) and, with
+    misaligned by ``index_error_rad`` [rad]; None: none, even where the rig
+    file has one) and, with
     ``encoder_lines``, the rig's real sensing (encoders on the motor, the
     dampers, the tool and the rings, model.sensing)."""
     import copy
@@ -104,6 +161,9 @@ def measured_rig(rig, index_error_rad=0.0, encoder_lines=None):
     sensing = dict(d.get("sensing") or {})
     if index_error_rad is not None:
         sensing.update(tool_index=True, tool_index_error_rad=float(index_error_rad))
+    else:
+        sensing.pop("tool_index_error_rad", None)
+        sensing["tool_index"] = False
     if encoder_lines is not None:
         sensing.update(model="rig", encoder_lines=int(encoder_lines),
                        encoders=["motor", "damper_1", "damper_2", "tool"])
@@ -112,44 +172,270 @@ def measured_rig(rig, index_error_rad=0.0, encoder_lines=None):
     return rig_from_dict(d, source=rig.source + " (sensing varied)")
 
 
-def measured_cases(rig, cases=tuple(MEASURED_CASES), load_phase_rad: float = 0.0,
-                   law_params=None, duration_s: float = WINDOW_S, log=None) -> dict:
-    """Mode receding (``optimal.receding.Receding`` through
-    ``control.controllers.make_controller``, as the controller node runs it)
-    on ``rig`` at the tool's load phase ``load_phase_rad`` [rad], per case
-    of ``MEASURED_CASES``; ``law_params``: the law's parameters for every
-    case (each case's own added).  The extra delay is the plant's: the
-    commands held ``delay / 1 ms`` control periods longer (``Degraded``,
-    k_min before the first).  Returns {"rig", "load_phase_rad", "runs":
-    [{case, dynamic_percent_of_off, peaks, wall_s, decision_ms,
-    index_t_s, measured_phase_rad}]}."""
-    from ..control.controllers import make_controller as make_mode
+def model_rig(rig, stiffness: float = 1.0, damping: float = 1.0):
+    """The law's model of ``rig`` with every stiffness times ``stiffness``
+    and every damping times ``damping`` [-]: the shafts' G (and their Voigt
+    time tau_s divided by ``stiffness``, so that the shafts' damping tau G
+    scales by ``damping`` only), the couplings' stiffness and dashpot, the
+    shafts' external damping.  The line's K and C scale so (its modes'
+    shapes stay, frequencies times sqrt(stiffness)): section 9.6's
+    ``perturbed_line`` as a rig, so that every part of the law (observer,
+    horizon model, fast decision) is built on it."""
+    import copy
+
+    from ..model.rig import rig_from_dict
+
+    if stiffness == 1.0 and damping == 1.0:
+        return rig
+    d = copy.deepcopy(rig.data)
+
+    def scale(e, default=False):
+        if "G_pa" in e or default:
+            e["G_pa"] = float(e.get("G_pa", 80.0e9)) * stiffness
+        for key, f in (("tau_s", damping / stiffness), ("c_nms_rad_m", damping)):
+            if key in e:
+                e[key] = float(e[key]) * f
+
+    scale(d.setdefault("shaft_defaults", {}), default=True)
+    for e in d["elements"]:
+        if e.get("type") == "shaft":
+            scale(e)
+        elif e.get("type") == "coupling":
+            e["stiffness_nm_rad"] = float(e["stiffness_nm_rad"]) * stiffness
+            if "damping_nms_rad" in e:
+                e["damping_nms_rad"] = float(e["damping_nms_rad"]) * damping
+    return rig_from_dict(d, source=rig.source + f" (model: stiffness x{stiffness:g}, "
+                                                f"damping x{damping:g})")
+
+
+def viscous_twin(rig):
+    """``rig`` with every current-driven damper (``model: bingham``) made the
+    viscous damper of eq. 6 with the same k range and lag (no yield
+    torque): what a law that models dampers as viscous assumes."""
+    import copy
+
+    from ..model.rig import rig_from_dict
+
+    d = copy.deepcopy(rig.data)
+    for dm in d["dampers"]:
+        if dm.pop("model", "viscous") == "bingham":
+            dm["yield_torque_nm"] = 0.0
+    d.pop("mr_actuator", None)
+    return rig_from_dict(d, source=rig.source + " (viscous twin)")
+
+
+def case_rigs(rig, case: MeasuredCase, load_phase_rad: float = 0.0):
+    """(plant rig, law rig) of ``case`` on ``rig`` at the tool's load phase
+    ``load_phase_rad`` [rad]: the plant's actuator and sensing, the law's
+    model (its sensing the plant's: the law knows its instruments, but
+    assumes the index mark at the steps' zero)."""
+    from ..model.rig import load_rig
     from .phases import load_phase_rig
 
+    plant = rig
+    if case.actuator == "bingham":
+        try:
+            plant = load_rig(f"{rig.name}_bingham")
+        except Exception as e:      # no such rig file: one line naming the case
+            raise ValueError(f"case actuator 'bingham': no rig {rig.name}_bingham "
+                             f"({type(e).__name__})") from None
+    elif case.actuator != "viscous":
+        raise ValueError(f"case actuator: must be 'viscous' or 'bingham', "
+                         f"got {case.actuator!r}")
+    plant = load_phase_rig(plant, load_phase_rad)
+    if case.index_error_rad is not None or case.encoder_lines is not None:
+        plant = measured_rig(plant, case.index_error_rad, case.encoder_lines)
+    law = viscous_twin(plant) if case.actuator == "bingham" else plant
+    if case.index_error_rad:        # the law assumes the mark at the steps' zero
+        law = measured_rig(law, 0.0, None)
+    return plant, model_rig(law, case.stiffness, case.damping)
+
+
+def case_controller(rig, case: MeasuredCase, load_phase_rad: float = 0.0, law_params=None):
+    """(plant rig, law rig, the controller the plant runs, the mode-receding
+    Controller): mode receding built on the law rig (``control.controllers.
+    make_controller``, as the controller node runs it) with ``law_params``
+    and the case's own, recorded (``Tap``), behind the plant's extra
+    delay."""
+    from ..control.controllers import make_controller as make_mode
+
+    prig, lrig = case_rigs(rig, case, load_phase_rad)
+    ctrl = make_mode(lrig, "receding", law_params={**dict(law_params or {}),
+                                                   **dict(case.law_params)})
+    c = Tap(ctrl, [d.name for d in lrig.dampers])
+    n = int(round(case.delay_s / 1e-3))
+    if n > 0:
+        kmin = np.array([d.k_min for d in lrig.dampers], dtype=float)
+        c = feedback_study.Degraded(c, None, n, k0=kmin)
+    return prig, lrig, c, ctrl
+
+
+def case_facts(prig, lrig, plant_ctrl, ctrl) -> dict:
+    """What the built case really differs in, read from what was built (not
+    from the case's spec): the plant's extra delay [s] (the controller's
+    queue) and the law's configured one [s]; the law's model's K and C
+    over the plant's (the ratio of their diagonals farthest from 1, over
+    the modes both keep; 1 = the same) and the modes each keeps;
+    the index (the plant's error [rad], whether the law's rig has one and
+    the error it assumes);
+    the plant's and the law's encoders (lines, None: ideal) and dampers."""
+    from ..plant import plant as _plant
+
+    law = ctrl.law          # optimal.receding_mode.Receding
+    queue = getattr(plant_ctrl, "queue", [])
+    tau = float(np.max([d.lag_s for d in lrig.dampers]))
+    lp, ll = _plant.Plant(prig).line, _plant.Plant(lrig).line
+
+    n = min(lp.n, ll.n)     # a softer model may keep one mode more below the cut-off
+
+    def ratio(a, b):
+        da, db = np.diag(a)[:n], np.diag(b)[:n]
+        ok = np.abs(db) > 0.0
+        r = da[ok] / db[ok]
+        return float(r[np.argmax(np.abs(r - 1.0))])
+
+    def lines(r):
+        return int(r.sensing.encoder_lines) if r.sensing.real else None
+
+    return {"plant_delay_s": 1e-3 * len(queue),
+            "law_delay_s": float(law.s.delay_intervals * tau),
+            "model_stiffness": ratio(ll.K, lp.K), "model_damping": ratio(ll.C, lp.C),
+            "plant_modes": int(lp.n), "law_modes": int(ll.n),
+            "plant_index_error_rad": (float(prig.sensing.tool_index_error_rad)
+                                      if prig.sensing.tool_index else None),
+            "law_has_index": bool(lrig.sensing.tool_index),
+            "law_index_error_rad": float(lrig.sensing.tool_index_error_rad),
+            "plant_encoder_lines": lines(prig), "law_encoder_lines": lines(lrig),
+            "plant_dampers": [getattr(d, "model", "viscous") for d in prig.dampers],
+            "law_dampers": [getattr(d, "model", "viscous") for d in lrig.dampers]}
+
+
+class Tap:
+    """``callable(Sample) -> k``: ``ctrl`` with what a rig sees of each
+    period recorded for ``delay_estimate``: the stamp t [s], the measured
+    slip at each damper and the ring speeds [rad/s], and the k the law
+    commanded [N m s/rad] (before any transport delay)."""
+
+    def __init__(self, ctrl, damper_names):
+        self.ctrl, self.names = ctrl, tuple(damper_names)
+        self.t, self.slip, self.ring, self.k = [], [], [], []
+
+    def __call__(self, sample):
+        from ..plant.sensing import measured_slip
+
+        k = self.ctrl(sample)
+        self.t.append(float(sample.t))
+        self.slip.append(measured_slip(sample, self.names))
+        self.ring.append(np.asarray(sample.ring_speeds, float).copy())
+        self.k.append(np.asarray(k, float).copy())
+        return k
+
+
+def delay_estimate(rig, t, slip, ring, k_cmd, max_delay_s: float = 0.020):
+    """The command's extra transport delay [s] (beyond the actuator's lag)
+    from the commanded k and the rings' response: a damper's ring turns
+    only by the damper's torque, J_r d(omega_r)/dt = k_eff s (eq. 7, the
+    viscous damper of eq. 6), and k_eff follows the command, held n periods
+    late, through the known first-order lag.  For every whole n T in [0,
+    ``max_delay_s``] the ring speed increments this predicts, T k_mean s_mean
+    / J_r per period, are compared with the measured ones; the n with the
+    least squared error is the estimate.  Causal and recursive (every
+    candidate's sums can be kept online); only what a rig measures: the
+    stamps ``t`` (n,) [s], the slips ``slip`` and ring speeds ``ring`` (n,
+    nd) [rad/s], the commands ``k_cmd`` (n, nd) [N m s/rad] (sent at each
+    stamp, held over the period after it).  Returns (delay [s], {delay [s]:
+    relative RMS error of the increments})."""
+    t = np.asarray(t, float)
+    slip, ring, k_cmd = (np.asarray(a, float) for a in (slip, ring, k_cmd))
+    T = float(np.median(np.diff(t)))
+    J = np.array([d.ring_inertia_kgm2 for d in rig.dampers], float)
+    lag = np.array([d.lag_s for d in rig.dampers], float)
+    kmin = np.array([d.k_min for d in rig.dampers], float)
+    decay = np.exp(-T / lag)
+    mean_w = lag / T * (1.0 - decay)       # the lag's mean over a period
+    d_ring = np.diff(ring, axis=0)
+    s_mean = 0.5 * (slip[1:] + slip[:-1])
+    ok = np.all(np.isfinite(d_ring), axis=1) & np.all(np.isfinite(s_mean), axis=1)
+    scale = float(np.sqrt(np.mean(d_ring[ok] ** 2))) or 1.0
+    errors = {}
+    for n in range(int(round(max_delay_s / T)) + 1):
+        held = np.vstack([np.tile(kmin, (n, 1)), k_cmd[:len(k_cmd) - n]]) if n else k_cmd
+        ke = np.zeros_like(J)
+        pred = np.empty_like(d_ring)
+        for i in range(len(d_ring)):
+            k = held[i]
+            pred[i] = T * (k + (ke - k) * mean_w) * s_mean[i] / J
+            ke = k + (ke - k) * decay
+        e = float(np.sqrt(np.mean((pred[ok] - d_ring[ok]) ** 2))) / scale
+        errors[round(n * T, 6)] = e
+    best = min(errors, key=errors.get)
+    return best, errors
+
+
+def _measured_case(task) -> dict:
+    """One case of ``measured_cases`` (the task travels to the worker)."""
+    rig, name, case, load_phase_rad, law_params, duration_s = task
+    prig, lrig, c, ctrl = case_controller(rig, case, load_phase_rad, law_params)
+    runner = feedback_study.Runner(prig, duration_s)
+    kp = runner.setup.passive.k.copy()
+    t0 = time.perf_counter()
+    c0 = time.process_time()
+    res = _simulate(prig, duration_s, c)
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    pct, peaks = feedback_study.percent_and_peaks(prig, runner.off, res)
+    p_pct, _ = feedback_study.percent_and_peaks(
+        prig, runner.off, _simulate(prig, duration_s, lambda s: kp))
+    law = ctrl.law.law
+    stats = getattr(getattr(law, "law", None), "stats", {}) or {}
+    est = getattr(law, "est", None)
+    tap = c if isinstance(c, Tap) else c.ctrl     # behind the delay's Degraded
+    delay, _ = delay_estimate(lrig, tap.t, tap.slip, tap.ring, tap.k)
+    return {"case": name, "kind": case.kind, "dynamic_percent_of_off": pct, "peaks": peaks,
+            "passive_percent_of_off": p_pct, "stable": feedback_study.bounded(res),
+            "wall_s": wall, "cpu_s": cpu,
+            "decision_ms": (1e3 * float(np.mean(stats["wall_s"])) if stats.get("wall_s")
+                            else None),
+            "index_t_s": getattr(est, "index_t", None),
+            "measured_phase_rad": getattr(est, "phase_rad", None),
+            "delay_estimate_s": delay, "facts": case_facts(prig, lrig, c, ctrl)}
+
+
+def measured_cases(rig, cases=tuple(MEASURED_CASES), load_phase_rad: float = 0.0,
+                   law_params=None, duration_s: float = WINDOW_S, log=None,
+                   workers: int = 1, scheduler: str | None = None) -> dict:
+    """Mode receding (``optimal.receding_mode.Receding`` through
+    ``control.controllers.make_controller``, as the controller node runs it)
+    on ``rig`` at the tool's load phase ``load_phase_rad`` [rad], per case
+    of ``MEASURED_CASES`` (names, or MeasuredCase objects named by their
+    repr); ``law_params``: the law's parameters for every case (each case's
+    own added).  The cases fan out through ``sweep.map_parallel``
+    (``workers`` processes or a Dask ``scheduler``).  Returns {"rig",
+    "load_phase_rad", "law_params", "runs": [{case, kind,
+    dynamic_percent_of_off, peaks (dynamic / Mn), passive_percent_of_off
+    (eq. 10 on the case's plant), stable, wall_s, cpu_s, decision_ms,
+    index_t_s, measured_phase_rad, delay_estimate_s (``delay_estimate``
+    from the run's commands and ring response), facts (``case_facts``)}]}."""
+    from .sweep import map_parallel
+
+    named = []
+    for c in cases:
+        if isinstance(c, MeasuredCase):
+            named.append((repr(c), c))
+        elif c in MEASURED_CASES:
+            named.append((c, MEASURED_CASES[c]))
+        else:
+            raise ValueError(f"case: unknown case {c!r}; of {sorted(MEASURED_CASES)}")
+    tasks = [(rig, n, c, float(load_phase_rad), dict(law_params or {}), float(duration_s))
+             for n, c in named]
+    rows = map_parallel(_measured_case, tasks, workers, label="receding cases",
+                        scheduler=scheduler)
     say = log or (lambda msg: None)
-    base = load_phase_rig(rig, load_phase_rad)
-    runner = feedback_study.Runner(base, duration_s)
-    out = {"rig": rig.name, "load_phase_rad": float(load_phase_rad),
-           "law_params": dict(law_params or {}), "runs": []}
-    for name in cases:
-        params, err, lines, delay = MEASURED_CASES[name]
-        r = base if err is None and lines is None else measured_rig(base, err, lines)
-        ctrl = make_mode(r, "receding", law_params={**(law_params or {}), **params})
-        c = ctrl
-        if delay > 0:
-            kmin = np.array([d.k_min for d in r.dampers], dtype=float)
-            c = feedback_study.Degraded(ctrl, None, int(round(delay / 1e-3)), k0=kmin)
-        t0 = time.perf_counter()
-        res = _simulate(r, duration_s, c)
-        wall = time.perf_counter() - t0
-        pct, peaks = feedback_study.percent_and_peaks(base, runner.off, res)
-        law = ctrl.law.law
-        row = {"case": name, "dynamic_percent_of_off": pct, "peaks": peaks, "wall_s": wall,
-               "decision_ms": 1e3 * float(np.mean(law.law.stats["wall_s"])),
-               "index_t_s": law.est.index_t, "measured_phase_rad": law.est.phase_rad}
-        say(f"{rig.name} phase {load_phase_rad:.4g} {name}: {pct:.2f} % ({wall:.0f} s)")
-        out["runs"].append(row)
-    return out
+    for r in rows:
+        say(f"{rig.name} phase {load_phase_rad:.4g} {r['case']}: "
+            f"{r['dynamic_percent_of_off']:.2f} % ({r['wall_s']:.0f} s)")
+    return {"rig": rig.name, "load_phase_rad": float(load_phase_rad),
+            "law_params": dict(law_params or {}), "duration_s": float(duration_s),
+            "runs": rows}
 
 
 def _simulate(rig, duration_s, controller):

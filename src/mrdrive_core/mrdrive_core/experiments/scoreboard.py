@@ -8,8 +8,9 @@ reports per mode the paper's measure (dynamic RMS % of that phase's own
 uncontrolled run, window 0-1 s) as mean, min and max over the phases, and
 per phase.  The controllers are designed as for phase 0 (the rig's control
 set-up does not depend on the load phase: eq. 10 / eq. 9 / the observer
-know the rig, not the run); mode ``receding`` is given the phase of each
-run (its model is the rig run at that phase, docs/control.md section 9.8).
+know the rig, not the run); mode ``receding`` measures each run's phase
+from the tool's index mark (``sensing.tool_index`` of the rig file; its law
+parameter ``phase: given`` would be given it), as at phase 0.
 
 The offline limit is not in the spread: it is one optimisation per run
 (1-1.5 min of CPU per rig and phase from a cold cache, its two starts on 2
@@ -49,18 +50,18 @@ def load_phase_spread(rig, modes, *, phases=SCORE_PHASES, workers: int = 2,
                       scheduler: str | None = None,
                       duration_s: float | None = None, model: str = "hybrid",
                       window_s: float = WINDOW_S, law: str | None = None,
-                      law_params=None, **sim_kw) -> dict:
+                      law_params=None, receding_params=None, **sim_kw) -> dict:
     """The modes of ``compare`` (must include "off") at each load phase.
 
     Returns {"phases_rad": [...], "tuning_phases_rad": [...], "modes":
     {mode: {"mean", "min", "max": dynamic % of off, "percent": [% per
-    phase]}}, "limit_note"}; ``law`` / ``law_params`` / ``sim_kw`` as
-    ``compare``'s (mode "plugin" with a law).
+    phase]}}, "limit_note"}; ``law`` / ``law_params`` / ``receding_params`` /
+    ``sim_kw`` as ``compare``'s (mode "plugin" with a law, mode receding).
     """
     phases = [float(p) for p in phases]
     sim_kw.setdefault("output_rate_hz", MEASURE_RATE_HZ)   # RMS figures only: no peaks
     kw = dict(duration_s=duration_s, model=model, window_s=window_s, law=law,
-              law_params=law_params, **sim_kw)
+              law_params=law_params, receding_params=receding_params, **sim_kw)
     outs = map_parallel(_phase_task, [(rig, p, tuple(modes), kw) for p in phases],
                         workers, label="load phases", scheduler=scheduler)
     table = {}

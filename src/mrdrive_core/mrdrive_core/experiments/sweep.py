@@ -8,7 +8,11 @@ starts, the load phases, the design chart, ``predict``, ``robustness``,
 ``identify``): over worker processes (``concurrent.futures.
 ProcessPoolExecutor``, default: all the machine's cores) or over a Dask
 cluster when a scheduler address is given (``dask.distributed``, pinned in
-requirements.lock, imported lazily).
+requirements.lock, imported lazily).  Each local worker process runs its
+maths library (OpenBLAS) on ``WORKER_BLAS_THREADS`` thread (``_limit_threads``,
+threadpoolctl): 2 workers with a BLAS pool of one thread per core each
+oversubscribe a 2-core machine, and under load a threaded 256 x 256 eigh
+took 30x the CPU of the single-threaded one (docs/performance.md).
 
 Units: k in N m s/rad, torques in N m, RMS reported over Mn [-].
 """
@@ -21,6 +25,19 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import progress
+
+#: BLAS threads of each local worker process (the workers are the parallelism)
+WORKER_BLAS_THREADS = 1
+_LIMITS = []        # the worker's threadpoolctl limiter, kept alive
+
+
+def _limit_threads(n: int = WORKER_BLAS_THREADS) -> None:
+    """Initializer of a local worker process: its BLAS / OpenMP pools to
+    ``n`` threads (``threadpoolctl.threadpool_limits``; the workers are
+    forked with numpy loaded, so the environment variables would come too
+    late)."""
+    from threadpoolctl import threadpool_limits
+    _LIMITS.append(threadpool_limits(limits=int(n)))
 
 
 @dataclass(frozen=True)
@@ -110,7 +127,7 @@ def map_parallel(fn, tasks, workers: int | None = None, label: str = "runs",
     """``[fn(t) for t in tasks]``: the one runner of every study that fans out.
 
     Over ``workers`` local processes (default os.cpu_count(); 1: in this
-    process), or, when ``scheduler`` is a Dask scheduler address
+    process; each with ``WORKER_BLAS_THREADS`` BLAS thread), or, when ``scheduler`` is a Dask scheduler address
     (tcp://host:8786), over that cluster (``workers`` is then ignored; the
     workers need mrdrive_core importable and the same pinned
     dask/distributed).  ``fn`` and the tasks must be picklable
@@ -128,7 +145,7 @@ def map_parallel(fn, tasks, workers: int | None = None, label: str = "runs",
                 out.append(fn(t))
                 steps.advance()
             return out
-        with ProcessPoolExecutor(max_workers=workers) as ex:
+        with ProcessPoolExecutor(max_workers=workers, initializer=_limit_threads) as ex:
             futures = [ex.submit(fn, t) for t in tasks]
             for _ in as_completed(futures):
                 steps.advance()

@@ -188,17 +188,17 @@ def coverage(path, state_topic: str | None = None) -> Coverage:
     schemas = mcaplog.read_schemas(path)
     states = [t for t, (ty, _) in schemas.items() if ty == DRIVE_STATE]
     topic = state_topic or (states[0] if states else None)
-    n_msgs, n_states, first, last = 0, 0, None, None
+    n_msgs, n_states, first, last, last_data = 0, 0, None, None, None
     for t, _type, _log_ns, data in mcaplog.read_messages(path):
         n_msgs += 1
         if t != topic:
             continue
         ns = header_stamp_ns(data)
-        if last is not None and ns == last and ns > 0:
-            continue  # the same state published again (lockstep resend)
+        if last is not None and ns == last and (ns > 0 or data == last_data):
+            continue  # the same state published again (lockstep resend; at 0: byte-identical)
         n_states += 1
         first = ns if first is None else first
-        last = ns
+        last, last_data = ns, data
     if n_msgs == 0:
         raise NotARecording(f"{path}: holds no messages")
     try:

@@ -126,14 +126,16 @@ def read_run(path, state_topic: str | None = None) -> RunLog:
         meta = {}
     rows, logs, last_t, msgs, carried = [], [], None, [], set()
     cmd_t, cmd_k, cmd_mode = [], [], []
+    last_state = last_cmd = None   # the bytes of the last state / command kept
     schema = None
     for topic, _type, log_ns, data in mcaplog.read_messages(path, list(dec)):
         type_name, decode = dec[topic]
         msg = decode(data)
         if type_name == DAMPER_COMMAND:
             answered = _stamp_s(msg.state_stamp)
-            if cmd_t and answered == cmd_t[-1] and answered > 0:
+            if cmd_t and answered == cmd_t[-1] and (answered > 0 or data == last_cmd):
                 continue  # the answer to a state published again (lockstep resend)
+            last_cmd = data
             cmd_t.append(answered)
             cmd_k.append(list(msg.k))
             cmd_mode.append(msg.mode)
@@ -143,9 +145,11 @@ def read_run(path, state_topic: str | None = None) -> RunLog:
         if schema is None:
             schema = schema_of_message(msg)
         t = _stamp_s(msg.header.stamp)
-        if last_t is not None and t == last_t and t > 0:
-            continue  # the same state published again (lockstep resend)
-        last_t = t
+        if last_t is not None and t == last_t and (t > 0 or data == last_state):
+            # the same state published again (lockstep resend; at t = 0, the
+            # first state, only a byte-identical repeat: a zero stamp may be unset)
+            continue
+        last_t, last_state = t, data
         carried.update(n for n in OPTIONAL if len(getattr(msg, n, None) or ()) > 0)
         msgs.append(msg)
         logs.append(log_ns)

@@ -34,8 +34,9 @@ interval), with three changes, each measured by ``bench/bench_receding.py``:
   L-BFGS-B, with ``max_iter`` and ``max_fun``.
 
 The named combinations are ``VARIANTS``; ``make_controller(rig, variant)``
-is ``receding.make_controller`` with one of them, and ``receding_law``
-mode receding's law with it (``receding.Receding(make=...)``).
+is ``receding.make_controller`` with one of them (the load phase given or
+measured), and mode receding's law takes one by name
+(``receding_mode.Receding(decision=...)``, law parameter ``decision``).
 
 Units: SI; k in N m s/rad, times in s, torques in N m; measures in %.
 """
@@ -43,8 +44,6 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, replace
-from functools import partial
-
 import numpy as np
 from numba import njit
 
@@ -71,6 +70,41 @@ def _biquad(sos, x, z0, z1, out):
             s0 = b1 * xi - a1 * y + s1
             s1 = b2 * xi - a2 * y
             out[i, j] = y
+
+
+@njit(cache=False)
+def _filtfilt(x, m, sos, zi, ext, out):
+    """``_Filter.apply`` in one compiled pass: the extension (odd at the
+    start, mirror at the end, m rows each) into ext (n + 2 m, c), the
+    section forward from zi ext[0], then backward from zi of its last row
+    (each as ``_biquad``, the same operations in the same order), the
+    middle n rows into out (n, c)."""
+    n = x.shape[0]
+    ne = n + 2 * m
+    b0, b1, b2, a1, a2 = sos[0], sos[1], sos[2], sos[4], sos[5]
+    for j in range(x.shape[1]):
+        for i in range(m):
+            ext[i, j] = 2.0 * x[0, j] - x[m - i, j]
+        for i in range(n):
+            ext[m + i, j] = x[i, j]
+        for i in range(m):
+            ext[m + n + i, j] = x[n - 2 - i, j]
+        s0, s1 = zi[0] * ext[0, j], zi[1] * ext[0, j]
+        for i in range(ne):
+            xi = ext[i, j]
+            y = b0 * xi + s0
+            s0 = b1 * xi - a1 * y + s1
+            s1 = b2 * xi - a2 * y
+            ext[i, j] = y
+        s0, s1 = zi[0] * ext[ne - 1, j], zi[1] * ext[ne - 1, j]
+        for i in range(ne - 1, -1, -1):
+            xi = ext[i, j]
+            y = b0 * xi + s0
+            s0 = b1 * xi - a1 * y + s1
+            s1 = b2 * xi - a2 * y
+            ext[i, j] = y
+        for i in range(n):
+            out[i, j] = ext[m + i, j]
 
 
 _SOS: dict = {}
@@ -126,10 +160,10 @@ class _Filter:
         """F x, x (n, c)."""
         if self.identity:
             return x.copy()
-        n, m = self.n, self.m
-        ext = np.concatenate([2.0 * x[:1] - x[m:0:-1], x, x[-2:-m - 2:-1]])
-        y = self._S(self._S(ext)[::-1])[::-1]
-        return y[m:m + n]
+        x = np.ascontiguousarray(x, dtype=float)
+        out = np.empty_like(x)
+        _filtfilt(x, self.m, self.sos, self.zi, np.empty((self.ne, x.shape[1])), out)
+        return out
 
     def apply_T(self, g):
         """F^T g, g (n, c)."""
@@ -154,6 +188,7 @@ class FastLocalMeasure(_rh.LocalMeasure):
         super().__init__(rate_hz, fc, r_off, window_s)
         self._F = {}
         self.F(8)               # compiles the section now, not in a decision
+        self.F(8).apply(np.zeros((8, 1)))
 
     def F(self, n: int) -> _Filter:
         if n not in self._F:
@@ -256,6 +291,90 @@ class ReducedHorizonModel(_rh.HorizonModel):
             self.sens.P = P
 
 
+class CompiledHorizonModel(ReducedHorizonModel):
+    """``ReducedHorizonModel`` run by the kernels specialised to it
+    (``optimal._horizon_kernel``): the same constructor, ``torques``,
+    ``grad_K``, ``reduce`` and load array (``_P0.pl``, read at every call),
+    equal to the generic kernels' to round-off (tests/core/
+    test_horizon_fast.py), with every work array allocated here once.
+
+    Differences that nothing downstream reads: ``sens.Y``'s six energy
+    columns keep the start state's values, and ``sens`` itself is only the
+    step, the row spacing and the parameters (its own ``torques`` /
+    ``gradient`` are the generic kernels').  Needs the default motor
+    (``plant.motor``), eq. 12's tool (``plant.load``) and viscous dampers:
+    ``ValueError`` naming the part otherwise.
+    """
+
+    def __init__(self, rig, horizon: int, tau: float, output_rate_hz: float = 2000.0,
+                 line=None, f_max_hz: float = DEFAULT_F_MAX_HZ, motor_adjoint: bool = True):
+        super().__init__(rig, horizon, tau, output_rate_hz, line, f_max_hz, motor_adjoint)
+        from ..plant import load as _load
+        from ..plant import motor as _motor
+        from . import _horizon_kernel as hk
+
+        pl, P = self.plant, self._P0
+        if pl.motor.rhs is not _motor.motor_rhs or pl.ne != _motor.N_STATES:
+            raise ValueError("motor: the compiled horizon needs the default induction motor")
+        if pl.load.torque is not _load.retarding_torque:
+            raise ValueError("load: the compiled horizon needs eq. 12's retarding torque")
+        if np.any(np.asarray(P.act) != 0):
+            raise ValueError("dampers: the compiled horizon needs viscous dampers (eq. 6)")
+        self._hk = hk
+        c = np.ascontiguousarray
+        self._mech = (c(P.Minv, dtype=float), c(P.C, dtype=float), c(P.K, dtype=float),
+                      c(P.bm, dtype=float), c(P.bt, dtype=float), c(P.Bd, dtype=float),
+                      c(P.Sk, dtype=float), c(P.Sc, dtype=float),
+                      c(np.vstack([P.J, P.lag, P.Ty, P.kmax]), dtype=float), float(P.eps))
+        s, ny = self.sens, pl.ny
+        self._Kint = np.zeros((self.H, self.nd))
+        self._T = np.zeros((s.n_rows, P.Sk.shape[0]))
+        self._gK = np.zeros((self.H, self.nd))
+        self._lam = np.zeros(ny)
+        self._st, self._st2 = np.zeros((13, ny)), np.zeros((13, ny))
+        self._vec, self._f = np.zeros((3, ny)), np.zeros(pl.n)
+        self._pmh = np.zeros(_motor.N_PARAMS)
+        self._t0 = 0.0
+        # compile now, not in a decision
+        self.torques(self._standstill(), 0.0,
+                     np.tile(self.k_min, (self.H, 1)))
+        self.grad_K(np.zeros_like(self._T))
+
+    def _standstill(self):
+        """A full-length standstill state (the reduced one padded)."""
+        y = self.plant.state
+        N, n = self.n_full, self.n
+        out = np.zeros(len(y) + 2 * (N - n))
+        out[:n], out[N:N + n], out[2 * N:] = y[:n], y[n:2 * n], y[2 * n:]
+        return out
+
+    def _args(self):
+        P = self._P0
+        s = self.sens
+        return (self._Kint, self.spi, s.rec_every, s.dt, self._t0, self.plant.n, self.nd,
+                *self._mech, P.pm, P.pl)
+
+    def torques(self, y0, t0: float, K) -> np.ndarray:
+        """As ``ReducedHorizonModel.torques`` [N m] (a new array per call)."""
+        s, P = self.sens, self._P0
+        self._t0 = float(t0)
+        self._Kint[:] = K
+        s.Y[0] = self.reduce(y0)
+        self._hk.forward(s.Y, self._T, *self._args(), bool(P.supply), bool(P.loadon),
+                         self._st, self._f, self._pmh)
+        return self._T.copy()
+
+    def grad_K(self, gT) -> np.ndarray:
+        """As ``ReducedHorizonModel.grad_K`` (the reduced motor without
+        ``motor_adjoint``) for the last ``torques`` run."""
+        P = self._P0
+        gT = np.ascontiguousarray(gT, dtype=float)
+        self._hk.backward(self.sens.Y, gT, *self._args(),
+                          bool(P.supply) and self.motor_adjoint, bool(P.loadon), self._gK,
+                          self._lam, self._st, self._st2, self._vec, self._f, self._pmh)
+        return self._gK.copy()
+
+
 # ---------------------------------------------------------------------------
 # The law
 # ---------------------------------------------------------------------------
@@ -275,7 +394,10 @@ class FastSettings:
         of (s, y) pairs;
     prepare_iter : L-BFGS-B iterations of the first plan before the switch-on
         (``FastRecedingLaw.prepare``; 0: none, the first decision starts
-        from the geometric mean of the device range).
+        from the geometric mean of the device range);
+    compiled : the reduced model run by the kernels specialised to it
+        (``CompiledHorizonModel``; the same torques and gradient to
+        round-off, faster).
     """
 
     reduced: bool = True
@@ -288,6 +410,7 @@ class FastSettings:
     max_du: float = 2.0
     memory: int = 10
     prepare_iter: int = 0
+    compiled: bool = False
 
 
 class FastRecedingLaw(_rh.RecedingLaw):
@@ -302,7 +425,8 @@ class FastRecedingLaw(_rh.RecedingLaw):
         tau = self.model.tau
         fc = self.measure.fc
         if fast.reduced:
-            self.model = ReducedHorizonModel(rig, settings.horizon, tau,
+            cls = CompiledHorizonModel if fast.compiled else ReducedHorizonModel
+            self.model = cls(rig, settings.horizon, tau,
                                              settings.output_rate_hz, line, fast.f_max_hz,
                                              fast.motor_adjoint)
         if fast.matrix_free:
@@ -440,6 +564,14 @@ class RTILaw(FastRecedingLaw):
         out[..., -nd:] = a[..., -nd:]
         return out
 
+    @staticmethod
+    def _curved(sv, yv) -> np.ndarray:
+        """Which (s, y) pairs (..., n) have the curvature L-BFGS needs:
+        s . y > 1e-12 |s| |y| (so s . y > 0 and y != 0)."""
+        sy = np.einsum("...i,...i->...", sv, yv)
+        return sy > 1e-12 * np.sqrt(np.einsum("...i,...i->...", sv, sv)
+                                    * np.einsum("...i,...i->...", yv, yv))
+
     def _direction(self, u, g, shifted: bool):
         f = self.fast
         if self._prev is not None:
@@ -447,9 +579,13 @@ class RTILaw(FastRecedingLaw):
             if shifted:
                 up, gp = self._shift(up), self._shift(gp)
                 if len(self._mem):
+                    # a shifted pair loses its first interval: its s . y may
+                    # drop to 0 or below (the projected gradient is 0 off
+                    # the active intervals), which would divide by 0 in rho
                     self._mem = self._shift(self._mem)
+                    self._mem = self._mem[self._curved(self._mem[:, 0], self._mem[:, 1])]
             sv, yv = u - up, g - gp
-            if float(sv @ yv) > 1e-12 * float(np.sqrt((sv @ sv) * (yv @ yv))):
+            if self._curved(sv, yv):
                 pair = np.stack([sv, yv])[None]
                 self._mem = (pair if not len(self._mem) else
                              np.concatenate([self._mem, pair])[-int(f.memory):])
@@ -534,22 +670,51 @@ VARIANTS = {
     "reduced-rti2-motor-H20-prep": ("rti", dict(horizon=20),
                                     FastSettings(reduced=True, motor_adjoint=False, rti_steps=2,
                                                  prepare_iter=100)),
+    "reduced-rti-prep": ("rti", dict(), FastSettings(reduced=True, prepare_iter=100)),
+    # the same decisions as their "reduced-..." namesakes, on the compiled
+    # kernels of ``CompiledHorizonModel``
+    "compiled-rti-motor-prep": ("rti", dict(),
+                                FastSettings(reduced=True, motor_adjoint=False, prepare_iter=100,
+                                             compiled=True)),
+    "compiled-rti-prep": ("rti", dict(),
+                          FastSettings(reduced=True, prepare_iter=100, compiled=True)),
+    "compiled-rti-motor-H30-prep": ("rti", dict(horizon=30),
+                                    FastSettings(reduced=True, motor_adjoint=False,
+                                                 prepare_iter=100, compiled=True)),
+    "compiled-rti-motor-H20-prep": ("rti", dict(horizon=20),
+                                    FastSettings(reduced=True, motor_adjoint=False,
+                                                 prepare_iter=100, compiled=True)),
 }
 
 
 def make_controller(rig, variant: str = "reduced-rti",
                     settings: _rh.RecedingSettings = _rh.DEFAULT_SETTINGS,
                     observer: str = "model", period_s: float = 1e-3, line=None,
-                    r_off: float | None = None) -> _rh.CausalLaw:
+                    r_off: float | None = None, phase: str = "given",
+                    changes: bool = True) -> _rh.CausalLaw:
     """``receding.make_controller`` with the decision of ``VARIANTS[variant]``
-    (the observer, its period and the bookkeeping unchanged)."""
+    (the observer, its period and the bookkeeping unchanged).
+
+    phase : the load-step phase, "given" or "measured" (``CausalState``): with
+        "measured" the fast decision's horizon model (reduced or not) is
+        linked to the observer's load (``CausalState.link``), so it plans on
+        eq. 12's mean load until the tool's index mark is seen and on the
+        measured phase after it; the first plan (``prepare_iter``) is made on
+        the mean load, what is known before the switch-on.
+    changes : apply the variant's ``RecedingSettings`` changes (e.g. its
+        horizon) to ``settings`` (False: ``settings`` as given, the caller
+        has applied them)."""
     if variant not in VARIANTS:
         raise ValueError(f"variant: must be one of {sorted(VARIANTS)}, not {variant!r}")
-    kind, changes, fast = VARIANTS[variant]
-    s = replace(settings, **changes)
-    ctrl = _rh.make_controller(rig, s, observer, period_s, line, r_off)
+    kind, change, fast = VARIANTS[variant]
+    s = replace(settings, **change) if changes else settings
+    ctrl = _rh.make_controller(rig, s, observer, period_s, line, r_off, phase=phase)
     cls = RTILaw if kind == "rti" else FastRecedingLaw
+    old = ctrl.law.model._P0.pl
     ctrl.law = cls(rig, s, ctrl.est, ctrl.law.measure.r_off, fast, line=line)
+    # the horizon model's load follows the observer's (mean, then measured)
+    ctrl.est.linked = [a for a in ctrl.est.linked if a is not old]
+    ctrl.est.link(ctrl.law.model._P0.pl)
     if fast.prepare_iter > 0:
         ctrl.law.prepare(_plant.Plant(rig, line=line).state, fast.prepare_iter)
     if observer == "model":
@@ -558,11 +723,3 @@ def make_controller(rig, variant: str = "reduced-rti",
         # per 1 ms period here) feeds nothing it returns
         ctrl.est._motor = lambda t0, w0, w1: None
     return ctrl
-
-
-def receding_law(variant: str = "reduced-rti2-motor-H20") -> _rh.Receding:
-    """Mode receding's law (``receding.Receding``) with the decision of
-    ``VARIANTS[variant]``."""
-    if variant not in VARIANTS:
-        raise ValueError(f"variant: must be one of {sorted(VARIANTS)}, not {variant!r}")
-    return _rh.Receding(make=partial(make_controller, variant=variant))

@@ -124,10 +124,13 @@ class LimitProblem:
     ``value_grad(u)`` with u = ln K flattened (n_int * nd,) returns
     (J, dJ/du), J = dynamic RMS % of the uncontrolled run (+ peak_weight x
     the smooth peak %).  ``schedule(u)`` the K (n_int, nd) of u, ``times`` the
-    intervals' starts [s].
+    intervals' starts [s].  ``motor_jacobian``: how the adjoint takes the
+    motor's derivatives (``plant.adjoint.Sensitivity``: "closed", the
+    default, or "central", the reference; the same gradient to rounding).
     """
 
-    def __init__(self, rig, settings: LimitSettings = LimitSettings()):
+    def __init__(self, rig, settings: LimitSettings = LimitSettings(),
+                 motor_jacobian: str = "closed"):
         if any(getattr(d, "model", "viscous") == "bingham" for d in rig.dampers):
             raise ValueError(f"rig {rig.name}: the limit needs viscous dampers (the adjoint "
                              "of the Bingham plant is not derived, docs/actuator.md)")
@@ -142,7 +145,7 @@ class LimitProblem:
                              "needs interval_s)")
         self.tau = float(tau)
         self.sens = Sensitivity(self.plant, settings.duration_s, settings.output_rate_hz,
-                                control_period_s=self.tau)
+                                control_period_s=self.tau, motor_jacobian=motor_jacobian)
         self.spi = self.sens.steps_per_control
         self.n_int = int(math.ceil(self.sens.n_steps / self.spi))
         self.nd = self.plant.nd

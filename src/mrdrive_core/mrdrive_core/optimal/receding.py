@@ -43,8 +43,9 @@ State the model starts from:
   by the same Kalman gain on the measured speeds.
 
 ``MixedState`` replaces parts of the true state by the estimate's (what
-each part costs); ``Receding`` is mode ``receding`` of the control
-registry; ``experiments.receding_study`` has the measurements of
+each part costs); ``optimal.receding_mode.Receding`` is mode
+``receding`` of the control registry (this law, or ``horizon_fast``'s
+faster decision of it); ``experiments.receding_study`` has the measurements of
 docs/control.md section 9.8.
 
 Time: the horizon model starts at t = 0 of its own clock; the supply's
@@ -220,6 +221,9 @@ class RecedingLaw:
             raise ValueError("need 0 <= delay_intervals < horizon")
         # the commands sent but not acting yet (the device starts at k_min)
         self.sent = [self.model.k_min.copy() for _ in range(self.n_fixed)]
+        self._t_decided = None  # time of the last decision [s]
+        self._T_last = None     # its predicted rows
+        self.late_decisions = 0  # decisions not one interval after the last one
 
     def _past(self):
         if not self.rows:
@@ -259,15 +263,38 @@ class RecedingLaw:
         T = m.torques(y, t0, K)
         return K, T, float(res.fun), int(res.nfev)
 
+    def _rows_since(self, t0: float) -> None:
+        """A decision at ``t0`` [s] that is not one interval after the last
+        one (a realtime graph that left states out, ``CausalLaw``): the past
+        rows since the last decision are its plan's prediction over the time
+        that actually passed (the rows stay on the 2 kHz grid from t = 0),
+        and the warm start moves on by every further whole interval passed.
+        One interval later (every batch and lockstep run): nothing changes."""
+        if self._t_decided is None:
+            return
+        rpi = self.model.rows_per_interval
+        m = int(round((float(t0) - self._t_decided) * rpi / self.model.tau))
+        if m == rpi or m < 1:
+            return
+        self.late_decisions += 1
+        T = self._T_last
+        del self.rows[len(self.rows) - rpi:]
+        self.rows.extend(T[1:m + 1])
+        self.rows.extend([T[-1]] * max(0, m - (len(T) - 1)))
+        for _ in range(max(0, int(round(m / rpi)) - 1)):
+            self.K = np.vstack([self.K[1:], self.K[-1:]])
+
     def __call__(self, sample):
         t_start = time.perf_counter()
         y, t0 = self.source(sample, self)
+        self._rows_since(t0)
         K, T, J, nfev = self.decide(y, t0)
         rpi = self.model.rows_per_interval
         if not self.rows:
             self.rows.append(T[0])
         self.rows[-1] = T[0]
         self.rows.extend(T[1:rpi + 1])
+        self._t_decided, self._T_last = float(t0), T
         self.K = np.vstack([K[1:], K[-1:]])
         nf = self.n_fixed
         self.applied = K[0].copy()          # what acts over this interval
@@ -316,8 +343,9 @@ class CausalState:
       Kalman observer (``control.feedback.design``; its measurement update
       at t is the estimate); modes above m: 0;
     * the rigid-body angle: from the tool's angle, the measured tool speed
-      integrated (trapezoidal), so that b_tool . q is the tool angle (eq.
-      12's steps depend on it);
+      integrated (``_tool_angle_step``: trapezoidal for ideal speeds, the
+      count differences summed, exactly, for an encoder's), so that
+      b_tool . q is the tool angle (eq. 12's steps depend on it);
     * ring speeds: measured; k_eff: the commands through the known lag;
     * the motor's electrical state: its own model (``plant.motor``) run
       from the switch-on with the known supply and the measured motor speed
@@ -339,7 +367,10 @@ class CausalState:
     state whose tool ``sensor_angles`` entry (the angle alpha from the index
     mark, ``model.sensing.tool_index_angle``) is finite, the mark's angle from
     the standstill is theta* = theta_tool - alpha (theta_tool: the measured
-    tool speed integrated, trapezoidal), the phase phi = -k theta* mod 2 pi
+    tool speed integrated, above; with an encoder theta_tool - alpha is the
+    mark's count's angle 2 pi floor(theta_mark 4 lines / 2 pi) / (4 lines)
+    exactly, and half a count is added, the middle of where the mark can
+    be: |error| <= pi / (4 lines)), the phase phi = -k theta* mod 2 pi
     (the mark assumed at the zero of the steps, sgn(sin(k theta_r + phi))),
     the model's load (and that of every array in ``linked``, the horizon
     model's) becomes eq. 12 at phi, and the observer is replayed from the
@@ -377,6 +408,14 @@ class CausalState:
         self.k_eff = np.zeros(self.nd)
         self.xe = np.array(self.plant.motor.x0, dtype=float)
         self.theta_tool = 0.0
+        # how the tool's speed integrates to its angle (``_tool_angle_step``)
+        sensing = getattr(rig, "sensing", None)
+        self.count_speeds = bool(sensing is not None and sensing.real
+                                 and "tool" in sensing.encoders)
+        #: half a count of the tool encoder [rad] (0 for ideal speeds): the
+        #: mark's expected place inside its count
+        self._half_count = (float(np.pi / sensing.counts_per_rev) if self.count_speeds
+                            else 0.0)
         self.prev = None            # (t, omega_motor, omega_tool) of the last sample
         self.rings = np.zeros(self.nd)
         self.t = 0.0
@@ -386,6 +425,8 @@ class CausalState:
         self.index_t = None
         self._history = []          # (t, y, rings, k) per period, for the replay
         self._pl0 = np.array(self.plant.params.pl, dtype=float)
+        self._k_adv = None          # the command of the last time update
+        self.gaps = 0               # states that came more than one period after the last
         if phase == "measured":
             self._k_load = float(self._pl0[_L_K])
             set_mean_load(self.plant.params.pl, self._pl0)
@@ -403,7 +444,7 @@ class CausalState:
         ang = np.asarray(getattr(sample, "sensor_angles", ()), float)
         if ang.size <= self._it or not np.isfinite(ang[self._it]):
             return
-        theta_mark = self.theta_tool - float(ang[self._it])
+        theta_mark = self.theta_tool - float(ang[self._it]) + self._half_count
         self.phase_rad = float((-self._k_load * theta_mark) % (2.0 * np.pi))
         self.index_t = float(sample.t)
         for arr in [self.plant.params.pl, *self.linked]:
@@ -411,9 +452,43 @@ class CausalState:
         if hasattr(self, "yhat"):
             del self.yhat
             for t, y, rings, k in self._history:
+                self._catch_up(t)
                 self.t = t
                 self._model_update(y, rings)
                 self.advance(k, _log=False)
+
+    def _catch_up(self, t: float) -> None:
+        """Observer "model": a state more than one period after the last one
+        (states left out: a realtime plant that skipped them, or a
+        controller that answered only the newest of a backlog): the model
+        propagated on from the end of the last time update to ``t`` [s] with
+        the command of that update held, before the measurement update.  A
+        state one period on (every batch and lockstep run): nothing."""
+        if self.observer != "model" or not hasattr(self, "yhat"):
+            return
+        gap = float(t) - (self.t + self.T)
+        if gap <= 0.5 * self.T:
+            return
+        self.gaps += 1
+        p = self.plant
+        p._y[:] = self.yhat
+        p._t_base, p._steps = self.t + self.T, 0
+        p.advance(gap, self._k_adv)
+        self.yhat = p.state
+
+    def _tool_angle_step(self, w_before, w_now, dt):
+        """The tool's angle gained over the period [rad] from its speeds
+        [rad/s] at its two ends, dt [s] apart.  Ideal sensing (the speed at
+        the instant): the trapezoid, (w_before + w_now) dt / 2.  An encoder
+        (``sensing.model: rig`` with the tool among ``encoders``): the
+        published speed is the count difference over the period ending now,
+        2 pi (c - c_before) / (4 lines T) (``model.sensing.count_speed``),
+        so w_now dt is that difference's angle and the sum over the run is
+        the quantised angle 2 pi (c - c_0) / (4 lines) exactly (c_0 = 0 at
+        the standstill); the trapezoid instead lags it by about w T / 2."""
+        if self.count_speeds:
+            return w_now * dt
+        return 0.5 * (w_before + w_now) * dt
 
     def _motor(self, t0, w0, w1):
         h = self.T / self.sub
@@ -446,11 +521,12 @@ class CausalState:
         if self.prev is not None:
             t_p, wm_p, wt_p = self.prev
             self._motor(t_p, wm_p, wm)
-            self.theta_tool += 0.5 * (wt_p + wt) * (t - t_p)
+            self.theta_tool += self._tool_angle_step(wt_p, wt, t - t_p)
         self.prev = (t, wm, wt)
         self.zf = self.z + d.L @ (y - d.H @ self.z)
         if self.phase == "measured" and self.phase_rad is None:
             self._index(sample)
+        self._catch_up(t)
         self.rings, self.t = rings, t
         slip = y[d.damper_index] - rings
         self._slip = slip
@@ -482,6 +558,7 @@ class CausalState:
     def advance(self, k_cmd, _log: bool = True):
         """The observer's time update with the command held over the period."""
         d = self.d
+        self._k_adv = None if k_cmd is None else np.asarray(k_cmd, float).copy()
         if _log and getattr(self, "_pending", None) is not None:
             self._history.append((*self._pending, None if k_cmd is None
                                   else np.asarray(k_cmd, float).copy()))
@@ -515,25 +592,44 @@ class CausalState:
 class CausalLaw:
     """``callable(Sample) -> k`` for ``plant.simulate`` at the observer's
     period T (1 ms): the estimate is updated every call, a new horizon is
-    optimised every ``every`` calls (every = tau / T) and its first
-    interval held in between.  With ``settings.delay_intervals`` the law
-    returns the decision that acts after the known delay, and its estimate
-    runs with the command acting now."""
+    optimised at the first state at or after each decision instant i tau
+    (tau = every T: every ``every`` calls when no state is left out) and
+    its first interval held in between.  With ``settings.delay_intervals``
+    the law returns the decision that acts after the known delay, and its
+    estimate runs with the command acting now.
+
+    States may be left out (a realtime graph: skipped by the plant, or the
+    controller answers only the newest of a backlog): the observer
+    propagates over the time that passed (``CausalState._catch_up``), the
+    decision is made at the first state after its instant and the past rows
+    follow the time that passed (``RecedingLaw._rows_since``).
+    ``t_applies`` [s]: when the last decision's returned command is planned
+    to act (its instant plus the delay planned for); ``t`` [s]: the last
+    state's time."""
 
     def __init__(self, rig, settings: RecedingSettings, r_off: float, period_s: float = 1e-3,
                  gains=None, observer: str = "kalman", line=None, phase: str = "given"):
         self.est = CausalState(rig, period_s, gains, observer=observer, line=line, phase=phase)
         self.law = RecedingLaw(rig, settings, self.est, r_off, line=line)
         self.est.link(self.law.model._P0.pl)
+        self.period_s = float(period_s)
         self.every = int(round(self.law.model.tau / period_s))
         self.calls = 0
         self.k = None
+        self._next = 0          # the period index of the next decision instant
+        self.t = 0.0
+        self.t_applies = 0.0
 
     def __call__(self, sample):
         self.est.update(sample, self.k)
-        if self.calls % self.every == 0:
+        t = float(sample.t)
+        n = int(round(t / self.period_s))
+        if self.k is None or n >= self._next:
             self.k = self.law(sample)
+            self._next = (n // self.every + 1) * self.every
+            self.t_applies = t + self.law.n_fixed * self.law.model.tau
         self.calls += 1
+        self.t = t
         self.est.advance(self.law.applied)
         return self.k.copy()
 
@@ -610,90 +706,6 @@ def make_controller(rig, settings: RecedingSettings = DEFAULT_SETTINGS,
     r_off = off_rms(rig, settings) if r_off is None else float(r_off)
     return CausalLaw(rig, settings, r_off, period_s, observer=observer, line=line,
                      phase=phase)
-
-
-class Receding:
-    """Mode ``receding`` as a law of ``control.plugin``'s protocol
-    (``control.registry.LAWS``): what the controller node and the batch
-    runs (``control.controllers.make_controller``) run alike.
-
-    A state law on what a rig measures: each state's ``Measured`` (t [s]
-    since the switch-on, the cross-sections' speeds, the ring speeds
-    [rad/s], the tool's angle from its index mark [rad] when the rig has
-    one, ``sensing.tool_index``) updates the observer ``model`` of
-    ``CausalState`` (the plant's model run from the switch-on at t = 0 with
-    the commands, corrected by the Kalman gain on the measured speeds); a
-    new horizon is optimised every actuator lag and its first interval held
-    in between (``CausalLaw`` at the context's control period).
-
-    Parameters (the controller's ``law_params``, compare's ``--law-params``):
-    horizon : intervals per decision [-] (40); max_iter : L-BFGS-B
-    iterations per decision [-] (5); past_s : fixed past of the local
-    window [s] (0.25); delay_s : the actuator + transport delay of a
-    command beyond the actuator's lag, as configured [s] (0; rounded to
-    whole actuator lags, ``RecedingSettings.delay_intervals``); phase :
-    "measured" (default: the load-step phase from the tool's index, the
-    mean load until it is seen) or "given" (the rig's own load phase, the
-    batch law of docs/control.md section 9.8).  k in N m s/rad.
-
-    make : the controller factory ``make(rig, period_s=..., r_off=...) ->
-        CausalLaw`` (None: ``make_controller`` with the parameters above,
-        today's decision; e.g. ``horizon_fast.receding_law``'s faster
-        decision, which runs the given phase: its horizon model is not
-        linked to the measured one).
-    """
-
-    wants = "state"
-    needs_ring_speeds = True
-
-    def __init__(self, horizon: int = DEFAULT_SETTINGS.horizon,
-                 max_iter: int = DEFAULT_SETTINGS.max_iter,
-                 past_s: float = DEFAULT_SETTINGS.past_s, delay_s: float = 0.0,
-                 phase: str = "measured", make=None):
-        if isinstance(horizon, bool) or not isinstance(horizon, int) or horizon < 1:
-            raise ValueError(f"law_params.horizon: must be a whole number >= 1, got {horizon!r}")
-        if isinstance(max_iter, bool) or not isinstance(max_iter, int) or max_iter < 1:
-            raise ValueError(f"law_params.max_iter: must be a whole number >= 1, "
-                             f"got {max_iter!r}")
-        for name, v in (("past_s", past_s), ("delay_s", delay_s)):
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not v >= 0 \
-                    or not np.isfinite(v):
-                raise ValueError(f"law_params.{name}: must be a number >= 0 [s], got {v!r}")
-        if phase not in PHASES:
-            raise ValueError(f"law_params.phase: must be one of {PHASES}, got {phase!r}")
-        self.horizon, self.max_iter, self.past_s = int(horizon), int(max_iter), float(past_s)
-        self.delay_s, self.phase = float(delay_s), phase
-        self.make = make
-
-    def settings(self, tau: float) -> RecedingSettings:
-        """The RecedingSettings for an actuator lag ``tau`` [s]."""
-        n = int(round(self.delay_s / tau))
-        if n >= self.horizon:
-            raise ValueError(f"law_params.delay_s: {self.delay_s} s is {n} lags, not less "
-                             f"than the horizon of {self.horizon}")
-        return RecedingSettings(horizon=self.horizon, max_iter=self.max_iter,
-                                past_s=self.past_s, delay_intervals=n)
-
-    def start(self, context) -> None:
-        self.rig = context.rig
-        self.period_s = float(context.control_period_s)
-        self.r_off = off_rms(self.rig)
-        tau = float(np.max(_plant.Plant(self.rig).bank.lag_s))
-        self.s = self.settings(tau)
-        self.reset()
-        d = self.law.est.d
-        self.needs_sensors = tuple(dict.fromkeys((*d.sensor_names, "motor", "tool")))
-
-    def reset(self) -> None:
-        """A new run: the observer and the horizon from the switch-on."""
-        if self.make is None:
-            self.law = make_controller(self.rig, self.s, period_s=self.period_s,
-                                       r_off=self.r_off, phase=self.phase)
-        else:
-            self.law = self.make(self.rig, period_s=self.period_s, r_off=self.r_off)
-
-    def command(self, x):
-        return self.law(x)
 
 
 # ---------------------------------------------------------------------------

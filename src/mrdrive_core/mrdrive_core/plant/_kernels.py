@@ -37,6 +37,7 @@ aux[1] = M_r [N m], aux[2:2+nd] = damper torques on the shaft M_D [N m].
 """
 from __future__ import annotations
 
+import hashlib
 import math
 from typing import NamedTuple
 
@@ -234,14 +235,42 @@ def no_power_py(x, t, theta, omega, p, out):
     out[2] = 0.0
 
 
-def build(motor_rhs, retarding_torque, motor_power):
+def structure(P: KernelParams) -> tuple:
+    """The integer and boolean structure of a plant's ``KernelParams``, the
+    ``shape`` of a specialised ``build``: (n, nd, ne, bwM, bwC, bwK, the
+    spans ``sp`` as a tuple of (first, last + 1), the actuator model per
+    damper, supply, loadon).  Hashable; two plants with equal structures
+    can share one specialised kernel (their arrays stay arguments)."""
+    return (int(P.n), int(P.nd), int(P.ne), int(P.bwM), int(P.bwC), int(P.bwK),
+            tuple((int(a), int(b)) for a, b in np.asarray(P.sp)),
+            tuple(int(a) for a in np.asarray(P.act)), bool(P.supply), bool(P.loadon))
+
+
+def build(motor_rhs, retarding_torque, motor_power, shape: tuple | None = None):
     """Return the ``Kernels`` (numba) for the physics functions.
 
     ``motor_power(x, t, theta, omega, p, out)`` writes the electrical input
     power [W], stored energy [J] and loss power [W] into out[0:3].
-    Compiled once per function triple and cached.
+    Compiled once per function triple (and ``shape``) and cached.
+
+    ``shape``: None, the generic kernels, which read the sizes, bandwidths,
+    spans, actuator models and switches from ``P`` at run time; or a
+    plant's ``structure(P)``, compiled into the derivative and the RK4 step
+    as constants (numba freezes a closure's ints and tuples): the loops
+    over the 11 modes, the bands and the 38 states then have fixed trip
+    counts that LLVM unrolls, and the dead branches (bingham or viscous,
+    supply, load) are dropped.  The same operations in the same order, no
+    fast-math: the results are the generic kernels' to the bit (tested),
+    2x faster per RK4 step on the hybrid line.  Such kernels must only be
+    called with a ``P`` of that structure (``Plant`` checks).
     """
-    key = (id(motor_rhs), id(retarding_torque), id(motor_power))
+    key = (id(motor_rhs), id(retarding_torque), id(motor_power), shape)
+    SPEC = shape is not None
+    if SPEC:
+        N, ND, NE, BWM, BWC, BWK, SP, ACT, SUP, LON = shape
+    else:   # placeholders of the same types, in branches compiled away
+        N, ND, NE, BWM, BWC, BWK, SP, ACT, SUP, LON = (
+            -1, -1, -1, -1, -1, -1, ((0, 0),), (0,), False, False)
     if key in _CACHE:
         return _CACHE[key]
     # the physics compiled into the rhs (inlined), not called (the disk key
@@ -250,6 +279,8 @@ def build(motor_rhs, retarding_torque, motor_power):
         _inlined(f) for f in (motor_rhs, retarding_torque, motor_power))
     from . import cache as kernel_cache
     dk = kernel_cache.disk_key(motor_rhs, retarding_torque, motor_power)
+    if dk is not None and SPEC:   # a key (and folder) of its own per structure
+        dk = hashlib.sha256((dk + repr(shape)).encode()).hexdigest()
 
     def _jit(fn, _dk=dk, inline="never"):  # the module's _jit, with the triple's disk key
         return _jit_module(fn, _dk, inline)
@@ -262,11 +293,20 @@ def build(motor_rhs, retarding_torque, motor_power):
         # row's inputs, with the same expressions in the same order as the
         # full rhs; dy and f are scratch.  The rows' rhs was ~5 % of advance.
         def rhs_body(t, y, dy, kcmd, P, f, dxe, aux, freeze, thf):
-            n, nd, ne = P.n, P.nd, P.ne
-            L, bwM, C, bwC, K, bwK = P.L, P.bwM, P.C, P.bwC, P.K, P.bwK
+            if SPEC:
+                n, nd, ne = N, ND, NE
+                bwM, bwC, bwK = BWM, BWC, BWK
+                supply, loadon = SUP, LON
+                s0a, s0b, s1a, s1b = SP[0][0], SP[0][1], SP[1][0], SP[1][1]
+            else:
+                n, nd, ne = P.n, P.nd, P.ne
+                bwM, bwC, bwK = P.bwM, P.bwC, P.bwK
+                supply, loadon = P.supply, P.loadon
+                s0a, s0b, s1a, s1b = P.sp[0, 0], P.sp[0, 1], P.sp[1, 0], P.sp[1, 1]
+            L, C, K = P.L, P.C, P.K
             bm, bt, Bd, sp = P.bm, P.bt, P.Bd, P.sp
             J, lag, Ty, kmax, eps = P.J, P.lag, P.Ty, P.kmax, P.eps
-            pm, pl, supply, loadon = P.pm, P.pl, P.supply, P.loadon
+            pm, pl = P.pm, P.pl
             iv = n
             ir = 2 * n
             ik = 2 * n + nd
@@ -275,7 +315,7 @@ def build(motor_rhs, retarding_torque, motor_power):
             # --- motor (eq. 11 and its voltage equations), torque on b_motor
             th_m = 0.0
             om_m = 0.0
-            for i in range(sp[0, 0], sp[0, 1]):
+            for i in range(s0a, s0b):
                 th_m += bm[i] * y[i]
                 om_m += bm[i] * y[iv + i]
             if supply:
@@ -295,7 +335,7 @@ def build(motor_rhs, retarding_torque, motor_power):
             # --- retarding torque of the tool (eq. 12)
             th_r = 0.0
             om_r = 0.0
-            for i in range(sp[1, 0], sp[1, 1]):
+            for i in range(s1a, s1b):
                 th_r += bt[i] * y[i]
                 om_r += bt[i] * y[iv + i]
             if loadon:
@@ -329,18 +369,22 @@ def build(motor_rhs, retarding_torque, motor_power):
                     cv = dy[iv + i]
                     f[i] = f[i] - cv
                     pc += y[iv + i] * cv
-                for i in range(sp[0, 0], sp[0, 1]):
+                for i in range(s0a, s0b):
                     f[i] += bm[i] * Te
-                for i in range(sp[1, 0], sp[1, 1]):
+                for i in range(s1a, s1b):
                     f[i] -= bt[i] * Mr
             # --- MR dampers (eqs. 6-7) and the actuator lag
             pd = 0.0
             for d in range(nd):
+                if SPEC:
+                    da, db, ad = SP[2 + d][0], SP[2 + d][1], ACT[d]
+                else:
+                    da, db, ad = sp[2 + d, 0], sp[2 + d, 1], P.act[d]
                 w = 0.0
-                for i in range(sp[2 + d, 0], sp[2 + d, 1]):
+                for i in range(da, db):
                     w += Bd[i, d] * y[iv + i]
                 rel = w - y[ir + d]
-                if P.act[d] == 1:
+                if ad == 1:
                     # current-driven drum (model.actuator): Bingham torque of the
                     # coil current, the coil's L/R with the amplifier's limit
                     mr = P.mr
@@ -369,7 +413,7 @@ def build(motor_rhs, retarding_torque, motor_power):
                 dy[ir + d] = -md / J[d]
                 pd -= md * rel
                 if full:
-                    for i in range(sp[2 + d, 0], sp[2 + d, 1]):
+                    for i in range(da, db):
                         f[i] += Bd[i, d] * md
             # --- M q'' = f, banded Cholesky M = L L^T (forward, back)
             if full:
@@ -439,7 +483,7 @@ def build(motor_rhs, retarding_torque, motor_power):
         """One classical RK4 step of length h from (t, y), in place.
 
         w[0:4] hold the stage derivatives k1..k4, w[4] the stage state."""
-        ny = y.shape[0]
+        ny = 2 * N + 2 * ND + NE + 6 if SPEC else y.shape[0]
         yt = w[4]
         for i in range(ny):
             yt[i] = y[i]
@@ -513,7 +557,7 @@ def build(motor_rhs, retarding_torque, motor_power):
             th0 = 0.0
             ts = 0.0
             th1 = 0.0
-            if P.loadon:
+            if (LON if SPEC else P.loadon):
                 frac, th0, ts, th1 = load_switch(y, dt, P)
             # sub-steps: the whole step, or the two parts around a load jump
             nsub = 1

@@ -73,18 +73,59 @@ class AdjointKernels(NamedTuple):
     rhs_vjp: object
 
 
-def build(motor_rhs, retarding_torque, motor_power) -> AdjointKernels:
-    """The adjoint kernels for the physics functions (as ``_kernels.build``)."""
-    key = (id(motor_rhs), id(retarding_torque), id(motor_power))
+def build(motor_rhs, retarding_torque, motor_power, motor_vjp=None) -> AdjointKernels:
+    """The adjoint kernels for the physics functions (as ``_kernels.build``);
+    ``motor_vjp``: the motor's closed-form vector-Jacobian product
+    (``MotorModel.rhs_vjp``), None: central differences of ``motor_rhs``."""
+    key = (id(motor_rhs), id(retarding_torque), id(motor_power), id(motor_vjp))
     if key in _CACHE:
         return _CACHE[key]
     K = _kernels.build(motor_rhs, retarding_torque, motor_power)
     rhs, advance, load_switch = K.rhs, K.advance, K.load_switch
     from . import cache as kernel_cache
-    dk = kernel_cache.disk_key(motor_rhs, retarding_torque, motor_power, kind="adjoint")
+    dk = kernel_cache.disk_key(motor_rhs, retarding_torque, motor_power,
+                               *(() if motor_vjp is None else (motor_vjp,)), kind="adjoint")
 
     def _jit(fn, _dk=dk):  # the module's _jit, with the triple's disk key
         return _jit_module(fn, _dk)
+
+    def motor_central(t, x, th_m, om_m, xb, teb, pm, g, v):
+        """g[0:ne + 2] = the motor's vector-Jacobian product by central
+        differences (any motor plug; exact up to rounding for one whose
+        equations are quadratic in its inputs); v[1:4] work."""
+        ne = x.shape[0]
+        xe = v[1]
+        dp = v[2]
+        dm = v[3]
+        for i in range(ne):
+            xe[i] = x[i]
+        for c in range(ne + 2):
+            if c < ne:
+                h = 1e-5 * max(1.0, abs(xe[c]))
+                x0 = xe[c]
+                xe[c] = x0 + h
+                tp = motor_rhs(xe[:ne], t, th_m, om_m, pm, dp)
+                xe[c] = x0 - h
+                tm = motor_rhs(xe[:ne], t, th_m, om_m, pm, dm)
+                xe[c] = x0
+            elif c == ne:
+                h = 1e-5 * max(1.0, abs(th_m))
+                tp = motor_rhs(xe[:ne], t, th_m + h, om_m, pm, dp)
+                tm = motor_rhs(xe[:ne], t, th_m - h, om_m, pm, dm)
+            else:
+                h = 1e-5 * max(1.0, abs(om_m))
+                tp = motor_rhs(xe[:ne], t, th_m, om_m + h, pm, dp)
+                tm = motor_rhs(xe[:ne], t, th_m, om_m - h, pm, dm)
+            gc = teb * (tp - tm)
+            for j in range(ne):
+                gc += xb[j] * (dp[j] - dm[j])
+            g[c] = gc / (2.0 * h)
+
+    def motor_closed(t, x, th_m, om_m, xb, teb, pm, g, v):
+        """g[0:ne + 2] = the motor plug's own closed-form product (``rhs_vjp``)."""
+        motor_vjp(x, t, th_m, om_m, pm, xb, teb, g)
+
+    motor_part = _jit(motor_closed if motor_vjp is not None else motor_central)
 
     def rhs_vjp_body(t, y, ab, P, yb, freeze, thf, v):
         """yb[:n_dyn] += (df/dy)^T ab; returns nothing; v: (6, ny) work.
@@ -136,50 +177,22 @@ def build(motor_rhs, retarding_torque, motor_power) -> AdjointKernels:
             for i in range(sp[2 + d, 0], sp[2 + d, 1]):
                 yb[iv + i] += Bd[i, d] * rb
             yb[ir + d] -= rb
-        # --- motor: (dx_e, T_e)(x_e, theta_m, omega_m), central differences
+        # --- motor: (dx_e, T_e)(x_e, theta_m, omega_m)
         if P.supply:
             teb = 0.0
-            for i in range(sp[0, 0], sp[0, 1]):
-                teb += bm[i] * fb[i]
             th_m = 0.0
             om_m = 0.0
             for i in range(sp[0, 0], sp[0, 1]):
+                teb += bm[i] * fb[i]
                 th_m += bm[i] * y[i]
                 om_m += bm[i] * y[iv + i]
-            xe = v[1]
-            dp = v[2]
-            dm = v[3]
-            for i in range(ne):
-                xe[i] = y[ie + i]
-            for c in range(ne + 2):
-                if c < ne:
-                    h = 1e-5 * max(1.0, abs(xe[c]))
-                    x0 = xe[c]
-                    xe[c] = x0 + h
-                    tp = motor_rhs(xe[:ne], t, th_m, om_m, P.pm, dp)
-                    xe[c] = x0 - h
-                    tm = motor_rhs(xe[:ne], t, th_m, om_m, P.pm, dm)
-                    xe[c] = x0
-                elif c == ne:
-                    h = 1e-5 * max(1.0, abs(th_m))
-                    tp = motor_rhs(xe[:ne], t, th_m + h, om_m, P.pm, dp)
-                    tm = motor_rhs(xe[:ne], t, th_m - h, om_m, P.pm, dm)
-                else:
-                    h = 1e-5 * max(1.0, abs(om_m))
-                    tp = motor_rhs(xe[:ne], t, th_m, om_m + h, P.pm, dp)
-                    tm = motor_rhs(xe[:ne], t, th_m, om_m - h, P.pm, dm)
-                g = teb * (tp - tm)
-                for j in range(ne):
-                    g += ab[ie + j] * (dp[j] - dm[j])
-                g /= 2.0 * h
-                if c < ne:
-                    yb[ie + c] += g
-                elif c == ne:
-                    for i in range(sp[0, 0], sp[0, 1]):
-                        yb[i] += bm[i] * g
-                else:
-                    for i in range(sp[0, 0], sp[0, 1]):
-                        yb[iv + i] += bm[i] * g
+            g = v[4]
+            motor_part(t, y[ie:ie + ne], th_m, om_m, ab[ie:ie + ne], teb, P.pm, g, v)
+            for c in range(ne):
+                yb[ie + c] += g[c]
+            for i in range(sp[0, 0], sp[0, 1]):
+                yb[i] += bm[i] * g[ne]
+                yb[iv + i] += bm[i] * g[ne + 1]
         # --- tool: M_r(omega_r) at a frozen angle (eq. 12's steps: d/dtheta = 0)
         if P.loadon:
             mrb = 0.0
@@ -358,10 +371,15 @@ class Sensitivity:
     [N m], row r at t = r / output_rate_hz (row 0 the standstill);
     ``gradient(gT)`` returns dJ/dkc (n_steps, nd) for dJ/dT = gT of the last
     ``torques`` run.  ``y0``: another initial state (tests).
+    ``motor_jacobian``: "closed" (default) takes the motor's products from
+    its plug's ``rhs_vjp`` where it has one (the default motor does:
+    ``plant.motor.motor_rhs_vjp``), "central" always by central differences
+    (the reference; its reverse sweep takes about 1.3x the CPU,
+    ``bench/bench_adjoint.py``).
     """
 
     def __init__(self, plant, duration_s: float, output_rate_hz: float = 2000.0,
-                 control_period_s: float = 1e-3):
+                 control_period_s: float = 1e-3, motor_jacobian: str = "closed"):
         if plant.kernel != "numba":
             raise ValueError("the adjoint needs the numba kernel")
         self.plant = plant
@@ -374,7 +392,11 @@ class Sensitivity:
         self.steps_per_control = int(round(control_period_s / self.dt))
         P = plant.params
         m = plant.motor
-        self.kern = build(m.rhs, plant.load.torque, m.power or _kernels.no_power)
+        if motor_jacobian not in ("closed", "central"):
+            raise ValueError(f"motor_jacobian must be 'closed' or 'central', not "
+                             f"{motor_jacobian!r}")
+        vjp = m.rhs_vjp if motor_jacobian == "closed" else None
+        self.kern = build(m.rhs, plant.load.torque, m.power or _kernels.no_power, vjp)
         ny = plant.ny
         self.Y = np.zeros((self.n_steps + 1, ny))
         self._kc = np.zeros((self.n_steps, plant.nd))

@@ -259,6 +259,50 @@ def motor_rhs_py(x, t, theta_mech, omega_mech, p_arr, dx):
     return 1.5 * p_arr[2] * (x[0] * isb - x[1] * isa)
 
 
+def motor_rhs_vjp_py(x, t, theta_mech, omega_mech, p_arr, xb, teb, g):
+    """The vector-Jacobian product of :func:`motor_rhs_py`, in closed form.
+
+    With z = (x_0..x_5, theta_mech, omega_mech) and the adjoints xb (6,) of
+    d x / dt and teb of T_e, writes g[c] = teb dT_e/dz_c + sum_j xb_j
+    d(dx_j/dt)/dz_c into g[0:8] (nothing allocated; the plant's adjoint,
+    ``plant.adjoint``).  From the voltage equations (module docstring), per
+    axis a = alpha (x_0, x_2, x_4), beta (x_1, x_3, x_5), i = Gamma psi:
+
+        d(dx_a)/d psi_a = -diag(R_s, R_r1, R_r2) Gamma     (Gamma symmetric)
+        d(dx_2)/dx_3 = -p omega, d(dx_3)/dx_2 = p omega (cage 1; cage 2 alike)
+        d(dx)/d omega = p (0, 0, -x_3, x_2, -x_5, x_4),   d(dx)/d theta = 0,
+
+    and from eq. 11, T_e = 3/2 p (x_0 i_s_b - x_1 i_s_a):
+
+        dT_e/di_s = 3/2 p (-x_1, x_0),  dT_e/d(x_0, x_1) = 3/2 p (i_s_b, -i_s_a)
+        directly, and d i/d psi = Gamma per axis.
+
+    Also compiled into the receding horizon's kernel
+    (``optimal._horizon_kernel``), which calls it: an edit here changes
+    both, in the same operations.
+
+    Units: g[0:6] in [adjoint units] / Wb, g[6] / rad, g[7] / (rad/s).
+    """
+    pp = p_arr[2]
+    we = pp * omega_mech
+    c = 1.5 * pp * teb
+    isa, isb, _, _, _, _ = _flux_to_currents(x, p_arr)
+    # the adjoints of the currents (-R xb, and eq. 11's through i_s), then
+    # Gamma^T = Gamma of them, plus the terms direct in x: T_e's and the
+    # cages' motion terms
+    ga = _flux_to_currents(
+        (-p_arr[3] * xb[0] - c * x[1], -p_arr[3] * xb[1] + c * x[0],
+         -p_arr[4] * xb[2], -p_arr[4] * xb[3], -p_arr[5] * xb[4], -p_arr[5] * xb[5]), p_arr)
+    g[0] = ga[0] + c * isb
+    g[1] = ga[1] - c * isa
+    g[2] = ga[2] + we * xb[3]
+    g[3] = ga[3] - we * xb[2]
+    g[4] = ga[4] + we * xb[5]
+    g[5] = ga[5] - we * xb[4]
+    g[6] = 0.0
+    g[7] = pp * (-x[3] * xb[2] + x[2] * xb[3] - x[5] * xb[4] + x[4] * xb[5])
+
+
 def motor_power_py(x, t, theta_mech, omega_mech, p_arr, out):
     """Electrical input power, stored magnetic energy and copper losses.
 
@@ -280,6 +324,8 @@ def motor_power_py(x, t, theta_mech, omega_mech, p_arr, out):
 motor_rhs = numba.njit(cache=False)(motor_rhs_py)
 #: numba-compiled :func:`motor_power_py`
 motor_power = numba.njit(cache=False)(motor_power_py)
+#: numba-compiled :func:`motor_rhs_vjp_py`
+motor_rhs_vjp = numba.njit(cache=False)(motor_rhs_vjp_py)
 
 
 def stator_current_map(params: MotorParams) -> np.ndarray:

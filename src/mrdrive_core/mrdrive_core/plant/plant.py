@@ -58,6 +58,8 @@ from ..model.linear import LinearLine
 from ..model.lines import build_line, first_elastic_hz, lump_mass
 from ..model.rig import require_rig
 from . import _kernels
+
+_F64 = np.dtype(np.float64)
 from .dampers import DamperBank
 
 #: default upper limit of the integration step [s] (accuracy of the
@@ -86,6 +88,10 @@ class MotorModel:
         electrical input power [W], stored (magnetic) energy [J] and loss
         power [W] into out[0:3]; None: not available (zeros).
     power_py : its plain-Python reference.
+    rhs_vjp : numba function ``(x, t, theta, omega, p, xb, teb, g) -> None``
+        writing the vector-Jacobian product of ``rhs`` into g[0:n_states + 2]
+        (g[c] = teb dT_e/dz_c + xb . d(dx)/dz_c, z = (x, theta, omega)), used
+        by the plant's adjoint (``plant.adjoint``); None: central differences.
     """
 
     rhs: Callable
@@ -96,6 +102,7 @@ class MotorModel:
     x0: np.ndarray
     power: Optional[Callable] = None
     power_py: Optional[Callable] = None
+    rhs_vjp: Optional[Callable] = None
 
 
 @dataclass(frozen=True)
@@ -118,7 +125,8 @@ def default_motor(rig) -> MotorModel:
     imap = np.ascontiguousarray(mm.stator_current_map(mp), dtype=float).reshape(2, ns)
     return MotorModel(rhs=mm.motor_rhs, rhs_py=mm.motor_rhs_py, params=p,
                       n_states=ns, current_map=imap, x0=np.zeros(ns),
-                      power=mm.motor_power, power_py=mm.motor_power_py)
+                      power=mm.motor_power, power_py=mm.motor_power_py,
+                      rhs_vjp=mm.motor_rhs_vjp)
 
 
 def default_load(rig) -> LoadModel:
@@ -253,6 +261,11 @@ class Plant:
     fem_mass : "consistent" (the FEM line as built) or "lumped" (row-sum
         lumped, diagonal mass matrix: the same total and nodal inertias, a
         2.8x larger stable step and no mass solve; see ``lines.lump_mass``).
+    specialize : True: the compiled kernels are specialised to this plant's
+        structure (sizes, bandwidths, spans, actuator models, switches;
+        ``_kernels.structure``), about 2x faster per RK4 step on the hybrid
+        line, the same results to the bit; one compilation (cached on disk)
+        per structure.  The Gymnasium env uses it; False: the generic kernels.
 
     The motor is switched on direct on line at t = 0; all mechanical states,
     ring speeds and k_eff start at 0.  Public state: ``t``, ``dt``, ``state``
@@ -267,7 +280,7 @@ class Plant:
                  load: Optional[LoadModel] = None, supply: bool = True,
                  load_on: bool = True, dampers: Optional[DamperBank] = None,
                  dt_max: float = DT_MAX_DEFAULT, fem_mass: str = "consistent",
-                 drive: str = "inverse"):
+                 drive: str = "inverse", specialize: bool = False):
         require_rig(rig, "Plant")
         if drive not in ("inverse", "naive"):
             raise ValueError("drive must be 'inverse' or 'naive'")
@@ -303,6 +316,8 @@ class Plant:
         self._py = PyPhysics(self.motor.rhs_py, self.motor.power_py or _kernels.no_power_py,
                              self.load.torque_py)
         self._work = np.zeros((8, max(self.ny, 2 + self.nd)))
+        self._sample_work = np.zeros_like(self._work)   # sample()'s scratch
+        self._fast_sample = (None, None, None)   # (params, kernels, sample_row's entry point)
         self._row = np.zeros(self.schema.n_columns)
         self._row2 = self._row.reshape(1, -1)    # the same row as rows (a view)
         self._y = np.zeros(self.ny)
@@ -321,14 +336,22 @@ class Plant:
         self._no_lag = None
         # (params, rows, the compiled advance's entry point for their types)
         self._fast_advance = (None, None, None)
+        self.specialize = bool(specialize)
+        self._shape = None
         if self.kernel == "numba":
-            self._kern = _kernels.build(self.motor.rhs, self.load.torque,
-                                        self.motor.power or _kernels.no_power)
+            self._build_kernels()
         self.dt_stable = self.stable_dt()
         self._dt = float(dt) if dt is not None else min(float(dt_max), self.dt_stable)
         self.reset()
 
     # -- set-up ----------------------------------------------------------
+    def _build_kernels(self) -> None:
+        """The compiled kernels: specialised to ``params``' structure
+        (``_kernels.structure``) with ``specialize``, else the generic ones."""
+        self._shape = _kernels.structure(self.params) if self.specialize else None
+        self._kern = _kernels.build(self.motor.rhs, self.load.torque,
+                                    self.motor.power or _kernels.no_power, self._shape)
+
     def _kernel_params(self) -> _kernels.KernelParams:
         from .cache import cached_cholesky   # scipy.linalg.cholesky, kept on disk
 
@@ -515,12 +538,13 @@ class Plant:
         anything else: another type or shape, NaN, a value equal to a bound
         (numpy's handling of signed zeros stays numpy's).  The per-call
         cost of the two ufuncs was ~3 us of a ~100 us env step."""
-        if type(k_command) is not np.ndarray or k_command.shape != self._nd_shape \
-                or k_command.dtype != np.float64:
+        # ``dtype is``: numpy's native float64 dtype is one object; any other
+        # float64 (byte-swapped) takes numpy's path (``!= np.float64`` was 1 us)
+        if type(k_command) is not np.ndarray or k_command.dtype is not _F64 \
+                or k_command.shape != self._nd_shape:
             return False
-        vals = k_command.tolist()
         out = []
-        for v, lo, hi in zip(vals, self._kmin_list, self._kmax_list):
+        for v, lo, hi in zip(k_command.tolist(), self._kmin_list, self._kmax_list):
             if lo < v < hi:
                 out.append(v)
             elif v < lo:
@@ -529,7 +553,11 @@ class Plant:
                 out.append(hi)
             else:                 # NaN or on a bound
                 return False
-        self._kcmd_k[:] = out
+        if len(out) == 2:         # the rigs' two dampers: item by item, 3x faster
+            kc = self._kcmd       # than a slice assigned from a list
+            kc[0], kc[1] = out
+        else:
+            self._kcmd_k[:] = out
         return True
 
     def _command_currents(self, currents) -> None:
@@ -579,6 +607,10 @@ class Plant:
             # params and C-contiguous float64 rows, the types it compiled for
             held, held_rows, run = self._fast_advance
             if held is not self.params or held_rows is not rows:
+                if held is not self.params and self._shape is not None \
+                        and _kernels.structure(self.params) != self._shape:
+                    self._build_kernels()     # params of another structure
+                    args = args[:10] + (self.params, self._work)
                 run = _kernels.entry_point(self._kern.advance, args)
                 ok = rows.dtype == np.float64 and rows.flags.c_contiguous and rows.ndim == 2
                 self._fast_advance = (self.params, rows, run) if ok else (None, None, None)
@@ -594,8 +626,16 @@ class Plant:
         """The plant's outputs now, laid out by ``self.schema``."""
         row = np.empty(self.schema.n_columns)
         if self.kernel == "numba":
-            self._kern.sample_row(self.t, self._y, row, self._kcmd, self.params,
-                                  np.zeros_like(self._work))
+            # a zeroed scratch of the work's shape, kept (no allocation per sample),
+            # and the compiled code called through its entry point, as ``advance``
+            w = self._sample_work
+            w.fill(0.0)
+            args = (float(self.t), self._y, row, self._kcmd, self.params, w)
+            held, kern, run = self._fast_sample
+            if held is not self.params or kern is not self._kern:
+                run = _kernels.entry_point(self._kern.sample_row, args)
+                self._fast_sample = (self.params, self._kern, run)
+            run(*args)
         else:
             self._row_numpy(self.t, row)
         return Sample(self.schema, row)

@@ -166,6 +166,16 @@ segments:
     stress_concentration: 1.6
     description: shaft at the input of the electric brake (the working tool)
 
+# The tool encoder's index pulse (docs/sensing.md section 5): the laboratory
+# rig very likely has one [assumed; no source states it]: eq. 12's steps are
+# a function of the tool's angle, so the "programmable electric brake" that
+# produces them reads that angle against a fixed mark of its shaft, and the
+# incremental encoders of servo drives carry one index pulse per revolution.
+# It is NOT switched on in this file yet (`sensing: {tool_index: true}`):
+# the graph tests compare nominal recordings, which would then carry the
+# tool's sensor_angles, with unmeasured batch runs (tests/ros/test_graph.py
+# fails on the shape with it; docs/sensing.md section 5). Without it mode receding plans on eq. 12's mean load all run (1.0 /
+# 5.0 points lost on nominal / reverse, docs/control.md section 9.8).
 # Induction-motor parameter overrides (empty: the motor model's defaults,
 # fitted to the paper's figures, docs/motor.md).
 motor: {}

@@ -24,6 +24,19 @@ What the gate guarantees (docs/rig-driver.md, docs/topic-contract.md):
   than the bound is stale as before.  ``widen_age_to_periods`` <=
   ``max_command_age_periods`` (default 0 here; the driver's parameter
   defaults to 20) keeps the limit fixed.
+* **a law that plans for its own delay** (DamperCommand ``planned_delay_s``,
+  docs/topic-contract.md): a command whose law planned its k for the time
+  ``state_stamp + planned_delay_s`` (a receding-horizon law that plans past
+  its own decision time, ``delay_s``) is judged by its age from that time:
+  the age limit for it is widened by the declared delay, counted at most up
+  to ``max_planned_delay_s`` (commands that declare one are counted,
+  ``planned_delay_commands``; a larger declaration is capped there, counted
+  ``planned_delay_capped`` and logged once; so a law cannot switch the
+  staleness check off by declaring a long delay).  A command older than the
+  limit plus the counted delay is stale as before.  A declared delay that is
+  negative or not finite makes the command invalid (rejected).
+  ``max_planned_delay_s`` = 0 (the default here; the driver's parameter
+  defaults to 0.01 s) ignores every declaration.
 * **time-out**: with no valid command for ``command_timeout_s`` of device
   time the k in effect is the off-state k_min (*fail-safe*, counted as a
   trip); the next valid command releases it.  Until the first valid
@@ -114,8 +127,9 @@ class CommandGate:
 
     names : the rig's damper names; k_min, k_max : (n,) [N*m*s/rad];
     period_s : the device period [s]; command_timeout_s [s],
-    slow_command_timeout_s [s], max_command_age_periods [1] and
-    widen_age_to_periods [1] may be changed at any time;
+    slow_command_timeout_s [s], max_command_age_periods [1],
+    widen_age_to_periods [1] and max_planned_delay_s [s] may be changed at
+    any time;
     counts : the dict the counts go to (valid, rejected, stale,
     failsafe_trips), shared with the driver's other counts;
     warn, info : one-line sinks for what the operator must know (a rejected
@@ -130,6 +144,7 @@ class CommandGate:
     slow_command_timeout_s: float = 0.0
     max_command_age_periods: float = 5.0
     widen_age_to_periods: float = 0.0
+    max_planned_delay_s: float = 0.0
     scale_command_timeout: bool = False
     command_every: int = 1
     counts: dict = field(default_factory=dict)
@@ -141,7 +156,8 @@ class CommandGate:
         self.k_min = np.asarray(self.k_min, dtype=float)
         self.k_max = np.asarray(self.k_max, dtype=float)
         for key in ("valid", "rejected", "stale", "failsafe_trips", "age_limit_widened",
-                    "slow_holds", "scaled_holds"):
+                    "slow_holds", "scaled_holds", "planned_delay_commands",
+                    "planned_delay_capped"):
             self.counts.setdefault(key, 0)
         self.log_once = OnceLog(self.warn)
         self.reset()
@@ -229,10 +245,12 @@ class CommandGate:
         self.scaled = False       # past command_timeout_s, within the scaled silence time-out
 
     # -- commands ------------------------------------------------------------
-    def why_invalid(self, names: Sequence[str], k, mode: str) -> str | None:
+    def why_invalid(self, names: Sequence[str], k, mode: str,
+                    planned_delay_s: float = 0.0) -> str | None:
         """Reason a command is invalid, or None.  Valid: a DamperCommand mode,
         one finite k_j per damper with 0 <= k_j <= k_max (k = 0 is the
-        uncontrolled rig), names empty or the rig's."""
+        uncontrolled rig), names empty or the rig's, a finite planned delay
+        >= 0 [s]."""
         if mode not in VALID_MODES:
             return f"mode {mode!r} is not one of {list(VALID_MODES)}"
         k = list(k)
@@ -247,28 +265,56 @@ class CommandGate:
             return "negative k"
         if np.any(arr > self.k_max):
             return f"k above the device maximum {self.k_max.tolist()} N*m*s/rad"
+        d = float(planned_delay_s)
+        if not (np.isfinite(d) and d >= 0.0):
+            return f"planned_delay_s {d!r} is not a finite delay >= 0 s"
         return None
 
-    def is_stale(self, state_t: float, now_t: float) -> bool:
+    def counted_delay_s(self, planned_delay_s: float, now_t: float) -> float:
+        """The part of a valid command's declared delay [s] that widens its
+        age limit: the declaration, at most ``max_planned_delay_s`` (a larger
+        one is capped: counted, logged once)."""
+        d = float(planned_delay_s)
+        cap = max(0.0, float(self.max_planned_delay_s))
+        if d > 0.0:
+            self.counts["planned_delay_commands"] += 1
+        if d > cap:
+            if cap > 0.0:
+                self.counts["planned_delay_capped"] += 1
+                self.log_once("delay_capped", f"a DamperCommand declares planned_delay_s = "
+                              f"{d:g} s, more than max_planned_delay_s = {cap:g} s: its age "
+                              f"limit is widened by {cap:g} s only (counted, logged once; "
+                              f"t = {now_t:.4f} s)")
+            return cap
+        return d
+
+    def is_stale(self, state_t: float, now_t: float, delay_s: float = 0.0) -> bool:
         """A command answering the state of time ``state_t`` [s] is stale at
         device time ``now_t`` [s]: more than ``age_limit`` periods old (the
         limit in effect, see the module doc; a late loop within
-        ``widen_age_to_periods`` widens it instead)."""
-        return not self._judge_age((now_t - state_t) / self.period_s, now_t)
+        ``widen_age_to_periods`` widens it instead), its age counted from
+        ``state_t + delay_s`` (the counted part of a declared planned delay
+        [s], ``counted_delay_s``)."""
+        return not self._judge_age((now_t - state_t - delay_s) / self.period_s, now_t)
 
     def offer(self, *, names: Sequence[str], k, mode: str, state_t: float,
-              now_t: float) -> Verdict:
+              now_t: float, planned_delay_s: float = 0.0) -> Verdict:
         """Take a command answering the state of ``state_t`` [s], arriving at
-        device time ``now_t`` [s]: apply it (valid), or count and log why not."""
-        why = self.why_invalid(names, k, mode)
+        device time ``now_t`` [s], its k planned for ``state_t +
+        planned_delay_s`` (DamperCommand ``planned_delay_s`` [s], 0: none
+        declared): apply it (valid), or count and log why not."""
+        why = self.why_invalid(names, k, mode, planned_delay_s)
         if why is None and (not self._answered or state_t > self._answered[-1]):
             self._answered.append(state_t)
-        if why is None and self.is_stale(state_t, now_t):
+        if why is None and self.is_stale(state_t, now_t,
+                                         self.counted_delay_s(planned_delay_s, now_t)):
             self.counts["stale"] += 1
             self.log_once("stale", f"ignored a stale DamperCommand answering t = "
                           f"{state_t:.4f} s at t = {now_t:.4f} s (older than the age limit "
                           f"{self.age_limit:g} periods, max_command_age_periods = "
-                          f"{self.max_command_age_periods}; counted, logged once)")
+                          f"{self.max_command_age_periods}, plus its planned delay "
+                          f"{float(planned_delay_s):g} s counted up to max_planned_delay_s = "
+                          f"{float(self.max_planned_delay_s):g} s; counted, logged once)")
             self.last_stale_t = now_t
             self.scaled = False    # heard: the silence is over
             return Verdict("stale", "stale")

@@ -37,7 +37,7 @@ import numpy as np
 
 from .backend import DeviceInfo, RigBackend
 from .gate import CommandGate, OnceLog
-from .pacer import LockstepPacer, RealtimePacer, Tick
+from .pacer import CATCH_UP_STATES, LockstepPacer, RealtimePacer, Tick
 
 #: the counts of a run (the gate adds valid, rejected, stale, failsafe_trips)
 LOOP_COUNTS = ("lockstep_timeouts", "resends", "overruns", "late_states",
@@ -74,7 +74,7 @@ class DeviceLoop:
     """
 
     def __init__(self, *, backend: RigBackend, info: DeviceInfo, gate: CommandGate,
-                 lockstep: bool, command_every: int = 1, catch_up_states: int = 20,
+                 lockstep: bool, command_every: int = 1, catch_up_states: int = CATCH_UP_STATES,
                  tick_budget_s: float = 0.1,
                  lockstep_timeout_s: float = 2.0, lockstep_resend_s: float = 1.0,
                  duration_s: float = 0.0, publish: Callable, resend: Callable[[], None],
@@ -187,13 +187,15 @@ class DeviceLoop:
             self.grid.start(self.step)
 
     # -- commands ----------------------------------------------------------------
-    def on_command(self, *, names, k, mode: str, state_ns: int, active: bool) -> None:
-        """A DamperCommand answering the state of ``state_ns`` [ns]."""
+    def on_command(self, *, names, k, mode: str, state_ns: int, active: bool,
+                   planned_delay_s: float = 0.0) -> None:
+        """A DamperCommand answering the state of ``state_ns`` [ns], its k
+        planned for ``planned_delay_s`` [s] after that state (the gate)."""
         if not active:
             self.counts["ignored_inactive"] += 1
             return
         verdict = self.gate.offer(names=names, k=k, mode=mode, state_t=state_ns * 1e-9,
-                                  now_t=self.t)
+                                  now_t=self.t, planned_delay_s=planned_delay_s)
         sent = self._published.pop(state_ns, None)
         if verdict.kind == "stale":
             return
@@ -413,6 +415,9 @@ class DeviceLoop:
                   "lockstep timeouts total": self.counts["lockstep_timeouts"],
                   "command age limit [periods]": self.gate.age_limit,
                   "command age limit widened total": self.counts["age_limit_widened"],
+                  "commands with a planned delay total": self.counts["planned_delay_commands"],
+                  "planned delays capped (max_planned_delay_s) total":
+                      self.counts["planned_delay_capped"],
                   "fail-safe held for a late controller total": self.counts["slow_holds"],
                   "command interval [periods]": self.gate.command_interval_periods,
                   "silence time-out in effect [s]": self.gate.silence_timeout_s,

@@ -88,10 +88,15 @@ class Tick:
     late: float
 
 
+#: states published after a stall, the newest (the driver's catch_up_states):
+#: covers the 35-112 ms stalls measured on a 2-core VM at 1 ms (docs/performance.md)
+CATCH_UP_STATES = 100
+
+
 class RealtimePacer:
     """The realtime grid and its stall figures (see the module doc)."""
 
-    def __init__(self, *, period_s: float, catch_up_states: int = 20,
+    def __init__(self, *, period_s: float, catch_up_states: int = CATCH_UP_STATES,
                  clock: Callable[[], float] = time.monotonic):
         self.period_s = float(period_s)
         self.catch_up = int(catch_up_states)
