@@ -120,9 +120,14 @@ CHILD = textwrap.dedent("""
         cid = log.add_topic("/value", "std_msgs/msg/Float64")
         i = 0
         while True:
+            # a message is written and its stamp printed, or neither: SIGINT is
+            # held back between the two (delivered at the unblock, as an rclpy
+            # node takes it between callbacks), SIGKILL is not
+            signal.pthread_sigmask(signal.SIG_BLOCK, {{signal.SIGINT}})
             t = time.time_ns()
             log.write(cid, enc({{"data": float(i)}}), t)
             print(t, flush=True)
+            signal.pthread_sigmask(signal.SIG_UNBLOCK, {{signal.SIGINT}})
             i += 1
             time.sleep(0.004)
     except KeyboardInterrupt:
