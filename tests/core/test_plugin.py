@@ -170,10 +170,17 @@ def test_valid_answers_are_clipped_to_the_device_range(context):
 
 
 def test_reset_and_close_reach_the_law(context):
-    r, law, _ = _runner(context, ("ok",))
+    r, law, _ = _runner(context, ("ok", "ok"))
+    r.reset()                   # as new (started, nothing answered): not passed on
+    assert law.resets == 0
+    r(None)
+    r.reset()
+    r.reset()                   # nothing answered since the last one
+    assert (law.resets, r.resets) == (1, 1)
+    r(None)
     r.reset()
     r.close()
-    assert (law.resets, law.closed) == (1, 1)
+    assert (law.resets, law.closed) == (2, 1)
 
 
 # -- the built-in laws through the protocol = the batch Controller, bit for bit --------

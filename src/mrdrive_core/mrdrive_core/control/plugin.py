@@ -23,7 +23,8 @@ equals the batch run bit for bit:
      ExcitationSpectrum carries): ``t`` [s], ``lines_e``, ``lines_r`` (n, 2)
      of (frequency [Hz], amplitude [N m]), ``slip`` [-].
 
-Optional: ``reset()`` (a new run: the state time jumped back), ``close()``
+Optional: ``reset()`` (a new run: the state time jumped back; not called on
+a law that has answered nothing since its start or its last reset), ``close()``
 (the run is over), ``needs_sensors`` (the cross-sections whose finite speeds
 the law reads; default ``("motor", "tool")`` for spectra laws, none for
 state laws) and ``needs_ring_speeds`` (bool, default False): the controller
@@ -269,12 +270,15 @@ class LawRunner:
         self.in_row = 0
         self.fallbacks = 0
         self._logged: set[str] = set()
+        self.fresh = True       # not called since the law's start or its last reset
+        self.resets = 0         # resets passed on to the law
 
     @property
     def wants(self) -> str:
         return wants(self.law)
 
     def __call__(self, x):
+        self.fresh = False
         t0 = self.clock() if self.budget_s is not None else 0.0
         try:
             k = self.law.command(x)
@@ -322,10 +326,17 @@ class LawRunner:
         return k.copy()
 
     def reset(self) -> None:
-        """A new run: the law's ``reset`` (when it has one)."""
+        """A new run: the law's ``reset`` (when it has one), unless the law has
+        answered nothing since its ``start`` or its last reset (it is as new:
+        mode receding's law rebuilds its horizon model in a reset, which the
+        controller's start-up paid twice)."""
+        if self.fresh:
+            return
         reset = getattr(self.law, "reset", None)
         if callable(reset):
             reset()
+            self.resets += 1
+        self.fresh = True
 
     def close(self) -> None:
         """The run is over: the law's ``close`` (when it has one)."""
