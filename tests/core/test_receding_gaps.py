@@ -149,3 +149,30 @@ def test_the_receding_mode_declares_the_delay_it_plans_for():
         P.simulate(rig, duration_s=0.006, controller=controller, control_period_s=1e-3,
                    plant=plant)
         np.testing.assert_allclose(got, want, atol=1e-9)
+
+
+@pytest.mark.parametrize("decision", ["full", "compiled-rti-prep"])
+def test_warm_up_leaves_the_law_as_started(decision):
+    """``warm_up`` (called by the controller node before the first state)
+    decides once on a throwaway law: the run after it equals, bit for bit,
+    the run of a law that was not warmed up (the batch runs do not)."""
+    from mrdrive_core.control.controllers import control_setup, law_context
+
+    rig = _rig()
+    ctx = law_context(rig, control_setup(rig))
+    traces = []
+    for warm in (False, True):
+        law = receding_mode.Receding(horizon=4, max_iter=1, decision=decision)
+        law.start(ctx)
+        if warm:
+            law.warm_up()
+        ks = []
+
+        def controller(sample, law=law, ks=ks):
+            ks.append(np.array(law.command(sample), float))
+            return ks[-1]
+
+        res = P.simulate(rig, duration_s=0.012, controller=controller, control_period_s=1e-3)
+        traces.append((res.data, np.array(ks)))
+    assert np.array_equal(traces[0][0], traces[1][0])
+    assert np.array_equal(traces[0][1], traces[1][1])

@@ -31,6 +31,8 @@ start-up by the ROS-free core (:func:`mrdrive_core.control.controllers.control_s
 """
 from __future__ import annotations
 
+import time
+
 import numpy as np
 from rclpy.node import Node
 
@@ -156,7 +158,25 @@ class ControllerNode(Node):
                                   log=lambda text: self.get_logger().error(f"controller: {text}"),
                                   name=f"law {spec}")
             self._runners[mode] = r
+            self._warm_up(r)
         return r
+
+    def _warm_up(self, runner: _plugin.LawRunner) -> None:
+        """The law's ``warm_up`` (optional, control.plugin), before its first
+        state: its first-time costs are not paid on the rig's first state.
+        A warm-up that raises is logged and the law runs on without it."""
+        warm = getattr(runner.law, "warm_up", None)
+        if not callable(warm):
+            return
+        t0 = time.perf_counter()
+        try:
+            warm()
+        except Exception as exc:   # the law's own code: its failure is not the node's
+            self.get_logger().warning(f"controller: {runner.name}: warm_up raised "
+                                      f"{type(exc).__name__}: {exc}; running on without it")
+            return
+        self.get_logger().info(f"controller: {runner.name} warmed up in "
+                               f"{(time.perf_counter() - t0) * 1e3:.0f} ms")
 
     def problems(self) -> dict:
         """The node's counters on /diagnostics (description -> total)."""

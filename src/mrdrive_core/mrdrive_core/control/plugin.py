@@ -24,7 +24,10 @@ equals the batch run bit for bit:
      of (frequency [Hz], amplitude [N m]), ``slip`` [-].
 
 Optional: ``reset()`` (a new run: the state time jumped back; not called on
-a law that has answered nothing since its start or its last reset), ``close()``
+a law that has answered nothing since its start or its last reset),
+``warm_up()`` (the controller node calls it once after ``start``, before the
+first state, so that a process's first-time costs are not paid on the rig's
+first state; it must leave the law as started), ``close()``
 (the run is over), ``needs_sensors`` (the cross-sections whose finite speeds
 the law reads; default ``("motor", "tool")`` for spectra laws, none for
 state laws) and ``needs_ring_speeds`` (bool, default False): the controller

@@ -138,15 +138,32 @@ class Receding:
 
     def reset(self) -> None:
         """A new run: the observer and the horizon from the switch-on."""
+        self.law = self._build()
+
+    def _build(self):
+        """A new CausalLaw of this law's parameters (from the switch-on)."""
         if self.make is not None:
-            self.law = self.make(self.rig, period_s=self.period_s, r_off=self.r_off)
-        elif self.decision == FULL:
-            self.law = _rh.make_controller(self.rig, self.s, period_s=self.period_s,
-                                           r_off=self.r_off, phase=self.phase)
-        else:
-            self.law = _hf.make_controller(self.rig, self.decision, self.s,
-                                           period_s=self.period_s, r_off=self.r_off,
-                                           phase=self.phase, changes=False)
+            return self.make(self.rig, period_s=self.period_s, r_off=self.r_off)
+        if self.decision == FULL:
+            return _rh.make_controller(self.rig, self.s, period_s=self.period_s,
+                                       r_off=self.r_off, phase=self.phase)
+        return _hf.make_controller(self.rig, self.decision, self.s, period_s=self.period_s,
+                                   r_off=self.r_off, phase=self.phase, changes=False)
+
+    def warm_up(self) -> None:
+        """Pay a process's first-time costs before the first state
+        (``control.plugin``): one decision of a throwaway law on the rig at
+        rest at t = 0 (speeds 0, no angle measured), which leaves this law
+        as started.  A process's first decision took 15-16 ms against 1.7
+        ms for the next law's first (numba's first dispatch, first
+        allocations; measured 2026-12-24): in a realtime graph the first
+        command came 15-25 ms after the switch-on."""
+        from ..control.feedback import Measured
+
+        names = tuple(self.needs_sensors)
+        nd = len(self.rig.dampers)
+        self._build()(Measured(0.0, names, np.zeros(len(names)), np.zeros(nd),
+                               np.full(len(names), np.nan)))
 
     @property
     def planned_delay_s(self) -> float:
