@@ -619,19 +619,84 @@ class CausalLaw:
         self._next = 0          # the period index of the next decision instant
         self.t = 0.0
         self.t_applies = 0.0
+        self.lead_periods = 0   # set_lead: the transport delay planned by prediction
+        self._acting = None     # lead: the command the observer runs with
+        self._pending = []      # lead: [(period index it acts from, command)], in time order
+
+    def set_lead(self, lead_s: float) -> None:
+        """Plan for a transport delay shorter than one actuator lag,
+        ``lead_s`` [s] (whole control periods), by prediction: each decision
+        is made ``lead_s`` before its instant, from the observer's state
+        propagated over ``lead_s`` with the command acting (the model
+        observer's own plant model), and its horizon starts then; the
+        observer runs with a returned command only from ``lead_s`` after the
+        state it answers, as the plant gets it.  0: off (the law as
+        without it, bit for bit)."""
+        lead = float(lead_s)
+        n = int(round(lead / self.period_s))
+        if not (np.isfinite(lead) and lead >= 0 and abs(n * self.period_s - lead) < 1e-9
+                and n * self.period_s < self.law.model.tau - 1e-12):
+            raise ValueError(f"lead_s must be whole control periods of {self.period_s:g} s, "
+                             f">= 0 and less than the actuator lag {self.law.model.tau:g} s, "
+                             f"not {lead_s!r}")
+        if n and self.est.observer != "model":
+            raise ValueError("lead_s needs observer 'model' (its state is propagated)")
+        self.lead_periods = n
+        self.law.source = _LeadSource(self) if n else self.est
+        self._acting = self.law.model.k_min.copy()   # the device starts at k_min
+        self._pending = []
 
     def __call__(self, sample):
         self.est.update(sample, self.k)
         t = float(sample.t)
         n = int(round(t / self.period_s))
-        if self.k is None or n >= self._next:
+        lead = self.lead_periods
+        if self.k is None or n + lead >= self._next:
             self.k = self.law(sample)
-            self._next = (n // self.every + 1) * self.every
-            self.t_applies = t + self.law.n_fixed * self.law.model.tau
+            self._next = ((n + lead) // self.every + 1) * self.every
+            self.t_applies = t + self.law.n_fixed * self.law.model.tau + lead * self.period_s
+            if lead:
+                self._pending.append((n + lead, self.law.applied.copy()))
         self.calls += 1
         self.t = t
-        self.est.advance(self.law.applied)
+        if not lead:
+            self.est.advance(self.law.applied)
+        else:
+            while self._pending and n >= self._pending[0][0]:
+                self._acting = self._pending.pop(0)[1]
+            self.est.advance(self._acting)
         return self.k.copy()
+
+
+class _LeadSource:
+    """The state source of ``CausalLaw.set_lead``: the model observer's
+    state propagated over the lead with the commands that act then (the one
+    the observer runs with, then each decided one from when it acts; the
+    observer itself is not moved), at its time plus the lead."""
+
+    def __init__(self, ctrl: CausalLaw):
+        self.ctrl = ctrl
+
+    def __call__(self, sample, law):
+        c, est = self.ctrl, self.ctrl.est
+        if not hasattr(est, "yhat"):
+            return est(sample, law)
+        T = c.period_s
+        n = int(round(est.t / T))
+        end = n + c.lead_periods
+        p = est.plant
+        p._y[:] = est.yhat
+        p._t_base, p._steps = est.t, 0
+        k, at = c._acting, n
+        for n_act, k_next in c._pending:
+            if n_act >= end:
+                break
+            if n_act > at:
+                p.advance((n_act - at) * T, k)
+                at = n_act
+            k = k_next
+        p.advance((end - at) * T, k)
+        return p.state, end * T
 
 
 def run_causal(rig, settings: RecedingSettings = RecedingSettings(),

@@ -81,6 +81,11 @@ class Receding:
     delay_s : the actuator + transport delay of a command beyond the
         actuator's lag, as configured [s] (0; rounded to whole actuator
         lags, ``RecedingSettings.delay_intervals``);
+    lead_s : a transport delay shorter than one actuator lag, in whole
+        control periods [s] (0): each decision is made that much before its
+        instant from the observer's state predicted over it
+        (``receding.CausalLaw.set_lead``); for a realtime graph, whose
+        commands reach the plant a few ms after their state;
     phase : "measured" (default: the load-step phase from the tool's index,
         the mean load until it is seen) or "given" (the rig's own load
         phase, the batch law of docs/control.md section 9.8).
@@ -98,13 +103,14 @@ class Receding:
 
     def __init__(self, horizon: int | None = None, max_iter: int | None = None,
                  past_s: float = _rh.DEFAULT_SETTINGS.past_s, delay_s: float = 0.0,
-                 phase: str = "measured", decision: str = DEFAULT_DECISION, make=None):
+                 phase: str = "measured", decision: str = DEFAULT_DECISION, make=None,
+                 lead_s: float = 0.0):
         if not isinstance(decision, str) or decision not in decisions():
             raise ValueError(f"law_params.decision: must be one of {list(decisions())}, "
                              f"got {decision!r}")
         _whole("horizon", horizon)
         _whole("max_iter", max_iter)
-        for name, v in (("past_s", past_s), ("delay_s", delay_s)):
+        for name, v in (("past_s", past_s), ("delay_s", delay_s), ("lead_s", lead_s)):
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not v >= 0 \
                     or not np.isfinite(v):
                 raise ValueError(f"law_params.{name}: must be a number >= 0 [s], got {v!r}")
@@ -115,6 +121,7 @@ class Receding:
         self.horizon = base.horizon if horizon is None else int(horizon)
         self.max_iter = base.max_iter if max_iter is None else int(max_iter)
         self.past_s, self.delay_s, self.phase = float(past_s), float(delay_s), phase
+        self.lead_s = float(lead_s)
         self.make = make
 
     def settings(self, tau: float) -> _rh.RecedingSettings:
@@ -145,10 +152,17 @@ class Receding:
         if self.make is not None:
             return self.make(self.rig, period_s=self.period_s, r_off=self.r_off)
         if self.decision == FULL:
-            return _rh.make_controller(self.rig, self.s, period_s=self.period_s,
-                                       r_off=self.r_off, phase=self.phase)
-        return _hf.make_controller(self.rig, self.decision, self.s, period_s=self.period_s,
-                                   r_off=self.r_off, phase=self.phase, changes=False)
+            law = _rh.make_controller(self.rig, self.s, period_s=self.period_s,
+                                      r_off=self.r_off, phase=self.phase)
+        else:
+            law = _hf.make_controller(self.rig, self.decision, self.s, period_s=self.period_s,
+                                      r_off=self.r_off, phase=self.phase, changes=False)
+        if self.lead_s:
+            try:
+                law.set_lead(self.lead_s)
+            except ValueError as exc:
+                raise ValueError(f"law_params.lead_s: {exc}") from None
+        return law
 
     def warm_up(self) -> None:
         """Pay a process's first-time costs before the first state
