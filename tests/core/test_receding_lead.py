@@ -112,3 +112,63 @@ def test_the_mode_takes_lead_s():
     with pytest.raises(ValueError, match="law_params.lead_s"):
         receding_mode.Receding(lead_s=-1.0)
     assert receding_mode.Receding(lead_s=0.003).lead_s == 0.003
+    with pytest.raises(ValueError, match="law_params.estimate_lead"):
+        receding_mode.Receding(estimate_lead="yes")
+
+
+class _Schedule:
+    """A k that jumps every 7 ms between seeded random values in [k_min, k_max]."""
+
+    def __init__(self, rig, seed=3):
+        rng = np.random.default_rng(seed)
+        lo = np.array([d.k_min for d in rig.dampers])
+        hi = np.array([d.k_max for d in rig.dampers])
+        self.k = np.exp(rng.uniform(np.log(lo), np.log(hi), size=(200, len(lo))))
+        self.i = 0
+
+    def __call__(self, sample):
+        k = self.k[(self.i // 7) % len(self.k)]
+        self.i += 1
+        return k.copy()
+
+
+@pytest.mark.parametrize("delay_ms,every", [(0, 1), (2, 1), (3, 1), (4, 1), (7, 1), (3, 2)])
+def test_the_online_delay_finds_the_plants_delay(rig, delay_ms, every):
+    """``OnlineDelay`` (recursive, from the states' slips and ring speeds and
+    the commands returned) finds the plant's extra delay in whole periods
+    within the first 0.1 s, also from every ``every``-th state only (the
+    states a controller answering the newest of a backlog sees)."""
+    from mrdrive_core.plant.sensing import measured_slip
+
+    sched = _Schedule(rig)
+    est = receding.OnlineDelay(rig.dampers, 1e-3, 10)
+    names = [d.name for d in rig.dampers]
+    got = []
+
+    def law(sample):
+        k = sched(sample)
+        n = round(float(sample.t) * 1e3)
+        if n % every == 0:
+            est.update(n, measured_slip(sample, names), np.asarray(sample.ring_speeds, float))
+            got.append(est.estimate())
+        est.command(n, k)
+        return k
+
+    kmin = np.array([d.k_min for d in rig.dampers])
+    ctrl = Degraded(law, None, delay_ms, k0=kmin) if delay_ms else law
+    P.simulate(rig, duration_s=0.1, controller=ctrl, control_period_s=1e-3)
+    assert got[-1] == delay_ms
+    assert got[:5] == [None] * 5            # not before it settled (10 ms)
+    settled = [g for g in got if g is not None]
+    assert settled[len(settled) // 2:] == [delay_ms] * (len(settled) - len(settled) // 2)
+
+
+def test_the_lead_follows_the_estimate(rig):
+    """``set_lead(estimate=True)``: with the plant's commands 3 periods late,
+    the lead is 3 periods once the estimate settled."""
+    law = _law(rig)
+    law.set_lead(0.0, estimate=True)
+    kmin = np.array([d.k_min for d in rig.dampers], float)
+    P.simulate(rig, duration_s=0.06, controller=Degraded(law, None, LEAD, k0=kmin),
+               control_period_s=1e-3)
+    assert law.lead_periods == LEAD

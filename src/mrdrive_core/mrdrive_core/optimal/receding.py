@@ -57,6 +57,8 @@ Units: SI; k in N m s/rad, times in s, torques in N m; measures in %.
 """
 from __future__ import annotations
 
+import bisect
+
 import time
 from dataclasses import dataclass
 
@@ -610,6 +612,7 @@ class CausalLaw:
     def __init__(self, rig, settings: RecedingSettings, r_off: float, period_s: float = 1e-3,
                  gains=None, observer: str = "kalman", line=None, phase: str = "given"):
         self.est = CausalState(rig, period_s, gains, observer=observer, line=line, phase=phase)
+        self._dampers = tuple(rig.dampers)
         self.law = RecedingLaw(rig, settings, self.est, r_off, line=line)
         self.est.link(self.law.model._P0.pl)
         self.period_s = float(period_s)
@@ -620,10 +623,11 @@ class CausalLaw:
         self.t = 0.0
         self.t_applies = 0.0
         self.lead_periods = 0   # set_lead: the transport delay planned by prediction
+        self.delay = None       # set_lead(estimate=True): OnlineDelay
         self._acting = None     # lead: the command the observer runs with
         self._pending = []      # lead: [(period index it acts from, command)], in time order
 
-    def set_lead(self, lead_s: float) -> None:
+    def set_lead(self, lead_s: float, estimate: bool = False) -> None:
         """Plan for a transport delay shorter than one actuator lag,
         ``lead_s`` [s] (whole control periods), by prediction: each decision
         is made ``lead_s`` before its instant, from the observer's state
@@ -631,7 +635,10 @@ class CausalLaw:
         observer's own plant model), and its horizon starts then; the
         observer runs with a returned command only from ``lead_s`` after the
         state it answers, as the plant gets it.  0: off (the law as
-        without it, bit for bit)."""
+        without it, bit for bit).  ``estimate``: the lead follows the delay
+        estimated online from the rings' response (``OnlineDelay``, from the
+        states and this law's own commands), at each decision once it has
+        settled, up to one lag less one period; ``lead_s`` until then."""
         lead = float(lead_s)
         n = int(round(lead / self.period_s))
         if not (np.isfinite(lead) and lead >= 0 and abs(n * self.period_s - lead) < 1e-9
@@ -639,33 +646,119 @@ class CausalLaw:
             raise ValueError(f"lead_s must be whole control periods of {self.period_s:g} s, "
                              f">= 0 and less than the actuator lag {self.law.model.tau:g} s, "
                              f"not {lead_s!r}")
-        if n and self.est.observer != "model":
+        if (n or estimate) and self.est.observer != "model":
             raise ValueError("lead_s needs observer 'model' (its state is propagated)")
         self.lead_periods = n
-        self.law.source = _LeadSource(self) if n else self.est
+        self.delay = OnlineDelay(self._dampers, self.period_s, 2 * self.every) \
+            if estimate else None
+        self.law.source = _LeadSource(self) if (n or estimate) else self.est
         self._acting = self.law.model.k_min.copy()   # the device starts at k_min
         self._pending = []
 
     def __call__(self, sample):
-        self.est.update(sample, self.k)
+        slip = self.est.update(sample, self.k)
         t = float(sample.t)
         n = int(round(t / self.period_s))
+        if self.delay is not None:
+            self.delay.update(n, slip, np.asarray(sample.ring_speeds, float))
         lead = self.lead_periods
+        if self.delay is not None and self.k is not None and n + lead >= self._next:
+            d = self.delay.estimate()
+            if d is not None:
+                lead = self.lead_periods = min(d, self.every - 1)
         if self.k is None or n + lead >= self._next:
             self.k = self.law(sample)
             self._next = ((n + lead) // self.every + 1) * self.every
             self.t_applies = t + self.law.n_fixed * self.law.model.tau + lead * self.period_s
-            if lead:
+            if lead or self.delay is not None:
                 self._pending.append((n + lead, self.law.applied.copy()))
         self.calls += 1
         self.t = t
-        if not lead:
+        if self.delay is not None:
+            self.delay.command(n, self.k)
+        if not lead and self.delay is None:
             self.est.advance(self.law.applied)
         else:
             while self._pending and n >= self._pending[0][0]:
                 self._acting = self._pending.pop(0)[1]
             self.est.advance(self._acting)
         return self.k.copy()
+
+
+class OnlineDelay:
+    """A command's delay [control periods] estimated online from the rings'
+    response: ``receding_study.delay_estimate`` made recursive.  A ring
+    turns only by its damper, J_r d(omega_r)/dt = k_eff s (eqs. 6-7), and
+    k_eff follows the command through the damper's known first-order lag.
+    For every candidate delay d of 0..``max_periods`` the ring-speed
+    increments this predicts between two states (the commands acting d
+    periods after they were returned, the slip the mean of the two states')
+    are compared with the measured ones; the squared errors are summed with
+    a forgetting time ``memory_s`` [s].  ``estimate()``: the d of the least
+    error once ``settle_s`` [s] of states came (None before).  Only what a
+    rig measures: the states' slips and ring speeds [rad/s], and the
+    commands [N m s/rad] the law returned."""
+
+    def __init__(self, dampers, period_s: float, max_periods: int,
+                 memory_s: float = 0.2, settle_s: float = 0.01):
+        self.T = float(period_s)
+        self.J = np.array([d.ring_inertia_kgm2 for d in dampers], float)
+        lag = np.array([d.lag_s for d in dampers], float)
+        self.decay = np.exp(-self.T / np.maximum(lag, 1e-12))
+        self.mean_w = np.where(lag > 0, lag / self.T * (1.0 - self.decay), 0.0)
+        self.k_min = np.array([d.k_min for d in dampers], float)
+        self.D = int(max_periods) + 1
+        self.ke = np.zeros((self.D, len(dampers)))
+        self.err = np.zeros(self.D)
+        self.forget = float(np.exp(-self.T / memory_s))
+        self.settle = int(round(settle_s / self.T))
+        self.periods = 0            # periods of data so far
+        self._n, self._k = [], []   # when each new command was returned, and it
+        self.prev = None            # (period index, slip, rings) of the last state
+
+    def command(self, n: int, k) -> None:
+        """The law returned ``k`` at period ``n`` (kept when it changed)."""
+        if not self._k or not np.array_equal(self._k[-1], k):
+            self._n.append(int(n))
+            self._k.append(np.asarray(k, float).copy())
+            if len(self._n) > 64:
+                del self._n[0], self._k[0]
+
+    def _acting(self, j: int) -> np.ndarray:
+        """(D, nd): the command acting at period j for each candidate delay."""
+        out = np.tile(self.k_min, (self.D, 1))
+        i = bisect.bisect_right(self._n, j) - 1
+        for d in range(self.D):
+            while i >= 0 and self._n[i] > j - d:
+                i -= 1
+            if i < 0:
+                break
+            out[d] = self._k[i]
+        return out
+
+    def update(self, n: int, slip, rings) -> None:
+        """A state at period ``n``: its slips and ring speeds [rad/s]."""
+        n = int(n)
+        slip, rings = np.asarray(slip, float), np.asarray(rings, float)
+        prev, self.prev = self.prev, (n, slip.copy(), rings.copy())
+        if prev is None or n <= prev[0]:
+            return
+        a, s0, r0 = prev
+        s_mean = 0.5 * (s0 + slip)
+        pred = np.zeros_like(self.ke)
+        for j in range(a, n):
+            K = self._acting(j)
+            pred += self.T * (K + (self.ke - K) * self.mean_w) * s_mean / self.J
+            self.ke = K + (self.ke - K) * self.decay
+        e = np.sum((pred - (rings - r0)) ** 2, axis=1)
+        if np.all(np.isfinite(e)):
+            self.err = self.err * self.forget ** (n - a) + e
+            self.periods += n - a
+
+    def estimate(self) -> int | None:
+        if self.periods < self.settle or not np.any(self.err > 0):
+            return None
+        return int(np.argmin(self.err))
 
 
 class _LeadSource:

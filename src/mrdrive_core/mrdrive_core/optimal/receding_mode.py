@@ -86,6 +86,9 @@ class Receding:
         instant from the observer's state predicted over it
         (``receding.CausalLaw.set_lead``); for a realtime graph, whose
         commands reach the plant a few ms after their state;
+    estimate_lead : the lead follows the command's delay estimated online
+        from the rings' response (``receding.OnlineDelay``), from ``lead_s``
+        until it has settled (False);
     phase : "measured" (default: the load-step phase from the tool's index,
         the mean load until it is seen) or "given" (the rig's own load
         phase, the batch law of docs/control.md section 9.8).
@@ -104,7 +107,7 @@ class Receding:
     def __init__(self, horizon: int | None = None, max_iter: int | None = None,
                  past_s: float = _rh.DEFAULT_SETTINGS.past_s, delay_s: float = 0.0,
                  phase: str = "measured", decision: str = DEFAULT_DECISION, make=None,
-                 lead_s: float = 0.0):
+                 lead_s: float = 0.0, estimate_lead: bool = False):
         if not isinstance(decision, str) or decision not in decisions():
             raise ValueError(f"law_params.decision: must be one of {list(decisions())}, "
                              f"got {decision!r}")
@@ -122,6 +125,10 @@ class Receding:
         self.max_iter = base.max_iter if max_iter is None else int(max_iter)
         self.past_s, self.delay_s, self.phase = float(past_s), float(delay_s), phase
         self.lead_s = float(lead_s)
+        if not isinstance(estimate_lead, bool):
+            raise ValueError(f"law_params.estimate_lead: must be true or false, got "
+                             f"{estimate_lead!r}")
+        self.estimate_lead = estimate_lead
         self.make = make
 
     def settings(self, tau: float) -> _rh.RecedingSettings:
@@ -157,9 +164,9 @@ class Receding:
         else:
             law = _hf.make_controller(self.rig, self.decision, self.s, period_s=self.period_s,
                                       r_off=self.r_off, phase=self.phase, changes=False)
-        if self.lead_s:
+        if self.lead_s or self.estimate_lead:
             try:
-                law.set_lead(self.lead_s)
+                law.set_lead(self.lead_s, estimate=self.estimate_lead)
             except ValueError as exc:
                 raise ValueError(f"law_params.lead_s: {exc}") from None
         return law
