@@ -13,6 +13,7 @@ from mrdrive_core.experiments.feedback_study import Degraded
 from mrdrive_core.model.rig import load_rig
 from mrdrive_core.optimal import horizon_fast, receding
 from mrdrive_core.plant import plant as P
+from tests.core.test_receding_cases import _Schedule   # a k jumping every 7 ms
 
 LEAD = 3          # control periods (3 ms at 1 ms)
 
@@ -114,22 +115,6 @@ def test_the_mode_takes_lead_s():
     assert receding_mode.Receding(lead_s=0.003).lead_s == 0.003
     with pytest.raises(ValueError, match="law_params.estimate_lead"):
         receding_mode.Receding(estimate_lead="yes")
-
-
-class _Schedule:
-    """A k that jumps every 7 ms between seeded random values in [k_min, k_max]."""
-
-    def __init__(self, rig, seed=3):
-        rng = np.random.default_rng(seed)
-        lo = np.array([d.k_min for d in rig.dampers])
-        hi = np.array([d.k_max for d in rig.dampers])
-        self.k = np.exp(rng.uniform(np.log(lo), np.log(hi), size=(200, len(lo))))
-        self.i = 0
-
-    def __call__(self, sample):
-        k = self.k[(self.i // 7) % len(self.k)]
-        self.i += 1
-        return k.copy()
 
 
 @pytest.mark.parametrize("delay_ms,every", [(0, 1), (2, 1), (3, 1), (4, 1), (7, 1), (3, 2)])
