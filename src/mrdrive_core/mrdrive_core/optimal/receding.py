@@ -57,8 +57,6 @@ Units: SI; k in N m s/rad, times in s, torques in N m; measures in %.
 """
 from __future__ import annotations
 
-import bisect
-
 import time
 from dataclasses import dataclass
 
@@ -714,6 +712,7 @@ class OnlineDelay:
         self.settle = int(round(settle_s / self.T))
         self.periods = 0            # periods of data so far
         self._n, self._k = [], []   # when each new command was returned, and it
+        self._d = np.arange(self.D)
         self.prev = None            # (period index, slip, rings) of the last state
 
     def command(self, n: int, k) -> None:
@@ -723,18 +722,15 @@ class OnlineDelay:
             self._k.append(np.asarray(k, float).copy())
             if len(self._n) > 64:
                 del self._n[0], self._k[0]
+            self._n_arr = np.asarray(self._n)
+            self._k_arr = np.vstack([self.k_min, *self._k])   # row 0: before the first
 
     def _acting(self, j: int) -> np.ndarray:
         """(D, nd): the command acting at period j for each candidate delay."""
-        out = np.tile(self.k_min, (self.D, 1))
-        i = bisect.bisect_right(self._n, j) - 1
-        for d in range(self.D):
-            while i >= 0 and self._n[i] > j - d:
-                i -= 1
-            if i < 0:
-                break
-            out[d] = self._k[i]
-        return out
+        if not self._n:
+            return np.broadcast_to(self.k_min, self.ke.shape)
+        i = np.searchsorted(self._n_arr, j - self._d, side="right")
+        return self._k_arr[i]
 
     def update(self, n: int, slip, rings) -> None:
         """A state at period ``n``: its slips and ring speeds [rad/s]."""
