@@ -100,6 +100,14 @@ def test_a_bad_lead_is_refused(rig, lead_s, why):
         law.set_lead(lead_s)
 
 
+def test_an_estimated_lead_is_not_combined_with_whole_lag_delays(rig):
+    s = receding.RecedingSettings(horizon=4, max_iter=1, delay_intervals=1)
+    law = horizon_fast.make_controller(rig, "compiled-rti-prep", s, r_off=1.0, changes=False)
+    with pytest.raises(ValueError, match="delay_s"):
+        law.set_lead(0.0, estimate=True)
+    law.set_lead(0.002)                 # a fixed lead on top of whole lags is allowed
+
+
 def test_the_lead_needs_the_model_observer(rig):
     law = receding.make_controller(rig, receding.RecedingSettings(horizon=4, max_iter=1),
                                    observer="kalman", r_off=1.0)

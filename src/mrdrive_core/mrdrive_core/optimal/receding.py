@@ -646,6 +646,9 @@ class CausalLaw:
                              f"not {lead_s!r}")
         if (n or estimate) and self.est.observer != "model":
             raise ValueError("lead_s needs observer 'model' (its state is propagated)")
+        if estimate and self.law.n_fixed:
+            raise ValueError("an estimated lead with delay_s (whole lags) is not supported: "
+                             "the estimate would count the planned lags as transport delay")
         self.lead_periods = n
         self.delay = OnlineDelay(self._dampers, self.period_s, 2 * self.every) \
             if estimate else None
