@@ -343,31 +343,26 @@ def delay_estimate(rig, t, slip, ring, k_cmd, max_delay_s: float = 0.020):
     candidate's sums can be kept online); only what a rig measures: the
     stamps ``t`` (n,) [s], the slips ``slip`` and ring speeds ``ring`` (n,
     nd) [rad/s], the commands ``k_cmd`` (n, nd) [N m s/rad] (sent at each
-    stamp, held over the period after it).  Returns (delay [s], {delay [s]:
-    relative RMS error of the increments})."""
+    stamp, held over the period after it).  The sums are those of the
+    online lead's ``optimal.receding.OnlineDelay``, here without forgetting
+    over the whole record.  Returns (delay [s], {delay [s]: relative RMS
+    error of the increments})."""
+    from ..optimal.receding import OnlineDelay
+
     t = np.asarray(t, float)
     slip, ring, k_cmd = (np.asarray(a, float) for a in (slip, ring, k_cmd))
     T = float(np.median(np.diff(t)))
-    J = np.array([d.ring_inertia_kgm2 for d in rig.dampers], float)
-    lag = np.array([d.lag_s for d in rig.dampers], float)
-    kmin = np.array([d.k_min for d in rig.dampers], float)
-    decay = np.exp(-T / lag)
-    mean_w = lag / T * (1.0 - decay)       # the lag's mean over a period
     d_ring = np.diff(ring, axis=0)
-    s_mean = 0.5 * (slip[1:] + slip[:-1])
-    ok = np.all(np.isfinite(d_ring), axis=1) & np.all(np.isfinite(s_mean), axis=1)
+    ok = np.all(np.isfinite(d_ring), axis=1) & np.all(np.isfinite(slip[1:] + slip[:-1]), axis=1)
     scale = float(np.sqrt(np.mean(d_ring[ok] ** 2))) or 1.0
-    errors = {}
-    for n in range(int(round(max_delay_s / T)) + 1):
-        held = np.vstack([np.tile(kmin, (n, 1)), k_cmd[:len(k_cmd) - n]]) if n else k_cmd
-        ke = np.zeros_like(J)
-        pred = np.empty_like(d_ring)
-        for i in range(len(d_ring)):
-            k = held[i]
-            pred[i] = T * (k + (ke - k) * mean_w) * s_mean[i] / J
-            ke = k + (ke - k) * decay
-        e = float(np.sqrt(np.mean((pred[ok] - d_ring[ok]) ** 2))) / scale
-        errors[round(n * T, 6)] = e
+    # the recursive estimate of the online lead, without forgetting, over the run
+    est = OnlineDelay(rig.dampers, T, int(round(max_delay_s / T)), memory_s=np.inf)
+    n0 = int(round(t[0] / T))
+    for i in range(len(t)):
+        est.update(n0 + i, slip[i], ring[i])
+        est.command(n0 + i, k_cmd[i])
+    count = max(1, int(np.count_nonzero(ok))) * len(rig.dampers)
+    errors = {round(n * T, 6): float(np.sqrt(e / count)) / scale for n, e in enumerate(est.err)}
     best = min(errors, key=errors.get)
     return best, errors
 

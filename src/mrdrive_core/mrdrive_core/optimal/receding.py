@@ -470,11 +470,19 @@ class CausalState:
         if gap <= 0.5 * self.T:
             return
         self.gaps += 1
+        self.yhat = self.propagate(self.yhat, self.t + self.T, [(gap, self._k_adv)])
+
+    def propagate(self, y, t: float, pieces) -> np.ndarray:
+        """The model's state ``y`` at ``t`` [s] run on over ``pieces``, one
+        after the other: (duration [s], the command held over it) (observer
+        "model"; the model's plant is the integrator, its own state is not
+        kept); returns the new state."""
         p = self.plant
-        p._y[:] = self.yhat
-        p._t_base, p._steps = self.t + self.T, 0
-        p.advance(gap, self._k_adv)
-        self.yhat = p.state
+        p._y[:] = y
+        p._t_base, p._steps = t, 0
+        for duration_s, k_cmd in pieces:
+            p.advance(duration_s, k_cmd)
+        return p.state
 
     def _tool_angle_step(self, w_before, w_now, dt):
         """The tool's angle gained over the period [rad] from its speeds
@@ -564,11 +572,7 @@ class CausalState:
                                   else np.asarray(k_cmd, float).copy()))
             self._pending = None
         if self.observer == "model":
-            p = self.plant
-            p._y[:] = self.yhat
-            p._t_base, p._steps = self.t, 0
-            p.advance(self.T, k_cmd)
-            self.yhat = p.state
+            self.yhat = self.propagate(self.yhat, self.t, [(self.T, k_cmd)])
             return
         k = np.zeros(self.nd) if k_cmd is None else np.asarray(k_cmd, float)
         self.z = d.Ad @ self.zf + d.Bd @ (-self.k_eff * self._slip)
@@ -688,7 +692,7 @@ class CausalLaw:
 
 class OnlineDelay:
     """A command's delay [control periods] estimated online from the rings'
-    response: ``receding_study.delay_estimate`` made recursive.  A ring
+    response (``receding_study.delay_estimate`` runs it over a record).  A ring
     turns only by its damper, J_r d(omega_r)/dt = k_eff s (eqs. 6-7), and
     k_eff follows the command through the damper's known first-order lag.
     For every candidate delay d of 0..``max_periods`` the ring-speed
@@ -776,19 +780,16 @@ class _LeadSource:
         T = c.period_s
         n = int(round(est.t / T))
         end = n + c.lead_periods
-        p = est.plant
-        p._y[:] = est.yhat
-        p._t_base, p._steps = est.t, 0
-        k, at = c._acting, n
+        pieces, k, at = [], c._acting, n
         for n_act, k_next in c._pending:
             if n_act >= end:
                 break
             if n_act > at:
-                p.advance((n_act - at) * T, k)
+                pieces.append(((n_act - at) * T, k))
                 at = n_act
             k = k_next
-        p.advance((end - at) * T, k)
-        return p.state, end * T
+        pieces.append(((end - at) * T, k))
+        return est.propagate(est.yhat, est.t, pieces), end * T
 
 
 def run_causal(rig, settings: RecedingSettings = RecedingSettings(),
