@@ -23,6 +23,16 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 # recorder's /diagnostics never reached test_recorder_restart in 1 400 s).
 # tests/ros/test_scheduling.py tests the default itself; a test may set it.
 os.environ.setdefault("MRDRIVE_SCHED_FIFO", "off")
+# One BLAS thread, as every node process (mrdrive_core.blas_threads) and the
+# sweep's workers compute: the pool's size changes the rounding of the matrix
+# products, and mode receding's run follows that rounding, so a batch run a
+# test compares with a graph's bit for bit must compute alike (so must the
+# processes a test starts: the variables below).
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+from mrdrive_core.blas_threads import limit_blas_threads  # noqa: E402
+
+limit_blas_threads()
 
 ROS_TESTS = ROOT / "tests" / "ros"
 

@@ -19,6 +19,7 @@
   <exec_depend>mrdrive_msgs</exec_depend>
   <exec_depend>mrdrive_core</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-threadpoolctl</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

@@ -84,7 +84,8 @@ def test_invalid_commands_are_rejected_and_the_last_valid_kept(names, k, what):
     assert gate.k_in_effect(0.0).tolist() == [3.0, 4.0]
     assert gate.counts == {"valid": 1, "rejected": 1, "stale": 0, "failsafe_trips": 0,
                            "age_limit_widened": 0, "slow_holds": 0, "scaled_holds": 0,
-                           "planned_delay_commands": 0, "planned_delay_capped": 0}
+                           "planned_delay_commands": 0, "planned_delay_capped": 0,
+                           "timed_holds": 0}
 
 
 def test_the_range_is_zero_to_k_max_and_below_k_min_is_applied_as_k_min():

@@ -84,7 +84,7 @@ def test_a_model_case_with_neither_factor_is_the_rig_itself(nominal):
     ("delay 10 ms, told 15 ms (+50 %)", 10, 15),
 ])
 def test_the_plants_delay_and_the_laws(nominal, name, plant_ms, law_ms):
-    """The plant's extra delay is the controller's queue of held commands
+    """The plant's extra delay is its TimedDevice's transport delay of whole periods
     (1 ms each); the law's is its settings' whole lags."""
     case = rs.MEASURED_CASES[name]
     prig, lrig, c, ctrl = rs.case_controller(nominal, case, law_params={"horizon": 4,

@@ -8,7 +8,10 @@ so that the run passes it and the law measures the phase and replays its
 observer inside the run.  Twice: with today's decision (the full model,
 L-BFGS-B) and with a fast one (``horizon_fast``'s reduced model and
 real-time iteration, law parameter ``decision``), whose reduced horizon
-model switches to the measured phase too."""
+model switches to the measured phase too.  And once with a lead of 3 ms
+(law parameter ``lead_s``): its commands declare a planned delay that the
+plant's gate waits for (``timed_commands``), as the batch core does
+(``control.timing``), so the runs are still equal bit for bit."""
 from __future__ import annotations
 
 import numpy as np
@@ -19,7 +22,10 @@ from tests.ros.conftest import assert_recording_equals_batch
 DURATION = 0.3  # s of simulated start-up (as test_sensing_graph: its state count matches)
 #: the decisions: today's (full) and a fast one, each on a 4-interval horizon
 LAW_PARAMS = {"full": '{"decision": "full", "horizon": 4, "max_iter": 1}',
-              "fast": '{"decision": "reduced-rti-motor-prep", "horizon": 4}'}
+              "fast": '{"decision": "reduced-rti-motor-prep", "horizon": 4}',
+              # a lead: each command declares planned_delay_s 3 ms, the plant's
+              # gate holds it until then (timed_commands), the batch core too
+              "lead": '{"decision": "reduced-rti-motor-prep", "horizon": 4, "lead_s": 0.003}'}
 RIG_TEXT = """extends: nominal
 name: nominal_index_test
 sensing: {tool_index: true, tool_index_error_rad: 0.3}
@@ -72,7 +78,8 @@ def test_receding_lockstep_graph_equals_the_batch_run(rig_file, recorded_recedin
     batch, ctrl = closed_loop.run_mode(load_rig(str(rig_file)), "receding",
                                        duration_s=DURATION, output_rate_hz=1000.0,
                                        measured=True, law_params=LAW_PARAMS[decision])
-    assert isinstance(ctrl.law.law.law, horizon_fast.RTILaw) == (decision == "fast")
+    assert isinstance(ctrl.law.law.law, horizon_fast.RTILaw) == (decision != "full")
+    assert ctrl.law.law.lead_periods == (3 if decision == "lead" else 0)
     assert set(log.command_modes) == {"receding"}
     assert_recording_equals_batch(log, batch, ctrl)
     est = ctrl.law.law.est

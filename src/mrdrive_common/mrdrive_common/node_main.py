@@ -31,6 +31,7 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
+from mrdrive_core.blas_threads import limit_blas_threads
 from mrdrive_common.config_errors import ConfigError, log_config_error
 from mrdrive_common.drain import LostEventDrain
 from mrdrive_common.executors import is_events, make_executor
@@ -104,6 +105,11 @@ def run_node(factory: Callable[[], Node], args=None, *more: Callable[[], Node]) 
         except Exception as exc:  # unparsable --ros-args (rcl reports which rule)
             print(f"[ERROR] invalid arguments: {exc}", file=sys.stderr, flush=True)
             return 2
+        try:
+            limit_blas_threads()   # one BLAS thread per node (mrdrive_core.blas_threads)
+        except ValueError as exc:
+            print(f"[ERROR] {exc}", file=sys.stderr, flush=True)
+            return 2
         from mrdrive_common.profiling import profiled_process
 
         with profiled_process():  # only with MRDRIVE_PROFILE_DIR set
@@ -150,6 +156,7 @@ def _build_and_spin(factories, stop: StopRequest) -> int:
                 nodes.append(factory())
                 executor.add_node(nodes[-1])
             settle_garbage_collector()
+            limit_blas_threads()      # the libraries the nodes' start-up loaded too
             apply_scheduling(nodes)   # SCHED_FIFO by default for the loop's nodes
             stop.spinning = True
             # a node that finished its job sets ``exit_code`` (raising

@@ -46,6 +46,7 @@ from mrdrive_common.config_errors import ConfigError, log_config_error, reports_
 from mrdrive_common.node_main import exit_process, run_node
 from mrdrive_core.control import plugin as _plugin
 from mrdrive_core.control.controllers import control_setup, law_context
+from mrdrive_core.control.timing import planned_delay
 from mrdrive_core.control.registry import COMPILED, LAWS, MODES, PLUGIN, law_spec
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.parameter import Parameter
@@ -317,7 +318,7 @@ class ControllerNode(Node):
         if k is None:
             return
         self._publish(msg.header.stamp, k, mode,
-                      planned_delay_s=_planned_delay(self.runner(mode).law))
+                      planned_delay_s=planned_delay(self.runner(mode).law))
 
     def _publish(self, state_stamp, k, mode: str, planned_delay_s: float = 0.0) -> None:
         """The one DamperCommand of an answer (k None: mode off, zeros);
@@ -363,17 +364,6 @@ class ControllerNode(Node):
                        {**self.cost.totals(),
                         "backlog_dropped": counts.get("backlog_dropped", 0),
                         "backlog_answers": counts.get("backlog_answers", 0)})
-
-
-def _planned_delay(law) -> float:
-    """A state law's ``planned_delay_s`` [s] after its last command (0 when
-    it declares none, or something that is not a finite delay >= 0: the
-    device then judges the command by its age alone)."""
-    try:
-        d = float(getattr(law, "planned_delay_s", 0.0))
-    except (TypeError, ValueError):
-        return 0.0
-    return d if np.isfinite(d) and d >= 0.0 else 0.0
 
 
 def main(args=None):

@@ -36,6 +36,7 @@ from mrdrive_common.params import Param, declare_all, refuse_after_start, refuse
 from mrdrive_common.state_wire import StateWire
 from mrdrive_common.config_errors import ConfigError, reports_config_errors
 from mrdrive_common.node_main import exit_process, run_node
+from mrdrive_core.control.timing import MAX_PLANNED_DELAY_S
 from mrdrive_msgs.msg import DamperCommand, DriveState
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock as RclClock, ClockType
@@ -119,12 +120,20 @@ COMMON_PARAMS = [
           "narrows back once the commands are fresh again (1.5x the oldest command of each "
           "second of plant time); <= max_command_age_periods: the limit stays fixed [1]",
           lo=0.0, hi=1e6),
-    Param("max_planned_delay_s", 0.01, "a command whose law planned its k for a time after "
+    Param("max_planned_delay_s", MAX_PLANNED_DELAY_S, "a command whose law planned its k for a time after "
           "the state it answers (DamperCommand planned_delay_s, docs/topic-contract.md) has "
           "its age counted from that time: its age limit is widened by the declared delay, "
           "counted up to this bound (a larger declaration is capped here, counted "
           "planned_delay_capped, logged once); a command older than the limit plus the "
           "counted delay is stale as before; 0: declarations ignored [s]", lo=0.0, hi=10.0),
+    Param("timed_commands", True, "a command whose law planned its k for a time after the "
+          "state it answers (DamperCommand planned_delay_s, counted up to "
+          "max_planned_delay_s) and that arrives before that time is held and takes effect "
+          "then (the period starting at state_stamp + planned_delay_s); one arriving later "
+          "takes effect at once; a command answering a newer state supersedes the held ones "
+          "planned for its time or later; counted (timed_holds); so a law's plan is what "
+          "the device does whatever the transport delay up to the planned one "
+          "(docs/topic-contract.md); false: every valid command takes effect on arrival"),
     Param("tick_budget_s", 0.1, "realtime: the wall time one tick may spend catching up "
           "(reading and publishing the periods that fell due); the periods still due when "
           "it is spent are dropped: not read (a simulated device's time falls behind the "
@@ -172,6 +181,7 @@ _LIVE = {"lockstep_timeout_s": ("pacer", "timeout_s"),
          "max_command_age_periods": ("gate", "max_command_age_periods"),
          "widen_age_to_periods": ("gate", "widen_age_to_periods"),
          "max_planned_delay_s": ("gate", "max_planned_delay_s"),
+         "timed_commands": ("gate", "timed_commands"),
          "scale_command_timeout": ("gate", "scale_command_timeout"),
          "tick_budget_s": ("loop", "tick_budget_s"),
          "warn_skip_fraction": ("warnings", "skip_fraction"),
@@ -295,6 +305,7 @@ class DriverNode(ManagedNode):
                            max_command_age_periods=p["max_command_age_periods"],
                            widen_age_to_periods=p["widen_age_to_periods"],
                            max_planned_delay_s=p["max_planned_delay_s"],
+                           timed_commands=p["timed_commands"],
                            scale_command_timeout=p["scale_command_timeout"],
                            counts=self.counts, warn=self.get_logger().warning,
                            info=self.get_logger().info)

@@ -17,6 +17,7 @@ float64[] k                          # commanded damping coefficient k_j [N*m*s/
                                      # with mode MODE_OFF the dampers are off (k = 0 exactly) whatever k says
 string mode                          # control mode: MODE_OFF, MODE_PASSIVE, MODE_SEMI_ACTIVE, MODE_FEEDBACK, MODE_RECEDING or MODE_PLUGIN
 float64 planned_delay_s              # the delay [s] after state_stamp the law planned k for (0: none; a law that
-                                     # plans for its own latency, e.g. mode receding's delay_s); finite, >= 0.
+                                     # plans for its own latency, e.g. mode receding's lead_s or delay_s); finite, >= 0.
                                      # The device judges the command's age from state_stamp + planned_delay_s,
-                                     # the delay counted up to its max_planned_delay_s (docs/topic-contract.md)
+                                     # the delay counted up to its max_planned_delay_s; with timed_commands (default)
+                                     # a command arriving earlier is held and applied from then (docs/topic-contract.md)

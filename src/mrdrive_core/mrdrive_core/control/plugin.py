@@ -40,7 +40,11 @@ command's age limit by it (docs/topic-contract.md); and ``answers_newest``
 (bool, default False): the law takes the time between two states from their
 ``t`` (it tolerates states left out), so the controller may answer only
 the newest of the states that queued up while it computed, and drop the
-rest (counted on /diagnostics).  The batch core ignores both.
+rest (counted on /diagnostics).  A device with ``timed_commands`` (the
+default) holds a command that arrives before its planned time until then
+(``control.timing``); the batch core's ``LawController`` applies that rule
+too (``timed``), so a lockstep graph equals the batch run; it has no
+backlog, so ``answers_newest`` does nothing there.
 
 **Failures.**  ``LawRunner`` calls the law and checks what comes back.  A
 call that raises, returns something that is not numbers, the wrong number of
@@ -365,10 +369,17 @@ class LawController:
     command held in between, as the graph with the plant's
     ``command_every`` and the estimator's ``decimation`` N.  ``log``: the
     new commands as (t [s], k [N m s/rad], nan) (Controller's log).
+    ``timed``: a command whose law declares a ``planned_delay_s`` acts from
+    the sample at its state's time plus that delay (at most
+    ``max_planned_delay_s`` [s]), k_min before the first acts, as the
+    device with ``timed_commands`` applies it (``control.timing``); False:
+    every command acts at once (a study that puts its own transport delay
+    behind the law: ``timing.TimedDevice``).
     """
 
     def __init__(self, runner: LawRunner, estimator=None, command_every: int = 1,
-                 log: bool = True):
+                 log: bool = True, timed: bool = True,
+                 max_planned_delay_s: float | None = None):
         if int(command_every) < 1:
             raise ValueError(f"command_every must be >= 1, not {command_every!r}")
         if runner.wants == "spectra" and estimator is None:
@@ -384,6 +395,9 @@ class LawController:
         self._names = None
         self._state = None
         self.log = [] if log else None
+        self.timed = bool(timed)
+        self.max_planned_delay_s = max_planned_delay_s
+        self._device = None
 
     def __call__(self, sample):
         t = message_time(getattr(sample, "t", float("nan")))
@@ -402,7 +416,20 @@ class LawController:
             if self.log is not None:
                 self.log.append((t, None if self._k is None else self._k.copy(),
                                  float("nan")))
+        if self.timed:
+            return self._timed(t, float(getattr(sample, "t", t)))
         return None if self._k is None else self._k.copy()
+
+    def _timed(self, state_t: float, now_t: float):
+        """The command in effect under the device's timed rule."""
+        from . import timing
+
+        if self._device is None:
+            cap = (timing.MAX_PLANNED_DELAY_S if self.max_planned_delay_s is None
+                   else self.max_planned_delay_s)
+            self._device = timing.TimedApply(self.runner.k_min, cap)
+        self._device.offer(state_t, self._k, timing.planned_delay(self.law), now_t)
+        return self._device.in_effect(now_t)
 
     def _lines(self, t, names, speeds):
         from . import estimator as _est

@@ -91,8 +91,9 @@ class MeasuredCase:
         on the motor, the dampers, the tool and the rings (model.sensing);
         None: ideal speeds.
     delay_s : the plant's extra command delay beyond the actuator's lag [s]
-        (the commands held delay / 1 ms control periods longer,
-        ``feedback_study.Degraded``, k_min before the first).
+        (the commands arrive delay / 1 ms control periods late, then the
+        device's timed rule: ``control.timing.TimedDevice``, k_min before
+        the first).
     stiffness, damping : factors of the law's model's stiffnesses and of
         its damping matrix [-] (its natural frequencies times
         sqrt(stiffness)); the plant keeps the rig's (docs/control.md
@@ -255,25 +256,27 @@ def case_controller(rig, case: MeasuredCase, load_phase_rad: float = 0.0, law_pa
     """(plant rig, law rig, the controller the plant runs, the mode-receding
     Controller): mode receding built on the law rig (``control.controllers.
     make_controller``, as the controller node runs it) with ``law_params``
-    and the case's own, recorded (``Tap``), behind the plant's extra
-    delay."""
+    and the case's own, recorded (``Tap``: the commands as the law returns
+    them), behind the plant's extra delay and the device's timed rule
+    (``control.timing.TimedDevice``: a command acts at its planned time,
+    or on arrival when that is later)."""
     from ..control.controllers import make_controller as make_mode
+    from ..control.timing import TimedDevice
 
     prig, lrig = case_rigs(rig, case, load_phase_rad)
     ctrl = make_mode(lrig, "receding", law_params={**dict(law_params or {}),
                                                    **dict(case.law_params)})
-    c = Tap(ctrl, [d.name for d in lrig.dampers])
-    n = int(round(case.delay_s / 1e-3))
-    if n > 0:
-        kmin = np.array([d.k_min for d in lrig.dampers], dtype=float)
-        c = feedback_study.Degraded(c, None, n, k0=kmin)
+    ctrl.timed = False                  # the device below applies the rule
+    tap = Tap(ctrl, [d.name for d in lrig.dampers])
+    kmin = np.array([d.k_min for d in lrig.dampers], dtype=float)
+    c = TimedDevice(tap, ctrl.law, kmin, int(round(case.delay_s / 1e-3)))
     return prig, lrig, c, ctrl
 
 
 def case_facts(prig, lrig, plant_ctrl, ctrl) -> dict:
     """What the built case really differs in, read from what was built (not
-    from the case's spec): the plant's extra delay [s] (the controller's
-    queue) and the law's configured one [s]; the law's model's K and C
+    from the case's spec): the plant's extra delay [s] (the transport delay
+    of its TimedDevice) and the law's configured one [s]; the law's model's K and C
     over the plant's (the ratio of their diagonals farthest from 1, over
     the modes both keep; 1 = the same) and the modes each keeps;
     the index (the plant's error [rad], whether the law's rig has one and
@@ -282,7 +285,6 @@ def case_facts(prig, lrig, plant_ctrl, ctrl) -> dict:
     from ..plant import plant as _plant
 
     law = ctrl.law          # optimal.receding_mode.Receding
-    queue = getattr(plant_ctrl, "queue", [])
     tau = float(np.max([d.lag_s for d in lrig.dampers]))
     lp, ll = _plant.Plant(prig).line, _plant.Plant(lrig).line
 
@@ -297,7 +299,7 @@ def case_facts(prig, lrig, plant_ctrl, ctrl) -> dict:
     def lines(r):
         return int(r.sensing.encoder_lines) if r.sensing.real else None
 
-    return {"plant_delay_s": 1e-3 * len(queue),
+    return {"plant_delay_s": 1e-3 * getattr(plant_ctrl, "delay_periods", 0),
             "law_delay_s": float(law.s.delay_intervals * tau),
             "model_stiffness": ratio(ll.K, lp.K), "model_damping": ratio(ll.C, lp.C),
             "plant_modes": int(lp.n), "law_modes": int(ll.n),

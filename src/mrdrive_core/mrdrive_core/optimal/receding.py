@@ -528,7 +528,8 @@ class CausalState:
         wm, wt = float(sp[self._im]), float(sp[self._it])
         if self.prev is not None:
             t_p, wm_p, wt_p = self.prev
-            self._motor(t_p, wm_p, wm)
+            if self.observer != "model":   # the model observer's state carries the motor's
+                self._motor(t_p, wm_p, wm)
             self.theta_tool += self._tool_angle_step(wt_p, wt, t - t_p)
         self.prev = (t, wm, wt)
         self.zf = self.z + d.L @ (y - d.H @ self.z)

@@ -37,6 +37,16 @@ What the gate guarantees (docs/rig-driver.md, docs/topic-contract.md):
   negative or not finite makes the command invalid (rejected).
   ``max_planned_delay_s`` = 0 (the default here; the driver's parameter
   defaults to 0.01 s) ignores every declaration.
+* **timed commands** (``timed_commands``; default False here, the
+  driver's parameter defaults to true): a valid command that arrives
+  before ``state_stamp + planned_delay_s`` (its declared delay as counted
+  above) is held and takes effect then, over the period that starts at
+  that device time; one arriving later takes effect at once.  A command
+  answering a newer state supersedes the held ones planned for its time or
+  later (``control.timing``, the rule the batch core applies too).  So
+  the law's plan is what the device does whatever the transport delay, up
+  to the planned one.  Each held command is counted (``timed_holds``); the
+  fail-safe is released when the first one takes effect.
 * **time-out**: with no valid command for ``command_timeout_s`` of device
   time the k in effect is the off-state k_min (*fail-safe*, counted as a
   trip); the next valid command releases it.  Until the first valid
@@ -81,6 +91,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from mrdrive_core.control.registry import MODES
+from mrdrive_core.control.timing import TimedCommands
 
 #: the DamperCommand mode constants (MODE_OFF, MODE_PASSIVE, MODE_SEMI_ACTIVE,
 #: MODE_FEEDBACK, MODE_RECEDING, MODE_PLUGIN): the control registry's MODES;
@@ -128,7 +139,7 @@ class CommandGate:
     names : the rig's damper names; k_min, k_max : (n,) [N*m*s/rad];
     period_s : the device period [s]; command_timeout_s [s],
     slow_command_timeout_s [s], max_command_age_periods [1],
-    widen_age_to_periods [1] and max_planned_delay_s [s] may be changed at
+    widen_age_to_periods [1], max_planned_delay_s [s] and timed_commands may be changed at
     any time;
     counts : the dict the counts go to (valid, rejected, stale,
     failsafe_trips), shared with the driver's other counts;
@@ -145,6 +156,7 @@ class CommandGate:
     max_command_age_periods: float = 5.0
     widen_age_to_periods: float = 0.0
     max_planned_delay_s: float = 0.0
+    timed_commands: bool = False
     scale_command_timeout: bool = False
     command_every: int = 1
     counts: dict = field(default_factory=dict)
@@ -157,9 +169,11 @@ class CommandGate:
         self.k_max = np.asarray(self.k_max, dtype=float)
         for key in ("valid", "rejected", "stale", "failsafe_trips", "age_limit_widened",
                     "slow_holds", "scaled_holds", "planned_delay_commands",
-                    "planned_delay_capped"):
+                    "planned_delay_capped", "timed_holds"):
             self.counts.setdefault(key, 0)
         self.log_once = OnceLog(self.warn)
+        self._timed = TimedCommands()
+        self._taken = False   # a command has taken effect (in any run)
         self.reset()
 
     # -- the age limit -------------------------------------------------------
@@ -243,6 +257,7 @@ class CommandGate:
         self._window_max = 0.0                # oldest applied command of the window [periods]
         self._answered: deque[float] = deque(maxlen=RATE_WINDOW)  # states answered [s]
         self.scaled = False       # past command_timeout_s, within the scaled silence time-out
+        self._timed.reset()       # timed_commands: the commands held for their time
 
     # -- commands ------------------------------------------------------------
     def why_invalid(self, names: Sequence[str], k, mode: str,
@@ -306,8 +321,8 @@ class CommandGate:
         why = self.why_invalid(names, k, mode, planned_delay_s)
         if why is None and (not self._answered or state_t > self._answered[-1]):
             self._answered.append(state_t)
-        if why is None and self.is_stale(state_t, now_t,
-                                         self.counted_delay_s(planned_delay_s, now_t)):
+        delay = self.counted_delay_s(planned_delay_s, now_t) if why is None else 0.0
+        if why is None and self.is_stale(state_t, now_t, delay):
             self.counts["stale"] += 1
             self.log_once("stale", f"ignored a stale DamperCommand answering t = "
                           f"{state_t:.4f} s at t = {now_t:.4f} s (older than the age limit "
@@ -324,22 +339,36 @@ class CommandGate:
                           f"{self.k_text()} (rejected so far: {self.counts['rejected']})")
             return Verdict("rejected", why)
         # mode "off" is the paper's uncontrolled rig: k = 0, rings decoupled
-        self.k_cmd = None if mode == MODE_OFF else np.asarray(k, dtype=float)
+        value = None if mode == MODE_OFF else np.asarray(k, dtype=float)
         self.last_valid_t = now_t
         self.counts["valid"] += 1
-        if self.failsafe and self.counts["valid"] > 1:
+        self.holding = False
+        self.scaled = False
+        if self.timed_commands and not self._timed.offer(value, state_t + delay, now_t):
+            self.counts["timed_holds"] += 1    # takes effect at its time (k_in_effect)
+            return Verdict("valid")
+        self._take(value)
+        return Verdict("valid")
+
+    def _take(self, value) -> None:
+        """A valid command takes effect (k, or None: mode off)."""
+        self.k_cmd = value
+        if self.failsafe and self._taken:
             self.info("valid commands again: fail-safe released")
+        self._taken = True
         self.failsafe = False
         self.holding = False
         self.scaled = False
-        return Verdict("valid")
 
     # -- the k in effect -----------------------------------------------------
     def k_in_effect(self, now_t: float) -> np.ndarray:
         """The k [N*m*s/rad] to apply over the period from device time
         ``now_t`` [s]: the off-state k_min in fail-safe (tripped here when no
         valid command came for ``command_timeout_s``), zeros for mode off,
-        else the last valid command clipped to [k_min, k_max]."""
+        else the last valid command clipped to [k_min, k_max] (a held timed
+        command takes effect first when its time has come)."""
+        if self.timed_commands and self._timed.advance(now_t):
+            self._take(self._timed.value)
         limit = None if self.failsafe else self._timed_out(now_t)
         if limit is not None:
             self.failsafe = True

@@ -418,6 +418,7 @@ class DeviceLoop:
                   "commands with a planned delay total": self.counts["planned_delay_commands"],
                   "planned delays capped (max_planned_delay_s) total":
                       self.counts["planned_delay_capped"],
+                  "commands held for their planned time total": self.counts["timed_holds"],
                   "fail-safe held for a late controller total": self.counts["slow_holds"],
                   "command interval [periods]": self.gate.command_interval_periods,
                   "silence time-out in effect [s]": self.gate.silence_timeout_s,
