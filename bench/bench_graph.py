@@ -450,6 +450,10 @@ def main() -> int:
                     "run_graph's 120 s + 40 s per simulated s)")
     ap.add_argument("--json", action="store_true", help="print one JSON object only")
     args = ap.parse_args()
+    # the batch runs compute with one BLAS thread, as the nodes do
+    # (mrdrive_core.blas_threads: the pool's size changes mode receding's rounding)
+    from mrdrive_core.blas_threads import limit_blas_threads
+    limit_blas_threads()
 
     plant_params = dict(kv.split("=", 1) for kv in args.plant_param)
     if args.law_params is not None:

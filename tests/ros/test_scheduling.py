@@ -132,3 +132,39 @@ def test_a_permitted_request_covers_every_thread():
     assert [lv for lv, _ in res["lines"]] == ["info"]
     assert len(res["policies"]) >= 3   # main, the one before, the one after
     assert set(res["policies"]) == {res["fifo"]}
+
+
+@pytest.mark.parametrize("flag,expected", [(True, 20), (False, None)])
+def test_the_estimator_takes_the_default_only_with_realtime_scheduling(domain_id, flag,
+                                                                         expected):
+    """An estimator with ``realtime_scheduling`` false (a graph in mode
+    receding, whose controller does not read the spectra) asks for no
+    SCHED_FIFO priority; with the default it asks for the loop's."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.parameter import Parameter
+
+    from mrdrive_controller.estimator_node import EstimatorNode
+
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=domain_id)
+    try:
+        node = EstimatorNode(context=ctx, parameter_overrides=[
+            Parameter("realtime_scheduling", value=flag)])
+        try:
+            assert node.wants_realtime_scheduling is flag
+            assert sch.wanted_priority([node], {}) == (expected, True)
+        finally:
+            node.destroy_node()
+    finally:
+        ctx.try_shutdown()
+
+
+def test_a_graph_in_mode_receding_runs_its_estimator_without_the_default():
+    from mrdrive_launch.graph import estimator_defaults
+
+    assert estimator_defaults("receding") == {"realtime_scheduling": False}
+    assert estimator_defaults("receding", {"realtime_scheduling": True}) == {
+        "realtime_scheduling": True}
+    for mode in ("semi-active", "feedback", "passive", "plugin", "off"):
+        assert estimator_defaults(mode, {"decimation": 2}) == {"decimation": 2}

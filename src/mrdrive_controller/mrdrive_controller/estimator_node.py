@@ -42,6 +42,12 @@ PARAMS = [
           "<= decimation: fixed [1]",
           lo=1, hi=1000, read_only=True),
     MAX_ANSWER_AGE,
+    Param("realtime_scheduling", True, "take the loop's default SCHED_FIFO priority "
+          "(mrdrive_common.scheduling, MRDRIVE_SCHED_FIFO unset); false: run SCHED_OTHER, "
+          "for a graph whose controller does not read the spectra in time (mode receding "
+          "reads the states only: mrdrive run and mrdrive_launch.graph set it false then, "
+          "so that the estimator does not hold a core the controller's decisions need; "
+          "docs/performance.md)", read_only=True),
 ]
 
 class _Header(NamedTuple):
@@ -65,6 +71,12 @@ JUMP_LOG_PERIOD_S = 5.0
 class EstimatorNode(Node):
     """One node, one job: measured speeds in, excitation line spectra out."""
 
+    @property
+    def wants_realtime_scheduling(self) -> bool:
+        """Whether the default SCHED_FIFO priority applies
+        (mrdrive_common.scheduling): parameter ``realtime_scheduling``."""
+        return getattr(self, "_realtime_scheduling", True)
+
     @reports_config_errors
     def __init__(self, **node_kwargs):
         super().__init__("estimator", **node_kwargs)
@@ -74,6 +86,7 @@ class EstimatorNode(Node):
         self.cfg = estimator_config(rig)
         self.state = est.EstimatorState()
         self.decimation = int(p["decimation"])
+        self._realtime_scheduling = bool(p["realtime_scheduling"])
         # only from decimation 1: a decimation above 1 is the plant's command_every, whose
         # states a lockstep plant waits on (and in a lockstep burst of command_every states
         # the newest /clock runs ahead of the states: they would look late)

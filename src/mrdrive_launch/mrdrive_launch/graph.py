@@ -32,6 +32,24 @@ class GraphRun:
     log_dir: Path
 
 
+#: controller modes whose law reads the states only, never the spectra in time:
+#: their graph's estimator runs SCHED_OTHER (its ``realtime_scheduling`` false)
+STATE_ONLY_MODES = ("receding",)
+
+
+def estimator_defaults(mode: str, estimator_params: dict | None = None) -> dict:
+    """The estimator's parameters of a graph in controller mode ``mode``:
+    ``estimator_params``, and ``realtime_scheduling`` false in a mode of
+    ``STATE_ONLY_MODES`` unless they set it (in mode receding the estimator's
+    spectra are recorded, not read by the controller; at the loop's FIFO
+    priority the estimator took the core the decisions needed:
+    docs/performance.md, "Realtime receding on the eighth stop's machine")."""
+    out = dict(estimator_params or {})
+    if mode in STATE_ONLY_MODES:
+        out.setdefault("realtime_scheduling", False)
+    return out
+
+
 def run_graph(rig: str, mode: str, duration_s: float, out_dir: Path, *,
               time_mode: str = "lockstep", model: str = "hybrid", domain_id: int | None = None,
               name: str | None = None, timeout_s: float | None = None,
@@ -96,7 +114,7 @@ def run_graph(rig: str, mode: str, duration_s: float, out_dir: Path, *,
                      f"mode:={mode}",
                      *[a for k, v in (controller_params or {}).items()
                        for a in ("-p", f"{k}:={_param_text(v)}")]]
-        est = ctl + [a for k, v in (estimator_params or {}).items()
+        est = ctl + [a for k, v in estimator_defaults(mode, estimator_params).items()
                      for a in ("-p", f"{k}:={_param_text(v)}")]
         if combined:
             procs.append(sup.start("estimator_controller", "mrdrive_controller",
