@@ -140,6 +140,7 @@ def run(args) -> int:
             law = rc.law
             out["receding"] = {"decision": law.decision, "horizon": law.horizon,
                                "phase": law.phase, "delay_s": law.delay_s,
+                               "lead_s": float(law.law.lead_periods * law.law.period_s),
                                "index": bool(rig.sensing.tool_index),
                                "phase_read_rad": law.law.est.phase_rad}
         if spread is not None:

@@ -128,14 +128,20 @@ def test_without_gaps_the_decisions_are_every_tau():
 def test_the_receding_mode_declares_the_delay_it_plans_for():
     """``planned_delay_s``: with ``delay_s`` one lag the command returned at a
     decision is planned for one lag later, at the states after it for what
-    is left of that lag, then 0 (it acts); without ``delay_s``: always 0.
-    The mode answers the newest of a backlog (``answers_newest``)."""
+    is left of that lag, then 0 (it acts); the default lead ("auto": one lag
+    less one period, 4 ms) plans each decision's command for its instant,
+    4 ms after the state it answers (the first decision at t = 0, the next
+    at 1 ms for the instant 5 ms), then what is left; with ``lead_s`` 0 and
+    no ``delay_s``: always 0.  The mode answers the newest of a backlog
+    (``answers_newest``)."""
     from mrdrive_core.control.controllers import control_setup, law_context
 
     rig = _rig()
     ctx = law_context(rig, control_setup(rig))
-    for delay, want in ((0.005, [5.0, 4.0, 3.0, 2.0, 1.0, 5.0]), (0.0, [0.0] * 6)):
-        law = receding_mode.Receding(horizon=2, max_iter=1, delay_s=delay, decision="full")
+    for params, want in (({"delay_s": 0.005}, [5.0, 4.0, 3.0, 2.0, 1.0, 5.0]),
+                         ({}, [4.0, 4.0, 3.0, 2.0, 1.0, 0.0]),
+                         ({"lead_s": 0.0}, [0.0] * 6)):
+        law = receding_mode.Receding(horizon=2, max_iter=1, decision="full", **params)
         law.start(ctx)
         assert law.answers_newest
         got = []

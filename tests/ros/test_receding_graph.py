@@ -8,9 +8,10 @@ so that the run passes it and the law measures the phase and replays its
 observer inside the run.  Twice: with today's decision (the full model,
 L-BFGS-B) and with a fast one (``horizon_fast``'s reduced model and
 real-time iteration, law parameter ``decision``), whose reduced horizon
-model switches to the measured phase too.  And once with a lead of 3 ms
-(law parameter ``lead_s``): its commands declare a planned delay that the
-plant's gate waits for (``timed_commands``), as the batch core does
+model switches to the measured phase too.  Both run the default lead of
+4 ms ("auto"), and once more with a lead of 3 ms (law parameter
+``lead_s``): the commands declare a planned delay that the plant's gate
+waits for (``timed_commands``), as the batch core does
 (``control.timing``), so the runs are still equal bit for bit."""
 from __future__ import annotations
 
@@ -79,7 +80,8 @@ def test_receding_lockstep_graph_equals_the_batch_run(rig_file, recorded_recedin
                                        duration_s=DURATION, output_rate_hz=1000.0,
                                        measured=True, law_params=LAW_PARAMS[decision])
     assert isinstance(ctrl.law.law.law, horizon_fast.RTILaw) == (decision != "full")
-    assert ctrl.law.law.lead_periods == (3 if decision == "lead" else 0)
+    # the default lead ("auto": one 5 ms lag less one 1 ms period), or the given 3 ms
+    assert ctrl.law.law.lead_periods == (3 if decision == "lead" else 4)
     assert set(log.command_modes) == {"receding"}
     assert_recording_equals_batch(log, batch, ctrl)
     est = ctrl.law.law.est

@@ -68,7 +68,8 @@ PARAMS = [
     Param("law_params", "", "mode plugin (and mode receding, the built-in law without a "
           "compiled form): the law's own parameters, one JSON/YAML mapping passed as "
           "keyword arguments to its class (e.g. '{c: 2.0}'; receding: horizon, max_iter, "
-          "past_s [s], delay_s [s], lead_s [s], estimate_lead, phase, decision)", read_only=True),
+          "past_s [s], delay_s [s], lead_s [s] or \"auto\" (the default: one actuator lag "
+          "less one control period), estimate_lead, phase, decision)", read_only=True),
     Param("law_budget_s", 0.001, "mode plugin: wall-clock time one law call may take (the "
           "control period); a slower call is a failure, its answer dropped; 0 = not "
           "checked [s]", lo=0.0, hi=60.0, read_only=True),

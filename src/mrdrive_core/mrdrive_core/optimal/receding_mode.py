@@ -48,6 +48,10 @@ def decision_settings(decision: str) -> _rh.RecedingSettings:
     return replace(_rh.DEFAULT_SETTINGS, **_hf.VARIANTS[decision][1])
 
 
+#: law parameter ``lead_s``'s default: one actuator lag less one control period
+AUTO = "auto"
+
+
 def _whole(name, v):
     if v is not None and (isinstance(v, bool) or not isinstance(v, int) or v < 1):
         raise ValueError(f"law_params.{name}: must be a whole number >= 1, got {v!r}")
@@ -82,10 +86,15 @@ class Receding:
         actuator's lag, as configured [s] (0; rounded to whole actuator
         lags, ``RecedingSettings.delay_intervals``);
     lead_s : a transport delay shorter than one actuator lag, in whole
-        control periods [s] (0): each decision is made that much before its
-        instant from the observer's state predicted over it
-        (``receding.CausalLaw.set_lead``); for a realtime graph, whose
-        commands reach the plant a few ms after their state;
+        control periods [s], or "auto" (the default): each decision is made
+        that much before its instant from the observer's state predicted
+        over it (``receding.CausalLaw.set_lead``), and its command declares
+        the instant (``planned_delay_s``), where a device with timed
+        commands applies it (``control.timing``), so a transport delay up to
+        the lead does not move it.  "auto": one actuator lag less one
+        control period (4 ms at the rigs' 5 ms lag and 1 ms), 0 with
+        ``delay_s`` or without observer "model"; 0: decide at the instant
+        (the law before 2026-12-25);
     estimate_lead : the lead follows the command's delay estimated online
         from the rings' response (``receding.OnlineDelay``), from ``lead_s``
         until it has settled (False);
@@ -107,16 +116,20 @@ class Receding:
     def __init__(self, horizon: int | None = None, max_iter: int | None = None,
                  past_s: float = _rh.DEFAULT_SETTINGS.past_s, delay_s: float = 0.0,
                  phase: str = "measured", decision: str = DEFAULT_DECISION, make=None,
-                 lead_s: float = 0.0, estimate_lead: bool = False):
+                 lead_s: float | str = AUTO, estimate_lead: bool = False):
         if not isinstance(decision, str) or decision not in decisions():
             raise ValueError(f"law_params.decision: must be one of {list(decisions())}, "
                              f"got {decision!r}")
         _whole("horizon", horizon)
         _whole("max_iter", max_iter)
         for name, v in (("past_s", past_s), ("delay_s", delay_s), ("lead_s", lead_s)):
+            if name == "lead_s" and isinstance(v, str) and v == AUTO:
+                continue
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not v >= 0 \
                     or not np.isfinite(v):
-                raise ValueError(f"law_params.{name}: must be a number >= 0 [s], got {v!r}")
+                also = ' or "auto"' if name == "lead_s" else ""
+                raise ValueError(f"law_params.{name}: must be a number >= 0 [s]{also}, "
+                                 f"got {v!r}")
         if phase not in _rh.PHASES:
             raise ValueError(f"law_params.phase: must be one of {_rh.PHASES}, got {phase!r}")
         base = decision_settings(decision)
@@ -124,7 +137,7 @@ class Receding:
         self.horizon = base.horizon if horizon is None else int(horizon)
         self.max_iter = base.max_iter if max_iter is None else int(max_iter)
         self.past_s, self.delay_s, self.phase = float(past_s), float(delay_s), phase
-        self.lead_s = float(lead_s)
+        self.lead_s = AUTO if isinstance(lead_s, str) else float(lead_s)
         if not isinstance(estimate_lead, bool):
             raise ValueError(f"law_params.estimate_lead: must be true or false, got "
                              f"{estimate_lead!r}")
@@ -164,12 +177,23 @@ class Receding:
         else:
             law = _hf.make_controller(self.rig, self.decision, self.s, period_s=self.period_s,
                                       r_off=self.r_off, phase=self.phase, changes=False)
-        if self.lead_s or self.estimate_lead:
+        lead = self.lead_for(law)
+        if lead or self.estimate_lead:
             try:
-                law.set_lead(self.lead_s, estimate=self.estimate_lead)
+                law.set_lead(lead, estimate=self.estimate_lead)
             except ValueError as exc:
                 raise ValueError(f"law_params.lead_s: {exc}") from None
         return law
+
+    def lead_for(self, law) -> float:
+        """The lead [s] of ``law`` (a CausalLaw): ``lead_s``, or for "auto"
+        one actuator lag less one control period (0 with a whole-lag delay
+        ``delay_s`` or an observer other than "model")."""
+        if self.lead_s != AUTO:
+            return float(self.lead_s)
+        if self.s.delay_intervals or law.est.observer != "model":
+            return 0.0
+        return max(0, int(law.every) - 1) * float(law.period_s)
 
     def warm_up(self) -> None:
         """Pay a process's first-time costs before the first state
