@@ -20,7 +20,9 @@ keeps its 1 ms periods beside other busy processes (docs/performance.md).
   9 675 at a load of 14), and at priority 5 it recorded 0 of 2 629 of a
   receding run.  A node that runs lockstep (``wants_realtime_scheduling``
   False: the plant in time mode lockstep) takes no default: it has no
-  deadline to keep, and a lockstep graph runs flat out.
+  deadline to keep, and a lockstep graph runs flat out; neither does an
+  estimator with ``realtime_scheduling`` false (a graph in mode receding,
+  whose controller does not read the spectra: ``mrdrive_launch.graph``).
 * ``MRDRIVE_SCHED_FIFO=off`` (or ``0``, ``none``, empty): no node asks.
 * ``MRDRIVE_SCHED_FIFO="plant=20,estimator=10"``: exactly the named nodes
   at those priorities (1-99), whatever their time mode.
