@@ -1,22 +1,19 @@
 """One BLAS thread per node process (threadpoolctl).
 
-NumPy's and SciPy's OpenBLAS start a pool of one thread per core.  In a
-node graph on a 2-core machine that pool is harmful: each node is one
-executor thread; a BLAS call above OpenBLAS's size threshold wakes the
-pool, whose threads then spin waiting for the next call, and under the
-graph's SCHED_FIFO (mrdrive_common.scheduling, inherited by every thread
-the process starts) a spinning thread of one node takes the core another
-node's callback needs.  Mode receding's controller (matrix products of the
-horizon model every state) burned about 1 ms of CPU per 1 ms state with the
-default pool; docs/performance.md ("Realtime receding on the eighth stop's
-machine") has the figures with one thread.
-
-A second effect: the pool's size changes the floating-point rounding of
-those products (OpenBLAS splits them differently), and mode receding's
-figure depends on that rounding by up to a few points (docs/control.md
-"How much rounding moves the figure").  The batch studies' workers run
-with one thread as well (``experiments.sweep.WORKER_BLAS_THREADS``), so a
-node with one thread computes as they do.
+NumPy's and SciPy's OpenBLAS start a pool of one thread per core.  Mode
+receding's figure depends on the rounding of its matrix products, and the
+pool's size changes that rounding (OpenBLAS splits a product differently):
+the same batch run gave 55.25 % of off with 2 threads and 52.01 % with 1
+(reverse, 4 ms lead; docs/control.md, "How much rounding moves the
+figure").  So a node must compute with the pool the batch runs use: the
+sweep's workers run one thread (``experiments.sweep.WORKER_BLAS_THREADS``),
+and so do the nodes and the test process, so that a lockstep graph equals
+its batch run bit for bit.  One thread also costs less CPU here: the batch
+law took 0.40-0.52 s of CPU per simulated second with one thread against
+0.76-0.79 s with two (2026-12-25, one process, nothing else running); in
+the realtime graph the controller's CPU per state did not change
+measurably (0.84-0.91 against 0.87-0.90 ms; docs/performance.md,
+"Realtime receding on the eighth stop's machine").
 
 ``MRDRIVE_NODE_BLAS_THREADS`` (default 1) sets the pool size; 0 leaves the
 libraries' own default.
