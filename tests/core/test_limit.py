@@ -4,6 +4,7 @@ measure's filter operator, and the optimiser's guarantees (never worse than
 its start, inside the device range), the disk cache."""
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -228,6 +229,34 @@ def test_a_cache_miss_starts_from_the_earlier_schedule(rig, tmp_path, monkeypatc
     assert second.objective <= first.objective + 1e-9
     cold = limit_runs.limit_for(rig, max_iter=4, workers=1, refresh=True, **s)
     assert list(cold.starts) == ["k_max"]
+
+
+def test_an_earlier_schedule_of_another_problem_starts_nothing(rig, tmp_path, monkeypatch):
+    """The warm start is the same problem's only: a rig of the same name at
+    another load phase (or with another parameter) and the same settings is
+    another problem, and a file without a problem key starts nothing."""
+    from mrdrive_core.experiments.phases import load_phase_rig
+
+    monkeypatch.setenv("MRDRIVE_CACHE", str(tmp_path))
+    s = limit.LimitSettings(duration_s=0.1, window_s=0.1, interval_s=0.01, starts=("k_max",))
+    other = load_phase_rig(rig, 1.0)
+    assert other.name == rig.name
+    assert limit_runs.problem_key(rig, s) != limit_runs.problem_key(other, s)
+    assert limit_runs.problem_key(rig, s) == \
+        limit_runs.problem_key(rig, limit.LimitSettings(**{**s.__dict__, "max_iter": 7}))
+    res = limit.LimitResult(rig=rig.name, times=[0.0], k=[[1.0, 1.0]], interval_s=0.01,
+                            lag_s=0.005, ring_inertia_kgm2=[], dynamic_percent_of_off=50.0,
+                            total_percent_of_off=60.0, peaks_over_mn={}, objective=50.0,
+                            iterations=1, history=[], starts={}, best_start="k_max",
+                            settings=limit.settings_dict(s),
+                            problem_key=limit_runs.problem_key(rig, s))
+    d = limit_runs.cache_dir()
+    d.mkdir(parents=True)
+    (d / "limit-a.json").write_text(json.dumps(res.as_dict()))
+    assert limit_runs.previous_schedule(rig, s)[1] == "limit-a.json"
+    assert limit_runs.previous_schedule(other, s) is None
+    (d / "limit-a.json").write_text(json.dumps({**res.as_dict(), "problem_key": ""}))
+    assert limit_runs.previous_schedule(rig, s) is None
 
 
 def test_limit_for_reads_the_cache_the_second_time(rig, tmp_path, monkeypatch):

@@ -15,6 +15,7 @@ Units: k in N m s/rad, times in s; measures in %.
 """
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import threading
@@ -96,23 +97,36 @@ def _optimise_fresh(rig, settings, name, K0):
 _SOLVER_FIELDS = ("max_iter", "starts", "stop_points", "stop_window")
 
 
+def problem_key(rig, settings) -> str:
+    """sha256 (24 hex) of what defines the limit's problem: the rig's content
+    (``io.diskcache.rig_fingerprint``: a rig at another load phase, or with
+    any other parameter changed, is another problem) and the settings but
+    ``_SOLVER_FIELDS``; not the code's version."""
+    from ..io.diskcache import rig_fingerprint
+
+    want = {k: v for k, v in settings_dict(settings).items() if k not in _SOLVER_FIELDS}
+    h = hashlib.sha256(rig_fingerprint(rig).encode())
+    h.update(json.dumps(want, sort_keys=True).encode())
+    return h.hexdigest()[:24]
+
+
 def previous_schedule(rig, settings) -> tuple | None:
     """(K (n_int, nd), file name) of the newest earlier limit in
-    ``cache_dir()`` of a rig of the same name and the same problem settings
-    (any code version, any solver settings), or None: a warm start (the
-    optimiser still runs on the current code, from there)."""
+    ``cache_dir()`` of the same problem (``problem_key``: the same rig
+    content and problem settings, any code version, any solver settings),
+    or None: a warm start (the optimiser still runs on the current code,
+    from there).  Files written without a problem key start nothing."""
     d = cache_dir()
     if d is None or not d.is_dir():
         return None
-    want = {k: v for k, v in settings_dict(settings).items() if k not in _SOLVER_FIELDS}
+    want = problem_key(rig, settings)
     files = [f for f in d.glob("limit-*.json") if not f.name.startswith("limit-task-")]
     for f in sorted(files, key=lambda f: f.stat().st_mtime, reverse=True):
         try:
             r = json.loads(f.read_text())
-            s = {k: v for k, v in r["settings"].items() if k not in _SOLVER_FIELDS}
-            if r["rig"] == rig.name and s == want:
+            if r.get("problem_key") == want:
                 return np.asarray(r["k"], dtype=float), f.name
-        except (OSError, ValueError, KeyError, TypeError):
+        except (OSError, ValueError, KeyError, TypeError, AttributeError):
             continue
     return None
 
@@ -171,7 +185,7 @@ def compute_limits(cases, workers: int = 2, log=None, scheduler: str | None = No
                                                   "iterations", "evaluations", "history",
                                                   "elapsed_s", "message")} for o in mine},
             best_start=best["name"], best_constant=bc, settings=settings_dict(s),
-            elapsed_s=time.perf_counter() - t0))
+            elapsed_s=time.perf_counter() - t0, problem_key=problem_key(base, settings)))
     return results
 
 
@@ -285,4 +299,4 @@ def cached_limit(rig, lag_s: float | None = None, duration_s: float = WINDOW_S,
 
 
 __all__ = ["CACHE_STAGES", "cache_dir", "cache_key", "cached_limit", "compute_limit",
-           "compute_limits", "limit_for", "limits_for", "previous_schedule"]
+           "compute_limits", "limit_for", "limits_for", "previous_schedule", "problem_key"]

@@ -347,7 +347,10 @@ class LimitResult:
     per start {objective, start_objective, iterations, history, elapsed_s};
     best_start; best_constant {k, objective}; settings; elapsed_s : wall
     time of the computation [s]; cache : the file it was read from or
-    stored to (``experiments.limit_runs``).
+    stored to (``experiments.limit_runs``); problem_key : what the problem
+    is (the rig's content and the settings that define the problem, not
+    the code's version nor the solver's settings; "" in files written
+    before it): an earlier schedule warm-starts only the same problem.
     """
 
     rig: str
@@ -368,6 +371,7 @@ class LimitResult:
     settings: dict = field(default_factory=dict)
     elapsed_s: float = 0.0
     cache: str = ""
+    problem_key: str = ""
 
     def as_dict(self) -> dict:
         return asdict(self)
