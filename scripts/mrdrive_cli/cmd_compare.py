@@ -56,6 +56,10 @@ def add_arguments(p) -> None:
                    help="leave out the 8 load phases of the scoreboard (every mode again "
                         "with the tool's steps at (2j+1) pi/8, disjoint from the tuning "
                         "phases; about 8 times the run time of the modes): load phase 0 only")
+    p.add_argument("--limit-phases", action="store_true",
+                   help="add the offline limit at the 8 load phases too (8 optimisations, "
+                        "each cached on disk: about 100 s per rig on 2 cores with the "
+                        "adjoint's kernels compiled, docs/limit.md)")
     jobs.scheduler_option(p, what="the 8 load phases and the limit's starts")
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
     p.add_argument("--plot", metavar="DIR",
@@ -68,6 +72,9 @@ def run(args) -> int:
     from mrdrive_core.experiments import closed_loop, figures
     from mrdrive_core.model.sections import CONTROL
 
+    if args.limit_phases and (args.no_limit or args.no_phases):
+        raise checks.UsageError("--limit-phases: given with "
+                                + ("--no-limit" if args.no_limit else "--no-phases"))
     rig = checks.load_rig(args.rig)
     checks.need_dampers(rig, "compare (passive and semi-active runs)")
     duration = args.duration or CONTROL.get(rig.control, "duration_s")
@@ -126,6 +133,9 @@ def run(args) -> int:
                                               model=args.model, law=args.law or None,
                                               law_params=args.law_params if args.law
                                               else None, receding_params=receding_params,
+                                              limit=args.limit_phases and "limit" in cmp.modes,
+                                              limit_log=lambda msg: print(
+                                                  f"compare: limit: {msg}", file=sys.stderr),
                                               **({} if args.rate is None
                                                  else {"output_rate_hz": args.rate}))
     if args.plot:

@@ -166,6 +166,8 @@ FILE_CASES = [
     (["report", "{d}"], "{d}: is a folder, not a recording"),
     (["replay", "{d}"], "is a folder, not a recording"),
     (["compare", "--rig", "{d}"], "rig: is a folder, not a rig file"),
+    (["compare", "--limit-phases", "--no-limit"], "--limit-phases: given with --no-limit"),
+    (["compare", "--limit-phases", "--no-phases"], "--limit-phases: given with --no-phases"),
     (["report", "{d}/states.mcap", "{d}/states.mcap"], "{d}/states.mcap: given twice"),
     (["recover", "{d}/text.mcap"], "not an MCAP file"),
     (["fatigue", "--mcap", "{d}/empty.mcap"], "--mcap"),

@@ -12,10 +12,10 @@ know the rig, not the run); mode ``receding`` measures each run's phase
 from the tool's index mark (``sensing.tool_index`` of the rig file; its law
 parameter ``phase: given`` would be given it), as at phase 0.
 
-The offline limit is not in the spread: it is one optimisation per run
-(1-1.5 min of CPU per rig and phase from a cold cache, its two starts on 2
-cores, ``experiments.limit_runs``), so its 8 phases would cost 8-12 min of
-CPU per rig; it stays at phase 0.
+The offline limit is in the spread only when asked (``limit=True``,
+``limit_phase_spread``): it is one optimisation per phase (its two starts
+each, ``experiments.limit_runs``, cached on disk per phase), about 100 s
+per rig for the 8 phases on 2 cores with the adjoint's kernels compiled.
 
 The phases fan out over ``sweep.map_parallel`` (``workers`` processes, or
 the Dask cluster of ``scheduler``).
@@ -30,8 +30,12 @@ from .phases import SCORE_PHASES, TUNING_PHASES, load_phase_rig
 from .sweep import map_parallel
 
 #: why the limit has no phase-averaged figure (the JSON's ``limit_note``)
-LIMIT_NOTE = ("the limit is at phase 0 only: one optimisation per run costs 1-1.5 min of "
-              "CPU per rig and phase on 2 cores, 8-12 min for the 8 phases")
+LIMIT_NOTE = ("the limit is at phase 0 only: its 8 phases are 8 optimisations, about 100 s per "
+              "rig on 2 cores the first time (compare --limit-phases)")
+#: what the phase-averaged limit is (``limit_note`` when it ran)
+LIMIT_PHASES_NOTE = ("the limit at each load phase is that phase's own offline optimum (the "
+                     "best open-loop k(t), limit_runs.limits_for): a schedule that knows the "
+                     "run in advance, the bound for every law at that phase")
 
 
 def _phase_task(task) -> dict:
@@ -46,17 +50,46 @@ def _phase_task(task) -> dict:
     return {m: float(s.dynamic_percent_of_off) for m, s in cmp.modes.items()}
 
 
+def _spread(values) -> dict:
+    v = np.asarray(values, dtype=float)
+    return {"mean": float(v.mean()), "min": float(v.min()), "max": float(v.max()),
+            "percent": v.tolist()}
+
+
+def limit_phase_spread(rig, *, phases=SCORE_PHASES, workers: int = 2,
+                       scheduler: str | None = None, refresh: bool = False, log=None,
+                       **settings_kw) -> dict:
+    """The offline limit at each load phase: {"mean", "min", "max": dynamic
+    % of that phase's own uncontrolled run, "percent": [% per phase]}.
+
+    One ``optimal.limit`` optimisation per phase (``limit_runs.limits_for``:
+    every phase's starts fan out together over ``workers`` processes or the
+    Dask cluster of ``scheduler``; each phase's result is cached on disk as
+    the phase-0 limit is).  ``settings_kw``: ``LimitSettings`` fields (e.g.
+    ``lag_s``).  The rig must have viscous dampers (the adjoint's actuator)."""
+    from ..optimal.limit import LimitSettings
+    from .limit_runs import limits_for
+
+    settings = LimitSettings(**settings_kw)
+    res = limits_for([(load_phase_rig(rig, float(p)), settings) for p in phases], workers,
+                     refresh, log, scheduler)
+    return _spread([r.dynamic_percent_of_off for r in res])
+
+
 def load_phase_spread(rig, modes, *, phases=SCORE_PHASES, workers: int = 2,
                       scheduler: str | None = None,
                       duration_s: float | None = None, model: str = "hybrid",
                       window_s: float = WINDOW_S, law: str | None = None,
-                      law_params=None, receding_params=None, **sim_kw) -> dict:
+                      law_params=None, receding_params=None, limit: bool = False,
+                      limit_log=None, **sim_kw) -> dict:
     """The modes of ``compare`` (must include "off") at each load phase.
 
     Returns {"phases_rad": [...], "tuning_phases_rad": [...], "modes":
     {mode: {"mean", "min", "max": dynamic % of off, "percent": [% per
     phase]}}, "limit_note"}; ``law`` / ``law_params`` / ``receding_params`` /
     ``sim_kw`` as ``compare``'s (mode "plugin" with a law, mode receding).
+    ``limit``: add mode "limit", ``limit_phase_spread`` at the same phases
+    (``limit_log``: its progress lines).
     """
     phases = [float(p) for p in phases]
     sim_kw.setdefault("output_rate_hz", MEASURE_RATE_HZ)   # RMS figures only: no peaks
@@ -64,10 +97,9 @@ def load_phase_spread(rig, modes, *, phases=SCORE_PHASES, workers: int = 2,
               law_params=law_params, receding_params=receding_params, **sim_kw)
     outs = map_parallel(_phase_task, [(rig, p, tuple(modes), kw) for p in phases],
                         workers, label="load phases", scheduler=scheduler)
-    table = {}
-    for mode in outs[0]:
-        v = np.array([o[mode] for o in outs], dtype=float)
-        table[mode] = {"mean": float(v.mean()), "min": float(v.min()), "max": float(v.max()),
-                       "percent": v.tolist()}
+    table = {mode: _spread([o[mode] for o in outs]) for mode in outs[0]}
+    if limit:
+        table["limit"] = limit_phase_spread(rig, phases=phases, workers=workers,
+                                            scheduler=scheduler, log=limit_log)
     return {"phases_rad": phases, "tuning_phases_rad": [float(p) for p in TUNING_PHASES],
-            "modes": table, "limit_note": LIMIT_NOTE}
+            "modes": table, "limit_note": LIMIT_PHASES_NOTE if limit else LIMIT_NOTE}
