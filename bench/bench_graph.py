@@ -52,6 +52,15 @@ as % of the batch core's uncontrolled run over the paper's window (the
 recorded states; skipped ones interpolated), beside the batch core's run of
 the same mode and law parameters; the controller's decision cost (its CPU
 per command) is in ``cpu_per_state_s`` and ``controller_cpu_per_command_s``.
+``--load-phases``: the runs (and their scores) again at each of the
+scoreboard's 8 load phases (``experiments.phases.SCORE_PHASES``, the rig
+file written with ``load.phase_rad`` changed), scored against each phase's
+own uncontrolled run; ``load_phases`` in the JSON has every phase's runs and
+score, and the mean, min and max per run spec of the graph's and the batch
+core's figures over the phases, beside the offline limit's at the same
+phases (``scoreboard.limit_phase_spread``: from the disk cache, else
+computed after the graph runs, about 100-140 s on 2 cores; ``--no-limit``:
+only from the cache).
 A receding controller can take over a minute to build on a loaded machine;
 the plant starts anyway after ``start_timeout_s`` (60 s), so give it
 ``--plant-param start_timeout_s=900.0``.
@@ -60,6 +69,7 @@ Usage: source scripts/env.sh && python bench/bench_graph.py [--duration 2]
            [--runs realtime:1:1,lockstep:1:10] [--floor-loops 2000] [--timer-floor 30] [--json]
            [--plant-param joint_states_every=10 ...] [--no-batch] [--hogs 1,3] [--no-floor]
            [--mode receding --law-params '{"horizon": 20}' --score] [--rig FILE]
+           [--load-phases [--no-limit]]
 (DDS stays on loopback; domains 150-159.)
 """
 from __future__ import annotations
@@ -177,7 +187,7 @@ SCHED_OPTIONS = {
 
 def graph_run(spec: str, duration: float, out: Path, domain: int, rig: str, mode: str,
               plant_params: dict, hogs: int = 0, controller_params: dict | None = None,
-              timeout_s: float | None = None, repeat: int = 0) -> dict:
+              timeout_s: float | None = None, repeat: int = 0, tag: str = "") -> dict:
     from mrdrive_launch.graph import run_graph
 
     tm, period_ms, every, *opt = spec.split(":")
@@ -203,7 +213,8 @@ def graph_run(spec: str, duration: float, out: Path, domain: int, rig: str, mode
             time.sleep(5.0)
         load = load1()
         r = run_graph(rig, mode, duration, out, time_mode=tm, domain_id=domain,
-                      name=f"{spec.replace(':', '_')}_hogs{hogs}" + (f"_{repeat}" if repeat else ""), control_period_s=period,
+                      name=(f"{tag}_" if tag else "") + f"{spec.replace(':', '_')}_hogs{hogs}"
+                      + (f"_{repeat}" if repeat else ""), control_period_s=period,
                       command_every=every, plant_params=params, combined="c" in opt,
                       estimator_params=est_params, controller_params=controller_params,
                       timeout_s=timeout_s)
@@ -356,6 +367,66 @@ def _ratio(a, b):
     return None if a is None or not b else a / b
 
 
+def phase_rig_files(rig_arg: str, out: Path) -> list[tuple[float, str]]:
+    """[(phase [rad], rig file)] of ``rig_arg`` at each of the scoreboard's
+    load phases, written under ``out``."""
+    import yaml
+    from mrdrive_core.experiments.phases import SCORE_PHASES, load_phase_rig
+    from mrdrive_core.model.rig import load_rig
+
+    base = load_rig(rig_arg)
+    files = []
+    for j, phase in enumerate(SCORE_PHASES):
+        rig = load_phase_rig(base, phase)
+        path = out / f"rig-phase{j}.yaml"
+        path.write_text(yaml.safe_dump(dict(rig.data, name=rig.name)))
+        files.append((float(phase), str(path)))
+    return files
+
+
+def _stats(values: list) -> dict | None:
+    v = [float(x) for x in values if x is not None]
+    if not v:
+        return None
+    return {"mean": sum(v) / len(v), "min": min(v), "max": max(v), "percent": v}
+
+
+def phase_summary(rig_arg: str, phases: list, limit: bool = True) -> dict:
+    """Over the load phases' results [{"phase_rad", "runs", "score"}]: per run
+    spec the mean, min and max of its graph figure (the mean of its scored
+    runs at each phase), the batch core's figure likewise, and the offline
+    limit's at the same phases (``scoreboard.limit_phase_spread``: read from
+    the disk cache, else computed now, after every graph run; ``limit``
+    False: only when all of them are in the cache, else None)."""
+    from mrdrive_core.experiments import scoreboard
+    from mrdrive_core.experiments.limit_runs import cached_limit
+    from mrdrive_core.experiments.phases import load_phase_rig
+    from mrdrive_core.model.rig import load_rig
+
+    per_spec: dict = {}
+    for ph in phases:
+        scored: dict = {}
+        for r in (ph["score"] or {}).get("runs", []):
+            if r and r.get("percent_of_off") is not None:
+                scored.setdefault(r["run"], []).append(r["percent_of_off"])
+        for spec, v in scored.items():
+            per_spec.setdefault(spec, []).append(sum(v) / len(v))
+    base = load_rig(rig_arg)
+    angles = [ph["phase_rad"] for ph in phases]
+    cached = all(cached_limit(load_phase_rig(base, a)) is not None for a in angles)
+    lim, note = None, ("not every phase's limit is in the disk cache (run without "
+                       "--no-limit, or scripts/mrdrive compare --limit-phases)")
+    if cached or limit:
+        print(f"bench_graph: the offline limit at {len(angles)} load phases "
+              f"({'cached' if cached else 'computing: about 100-140 s on 2 cores'}) ...",
+              file=sys.stderr)
+        lim = scoreboard.limit_phase_spread(base, phases=angles)
+        note = "each phase's own offline limit (scoreboard.limit_phase_spread)"
+    return {"graph": {spec: _stats(v) for spec, v in per_spec.items()},
+            "batch": _stats([(ph["score"] or {}).get("batch_percent_of_off") for ph in phases]),
+            "limit": lim, "limit_note": note}
+
+
 def print_table(result: dict) -> None:
     f = result["floor"]
     print(f"{result['rig']} / {result['mode']}, {result['duration_s']:g} s simulated per run")
@@ -407,6 +478,16 @@ def print_table(result: dict) -> None:
                 continue
             print(f"  {r['run']} hogs {r['hogs']}: {r['percent_of_off']:.2f} "
                   f"({r['interpolated_states']} skipped states interpolated)")
+    lp = result.get("load_phase_summary")
+    if lp:
+        def fmt(x):
+            return "-" if not x else f"{x['mean']:.2f} ({x['min']:.2f}-{x['max']:.2f})"
+        print(f"over the {len(result['load_phases'])} load phases, mean (min-max) dynamic "
+              f"RMS % of off: batch core {fmt(lp['batch'])}; limit {fmt(lp['limit'])}")
+        for spec, x in lp["graph"].items():
+            print(f"  {spec}: {fmt(x)}")
+        if lp["limit"] is None:
+            print(f"  ({lp['limit_note']})")
     if result.get("batch_sim_s_per_wall_s"):
         print(f"batch core (plant + estimator + eq. 9 every 1 ms): "
               f"{result['batch_sim_s_per_wall_s']:.2f} sim s per wall s")
@@ -448,6 +529,13 @@ def main() -> int:
     ap.add_argument("--timeout", type=float, default=None, metavar="S",
                     help="wall time a graph run may take, start-up included (default "
                     "run_graph's 120 s + 40 s per simulated s)")
+    ap.add_argument("--load-phases", action="store_true",
+                    help="the runs again at each of the scoreboard's 8 load phases, scored "
+                    "against each phase's own off run (mean, min, max beside the batch core's "
+                    "and the cached limit's)")
+    ap.add_argument("--no-limit", action="store_true",
+                    help="with --load-phases: the limit only if all its phases are in the disk "
+                    "cache (else it is computed after the graph runs)")
     ap.add_argument("--json", action="store_true", help="print one JSON object only")
     args = ap.parse_args()
     # the batch runs compute with one BLAS thread, as the nodes do
@@ -481,22 +569,43 @@ def main() -> int:
     from mrdrive_launch.domains import claim_domain, run_range
 
     seen: dict = {}
-    for i, (n_hogs, spec) in enumerate((h, s) for h in hogs for s in specs):
-        seen[(n_hogs, spec)] = seen.get((n_hogs, spec), -1) + 1   # a repeated run: own file
-        # a free domain of `mrdrive run`'s range, held for the run: not a test's
-        # (100-199), nor another bench's or run's
-        with claim_domain(*run_range()) as claim:
-            r = graph_run(spec, args.duration, out, claim.domain_id, args.rig, args.mode,
-                          plant_params, hogs=n_hogs, controller_params=ctl_params,
-                          timeout_s=args.timeout, repeat=seen[(n_hogs, spec)])
-        r["p50_x_floor"] = _ratio(r["latency_p50_s"], fl.get("latency_p50_s"))
-        r["p99_x_floor"] = _ratio(r["latency_p99_s"], fl.get("latency_p99_s"))
-        r["states_per_s_x_floor"] = _ratio(r["states_per_wall_s"], fl.get("loops_per_s"))
-        result["runs"].append(r)
+    scoring = (args.score or args.mode == "receding") and not args.no_score
+
+    def runs_on(rig_file: str, tag: str) -> list:
+        runs = []
+        for n_hogs, spec in ((h, s) for h in hogs for s in specs):
+            key = (tag, n_hogs, spec)
+            seen[key] = seen.get(key, -1) + 1   # a repeated run: own file
+            # a free domain of `mrdrive run`'s range, held for the run: not a test's
+            # (100-199), nor another bench's or run's
+            with claim_domain(*run_range()) as claim:
+                r = graph_run(spec, args.duration, out, claim.domain_id, rig_file, args.mode,
+                              plant_params, hogs=n_hogs, controller_params=ctl_params,
+                              timeout_s=args.timeout, repeat=seen[key], tag=tag)
+            r["p50_x_floor"] = _ratio(r["latency_p50_s"], fl.get("latency_p50_s"))
+            r["p99_x_floor"] = _ratio(r["latency_p99_s"], fl.get("latency_p99_s"))
+            r["states_per_s_x_floor"] = _ratio(r["states_per_wall_s"], fl.get("loops_per_s"))
+            runs.append(r)
+        return runs
+
+    if args.load_phases:
+        result["load_phases"] = []
+        for j, (phase, rig_file) in enumerate(phase_rig_files(args.rig, out)):
+            runs = runs_on(rig_file, f"phase{j}")
+            result["runs"] += runs
+            result["load_phases"].append({
+                "phase_rad": phase, "rig_file": rig_file, "runs": runs,
+                "score": (score_runs(rig_file, args.mode, runs, args.law_params)
+                          if scoring else None)})
+        if scoring:
+            result["load_phase_summary"] = phase_summary(args.rig, result["load_phases"],
+                                                         limit=not args.no_limit)
+    else:
+        result["runs"] = runs_on(args.rig, "")
+        if scoring:
+            result["score"] = score_runs(args.rig, args.mode, result["runs"], args.law_params)
     if not args.no_batch:
         result["batch_sim_s_per_wall_s"] = batch_speed(args.rig, args.mode, args.duration)
-    if (args.score or args.mode == "receding") and not args.no_score:
-        result["score"] = score_runs(args.rig, args.mode, result["runs"], args.law_params)
     result["logs"] = str(out)
     if args.json:
         print(json.dumps(result))
