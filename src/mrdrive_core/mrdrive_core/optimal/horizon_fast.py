@@ -678,6 +678,14 @@ VARIANTS = {
                                              compiled=True)),
     "compiled-rti-prep": ("rti", dict(),
                           FastSettings(reduced=True, prepare_iter=100, compiled=True)),
+    # two and three real-time iterations per decision (the cost per decision
+    # about 1.7 and 2.2 times one's)
+    "compiled-rti2-prep": ("rti", dict(),
+                           FastSettings(reduced=True, prepare_iter=100, compiled=True,
+                                        rti_steps=2)),
+    "compiled-rti3-prep": ("rti", dict(),
+                           FastSettings(reduced=True, prepare_iter=100, compiled=True,
+                                        rti_steps=3)),
     "compiled-rti-motor-H30-prep": ("rti", dict(horizon=30),
                                     FastSettings(reduced=True, motor_adjoint=False,
                                                  prepare_iter=100, compiled=True)),
