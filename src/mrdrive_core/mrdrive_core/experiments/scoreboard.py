@@ -34,8 +34,8 @@ LIMIT_NOTE = ("the limit is at phase 0 only: its 8 phases are 8 optimisations, a
               "rig on 2 cores the first time (compare --limit-phases)")
 #: what the phase-averaged limit is (``limit_note`` when it ran)
 LIMIT_PHASES_NOTE = ("the limit at each load phase is that phase's own offline optimum (the "
-                     "best open-loop k(t), limit_runs.limits_for): a schedule that knows the "
-                     "run in advance, the bound for every law at that phase")
+                     "best open-loop k(t) of its starts, limit_runs.limits_for): a schedule "
+                     "that knows the run in advance; a local optimum, not a proven bound")
 
 
 def _phase_task(task) -> dict:
