@@ -420,8 +420,11 @@ def phase_summary(rig_arg: str, phases: list, limit: bool = True) -> dict:
         print(f"bench_graph: the offline limit at {len(angles)} load phases "
               f"({'cached' if cached else 'computing: about 100-140 s on 2 cores'}) ...",
               file=sys.stderr)
-        lim = scoreboard.limit_phase_spread(base, phases=angles)
-        note = "each phase's own offline limit (scoreboard.limit_phase_spread)"
+        try:
+            lim = scoreboard.limit_phase_spread(base, phases=angles)
+            note = "each phase's own offline limit (scoreboard.limit_phase_spread)"
+        except ValueError as exc:      # e.g. a rig whose dampers have no adjoint (Bingham)
+            note = f"no limit for this rig: {exc}"
     return {"graph": {spec: _stats(v) for spec, v in per_spec.items()},
             "batch": _stats([(ph["score"] or {}).get("batch_percent_of_off") for ph in phases]),
             "limit": lim, "limit_note": note}

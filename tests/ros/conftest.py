@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import itertools
 import os
+import warnings
 from pathlib import Path
 
 import pytest
@@ -137,10 +138,23 @@ class InProcessGraph:
     def close(self):
         self._stop.set()
         if self._started:
+            self.executor.wake()          # a wait in progress returns now
             self._thread.join(timeout=10)
+        stuck = self._started and self._thread.is_alive()
         for n in self.nodes:
             self.executor.remove_node(n)
         self.executor.shutdown(timeout_sec=5)
+        if stuck:
+            # The spin thread never left its wait set (seen once in a quiet
+            # CI rehearsal: test_shutdown's graphs, the thread idle in
+            # WaitSet.wait for minutes).  That wait set holds the nodes'
+            # handles, and destroying a publisher waits until its handle is
+            # no longer in use: it would block this process for ever.  The
+            # nodes and the context are left to the process's exit (the
+            # thread is a daemon; the test's domain is its own).
+            warnings.warn(f"InProcessGraph: its spin thread did not stop within 10 s; "
+                          f"{len(self.nodes)} node(s) left to the process's exit")
+            return
         for n in self.nodes:
             closer = getattr(n, "close", None)
             if closer is not None:
