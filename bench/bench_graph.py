@@ -379,16 +379,17 @@ def phase_rig_files(rig_arg: str, out: Path) -> list[tuple[float, str]]:
     for j, phase in enumerate(SCORE_PHASES):
         rig = load_phase_rig(base, phase)
         path = out / f"rig-phase{j}.yaml"
-        path.write_text(yaml.safe_dump(dict(rig.data, name=rig.name)))
+        path.write_text(yaml.safe_dump(rig.data, sort_keys=False))   # data has the name
         files.append((float(phase), str(path)))
     return files
 
 
 def _stats(values: list) -> dict | None:
-    v = [float(x) for x in values if x is not None]
-    if not v:
-        return None
-    return {"mean": sum(v) / len(v), "min": min(v), "max": max(v), "percent": v}
+    """``scoreboard.spread`` of the figures that are there (None: none)."""
+    from mrdrive_core.experiments.scoreboard import spread
+
+    v = [x for x in values if x is not None]
+    return spread(v) if v else None
 
 
 def phase_summary(rig_arg: str, phases: list, limit: bool = True) -> dict:

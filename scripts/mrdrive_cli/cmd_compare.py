@@ -58,12 +58,16 @@ def add_arguments(p) -> None:
                         "phases; about 8 times the run time of the modes): load phase 0 only")
     p.add_argument("--limit-phases", action="store_true",
                    help="add the offline limit at the 8 load phases too (8 optimisations, "
-                        "each cached on disk: about 100 s per rig on 2 cores with the "
-                        "adjoint's kernels compiled, docs/limit.md)")
+                        "each cached on disk: 97 s nominal, 141 s reverse on 2 quiet cores "
+                        "with the adjoint's kernels compiled, docs/limit.md)")
     jobs.scheduler_option(p, what="the 8 load phases and the limit's starts")
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
     p.add_argument("--plot", metavar="DIR",
                    help="write Fig. 5/9-like torque plots and the Fig. 6-like k(t)")
+
+
+def _limit_log(msg: str) -> None:
+    print(f"compare: limit: {msg}", file=sys.stderr)
 
 
 def run(args) -> int:
@@ -121,7 +125,7 @@ def run(args) -> int:
         law_params=args.law_params if args.law else None, receding_params=receding_params,
         limit_options=None if args.scheduler is None else {"scheduler": args.scheduler},
         **({} if args.rate is None else {"output_rate_hz": args.rate}),
-        limit_log=lambda msg: print(f"compare: limit: {msg}", file=sys.stderr))
+        limit_log=_limit_log)
     spread = None
     if not args.no_phases:
         from mrdrive_core.experiments import scoreboard
@@ -134,8 +138,7 @@ def run(args) -> int:
                                               law_params=args.law_params if args.law
                                               else None, receding_params=receding_params,
                                               limit=args.limit_phases and "limit" in cmp.modes,
-                                              limit_log=lambda msg: print(
-                                                  f"compare: limit: {msg}", file=sys.stderr),
+                                              limit_log=_limit_log,
                                               **({} if args.rate is None
                                                  else {"output_rate_hz": args.rate}))
     if args.plot:

@@ -14,8 +14,9 @@ parameter ``phase: given`` would be given it), as at phase 0.
 
 The offline limit is in the spread only when asked (``limit=True``,
 ``limit_phase_spread``): it is one optimisation per phase (its two starts
-each, ``experiments.limit_runs``, cached on disk per phase), about 100 s
-per rig for the 8 phases on 2 cores with the adjoint's kernels compiled.
+each, ``experiments.limit_runs``, cached on disk per phase): 97 s
+(nominal) and 141 s (reverse) for the 8 phases on 2 quiet cores with the
+adjoint's kernels compiled (docs/limit.md).
 
 The phases fan out over ``sweep.map_parallel`` (``workers`` processes, or
 the Dask cluster of ``scheduler``).
@@ -30,8 +31,8 @@ from .phases import SCORE_PHASES, TUNING_PHASES, load_phase_rig
 from .sweep import map_parallel
 
 #: why the limit has no phase-averaged figure (the JSON's ``limit_note``)
-LIMIT_NOTE = ("the limit is at phase 0 only: its 8 phases are 8 optimisations, about 100 s per "
-              "rig on 2 cores the first time (compare --limit-phases)")
+LIMIT_NOTE = ("the limit is at phase 0 only: its 8 phases are 8 optimisations, about 100-140 s "
+              "per rig on 2 cores the first time (compare --limit-phases)")
 #: what the phase-averaged limit is (``limit_note`` when it ran)
 LIMIT_PHASES_NOTE = ("the limit at each load phase is that phase's own offline optimum (the "
                      "best open-loop k(t) of its starts, limit_runs.limits_for): a schedule "
@@ -50,7 +51,9 @@ def _phase_task(task) -> dict:
     return {m: float(s.dynamic_percent_of_off) for m, s in cmp.modes.items()}
 
 
-def _spread(values) -> dict:
+def spread(values) -> dict:
+    """{"mean", "min", "max", "percent": the values as a list} of figures [%]
+    (one per load phase)."""
     v = np.asarray(values, dtype=float)
     return {"mean": float(v.mean()), "min": float(v.min()), "max": float(v.max()),
             "percent": v.tolist()}
@@ -73,7 +76,7 @@ def limit_phase_spread(rig, *, phases=SCORE_PHASES, workers: int = 2,
     settings = LimitSettings(**settings_kw)
     res = limits_for([(load_phase_rig(rig, float(p)), settings) for p in phases], workers,
                      refresh, log, scheduler)
-    return _spread([r.dynamic_percent_of_off for r in res])
+    return spread([r.dynamic_percent_of_off for r in res])
 
 
 def load_phase_spread(rig, modes, *, phases=SCORE_PHASES, workers: int = 2,
@@ -97,7 +100,7 @@ def load_phase_spread(rig, modes, *, phases=SCORE_PHASES, workers: int = 2,
               law_params=law_params, receding_params=receding_params, **sim_kw)
     outs = map_parallel(_phase_task, [(rig, p, tuple(modes), kw) for p in phases],
                         workers, label="load phases", scheduler=scheduler)
-    table = {mode: _spread([o[mode] for o in outs]) for mode in outs[0]}
+    table = {mode: spread([o[mode] for o in outs]) for mode in outs[0]}
     if limit:
         table["limit"] = limit_phase_spread(rig, phases=phases, workers=workers,
                                             scheduler=scheduler, log=limit_log)

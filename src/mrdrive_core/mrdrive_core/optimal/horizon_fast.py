@@ -678,8 +678,8 @@ VARIANTS = {
                                              compiled=True)),
     "compiled-rti-prep": ("rti", dict(),
                           FastSettings(reduced=True, prepare_iter=100, compiled=True)),
-    # two and three real-time iterations per decision (the cost per decision
-    # about 1.7 and 2.2 times one's)
+    # two and three real-time iterations per decision, the rest the default's
+    # (docs/control.md section 9.8, "The goal in the phase-averaged measure")
     "compiled-rti2-prep": ("rti", dict(),
                            FastSettings(reduced=True, prepare_iter=100, compiled=True,
                                         rti_steps=2)),
