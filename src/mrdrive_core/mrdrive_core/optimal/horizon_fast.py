@@ -43,6 +43,7 @@ Units: SI; k in N m s/rad, times in s, torques in N m; measures in %.
 from __future__ import annotations
 
 import time
+from collections import deque
 from dataclasses import dataclass, replace
 import numpy as np
 from numba import njit
@@ -432,16 +433,8 @@ class FastRecedingLaw(_rh.RecedingLaw):
         if fast.matrix_free:
             self.measure = FastLocalMeasure(settings.output_rate_hz, fc, r_off,
                                             settings.window_s)
-        self.stats["cpu_s"] = []
+        self.stats["cpu_s"] = deque(maxlen=_rh.STATS_KEPT)   # process CPU per decision [s]
         self.n_seg = int(self.model.plant.params.Sk.shape[0])
-
-    def _past(self):
-        """As the parent's, converting only the rows the local window keeps
-        (the parent converts every row of the run, O(run length))."""
-        if not self.rows:
-            return None, 0
-        r0 = max(0, len(self.rows) - 1 - self.n_past)
-        return np.asarray(self.rows[r0:]), r0
 
     def prepare(self, y0, iters: int) -> None:
         """The first plan, before the switch-on: ``iters`` L-BFGS-B

@@ -58,6 +58,7 @@ Units: SI; k in N m s/rad, times in s, torques in N m; measures in %.
 from __future__ import annotations
 
 import time
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -187,6 +188,93 @@ class LocalMeasure:
         return J, gf
 
 
+#: per-decision statistics a law keeps (the newest; 500 s of decisions at 5 ms)
+STATS_KEPT = 100_000
+
+
+def decision_stats() -> dict:
+    """The per-decision statistics of a receding law, bounded: the newest
+    ``STATS_KEPT`` of each (``wall_s``, ``thread_cpu_s`` [s], ``J``, ``nfev``)."""
+    return {k: deque(maxlen=STATS_KEPT) for k in ("wall_s", "thread_cpu_s", "J", "nfev")}
+
+
+def decision_cost(stats: dict, decisions: int) -> dict:
+    """What a law's decisions cost: their count, and the p50 / p99 / max of
+    the decision's CPU time on its own thread and its wall time [s] over the
+    newest ``STATS_KEPT`` (empty statistics: the count only)."""
+    out = {"decisions": int(decisions)}
+    for key, name in (("thread_cpu_s", "cpu"), ("wall_s", "wall")):
+        x = np.asarray(stats.get(key, ()), float)
+        if x.size:
+            p50, p99 = np.percentile(x, [50, 99])
+            out.update({f"{name}_p50_s": float(p50), f"{name}_p99_s": float(p99),
+                        f"{name}_max_s": float(x.max())})
+    return out
+
+
+class PastRows:
+    """The torque rows [N m] of the applied intervals, (n_seg,) each, row 0 at
+    t = 0 on the output grid, of which only the newest ``keep`` are held:
+    ``len`` and the row index returned by :meth:`window` count from t = 0, as
+    if every row were kept.  (Holding every row kept each decision's whole
+    predicted array alive, about 10 kB per decision: 7 GB per hour of a
+    realtime graph at 5 ms per decision.)  A row added is a copy."""
+
+    def __init__(self, keep: int):
+        if keep < 1:
+            raise ValueError(f"keep must be >= 1, got {keep}")
+        self.keep = int(keep)
+        self._rows: list = []
+        self._first = 0          # the row index of self._rows[0]
+
+    def __len__(self) -> int:
+        return self._first + len(self._rows)
+
+    def __bool__(self) -> bool:
+        return len(self) > 0
+
+    def __setitem__(self, i: int, row) -> None:
+        if i != -1:
+            raise IndexError("only the newest row (-1) can be replaced")
+        self._rows[-1] = np.array(row, float)
+
+    def append(self, row) -> None:
+        self._rows.append(np.array(row, float))
+        self._trim()
+
+    def extend(self, rows) -> None:
+        block = np.array(rows, float)      # one copy: none of the caller's array is held
+        self._rows.extend(block.reshape(len(block), -1) if block.size else ())
+        self._trim()
+
+    def drop_last(self, n: int) -> None:
+        """Remove the newest ``n`` rows (no more than are held)."""
+        if n > len(self._rows):
+            raise IndexError(f"cannot drop {n} rows: {len(self._rows)} are held")
+        del self._rows[len(self._rows) - n:]
+
+    def window(self, n: int):
+        """(the newest ``n`` rows, at most, as an (m, n_seg) array; the row
+        index of its first row).  At least ``keep`` rows are held after a
+        trim, so a window of n rows is there while no more than keep - n
+        were dropped since (the law: its local window, after one interval's
+        drop)."""
+        if n > self.keep:
+            raise ValueError(f"a window of {n} rows, but only {self.keep} are kept")
+        if n > len(self._rows) and self._first:
+            raise ValueError(f"a window of {n} rows, but only {len(self._rows)} are held "
+                             "(more were dropped since the last trim)")
+        i0 = max(0, len(self._rows) - n)
+        return np.asarray(self._rows[i0:]), self._first + i0
+
+    def _trim(self) -> None:
+        extra = len(self._rows) - 2 * self.keep    # amortised: trim by halves
+        if extra > 0:
+            cut = len(self._rows) - self.keep
+            del self._rows[:cut]
+            self._first += cut
+
+
 class RecedingLaw:
     """``callable(Sample) -> k`` for ``plant.simulate`` with control period
     tau: one horizon optimisation per call.
@@ -194,8 +282,10 @@ class RecedingLaw:
     state_source : ``callable(sample, law) -> (y, t)``: the state the model
         starts from and its time [s] (``OracleState``, ``CausalState``).
     The past rows are the model's own torques of the intervals applied
-    (for the oracle the true ones to round-off).  ``stats`` collects the
-    per-decision wall time [s] and J.
+    (for the oracle the true ones to round-off; the newest held only,
+    ``PastRows``).  ``stats`` collects, per decision, its wall time and CPU
+    time on its thread [s], J and the evaluations (the newest
+    ``STATS_KEPT``; ``decision_cost``).
     """
 
     def __init__(self, rig, settings: RecedingSettings, state_source, r_off: float,
@@ -210,10 +300,12 @@ class RecedingLaw:
         self.measure = LocalMeasure(settings.output_rate_hz, fc, r_off, settings.window_s)
         self.source = state_source
         self.n_past = int(round(settings.past_s * settings.output_rate_hz))
-        self.rows = []          # (n, n_seg) torques of the applied intervals, row 0 at t = 0
+        # the torques of the applied intervals, row 0 at t = 0: the newest ones the
+        # local window and a late decision's re-write (_rows_since) need
+        self.rows = PastRows(self.n_past + 2 * self.model.rows_per_interval + 1)
         self.K = None           # (H, nd) warm start
         self.i = 0
-        self.stats = {"wall_s": [], "J": [], "nfev": []}
+        self.stats = decision_stats()
         self.lo = np.log(self.model.k_min)
         self.hi = np.log(self.model.k_max)
         self.n_fixed = int(settings.delay_intervals)
@@ -226,11 +318,12 @@ class RecedingLaw:
         self.late_decisions = 0  # decisions not one interval after the last one
 
     def _past(self):
+        """(the past rows of the local window, (n_past + 1, n_seg) at most, the
+        newest being the decision instant's; the row index of the first), or
+        (None, 0) before the first decision."""
         if not self.rows:
             return None, 0
-        T = np.asarray(self.rows)
-        r0 = max(0, len(T) - 1 - self.n_past)
-        return T[r0:], r0
+        return self.rows.window(self.n_past + 1)
 
     def decide(self, y, t0):
         from scipy.optimize import minimize
@@ -278,14 +371,14 @@ class RecedingLaw:
             return
         self.late_decisions += 1
         T = self._T_last
-        del self.rows[len(self.rows) - rpi:]
+        self.rows.drop_last(rpi)
         self.rows.extend(T[1:m + 1])
         self.rows.extend([T[-1]] * max(0, m - (len(T) - 1)))
         for _ in range(max(0, int(round(m / rpi)) - 1)):
             self.K = np.vstack([self.K[1:], self.K[-1:]])
 
     def __call__(self, sample):
-        t_start = time.perf_counter()
+        t_start, c_start = time.perf_counter(), time.thread_time()
         y, t0 = self.source(sample, self)
         self._rows_since(t0)
         K, T, J, nfev = self.decide(y, t0)
@@ -301,6 +394,7 @@ class RecedingLaw:
         self.sent = [k.copy() for k in K[1:nf + 1]]
         self.i += 1
         self.stats["wall_s"].append(time.perf_counter() - t_start)
+        self.stats["thread_cpu_s"].append(time.thread_time() - c_start)
         self.stats["J"].append(J)
         self.stats["nfev"].append(nfev)
         return K[nf].copy()
