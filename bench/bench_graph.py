@@ -51,7 +51,9 @@ controller's ``law_params``) and ``--score``: each graph run's dynamic RMS
 as % of the batch core's uncontrolled run over the paper's window (the
 recorded states; skipped ones interpolated), beside the batch core's run of
 the same mode and law parameters; the controller's decision cost (its CPU
-per command) is in ``cpu_per_state_s`` and ``controller_cpu_per_command_s``.
+per command) is in ``cpu_per_state_s`` and ``controller_cpu_per_command_s``,
+and a law's own (``decision_cost``, mode receding: each decision's CPU on its
+thread and wall time, p50 / p99 / max) in ``controller_decision_cost``.
 ``--load-phases``: the runs (and their scores) again at each of the
 scoreboard's 8 load phases (``experiments.phases.SCORE_PHASES``, the rig
 file written with ``load.phase_rad`` changed), scored against each phase's
@@ -235,6 +237,10 @@ def graph_run(spec: str, duration: float, out: Path, domain: int, rig: str, mode
             "recorded_states": _recorded_states(r.mcap),
             "controller_cpu_per_command_s": c.get("cpu_per_message_s"),
             "controller_backlog_dropped": c.get("backlog_dropped"),
+            # a law with decision_cost (mode receding): its decisions' count and CPU on
+            # their thread / wall time p50, p99, max [s]
+            "controller_decision_cost": next(iter((c.get("decision_cost") or {}).values()),
+                                             None),
             "controller_commands": c.get("messages"),
             "valid_commands": p.get("valid"),
             "planned_delay_commands": p.get("planned_delay_commands"), "time_mode": tm, "period_s": period, "command_every": every,
@@ -472,6 +478,11 @@ def print_table(result: dict) -> None:
               f"{r['sim_s_per_wall_s']:>9.3f}"
               f"{r['states_per_s_x_floor'] or 0:>10.2f}  {cpu:<32}"
               f"{r['load1_before']}->{r['load1_after']}  recorded {r.get('recorded_states')}")
+        dc = r.get("controller_decision_cost")
+        if dc and dc.get("decisions"):
+            print(f"{'':<23}{dc['decisions']} decisions: CPU on their thread p50 "
+                  f"{dc['cpu_p50_s'] * 1e3:.2f} ms, p99 {dc['cpu_p99_s'] * 1e3:.2f} ms; wall "
+                  f"p50 {dc['wall_p50_s'] * 1e3:.2f} ms, p99 {dc['wall_p99_s'] * 1e3:.2f} ms")
     sc = result.get("score")
     if sc:
         print(f"dynamic RMS % of off over the window, mode {result['mode']}: batch core "

@@ -63,6 +63,19 @@ def recorded_receding(request, rig_file, tmp_path_factory):
     return request.param, run
 
 
+def _controller_statistics(log_dir) -> dict:
+    """The controller's ``controller (<why>) statistics: {json}`` line of a run."""
+    import json
+    import re
+    from pathlib import Path
+
+    found = [m for f in sorted(Path(log_dir).glob("*.log"))
+             for m in re.findall(r"\]: controller \([^)]*\) statistics: (\{.*\})",
+                                 f.read_text(errors="replace"))]
+    assert found, f"no controller statistics line in {log_dir}"
+    return json.loads(found[-1])
+
+
 def test_receding_lockstep_graph_equals_the_batch_run(rig_file, recorded_receding):
     """Lockstep through DDS = ``closed_loop.run_mode(rig, "receding")`` of the
     same law parameters, bit for bit (states, sensor angles, commands); the
@@ -84,6 +97,12 @@ def test_receding_lockstep_graph_equals_the_batch_run(rig_file, recorded_recedin
     assert ctrl.law.law.lead_periods == (3 if decision == "lead" else 4)
     assert set(log.command_modes) == {"receding"}
     assert_recording_equals_batch(log, batch, ctrl)
+    # the controller's statistics line at stop: what its decisions cost, as many
+    # decisions as the batch law made (lockstep: the same ones)
+    cost = _controller_statistics(run.log_dir)["decision_cost"]["receding"]
+    assert cost["decisions"] == ctrl.law.law.law.i > 0
+    assert 0.0 < cost["cpu_p50_s"] <= cost["cpu_p99_s"] <= cost["cpu_max_s"]
+    assert 0.0 < cost["wall_p50_s"] <= cost["wall_p99_s"] <= cost["wall_max_s"]
     est = ctrl.law.law.est
     assert est.index_t is not None and est.index_t < DURATION
     # the mark is 0.3 rad off the steps' zero: the law reads phi - k e = 0 - 2 * 0.3

@@ -354,6 +354,15 @@ class ControllerNode(Node):
 
     def close(self) -> None:
         """On every stop (run_node): the laws' close, the per-message cost of the run."""
+        decisions = {}   # mode -> what its decisions cost (a law with decision_cost: receding)
+        for mode, r in getattr(self, "_runners", {}).items():
+            cost = getattr(getattr(r, "law", None), "decision_cost", None)
+            if callable(cost):
+                try:
+                    decisions[mode] = cost()
+                except Exception as exc:   # a law's statistics must not hide the others
+                    self.get_logger().error(f"controller: {mode}: decision_cost raised "
+                                            f"{type(exc).__name__}: {exc}")
         for r in getattr(self, "_runners", {}).values():
             try:
                 r.close()
@@ -364,7 +373,8 @@ class ControllerNode(Node):
         log_statistics(self, "controller (" + getattr(self, "stop_reason", "stopped") + ")",
                        {**self.cost.totals(),
                         "backlog_dropped": counts.get("backlog_dropped", 0),
-                        "backlog_answers": counts.get("backlog_answers", 0)})
+                        "backlog_answers": counts.get("backlog_answers", 0),
+                        **({"decision_cost": decisions} if decisions else {})})
 
 
 def main(args=None):

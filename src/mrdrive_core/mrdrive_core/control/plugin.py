@@ -44,7 +44,11 @@ rest (counted on /diagnostics).  A device with ``timed_commands`` (the
 default) holds a command that arrives before its planned time until then
 (``control.timing``); the batch core's ``LawController`` applies that rule
 too (``timed``), so a lockstep graph equals the batch run; it has no
-backlog, so ``answers_newest`` does nothing there.
+backlog, so ``answers_newest`` does nothing there.  ``decision_cost()``
+(optional, any law): a JSON-able dict of what the run's decisions cost, put
+in the controller's statistics line at stop under ``decision_cost`` (mode
+receding: ``receding.decision_cost``, the decisions' CPU on their thread
+and wall time, p50 / p99 / max [s]).
 
 **Failures.**  ``LawRunner`` calls the law and checks what comes back.  A
 call that raises, returns something that is not numbers, the wrong number of

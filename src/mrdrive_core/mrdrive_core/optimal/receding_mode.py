@@ -221,5 +221,15 @@ class Receding:
             return 0.0
         return max(0.0, float(law.t_applies) - float(law.t))
 
+    def decision_cost(self) -> dict:
+        """What this run's decisions cost (``receding.decision_cost``): their
+        count and the p50 / p99 / max of each decision's CPU time on its
+        thread and its wall time [s] (the controller node's statistics line
+        at stop; bench/bench_graph.py reads it)."""
+        inner = getattr(getattr(self, "law", None), "law", None)
+        if inner is None or not hasattr(inner, "stats"):
+            return {"decisions": 0}
+        return _rh.decision_cost(inner.stats, inner.i)
+
     def command(self, x):
         return self.law(x)
