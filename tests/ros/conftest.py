@@ -89,6 +89,17 @@ def spin_until(node, predicate, timeout: float, what: str):
     return predicate()
 
 
+
+def statistics_lines(text: str, node: str, why: str | None = None) -> list[dict]:
+    """Every ``<node> (<why>) statistics: {json}`` line of a node's log text
+    (mrdrive_common.diagnostics.log_statistics), parsed; ``why`` None: any."""
+    import json
+    import re
+
+    reason = r"[^)]*" if why is None else re.escape(why)
+    return [json.loads(m) for m in
+            re.findall(rf"{re.escape(node)} \({reason}\) statistics: (\{{.*\}})", text)]
+
 class InProcessGraph:
     """Nodes of the graph in one process and context, spun in a thread."""
 

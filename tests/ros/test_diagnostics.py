@@ -2,15 +2,13 @@
 (issue 14, items 4).  Launch-free; every test on a domain of its own."""
 from __future__ import annotations
 
-import json
 import math
-import re
 import signal
 import time
 
 import pytest
 
-from tests.ros.conftest import wait_for
+from tests.ros.conftest import statistics_lines, wait_for
 
 PLANT_KEYS = ("plant time [s]", "states published", "skipped states", "skipped fraction [1]",
               "skipped states total", "loop latency p50 [s]", "loop latency p99 [s]",
@@ -94,9 +92,9 @@ def test_plant_estimator_controller_report_on_diagnostics(graph):
 
 
 def _statistics(text: str, what: str) -> dict:
-    found = re.findall(rf"plant \({re.escape(what)}\) statistics: (\{{.*\}})", text)
+    found = statistics_lines(text, "plant", what)
     assert len(found) == 1, text[-3000:]
-    return json.loads(found[0])
+    return found[0]
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])

@@ -64,16 +64,15 @@ def recorded_receding(request, rig_file, tmp_path_factory):
 
 
 def _controller_statistics(log_dir) -> dict:
-    """The controller's ``controller (<why>) statistics: {json}`` line of a run."""
-    import json
-    import re
+    """The controller's last statistics line of a run's logs."""
     from pathlib import Path
 
-    found = [m for f in sorted(Path(log_dir).glob("*.log"))
-             for m in re.findall(r"\]: controller \([^)]*\) statistics: (\{.*\})",
-                                 f.read_text(errors="replace"))]
+    from tests.ros.conftest import statistics_lines
+
+    found = [st for f in sorted(Path(log_dir).glob("*.log"))
+             for st in statistics_lines(f.read_text(errors="replace"), "controller")]
     assert found, f"no controller statistics line in {log_dir}"
-    return json.loads(found[-1])
+    return found[-1]
 
 
 def test_receding_lockstep_graph_equals_the_batch_run(rig_file, recorded_receding):

@@ -357,13 +357,12 @@ class ControllerNode(Node):
         decisions = {}   # mode -> what its decisions cost (a law with decision_cost: receding)
         for mode, r in getattr(self, "_runners", {}).items():
             cost = getattr(getattr(r, "law", None), "decision_cost", None)
-            if callable(cost):
+            if callable(cost):   # read before the law's close
                 try:
                     decisions[mode] = cost()
                 except Exception as exc:   # a law's statistics must not hide the others
                     self.get_logger().error(f"controller: {mode}: decision_cost raised "
                                             f"{type(exc).__name__}: {exc}")
-        for r in getattr(self, "_runners", {}).values():
             try:
                 r.close()
             except Exception as exc:   # a law's close must not hide the statistics

@@ -43,7 +43,6 @@ Units: SI; k in N m s/rad, times in s, torques in N m; measures in %.
 from __future__ import annotations
 
 import time
-from collections import deque
 from dataclasses import dataclass, replace
 import numpy as np
 from numba import njit
@@ -433,7 +432,6 @@ class FastRecedingLaw(_rh.RecedingLaw):
         if fast.matrix_free:
             self.measure = FastLocalMeasure(settings.output_rate_hz, fc, r_off,
                                             settings.window_s)
-        self.stats["cpu_s"] = deque(maxlen=_rh.STATS_KEPT)   # process CPU per decision [s]
         self.n_seg = int(self.model.plant.params.Sk.shape[0])
 
     def prepare(self, y0, iters: int) -> None:
@@ -513,12 +511,6 @@ class FastRecedingLaw(_rh.RecedingLaw):
         if T is None or not np.array_equal(K, full(res.x)):
             T = m.torques(y, t0, K)
         return K, T, float(res.fun), int(res.nfev)
-
-    def __call__(self, sample):
-        c0 = time.process_time()
-        k = super().__call__(sample)
-        self.stats["cpu_s"].append(time.process_time() - c0)
-        return k
 
 
 class RTILaw(FastRecedingLaw):

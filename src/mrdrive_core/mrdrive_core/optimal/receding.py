@@ -230,9 +230,6 @@ class PastRows:
     def __len__(self) -> int:
         return self._first + len(self._rows)
 
-    def __bool__(self) -> bool:
-        return len(self) > 0
-
     def __setitem__(self, i: int, row) -> None:
         if i != -1:
             raise IndexError("only the newest row (-1) can be replaced")
@@ -268,8 +265,7 @@ class PastRows:
         return np.asarray(self._rows[i0:]), self._first + i0
 
     def _trim(self) -> None:
-        extra = len(self._rows) - 2 * self.keep    # amortised: trim by halves
-        if extra > 0:
+        if len(self._rows) > 2 * self.keep:        # amortised: trim by halves
             cut = len(self._rows) - self.keep
             del self._rows[:cut]
             self._first += cut
